@@ -1,0 +1,82 @@
+"""The black-box simulator interface every domain implements (DESIGN.md §2, §5).
+
+A domain is a Python module holding four numba-jitted functions, and a
+``Domain`` record that names that module and carries the parameters the
+functions read. The engine builds its kernels from the module, so a new domain
+needs no new simulation loop (see ``docs/domains.md``)::
+
+    make_state(params) -> state
+        Allocate one episode's mutable state (an array or a tuple of arrays).
+    reset(params, state, rng) -> None
+        Draw the initial state in place; ``rng`` is a ``(1,) uint64`` stream
+        advanced with the helpers of ``stratagem.engine.rng``.
+    step(params, state, actions, started, obs, done, rng) -> (reward, terminal)
+        Advance one primitive step. ``actions: (agents,) int64`` holds each
+        agent's current macro-action, ``started: (agents,) bool`` is True where
+        that macro-action was chosen just now. The function writes
+        ``done: (agents,) bool`` (the macro-action of that agent ended on this
+        step) and ``obs: (agents,) int64`` (its macro-observation, read only
+        where ``done``), and returns the team reward of the step and whether
+        the episode ended.
+    snapshot(params, state, out) -> None
+        Write a picture of the state into ``out: (snapshot_size,) float64``
+        (used only by traces, replays and rendering).
+
+A tabular Dec-POMDP is the case where every macro-action lasts one step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Domain:
+    """A simulator the engine can run: the functions' module and their parameters."""
+
+    name: str  # shown in reports and stored in controller files
+    module: str  # importable module path holding make_state/reset/step/snapshot
+    params: tuple  # numba-typable tuple handed to every domain function
+    agent_names: tuple[str, ...]  # our team's agents, in order
+    action_names: tuple[tuple[str, ...], ...]  # per agent: macro-action names
+    obs_names: tuple[tuple[str, ...], ...]  # per agent: macro-observation names
+    horizon: int  # primitive steps per episode
+    discount: float  # per primitive step
+    snapshot_size: int = 1  # length of one snapshot row
+    reward_range: tuple[float, float] | None = None  # bounds of an episode's return, if known
+    info: dict[str, Any] = field(default_factory=dict, compare=False)  # domain extras
+
+    @property
+    def n_agents(self) -> int:
+        """Number of agents in our team."""
+        return len(self.agent_names)
+
+    @property
+    def n_actions(self) -> int:
+        """Largest macro-action count over agents (tables are padded to it)."""
+        return max(len(a) for a in self.action_names)
+
+    @property
+    def n_obs(self) -> int:
+        """Largest macro-observation count over agents (tables are padded to it)."""
+        return max(len(o) for o in self.obs_names)
+
+    def action_mask(self) -> np.ndarray:
+        """``(agents, actions) bool``: which padded action indices exist per agent."""
+        mask = np.zeros((self.n_agents, self.n_actions), dtype=bool)
+        for k, names in enumerate(self.action_names):
+            mask[k, : len(names)] = True
+        return mask
+
+    def obs_counts(self) -> np.ndarray:
+        """``(agents,) int``: macro-observation count per agent."""
+        return np.array([len(o) for o in self.obs_names], dtype=np.int64)
+
+    def with_params(self, params: tuple, **changes: Any) -> Domain:
+        """The same domain with other parameters (e.g. other switching weights)."""
+        from dataclasses import replace
+
+        return replace(self, params=params, **changes)

@@ -1,0 +1,177 @@
+"""The one rollout loop of stratagem, generic over domains (DESIGN.md §5).
+
+This file is a template: ``stratagem.engine.kernel`` copies it with the line
+naming the placeholder module DOMAIN_MODULE pointing at a domain's module, so numba can
+cache the compiled kernels on disk per domain. Never import it directly.
+
+The loop is event-driven (MacDec-POMDP semantics): every agent runs its current
+macro-action; only when the domain reports ``done[k]`` does agent k read its
+macro-observation, move to its controller's next node and start that node's
+macro-action. A tabular Dec-POMDP ends every action every step.
+
+Every episode's randomness comes from ``stream_key(seed, iteration, i, e)``
+(``i`` is 0 for all samples with common random numbers), and every episode
+writes its own output slot, so the results are the same for any thread count.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from DOMAIN_MODULE import make_state, reset, snapshot, step  # noqa: F401  (replaced)
+from stratagem.engine.rng import categorical_cdf, stream_key
+
+
+@njit(parallel=True, cache=True)
+def evaluate(params, action, nxt, start, n_episodes, horizon, discount, seed, iteration, crn,
+             offset):
+    """Returns and lengths of ``n_episodes`` of each deterministic joint controller.
+
+    action: (N, agents, nodes) int64 -- macro-action of each node
+    nxt:    (N, agents, nodes, obs) int64 -- next node after each macro-observation
+    start:  (N, agents) int64 -- start node
+    offset: stream index of sample 0 (a chunk of a larger batch keeps its global indices)
+    returns (N * n_episodes,) float64 discounted returns, (N * n_episodes,) int64 steps,
+    sample-major (episode e of sample i at i * n_episodes + e).
+    """
+    n_samples = action.shape[0]
+    n_agents = action.shape[1]
+    total = n_samples * n_episodes
+    returns = np.empty(total, dtype=np.float64)
+    lengths = np.empty(total, dtype=np.int64)
+    for j in prange(total):
+        i = j // n_episodes
+        e = j - i * n_episodes
+        rng = np.empty(1, dtype=np.uint64)
+        rng[0] = stream_key(seed, iteration, 0 if crn else offset + i, e)
+        state = make_state(params)
+        reset(params, state, rng)
+        node = np.empty(n_agents, dtype=np.int64)
+        act = np.empty(n_agents, dtype=np.int64)
+        started = np.ones(n_agents, dtype=np.bool_)
+        obs = np.zeros(n_agents, dtype=np.int64)
+        done = np.zeros(n_agents, dtype=np.bool_)
+        for k in range(n_agents):
+            node[k] = start[i, k]
+            act[k] = action[i, k, node[k]]
+        total_reward = 0.0
+        weight = 1.0
+        t = 0
+        while t < horizon:
+            reward, terminal = step(params, state, act, started, obs, done, rng)
+            total_reward += weight * reward
+            weight *= discount
+            t += 1
+            if terminal:
+                break
+            for k in range(n_agents):
+                if done[k]:
+                    node[k] = nxt[i, k, node[k], obs[k]]
+                    act[k] = action[i, k, node[k]]
+                    started[k] = True
+                else:
+                    started[k] = False
+        returns[j] = total_reward
+        lengths[j] = t
+    return returns, lengths
+
+
+@njit(parallel=True, cache=True)
+def evaluate_stochastic(params, action_cdf, next_cdf, start_cdf, n_episodes, horizon, discount,
+                        seed, iteration):
+    """Returns of one stochastic joint controller (a distribution used as a policy).
+
+    action_cdf: (agents, nodes, actions) cumulative P(action | node)
+    next_cdf:   (agents, nodes, obs, nodes) cumulative P(next node | node, obs)
+    start_cdf:  (agents, nodes) cumulative P(start node)
+    Each agent draws its action on entering a node and its next node on each
+    macro-observation, from the same episode stream as the simulator.
+    """
+    n_agents = action_cdf.shape[0]
+    returns = np.empty(n_episodes, dtype=np.float64)
+    lengths = np.empty(n_episodes, dtype=np.int64)
+    for e in prange(n_episodes):
+        rng = np.empty(1, dtype=np.uint64)
+        rng[0] = stream_key(seed, iteration, 0, e)
+        state = make_state(params)
+        reset(params, state, rng)
+        node = np.empty(n_agents, dtype=np.int64)
+        act = np.empty(n_agents, dtype=np.int64)
+        started = np.ones(n_agents, dtype=np.bool_)
+        obs = np.zeros(n_agents, dtype=np.int64)
+        done = np.zeros(n_agents, dtype=np.bool_)
+        for k in range(n_agents):
+            node[k] = categorical_cdf(rng, start_cdf[k])
+            act[k] = categorical_cdf(rng, action_cdf[k, node[k]])
+        total_reward = 0.0
+        weight = 1.0
+        t = 0
+        while t < horizon:
+            reward, terminal = step(params, state, act, started, obs, done, rng)
+            total_reward += weight * reward
+            weight *= discount
+            t += 1
+            if terminal:
+                break
+            for k in range(n_agents):
+                if done[k]:
+                    node[k] = categorical_cdf(rng, next_cdf[k, node[k], obs[k]])
+                    act[k] = categorical_cdf(rng, action_cdf[k, node[k]])
+                    started[k] = True
+                else:
+                    started[k] = False
+        returns[e] = total_reward
+        lengths[e] = t
+    return returns, lengths
+
+
+@njit(cache=True)
+def trace(params, action, nxt, start, horizon, discount, seed, iteration, episode, snap_size):
+    """One episode of one deterministic joint controller, recorded step by step.
+
+    action (agents, nodes), nxt (agents, nodes, obs), start (agents,).
+    Returns snapshots (horizon + 1, snap_size) taken before each step and after the
+    last, and per step: actions, nodes, started, done, obs (horizon, agents), rewards
+    (horizon,), and the number of steps run.
+    """
+    n_agents = action.shape[0]
+    snaps = np.zeros((horizon + 1, snap_size), dtype=np.float64)
+    acts = np.zeros((horizon, n_agents), dtype=np.int64)
+    nodes = np.zeros((horizon, n_agents), dtype=np.int64)
+    starts = np.zeros((horizon, n_agents), dtype=np.bool_)
+    dones = np.zeros((horizon, n_agents), dtype=np.bool_)
+    obss = np.zeros((horizon, n_agents), dtype=np.int64)
+    rewards = np.zeros(horizon, dtype=np.float64)
+    rng = np.empty(1, dtype=np.uint64)
+    rng[0] = stream_key(seed, iteration, 0, episode)
+    state = make_state(params)
+    reset(params, state, rng)
+    node = np.empty(n_agents, dtype=np.int64)
+    act = np.empty(n_agents, dtype=np.int64)
+    started = np.ones(n_agents, dtype=np.bool_)
+    obs = np.zeros(n_agents, dtype=np.int64)
+    done = np.zeros(n_agents, dtype=np.bool_)
+    for k in range(n_agents):
+        node[k] = start[k]
+        act[k] = action[k, node[k]]
+    t = 0
+    while t < horizon:
+        snapshot(params, state, snaps[t])
+        reward, terminal = step(params, state, act, started, obs, done, rng)
+        acts[t] = act
+        nodes[t] = node
+        starts[t] = started
+        dones[t] = done
+        obss[t] = obs
+        rewards[t] = reward
+        t += 1
+        if terminal:
+            break
+        for k in range(n_agents):
+            if done[k]:
+                node[k] = nxt[k, node[k], obs[k]]
+                act[k] = action[k, node[k]]
+                started[k] = True
+            else:
+                started[k] = False
+    snapshot(params, state, snaps[t])
+    return snaps, acts, nodes, starts, dones, obss, rewards, t

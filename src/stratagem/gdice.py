@@ -1,0 +1,188 @@
+"""G-DICE: graph-based direct cross-entropy optimisation of controllers.
+
+Omidshafiei, Agha-mohammadi, Amato, Liu, How, Vian: "Graph-based cross entropy
+method for solving multi-robot decentralized POMDPs", ICRA 2016; used by the
+paper's Section III to compute each stratagem and by Section IV for fusion.
+
+Per iteration (DESIGN.md §4):
+
+1. ``ask``: sample ``n_samples`` joint controllers; agent k's i-th sample pairs
+   with the other agents' i-th (one distribution per agent: decentralised).
+2. The caller scores them (Monte Carlo mean return, or an exact value).
+3. ``tell``: sort descending; keep the best ``n_elites`` whose value is at least
+   the running threshold (the worst kept elite of the last update: the
+   level-set rule); if none survive, skip the update; otherwise set
+   ``p <- (1 - alpha) p + alpha * elite_frequency`` for every table entry and
+   move the threshold up. Optionally mix every row with ``entropy_floor`` of
+   the uniform distribution over its allowed entries (entropy injection).
+4. The best sample ever seen is kept; ``run`` re-scores it with fresh episodes
+   at the end.
+
+All optimiser state is one plain dataclass (``GDiceState``): arrays and numbers
+that serialise to JSON / ``.npz`` without pickling. Randomness for sampling is
+drawn from ``numpy.random.default_rng([seed, iteration, 0])``, so a resumed run
+continues with exactly the numbers an uninterrupted one would have used.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+from stratagem.controller import ControllerDistribution, SampleBatch, frequencies
+from stratagem.errors import ConfigError
+
+Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
+
+
+@dataclass(frozen=True)
+class GDiceConfig:
+    """Settings of one G-DICE run (published ranges in DESIGN.md §4)."""
+
+    n_nodes: int = 5  # controller nodes per agent
+    iterations: int = 50  # G-DICE iterations
+    n_samples: int = 50  # joint controllers sampled per iteration
+    n_elites: int = 5  # best samples kept for the update
+    alpha: float = 0.2  # learning rate of the distribution update, in (0, 1]
+    n_episodes: int = 100  # simulations per sample (Monte Carlo scorer)
+    final_episodes: int = 1000  # fresh simulations re-scoring the best controller
+    seed: int = 0  # seeds sampling and simulation
+    entropy_floor: float = 0.0  # mix this share of uniform into every row after an update
+    crn: bool = False  # common random numbers: the same episode streams for every sample
+    learn_start: bool = False  # learn the start node (fusion) instead of fixing node 0
+
+    def validate(self) -> GDiceConfig:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        positive = ("n_nodes", "iterations", "n_samples", "n_elites", "n_episodes", "final_episodes")
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, int | np.integer) or value < 1:
+                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        if self.n_elites > self.n_samples:
+            raise ConfigError(
+                f"n_elites ({self.n_elites}) must not exceed n_samples ({self.n_samples})"
+            )
+        if not (isinstance(self.alpha, float | int) and 0.0 < self.alpha <= 1.0):
+            raise ConfigError(f"alpha must lie in (0, 1], got {self.alpha!r}")
+        if not 0.0 <= self.entropy_floor < 1.0:
+            raise ConfigError(f"entropy_floor must lie in [0, 1), got {self.entropy_floor!r}")
+        if self.seed < 0:
+            raise ConfigError(f"seed must be non-negative, got {self.seed!r}")
+        return self
+
+    def to_dict(self) -> dict:
+        """Plain dict (for TOML / JSON)."""
+        return asdict(self)
+
+
+@dataclass
+class GDiceState:
+    """Everything G-DICE knows between iterations."""
+
+    dist: ControllerDistribution  # current sampling distribution
+    iteration: int = 0  # iterations completed
+    threshold: float = -math.inf  # level-set threshold: worst elite of the last update
+    best_action: np.ndarray | None = None  # (agents, nodes) best sample seen
+    best_next: np.ndarray | None = None  # (agents, nodes, obs)
+    best_start: np.ndarray | None = None  # (agents,)
+    best_value: float = -math.inf  # its training score
+    history: list[dict] = field(default_factory=list)  # per-iteration metrics
+
+
+def init(
+    config: GDiceConfig,
+    n_agents: int,
+    n_actions: int,
+    n_obs: int,
+    action_mask: np.ndarray | None = None,
+    obs_counts: np.ndarray | None = None,
+    prior: ControllerDistribution | None = None,
+) -> GDiceState:
+    """A fresh state: uniform over allowed entries, or ``prior`` (fusion's prior)."""
+    config.validate()
+    if prior is None:
+        prior = ControllerDistribution.uniform(
+            n_agents, config.n_nodes, n_actions, n_obs, action_mask, obs_counts,
+            learn_start=config.learn_start,
+        )
+    return GDiceState(dist=prior.normalised())
+
+
+def ask(state: GDiceState, config: GDiceConfig) -> SampleBatch:
+    """The joint controllers to score in this iteration (deterministic given the seed)."""
+    rng = np.random.default_rng([config.seed, state.iteration, 0])
+    return state.dist.sample(config.n_samples, rng)
+
+
+def tell(
+    state: GDiceState, config: GDiceConfig, batch: SampleBatch, values: np.ndarray,
+    seconds: float = 0.0,
+) -> GDiceState:
+    """Update the distribution from scored samples; returns the next state."""
+    values = np.asarray(values, dtype=np.float64)
+    if values.shape != (len(batch),):
+        raise ConfigError(f"expected {len(batch)} values, got shape {values.shape}")
+    if not np.all(np.isfinite(values)):
+        raise ConfigError("scores must be finite (a scorer returned NaN or infinity)")
+    order = np.argsort(-values, kind="stable")  # best first
+    top = order[: config.n_elites]
+    elites = top[values[top] >= state.threshold]
+    dist, threshold = state.dist, state.threshold
+    if elites.size:
+        dist = _update(dist, batch, elites, config)
+        threshold = float(values[elites[-1]])
+    best_i = int(order[0])
+    new = replace(state, dist=dist, threshold=threshold, iteration=state.iteration + 1,
+                  history=list(state.history))
+    if values[best_i] > state.best_value:
+        new.best_action, new.best_next, new.best_start = (t.copy() for t in batch.take(best_i))
+        new.best_value = float(values[best_i])
+    new.history.append({
+        "iteration": new.iteration,
+        "best": float(values[best_i]),
+        "best_ever": new.best_value,
+        "elite_mean": float(values[top].mean()),
+        "sample_mean": float(values.mean()),
+        "threshold": threshold,
+        "n_elites_kept": int(elites.size),
+        "entropy": dist.entropy(),
+        "seconds": float(seconds),
+    })
+    return new
+
+
+def _update(dist: ControllerDistribution, batch: SampleBatch, elites: np.ndarray,
+            config: GDiceConfig) -> ControllerDistribution:
+    a = config.alpha
+    n_nodes = dist.n_nodes
+    f_action = frequencies(batch.action[elites], dist.p_action.shape[-1])
+    f_next = frequencies(batch.next[elites], n_nodes)
+    f_start = frequencies(batch.start[elites], n_nodes)
+    new = ControllerDistribution(
+        (1 - a) * dist.p_action + a * f_action,
+        (1 - a) * dist.p_next + a * f_next,
+        (1 - a) * dist.p_start + a * f_start,
+        dist.mask_action, dist.mask_next, dist.mask_start,
+    )
+    if config.entropy_floor > 0:
+        uni = ControllerDistribution(
+            dist.mask_action.astype(float), dist.mask_next.astype(float),
+            dist.mask_start.astype(float), dist.mask_action, dist.mask_next, dist.mask_start,
+        ).normalised()
+        e = config.entropy_floor
+        new = ControllerDistribution(
+            (1 - e) * new.p_action + e * uni.p_action, (1 - e) * new.p_next + e * uni.p_next,
+            (1 - e) * new.p_start + e * uni.p_start,
+            dist.mask_action, dist.mask_next, dist.mask_start,
+        )
+    return new.normalised()
+
+
+def best_batch(state: GDiceState) -> SampleBatch:
+    """The best controller seen so far, as a batch of one."""
+    if state.best_action is None:
+        raise ConfigError("no iteration has been run yet: there is no best controller")
+    return SampleBatch(state.best_action[None], state.best_next[None], state.best_start[None])

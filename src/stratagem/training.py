@@ -1,0 +1,231 @@
+"""Driving G-DICE: the run loop (progress, metrics, checkpoints, Ctrl-C) and ``train``.
+
+``run_gdice`` drives ``gdice.ask`` / ``gdice.tell`` with any scorer. It appends
+one JSON line per iteration to ``metrics.jsonl``, checkpoints every
+``checkpoint_every`` iterations and at exit (atomically, see
+``stratagem.checkpoint``), and on Ctrl-C (SIGINT) finishes the current
+iteration, checkpoints and raises ``Interrupted``. Because sampling and
+simulation streams are indexed by (seed, iteration), a resumed run gives the
+same result as an uninterrupted one.
+
+``train`` is the usual entry point: G-DICE on a domain with the Monte Carlo
+scorer (or any scorer), then the best controller re-scored on fresh episodes.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stratagem import gdice
+from stratagem.checkpoint import load_state, save_state
+from stratagem.controller import Controller, ControllerDistribution, SampleBatch
+from stratagem.domains.base import Domain
+from stratagem.engine import FINAL_ITERATION, simulate
+from stratagem.errors import StratagemError
+
+
+class Interrupted(StratagemError):
+    """The run was stopped by Ctrl-C after a checkpoint; it can be resumed."""
+
+
+@dataclass
+class TrainResult:
+    """The outcome of ``train``."""
+
+    controller: Controller  # the best joint controller found
+    value: float  # its mean return over ``final_episodes`` fresh episodes
+    stderr: float  # standard error of that mean
+    state: gdice.GDiceState  # the final optimiser state
+    seconds: float  # wall time of the optimisation (this process)
+
+
+def mc_scorer(domain: Domain, config: gdice.GDiceConfig, backend=None) -> gdice.Scorer:
+    """Score a batch by its mean simulated return over ``config.n_episodes`` episodes."""
+
+    def score(batch: SampleBatch, iteration: int) -> np.ndarray:
+        return simulate(domain, batch, config.n_episodes, seed=config.seed, iteration=iteration,
+                        crn=config.crn, backend=backend).mean
+
+    return score
+
+
+@contextmanager
+def _sigint_flag():
+    """Turn the first Ctrl-C into a flag checked between iterations."""
+    flag = {"stop": False}
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum, frame):
+        if flag["stop"]:  # a second Ctrl-C stops at once
+            raise KeyboardInterrupt
+        flag["stop"] = True
+
+    old = signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def run_gdice(
+    scorer: gdice.Scorer,
+    state: gdice.GDiceState,
+    config: gdice.GDiceConfig,
+    *,
+    run_dir: Path | None = None,
+    checkpoint_every: int = 1,
+    progress: bool = True,
+    label: str = "G-DICE",
+    extra: dict | None = None,
+    on_iteration: Callable[[gdice.GDiceState], None] | None = None,
+) -> gdice.GDiceState:
+    """Iterate until ``config.iterations`` are done; returns the final state."""
+    metrics = None
+    if run_dir is not None:
+        run_dir = Path(run_dir)
+        metrics = open(run_dir / "metrics.jsonl", "a")
+        _truncate_metrics(run_dir / "metrics.jsonl", state.iteration)
+    bar = _Progress(label, config.iterations, state.iteration, enabled=progress)
+    try:
+        with _sigint_flag() as flag, bar:
+            while state.iteration < config.iterations:
+                t0 = time.perf_counter()
+                batch = gdice.ask(state, config)
+                values = scorer(batch, state.iteration)
+                state = gdice.tell(state, config, batch, values, seconds=time.perf_counter() - t0)
+                row = state.history[-1]
+                if metrics is not None:
+                    metrics.write(json.dumps(row) + "\n")
+                    metrics.flush()
+                bar.update(row)
+                if on_iteration is not None:
+                    on_iteration(state)
+                last = state.iteration >= config.iterations
+                if run_dir is not None and (last or flag["stop"]
+                                            or state.iteration % checkpoint_every == 0):
+                    save_state(run_dir, state, extra)
+                if flag["stop"] and not last:
+                    where = f" --resume {run_dir}" if run_dir is not None else ""
+                    raise Interrupted(
+                        f"interrupted after iteration {state.iteration}/{config.iterations}; "
+                        f"checkpoint saved. Continue with the same command and{where}"
+                        if run_dir is not None else
+                        f"interrupted after iteration {state.iteration}/{config.iterations}"
+                    )
+    finally:
+        if metrics is not None:
+            metrics.close()
+    return state
+
+
+def _truncate_metrics(path: Path, iteration: int) -> None:
+    """Drop metric lines past the checkpoint's iteration (written after it, before a crash)."""
+    if not path.exists():
+        return
+    keep = []
+    for line in path.read_text().splitlines():
+        try:
+            if json.loads(line).get("iteration", 0) <= iteration:
+                keep.append(line)
+        except ValueError:
+            continue  # a torn last line
+    path.write_text("".join(x + "\n" for x in keep))
+
+
+class _Progress:
+    """A rich progress bar that shows the latest best and elite mean; silent when disabled."""
+
+    def __init__(self, label: str, total: int, done: int, enabled: bool):
+        self.enabled = enabled
+        self.label, self.total, self.done = label, total, done
+        self._progress = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+            from rich.progress import TimeElapsedColumn
+
+            self._progress = Progress(
+                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                TimeElapsedColumn(), TextColumn("{task.fields[info]}"), transient=False,
+            )
+            self._progress.__enter__()
+            self._task = self._progress.add_task(self.label, total=self.total,
+                                                 completed=self.done, info="")
+        return self
+
+    def update(self, row: dict) -> None:
+        if self._progress is not None:
+            info = f"best {row['best_ever']:.2f}  elite mean {row['elite_mean']:.2f}"
+            self._progress.update(self._task, completed=row["iteration"], info=info)
+
+    def __exit__(self, *exc):
+        if self._progress is not None:
+            self._progress.__exit__(*exc)
+        return False
+
+
+def train(
+    domain: Domain,
+    config: gdice.GDiceConfig,
+    *,
+    scorer: gdice.Scorer | None = None,
+    prior: ControllerDistribution | None = None,
+    run_dir: Path | None = None,
+    resume: bool = False,
+    checkpoint_every: int = 1,
+    progress: bool = False,
+    backend=None,
+    label: str | None = None,
+    final_domains: list[Domain] | None = None,
+) -> TrainResult:
+    """Optimise a joint controller for ``domain`` with G-DICE and re-score the best.
+
+    ``scorer`` defaults to the Monte Carlo mean over ``config.n_episodes``
+    episodes; ``prior`` replaces the uniform start distribution (fusion).
+    With ``resume`` the state is read from ``run_dir``'s checkpoint. The final
+    value is the mean over ``config.final_episodes`` fresh episodes (a stream
+    never used in training), averaged over ``final_domains`` if given.
+    """
+    config.validate()
+    if scorer is None:
+        scorer = mc_scorer(domain, config, backend)
+    if resume:
+        if run_dir is None:
+            raise StratagemError("resume needs a run directory")
+        state, _ = load_state(run_dir)
+    else:
+        state = gdice.init(config, domain.n_agents, domain.n_actions, domain.n_obs,
+                           domain.action_mask(), domain.obs_counts(), prior=prior)
+    t0 = time.perf_counter()
+    state = run_gdice(scorer, state, config, run_dir=run_dir, checkpoint_every=checkpoint_every,
+                      progress=progress, label=label or f"G-DICE {domain.name}")
+    seconds = time.perf_counter() - t0
+    best = gdice.best_batch(state)
+    domains = final_domains or [domain]
+    returns = np.concatenate([
+        simulate(d, best, config.final_episodes, seed=config.seed, iteration=FINAL_ITERATION,
+                 backend=backend).returns[0]
+        for d in domains
+    ])
+    controller = Controller(
+        state.best_action.copy(), state.best_next.copy(), state.best_start.copy(),
+        agent_names=domain.agent_names, action_names=domain.action_names,
+        obs_names=domain.obs_names,
+        meta={"domain": domain.name, "value_mc": float(returns.mean()),
+              "stderr_mc": float(returns.std(ddof=1) / np.sqrt(returns.size)),
+              "final_episodes": int(returns.size), "gdice": config.to_dict()},
+    )
+    return TrainResult(controller, float(returns.mean()),
+                       float(returns.std(ddof=1) / np.sqrt(returns.size)), state, seconds)
