@@ -23,6 +23,10 @@ needs no new simulation loop (see ``docs/domains.md``)::
         (used only by traces, replays and rendering).
 
 A tabular Dec-POMDP is the case where every macro-action lasts one step.
+
+Compile them with ``@njit(cache=True)``; ``step`` with ``inline="always"`` too,
+so numba optimises it together with the rollout loop (worth ~1.3x on small
+domains). Use only ``stratagem.engine.rng`` for randomness.
 """
 
 from __future__ import annotations

@@ -163,7 +163,7 @@ def reset(params, state, rng):
     state[0] = categorical_cdf(rng, params[3])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step(params, state, actions, started, obs, done, rng):
     """One primitive step: every agent's action ends and it observes."""
     t_cdf, o_cdf, rewards, _, split, mult = params

@@ -12,6 +12,11 @@ macro-action. A tabular Dec-POMDP ends every action every step.
 Every episode's randomness comes from ``stream_key(seed, iteration, i, e)``
 (``i`` is 0 for all samples with common random numbers), and every episode
 writes its own output slot, so the results are the same for any thread count.
+
+``error_model="numpy"`` drops numba's Python-style zero-division checks from the
+hot loop (measured on Dec-Tiger: 13 -> 22 M steps/s on one thread); a domain's
+``step`` compiled with ``inline="always"`` gains again (22 -> 25 M, 43 -> 58 M on
+two threads), because numba then optimises it together with the loop.
 """
 
 import numpy as np
@@ -21,7 +26,7 @@ from DOMAIN_MODULE import make_state, reset, snapshot, step  # noqa: F401  (repl
 from stratagem.engine.rng import categorical_cdf, stream_key
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def evaluate(params, action, nxt, start, n_episodes, horizon, discount, seed, iteration, crn,
              offset):
     """Returns and lengths of ``n_episodes`` of each deterministic joint controller.
@@ -75,7 +80,7 @@ def evaluate(params, action, nxt, start, n_episodes, horizon, discount, seed, it
     return returns, lengths
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def evaluate_stochastic(params, action_cdf, next_cdf, start_cdf, n_episodes, horizon, discount,
                         seed, iteration):
     """Returns of one stochastic joint controller (a distribution used as a policy).
@@ -124,7 +129,7 @@ def evaluate_stochastic(params, action_cdf, next_cdf, start_cdf, n_episodes, hor
     return returns, lengths
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def trace(params, action, nxt, start, horizon, discount, seed, iteration, episode, snap_size):
     """One episode of one deterministic joint controller, recorded step by step.
 

@@ -1,0 +1,210 @@
+"""The capture-the-flag configuration and field geometry (DESIGN.md §7; paper Section VI-A).
+
+Every number of the domain is a field of ``CTFConfig``. Vantage points are named
+per territory in a fixed order: the front row ``F1..F5`` (left to right), the
+middle row ``M1, M2`` and the back row ``B1..B3``; absolute names prefix the team
+(``bF1`` is blue's front-left point, ``rB2`` red's middle back-row point). Our
+team is blue (``y < 0``); red (``y > 0``) is the opposition. The field is
+mirrored in ``y``, so a red robot's "own F1" is at the mirror image of blue's.
+
+Team-relative point indices (what tactics and macro-actions use): ``0..K-1`` are
+the team's own points in the order above, ``K..2K-1`` the enemy's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from stratagem.errors import ConfigError
+
+TEAMS = ("blue", "red")  # team 0 is ours (the agents the controllers drive), team 1 the opposition
+TEAM_PREFIX = ("b", "r")
+SENTRY_NAMES = ("left", "right", "centre", "front", "back")
+
+
+@dataclass(frozen=True)
+class CTFConfig:
+    """Capture the flag, made concrete (DESIGN.md §7). Distances in field units."""
+
+    width: float = 10.0  # the field spans x in [0, width]
+    half_depth: float = 5.0  # the field spans y in [-half_depth, half_depth]; boundary y = 0
+    front_x: tuple[float, ...] = (1.0, 3.0, 5.0, 7.0, 9.0)  # x of the front-row points F1..
+    front_depth: float = 1.0  # |y| of the front row
+    middle_x: tuple[float, ...] = (2.0, 8.0)  # x of the middle-row points M1..
+    middle_depth: float = 2.5  # |y| of the middle row
+    back_x: tuple[float, ...] = (1.0, 5.0, 9.0)  # x of the back-row points B1.. (flag candidates)
+    back_depth: float = 4.0  # |y| of the back row (robots start and respawn here)
+    left_flank_x: float = 3.0  # the left flank is x <= this
+    right_flank_x: float = 7.0  # the right flank is x >= this (the centre lies between)
+    sentry_loops: tuple[tuple[str, str, str], ...] = (
+        ("F1", "F2", "M1"),  # left: the left flank's front triangle
+        ("F5", "F4", "M2"),  # right: its mirror image
+        ("F2", "F3", "F4"),  # centre: the middle of the front row
+        ("F1", "F3", "F5"),  # front: the whole front row
+        ("B1", "B2", "B3"),  # back: the back row, in front of the flag candidates
+    )  # Sentry(p1, p2, p3) loops in own territory, in SENTRY_NAMES order
+    pincer_routes: tuple[tuple[str, str, str], ...] = (
+        ("F1", "F2", "M1"),  # approaches to enemy B1 for roles 1, 2, 3
+        ("M1", "F3", "M2"),  # approaches to enemy B2
+        ("F4", "F5", "M2"),  # approaches to enemy B3
+    )  # Pincer(p1, p2, p3, p4): enemy points p_i per back-row target p4, in back_x order
+    n_blue: int = 3  # our team's size (the agents the controllers drive)
+    n_red: int = 3  # the opposition's size
+    speed: float = 1.0  # distance a robot covers per primitive step (straight lines)
+    tag_range: float = 1.0  # a Tag catches an intruder within this distance
+    tag_steps: int = 5  # longest Tag pursuit, in primitive steps
+    far_range: float = 4.0  # "opponent further away" bit, and how far a tagger sees intruders
+    close_range: float = 1.5  # "opponent in close proximity" bit
+    ally_range: float = 3.0  # "allied robot in the vicinity" bit
+    sight_range: float = 3.0  # the enemy flag is in sight within this distance
+    capture_range: float = 0.5  # a robot this close to the enemy flag captures it
+    noise: float = 0.05  # probability that each of bits b-f of a macro-observation flips
+    out_steps: int = 3  # primitive steps a tagged robot is out of action after respawning
+    retreat_depth: float = 2.5  # a retreat goes to an own vantage point at least this deep
+    step_cost: float = 1.0  # cost per robot of ours per primitive step
+    tag_reward: float = 10.0  # reward when one of ours tags an enemy
+    tagged_penalty: float = 10.0  # penalty when one of ours is tagged
+    capture_reward: float = 500.0  # reward for capturing the enemy flag
+    captured_penalty: float = 500.0  # penalty when our flag is captured
+    horizon: int = 100  # primitive steps per episode
+    discount: float = 1.0  # discount per primitive step
+    dirichlet_concentration: float = 1.0  # pi(u): each switching row ~ Dirichlet(concentration)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ``ConfigError`` naming the first field out of its range."""
+        positive = ("width", "half_depth", "speed", "tag_range", "far_range", "close_range",
+                    "ally_range", "sight_range", "capture_range")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"CTFConfig.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("n_blue", "n_red", "tag_steps", "horizon"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"CTFConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.out_steps < 0:
+            raise ConfigError(f"CTFConfig.out_steps must be >= 0, got {self.out_steps}")
+        if not 0.0 <= self.noise <= 0.5:
+            raise ConfigError(f"CTFConfig.noise must lie in [0, 0.5], got {self.noise}")
+        if not 0.0 <= self.discount <= 1.0:
+            raise ConfigError(f"CTFConfig.discount must lie in [0, 1], got {self.discount}")
+        if not self.dirichlet_concentration > 0:
+            raise ConfigError("CTFConfig.dirichlet_concentration must be > 0, "
+                              f"got {self.dirichlet_concentration}")
+        for name in ("front_depth", "middle_depth", "back_depth"):
+            d = getattr(self, name)
+            if not 0 < d <= self.half_depth:
+                raise ConfigError(f"CTFConfig.{name} must lie in (0, half_depth], got {d}")
+        for name in ("front_x", "middle_x", "back_x"):
+            for x in getattr(self, name):
+                if not 0 <= x <= self.width:
+                    raise ConfigError(f"CTFConfig.{name} holds {x}, outside [0, width={self.width}]")
+        if not self.back_x:
+            raise ConfigError("CTFConfig.back_x must hold at least one flag candidate")
+        if len(self.back_x) > 30:
+            raise ConfigError("CTFConfig.back_x holds more than 30 flag candidates")
+        if len(self.sentry_loops) != len(SENTRY_NAMES):
+            raise ConfigError(f"CTFConfig.sentry_loops must hold {len(SENTRY_NAMES)} loops "
+                              f"({', '.join(SENTRY_NAMES)}), got {len(self.sentry_loops)}")
+        if len(self.pincer_routes) != len(self.back_x):
+            raise ConfigError(f"CTFConfig.pincer_routes must hold one route per back-row point "
+                              f"({len(self.back_x)}), got {len(self.pincer_routes)}")
+        labels = set(self.point_labels())
+        for name in ("sentry_loops", "pincer_routes"):
+            for i, route in enumerate(getattr(self, name)):
+                if len(route) != 3:
+                    raise ConfigError(f"CTFConfig.{name}[{i}] must name 3 points, got {route}")
+                for label in route:
+                    if label not in labels:
+                        raise ConfigError(f"CTFConfig.{name}[{i}] names {label!r}; expected one "
+                                          f"of {sorted(labels)}")
+
+    # --- geometry ---------------------------------------------------------------------
+
+    def point_labels(self) -> tuple[str, ...]:
+        """Per-territory point labels in index order: F1.., M1.., B1.."""
+        return (tuple(f"F{i + 1}" for i in range(len(self.front_x)))
+                + tuple(f"M{i + 1}" for i in range(len(self.middle_x)))
+                + tuple(f"B{i + 1}" for i in range(len(self.back_x))))
+
+    @property
+    def n_points(self) -> int:
+        """Vantage points per territory (K)."""
+        return len(self.front_x) + len(self.middle_x) + len(self.back_x)
+
+    @property
+    def n_back(self) -> int:
+        """Flag candidates per territory (B)."""
+        return len(self.back_x)
+
+    def own_points(self) -> np.ndarray:
+        """``(K, 2)`` own-territory points of blue (``y < 0``); red's are mirrored."""
+        rows = ([(x, -self.front_depth) for x in self.front_x]
+                + [(x, -self.middle_depth) for x in self.middle_x]
+                + [(x, -self.back_depth) for x in self.back_x])
+        return np.array(rows, dtype=np.float64)
+
+    def points(self) -> np.ndarray:
+        """``(2K, 2)`` absolute vantage points: blue's K then red's K."""
+        blue = self.own_points()
+        red = blue * np.array([1.0, -1.0])
+        return np.concatenate([blue, red])
+
+    def point_names(self) -> tuple[str, ...]:
+        """Absolute names of the 2K points (``bF1`` .. ``rB3``)."""
+        return tuple(p + lab for p in TEAM_PREFIX for lab in self.point_labels())
+
+    def team_points(self) -> np.ndarray:
+        """``(2, 2K, 2)``: team-relative coordinates (own points first) for blue and red."""
+        pts = self.points()
+        k = self.n_points
+        red = np.concatenate([pts[k:], pts[:k]])
+        return np.ascontiguousarray(np.stack([pts, red]))
+
+    def back_indices(self) -> np.ndarray:
+        """Own-relative indices of the back-row points (flag candidates)."""
+        k = self.n_points
+        return np.arange(k - self.n_back, k, dtype=np.int64)
+
+    def home_positions(self) -> np.ndarray:
+        """``(n_blue + n_red, 2)`` start (and respawn) positions, spread on each back row."""
+        rows = []
+        for team, n in ((0, self.n_blue), (1, self.n_red)):
+            lo, hi = min(self.back_x), max(self.back_x)
+            xs = [0.5 * (lo + hi)] if n == 1 else list(np.linspace(lo, hi, n))
+            y = -self.back_depth if team == 0 else self.back_depth
+            rows += [(x, y) for x in xs]
+        return np.array(rows, dtype=np.float64)
+
+    def zone(self, name: str | tuple[float, float]) -> tuple[float, float]:
+        """An x-interval by name (``left``, ``centre``, ``right``, ``all``) or as given."""
+        named = {
+            "left": (0.0, self.left_flank_x),
+            "centre": (self.left_flank_x, self.right_flank_x),
+            "right": (self.right_flank_x, self.width),
+            "all": (0.0, self.width),
+        }
+        if isinstance(name, str):
+            if name not in named:
+                raise ConfigError(f"zone {name!r} is not one of {sorted(named)} or (x_lo, x_hi)")
+            return named[name]
+        lo, hi = (float(v) for v in name)
+        if not lo <= hi:
+            raise ConfigError(f"zone {name!r} must be (x_lo, x_hi) with x_lo <= x_hi")
+        return lo, hi
+
+    def min_capture_steps(self) -> int:
+        """Fewest primitive steps from a back row to within capture range of the enemy flag."""
+        return max(1, math.ceil((2 * self.back_depth - self.capture_range) / self.speed - 1e-9))
+
+    def reentry_steps(self) -> int:
+        """Fewest steps from a respawn point back into enemy territory (strictly past y = 0)."""
+        return int(math.floor(self.back_depth / self.speed + 1e-9)) + 1
+
+    def as_dict(self) -> dict:
+        """The fields as plain values (for run directories and reports)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}

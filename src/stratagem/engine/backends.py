@@ -1,0 +1,112 @@
+"""Where simulations run: local numba threads (default) or a Ray cluster.
+
+Both backends run the same numba kernel, and every episode's random stream is
+indexed by its *global* (seed, iteration, sample, episode), so the same seed
+gives bit-identical returns on both, whatever the chunking.
+
+The Ray backend splits a batch of samples into chunks; each Ray task evaluates
+one whole chunk with the kernel (on the worker, the kernel is built from the
+domain's module and loaded from the on-disk cache). A task whose worker dies is
+retried by Ray (``max_retries``); since a chunk's result depends only on its
+inputs, a retried run gives the same numbers.
+
+Point it at an existing cluster with ``RayBackend(address="ray://head:10001")``
+or ``--backend ray --address auto`` (inside a cluster node); without an address
+a local runtime is started (``num_cpus`` CPUs, no dashboard, loopback only).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from stratagem.controller import SampleBatch
+from stratagem.domains.base import Domain
+from stratagem.engine.simulate import SimResult, simulate_local
+from stratagem.errors import ConfigError
+
+# Test hook: if this names a file that does not exist, the first chunk task to
+# see it creates it and kills its own worker process (a lost worker mid-run).
+KILL_ONCE_ENV = "STRATAGEM_TEST_KILL_WORKER_ONCE"
+
+
+class LocalBackend:
+    """Run in this process on numba's thread pool."""
+
+    name = "local"
+
+    def simulate(self, domain: Domain, batch: SampleBatch, n_episodes: int, seed: int,
+                 iteration: int, crn: bool) -> SimResult:
+        """Evaluate the whole batch here."""
+        return simulate_local(domain, batch, n_episodes, seed, iteration, crn)
+
+
+def _chunk_task(domain, action, nxt, start, n_episodes, seed, iteration, crn, offset):
+    marker = os.environ.get(KILL_ONCE_ENV)
+    if marker and not os.path.exists(marker):
+        with open(marker, "w") as f:
+            f.write(str(os.getpid()))
+        os._exit(1)  # simulate a worker process lost mid-run
+    res = simulate_local(domain, SampleBatch(action, nxt, start), n_episodes, seed, iteration,
+                         crn, offset=offset)
+    return res.returns, res.lengths
+
+
+class RayBackend:
+    """Evaluate chunks of samples as Ray tasks (``pip install 'stratagem[ray]'``)."""
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, num_cpus: int | None = None,
+                 chunks: int | None = None, max_retries: int = 3):
+        try:
+            import ray
+        except ImportError:  # pragma: no cover - depends on the extra
+            raise ConfigError(
+                "the Ray backend needs Ray: pip install 'stratagem[ray]'"
+            ) from None
+        self._ray = ray
+        if not ray.is_initialized():
+            kwargs = dict(include_dashboard=False, log_to_driver=False,
+                          configure_logging=False)
+            if address:
+                ray.init(address=address, **kwargs)
+            else:
+                env = {"env_vars": {k: v for k, v in os.environ.items()
+                                    if k in (KILL_ONCE_ENV, "STRATAGEM_KERNEL_DIR",
+                                             "NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}}
+                ray.init(num_cpus=num_cpus or os.cpu_count(), runtime_env=env,
+                         _node_ip_address="127.0.0.1", **kwargs)
+        self._cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        self.chunks = chunks or self._cpus
+        self._task = ray.remote(max_retries=max_retries, retry_exceptions=False)(_chunk_task)
+
+    def simulate(self, domain: Domain, batch: SampleBatch, n_episodes: int, seed: int,
+                 iteration: int, crn: bool) -> SimResult:
+        """Split the batch into chunks, evaluate them as tasks, put the pieces back."""
+        ray = self._ray
+        n = len(batch)
+        bounds = np.linspace(0, n, min(self.chunks, n) + 1).astype(int)
+        domain_ref = ray.put(domain)
+        refs = [
+            self._task.remote(domain_ref, batch.action[lo:hi], batch.next[lo:hi],
+                              batch.start[lo:hi], n_episodes, seed, iteration, crn, int(lo))
+            for lo, hi in zip(bounds[:-1], bounds[1:], strict=True) if hi > lo
+        ]
+        parts = ray.get(refs)
+        return SimResult(np.concatenate([p[0] for p in parts]),
+                         np.concatenate([p[1] for p in parts]))
+
+    def shutdown(self) -> None:
+        """Stop the local Ray runtime started by this backend."""
+        self._ray.shutdown()
+
+
+def make_backend(name: str = "local", address: str | None = None, **kwargs):
+    """``local`` or ``ray``; anything else is a ``ConfigError``."""
+    if name in (None, "local"):
+        return None  # simulate() runs locally when no backend is given
+    if name == "ray":
+        return RayBackend(address=address, **kwargs)
+    raise ConfigError(f"unknown backend {name!r}: expected 'local' or 'ray'")

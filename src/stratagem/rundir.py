@@ -1,0 +1,326 @@
+"""Run directories: where every command writes what it used and what it produced.
+
+DESIGN.md §9: a run directory per command holds the config used (TOML), the
+per-iteration metrics (JSON lines), the best controllers (JSON), the result and
+the checkpoint. Issue 6: output paths are checked *before* any work starts, a
+run that already wrote something is never overwritten, and ``--resume DIR``
+continues a run with the settings stored in its ``config.toml``.
+
+A new run goes to ``--out DIR`` or, by default, ``runs/<command>-<timestamp>``
+under the current directory. The directory may exist only if it is empty. The
+layout every command shares::
+
+    config.toml     every setting the run used ([run] provenance + per-command sections)
+    metrics.jsonl   one JSON object per G-DICE iteration (written by stratagem.training)
+    state.json      checkpoint: counters, threshold, history (stratagem.checkpoint)
+    state.npz       checkpoint: distribution tables, best controller (no pickle)
+    controller.json the best controller found (stratagem.controller_io)
+    result.json     the final numbers, also printed by ``--json``
+
+Resuming: ``open_for_resume`` reads ``config.toml`` back and ``reconcile``
+merges it with what the command line gave: an option that contradicts the
+stored value is an error (the run would no longer be the one it started as),
+except for options listed as free to change (thread count, output flags, and
+for G-DICE a larger iteration count, which extends the run exactly as an
+uninterrupted longer run would have gone).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import math
+import os
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from stratagem import __version__
+from stratagem.checkpoint import atomic_write_text
+from stratagem.errors import ConfigError, StratagemError
+
+CONFIG = "config.toml"
+RESULT = "result.json"
+METRICS = "metrics.jsonl"
+CONTROLLER = "controller.json"
+CHECKPOINT_FILES = ("state.json", "state.npz")
+DEFAULT_ROOT = Path("runs")  # relative to the current directory
+
+
+@dataclass
+class RunDir:
+    """One command's run directory (created by ``prepare`` or ``open_for_resume``)."""
+
+    path: Path  # the directory
+    command: str  # the command that owns it ("solve", "train", ...)
+    resumed: bool = False  # True when continuing an earlier run
+    created: list[Path] = field(default_factory=list)  # directories this process made
+
+    def file(self, name: str) -> Path:
+        """The path of ``name`` inside the run directory."""
+        return self.path / name
+
+    @property
+    def config_path(self) -> Path:
+        """``config.toml``."""
+        return self.file(CONFIG)
+
+    @property
+    def result_path(self) -> Path:
+        """``result.json``."""
+        return self.file(RESULT)
+
+    @property
+    def metrics_path(self) -> Path:
+        """``metrics.jsonl``."""
+        return self.file(METRICS)
+
+    @property
+    def controller_path(self) -> Path:
+        """``controller.json``."""
+        return self.file(CONTROLLER)
+
+    def has_checkpoint(self) -> bool:
+        """Whether a checkpoint (``state.json`` and ``state.npz``) is present."""
+        return all(self.file(n).is_file() for n in CHECKPOINT_FILES)
+
+    def ensure(self) -> RunDir:
+        """Create the directory (and missing parents); fail with the path named."""
+        missing = []
+        p = self.path
+        while not p.exists():
+            missing.append(p)
+            if p.parent == p:
+                break
+            p = p.parent
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StratagemError(
+                f"cannot create run directory {self.path}: {exc.strerror or exc}"
+            ) from None
+        self.created.extend(reversed(missing))
+        return self
+
+    def write_config(self, sections: Mapping[str, Mapping[str, Any]]) -> Path:
+        """Write ``config.toml``: a ``[run]`` provenance table plus ``sections``."""
+        doc: dict[str, Any] = {"run": self._provenance()}
+        if self.resumed and self.config_path.exists():
+            old = read_toml(self.config_path).get("run", {})
+            doc["run"]["created"] = old.get("created", doc["run"]["created"])
+            doc["run"]["resumed"] = int(old.get("resumed", 0)) + 1
+        for name, table in sections.items():
+            doc[name] = _tomlable(table)
+        try:
+            atomic_write_text(self.config_path, tomli_w.dumps(doc))
+        except OSError as exc:
+            raise StratagemError(f"cannot write {self.config_path}: {exc.strerror or exc}") from None
+        return self.config_path
+
+    def read_config(self) -> dict[str, Any]:
+        """The stored ``config.toml`` as a dict."""
+        return read_toml(self.config_path)
+
+    def write_result(self, result: Mapping[str, Any]) -> Path:
+        """Write ``result.json`` atomically (non-finite numbers become null)."""
+        text = json.dumps(json_safe(result), indent=2, sort_keys=False) + "\n"
+        atomic_write_text(self.result_path, text)
+        return self.result_path
+
+    def discard_if_unused(self) -> None:
+        """Remove the directories this process created, if nothing was written into them."""
+        for p in reversed(self.created):
+            try:
+                p.rmdir()  # only succeeds on an empty directory
+            except OSError:
+                break
+        self.created.clear()
+
+    def _provenance(self) -> dict[str, Any]:
+        now = _dt.datetime.now(_dt.UTC).astimezone().isoformat(timespec="seconds")
+        return {"command": self.command, "stratagem_version": __version__, "created": now,
+                "updated": now, "resumed": 0}
+
+
+def default_path(command: str, root: Path = DEFAULT_ROOT, now: _dt.datetime | None = None) -> Path:
+    """``runs/<command>-<YYYYmmdd-HHMMSS>``, with ``-2``, ``-3``... if that exists."""
+    stamp = (now or _dt.datetime.now()).strftime("%Y%m%d-%H%M%S")
+    base = Path(root) / f"{command}-{stamp}"
+    path, i = base, 1
+    while path.exists():
+        i += 1
+        path = base.with_name(f"{base.name}-{i}")
+    return path
+
+
+def check_new(path: Path) -> None:
+    """Fail now, naming ``path``, unless a new run can be written there.
+
+    It can if ``path`` is an empty directory we may write to, or does not exist
+    and its nearest existing ancestor is a directory we may write to.
+    """
+    path = Path(path)
+    if path.exists():
+        if not path.is_dir():
+            raise StratagemError(f"run directory {path} is an existing file, not a directory")
+        entries = sorted(p.name for p in path.iterdir())
+        if entries:
+            shown = ", ".join(entries[:4]) + (", ..." if len(entries) > 4 else "")
+            hint = (f"; continue it with --resume {path}" if (path / CONFIG).exists()
+                    else "")
+            raise StratagemError(
+                f"run directory {path} is not empty ({shown}); refusing to overwrite it: "
+                f"choose another --out{hint}"
+            )
+        _check_writable_dir(path, path)
+        return
+    parent = path.parent
+    while not parent.exists() and parent.parent != parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise StratagemError(f"cannot create run directory {path}: {parent} is a file, not a directory")
+    _check_writable_dir(parent, path)
+
+
+def _check_writable_dir(directory: Path, target: Path) -> None:
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise StratagemError(f"cannot create run directory {target}: {directory} is not writable")
+
+
+def prepare(out: str | os.PathLike | None, command: str) -> RunDir:
+    """A new run directory at ``out`` (or the default), checked but not yet created."""
+    path = Path(out) if out is not None else default_path(command)
+    check_new(path)
+    return RunDir(path, command)
+
+
+def open_for_resume(path: str | os.PathLike, command: str, need_checkpoint: bool = True) -> RunDir:
+    """An existing run directory of ``command`` to continue; fails unless it can be resumed."""
+    path = Path(path)
+    if not path.exists():
+        raise StratagemError(f"--resume {path}: no such run directory")
+    if not path.is_dir():
+        raise StratagemError(f"--resume {path}: not a directory")
+    run = RunDir(path, command, resumed=True)
+    if not run.config_path.is_file():
+        raise StratagemError(f"--resume {path}: not a run directory ({CONFIG} missing)")
+    stored = run.read_config().get("run", {}).get("command")
+    if stored != command:
+        raise StratagemError(
+            f"--resume {path}: that run was made by 'stratagem {stored}', not 'stratagem {command}'"
+        )
+    if need_checkpoint and not run.has_checkpoint():
+        raise StratagemError(
+            f"--resume {path}: no checkpoint to resume from (state.json / state.npz missing)"
+        )
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise StratagemError(f"--resume {path}: the directory is not writable")
+    return run
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file; a syntax error names the file and what went wrong."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise StratagemError(f"{path}: invalid TOML ({exc})") from None
+    except OSError as exc:
+        raise StratagemError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def reconcile(
+    stored: Mapping[str, Any],
+    given: Mapping[str, Any],
+    *,
+    labels: Mapping[str, str] | None = None,
+    free: Iterable[str] = (),
+    where: str = "",
+) -> dict[str, Any]:
+    """Merge command-line settings into stored ones, refusing contradictions.
+
+    ``given`` holds only options the user typed (None = not given). A given
+    value equal to the stored one is fine; a different one is a
+    ``ConfigError`` listing every contradiction, unless its key is in
+    ``free``, in which case the given value wins. ``labels`` maps keys to the
+    option names shown in the message.
+    """
+    labels = labels or {}
+    free = set(free)
+    merged = dict(stored)
+    clashes = []
+    for key, value in given.items():
+        if value is None:
+            continue
+        if key in stored and not _same(stored[key], value) and key not in free:
+            clashes.append(f"{labels.get(key, key)} {_show(value)} (the run has {_show(stored[key])})")
+        else:
+            merged[key] = value
+    if clashes:
+        raise ConfigError(
+            f"{where}options contradict the run's stored {CONFIG}: " + "; ".join(clashes)
+            + ". Leave them out to use the stored settings, or start a new run with --out"
+        )
+    return merged
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return bool(a) == bool(b) and type(a) is type(b)
+    if isinstance(a, int | float) and isinstance(b, int | float):
+        return math.isclose(float(a), float(b), rel_tol=1e-12, abs_tol=0.0) or a == b
+    return a == b
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    return str(value)
+
+
+def file_sha256(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes (to notice a problem file changed under a run)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with NaN / infinity replaced by None and numpy scalars made plain."""
+    if isinstance(value, Mapping):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    if hasattr(value, "item") and callable(value.item):  # numpy scalar
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _tomlable(table: Mapping[str, Any]) -> dict[str, Any]:
+    """TOML has no null: drop None values; paths become strings; non-finite floats stay."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        if v is None:
+            continue
+        if isinstance(v, Mapping):
+            out[k] = _tomlable(v)
+        elif isinstance(v, Path):
+            out[k] = str(v)
+        elif hasattr(v, "item") and callable(v.item):
+            out[k] = v.item()
+        elif isinstance(v, tuple):
+            out[k] = list(v)
+        else:
+            out[k] = v
+    return out
