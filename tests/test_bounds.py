@@ -20,7 +20,7 @@ def test_terms_match_the_equations():
 
 def test_theorem_gap_shrinks_with_more_training_weights():
     gaps = [bounds.theorem1_gap(1.0, m, 0.05) for m in (1, 10, 100, 1000)]
-    assert all(a > b for a, b in zip(gaps, gaps[1:]))
+    assert all(a > b for a, b in zip(gaps, gaps[1:], strict=False))
     m = bounds.min_weights_for_gap(0.2, 1.0, 0.05)
     assert bounds.theorem1_gap(1.0, m, 0.05) <= 0.2 < bounds.theorem1_gap(1.0, m - 1, 0.05)
 

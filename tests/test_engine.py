@@ -5,8 +5,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pytest
-from conftest import load_problem
 
+from conftest import load_problem
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.engine import simulate, simulate_stochastic, trace
 from stratagem.engine.exact import exact_value

@@ -7,8 +7,8 @@ import itertools
 import numba
 import numpy as np
 import pytest
-from conftest import load_problem
 
+from conftest import load_problem
 from stratagem import gdice
 from stratagem.controller import ControllerDistribution, SampleBatch
 from stratagem.engine.exact import exact_value

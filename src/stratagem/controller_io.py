@@ -359,7 +359,7 @@ def controller_from_dict(d: Any, where: str = "controller") -> Controller | Stoc
     meta = d.get("meta", {})
     if not isinstance(meta, dict):
         r.fail("meta", f" is {_type(meta)}, expected an object")
-    r.list(d["agents"], "agents", min_len=1, what="agent blocks")
+    r.list(d["agents"], "agents", min_len=1, what="one block per agent")
     n_nodes = None
     parsed = []
     seen: dict[str, int] = {}
@@ -374,7 +374,7 @@ def controller_from_dict(d: Any, where: str = "controller") -> Controller | Stoc
         actions = r.names(block["actions"], f"{path}.actions")
         observations = r.names(block["observations"], f"{path}.observations")
         nodes = block["nodes"]
-        r.list(nodes, f"{path}.nodes", min_len=1, what="nodes")
+        r.list(nodes, f"{path}.nodes", min_len=1, what="one object per node")
         if n_nodes is None:
             n_nodes = len(nodes)
         elif len(nodes) != n_nodes:
@@ -393,7 +393,8 @@ def controller_from_dict(d: Any, where: str = "controller") -> Controller | Stoc
                 if s is None:
                     r.fail(f"{npath}.stratagem", " is missing: a fused controller (with "
                                                  "'stratagems') names each node's stratagem")
-                owner[k, q] = r.index(s, f"{npath}.stratagem", len(strat_names), "stratagem index")
+                owner[k, q] = r.index(s, f"{npath}.stratagem", len(strat_names),
+                                      "a stratagem index", " (one of the list 'stratagems')")
             elif s is not None:
                 r.fail(f"{npath}.stratagem", f" = {_show(s)}, but the file has no 'stratagems' "
                                              f"list (use null, or add the list)")
@@ -412,17 +413,16 @@ def _deterministic(r: _Reader, parsed, n_nodes: int, width_o: int, names: dict) 
     nxt = np.zeros((k_count, n_nodes, width_o), dtype=np.int64)  # padding points at node 0
     start = np.zeros(k_count, dtype=np.int64)
     for k, (path, block, actions, observations) in enumerate(parsed):
-        start[k] = r.index(block["start"], f"{path}.start", n_nodes, "node index")
+        start[k] = r.index(block["start"], f"{path}.start", n_nodes, "a node index")
         for q, node in enumerate(block["nodes"]):
             npath = f"{path}.nodes[{q}]"
             action[k, q] = r.index(node["action"], f"{npath}.action", len(actions),
-                                   f"action index (agent {block['name']!r} has "
-                                   f"{len(actions)} actions)")
+                                   "an action index", f" (one of {path}.actions)")
             row = node["next"]
             r.list(row, f"{npath}.next", length=len(observations),
-                   what=f"entries (one per observation of {path}.observations)")
+                   what=f"node indices (one per name in {path}.observations)")
             for o, x in enumerate(row):
-                nxt[k, q, o] = r.index(x, f"{npath}.next[{o}]", n_nodes, "node index")
+                nxt[k, q, o] = r.index(x, f"{npath}.next[{o}]", n_nodes, "a node index")
     return Controller(action, nxt, start, **names)
 
 
@@ -440,24 +440,26 @@ def _stochastic(r: _Reader, parsed, n_nodes: int, width_a: int, width_o: int,
     for k, (path, block, actions, observations) in enumerate(parsed):
         n_act, n_obs = len(actions), len(observations)
         p_start[k], mask_start[k] = r.prob_row(block, "p_start", "mask_start", path, n_nodes,
-                                               "nodes")
+                                               "probabilities (one per node)")
         for q, node in enumerate(block["nodes"]):
             npath = f"{path}.nodes[{q}]"
             p_action[k, q, :n_act], mask_action[k, q, :n_act] = r.prob_row(
-                node, "p_action", "mask_action", npath, n_act, f"actions of {path}.actions")
+                node, "p_action", "mask_action", npath, n_act,
+                f"probabilities (one per name in {path}.actions)")
             rows = node["p_next"]
             r.list(rows, f"{npath}.p_next", length=n_obs,
-                   what=f"rows (one per observation of {path}.observations)")
+                   what=f"rows (one per name in {path}.observations)")
             masks = node.get("mask_next")
             if masks is not None:
                 r.list(masks, f"{npath}.mask_next", length=n_obs,
-                       what=f"rows (one per observation of {path}.observations)")
+                       what=f"rows (one per name in {path}.observations)")
             for o in range(n_obs):
                 sub = {"p_next": rows[o]}
                 if masks is not None:
                     sub["mask_next"] = masks[o]
                 p_next[k, q, o], mask_next[k, q, o] = r.prob_row(
-                    sub, "p_next", "mask_next", npath, n_nodes, "nodes", index=o)
+                    sub, "p_next", "mask_next", npath, n_nodes, "probabilities (one per node)",
+                    index=o)
     return StochasticController(p_action, p_next, p_start, mask_action, mask_next, mask_start,
                                 **names)
 
@@ -468,13 +470,28 @@ def _check_depth(doc: Any, where: str) -> None:
     while stack:
         value, depth = stack.pop()
         if isinstance(value, float) and not math.isfinite(value):
-            raise ValidationError(f"{where}: a number in the file ({value}) is too large "
-                                  f"to be finite")
+            raise ValidationError(f"{where}: {_locate(doc, value)} = {value} is not a finite "
+                                  f"number (too large?)")
         if isinstance(value, (list, dict)):
             if depth >= MAX_DEPTH:
-                raise ValidationError(f"{where}: JSON nested deeper than {MAX_DEPTH} levels")
+                raise ValidationError(f"{where}: {_locate(doc, value)} is nested deeper than "
+                                      f"{MAX_DEPTH} levels")
             items = value.values() if isinstance(value, dict) else value
             stack.extend((v, depth + 1) for v in items)
+
+
+def _locate(doc: Any, target: Any) -> str:
+    """The JSON path of the object ``target`` inside ``doc`` (for error messages)."""
+    stack = [(doc, "")]
+    while stack:
+        value, path = stack.pop()
+        if value is target:
+            return path or "the document"
+        if isinstance(value, dict):
+            stack.extend((v, _join(path, k)) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((v, f"{path}[{i}]") for i, v in enumerate(value))
+    return "a value"
 
 
 class _Reader:
@@ -507,9 +524,9 @@ class _Reader:
         if not isinstance(value, list):
             self.fail(path, f" = {_show(value)} is {_type(value)}, expected a list of {what}")
         if length is not None and len(value) != length:
-            self.fail(path, f" has {len(value)} {what.split(' ')[0]}, expected {length} {what}")
+            self.fail(path, f" has length {len(value)}, expected {length} {what}")
         if len(value) < min_len:
-            self.fail(path, f" is empty, expected at least {min_len} {what}")
+            self.fail(path, f" is an empty list, expected {what}")
 
     def string(self, value: Any, path: str) -> str:
         if not isinstance(value, str) or not value:
@@ -518,7 +535,7 @@ class _Reader:
 
     def names(self, value: Any, path: str) -> tuple[str, ...]:
         """A non-empty list of distinct non-empty names."""
-        self.list(value, path, min_len=1, what="names")
+        self.list(value, path, min_len=1, what="distinct names")
         seen: dict[str, int] = {}
         for i, name in enumerate(value):
             self.string(name, f"{path}[{i}]")
@@ -528,13 +545,13 @@ class _Reader:
             seen[name] = i
         return tuple(value)
 
-    def index(self, value: Any, path: str, n: int, what: str) -> int:
-        """An integer (not a bool) in [0, n)."""
+    def index(self, value: Any, path: str, n: int, what: str, hint: str = "") -> int:
+        """An integer (not a bool) in [0, n); ``what`` has its article ("a node index")."""
         if type(value) is not int:
             self.fail(path, f" = {_show(value)} is {_type(value)}, expected an integer "
-                            f"{what} in [0, {n})")
+                            f"({what} in [0, {n})){hint}")
         if not 0 <= value < n:
-            self.fail(path, f" = {value} is not a {what} in [0, {n})")
+            self.fail(path, f" = {value} is not {what} in [0, {n}){hint}")
         return value
 
     def prob_row(self, holder: dict, key: str, mask_key: str, path: str, n: int, what: str,

@@ -20,9 +20,9 @@ two threads), because numba then optimises it together with the loop.
 """
 
 import numpy as np
+from DOMAIN_MODULE import make_state, reset, snapshot, step  # noqa: F401  (replaced)
 from numba import njit, prange
 
-from DOMAIN_MODULE import make_state, reset, snapshot, step  # noqa: F401  (replaced)
 from stratagem.engine.rng import categorical_cdf, stream_key
 
 

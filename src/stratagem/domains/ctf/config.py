@@ -208,3 +208,24 @@ class CTFConfig:
     def as_dict(self) -> dict:
         """The fields as plain values (for run directories and reports)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def macro_action_names(config: CTFConfig, team: int | None = None) -> tuple[str, ...]:
+    """Macro-action names in index order: team-relative (``team=None``) or absolute.
+
+    Relative names (used by tactics): ``Move(own.F1)`` .. ``Move(enemy.B3)``,
+    ``Sentry(left)`` .., ``Pincer(enemy.B1)`` .., ``Tag``. Absolute names for team 0
+    (ours) or 1: ``Move(bF1)`` .., ``Pincer(rB1)`` .. (blue's Pincers target red points).
+    """
+    labels = config.point_labels()
+    if team is None:
+        own = [f"own.{lab}" for lab in labels]
+        enemy = [f"enemy.{lab}" for lab in labels]
+    else:
+        own = [TEAM_PREFIX[team] + lab for lab in labels]
+        enemy = [TEAM_PREFIX[1 - team] + lab for lab in labels]
+    backs = enemy[config.n_points - config.n_back:]
+    return (tuple(f"Move({p})" for p in own + enemy)
+            + tuple(f"Sentry({s})" for s in SENTRY_NAMES)
+            + tuple(f"Pincer({p})" for p in backs)
+            + ("Tag",))

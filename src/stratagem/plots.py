@@ -1,0 +1,219 @@
+"""Figures people expect: learning curves with bands, payoff heatmaps, controller graphs.
+
+All functions write a PNG (matplotlib's Agg backend, no display needed) and
+return the path. Learning curves read G-DICE's per-iteration metrics
+(``metrics.jsonl`` rows); the band is mean ± 1.96 standard errors over seeds.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from stratagem.controller import Controller  # noqa: E402
+from stratagem.errors import StratagemError  # noqa: E402
+
+PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
+           "#17becf"]
+
+
+def read_metrics(path: Path) -> list[dict]:
+    """The rows of a ``metrics.jsonl`` file (torn last lines are skipped)."""
+    rows = []
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise StratagemError(f"{path}: cannot read metrics ({exc.strerror})") from None
+    for line in text.splitlines():
+        try:
+            rows.append(json.loads(line))
+        except ValueError:
+            continue
+    return rows
+
+
+def curve_band(runs: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and the 95% band (± 1.96 standard errors) over runs, cut to the shortest run."""
+    n = min(len(r) for r in runs)
+    arr = np.array([list(r)[:n] for r in runs], dtype=float)
+    mean = arr.mean(axis=0)
+    if arr.shape[0] > 1:
+        half = 1.96 * arr.std(axis=0, ddof=1) / np.sqrt(arr.shape[0])
+    else:
+        half = np.zeros(n)
+    return mean, mean - half, mean + half
+
+
+def learning_curves(curves: Mapping[str, Sequence[Sequence[float]]], path: Path,
+                    title: str = "", ylabel: str = "value (mean return)",
+                    panels: bool = False) -> Path:
+    """One line with a confidence band per entry of ``curves`` (name -> runs -> values).
+
+    With ``panels`` each entry gets its own subplot (the paper's Fig. 3 layout).
+    """
+    names = list(curves)
+    if panels:
+        cols = min(2, len(names))
+        rows = int(np.ceil(len(names) / cols))
+        fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.4 * rows), squeeze=False)
+        axes_list = list(axes.flat)
+    else:
+        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        axes_list = [ax] * len(names)
+    for i, name in enumerate(names):
+        ax = axes_list[i]
+        mean, lo, hi = curve_band(curves[name])
+        x = np.arange(1, len(mean) + 1)
+        color = PALETTE[i % len(PALETTE)]
+        ax.plot(x, mean, color=color, label=f"{name} (n={len(curves[name])} seeds)")
+        ax.fill_between(x, lo, hi, color=color, alpha=0.25, linewidth=0)
+        ax.set_xlabel("G-DICE iteration")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+        if panels:
+            ax.set_title(name, fontsize=10)
+    for ax in axes_list[len(names):] if panels else []:
+        ax.axis("off")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def heatmap(rows: Sequence[str], cols: Sequence[str], mean: np.ndarray, stderr: np.ndarray,
+            path: Path, title: str = "mean return (± s.e.)") -> Path:
+    """Controller x opponent heatmap, each cell annotated with mean ± standard error."""
+    mean = np.asarray(mean)
+    fig, ax = plt.subplots(figsize=(1.6 + 1.5 * len(cols), 1.2 + 0.6 * len(rows)))
+    im = ax.imshow(mean, cmap="viridis", aspect="auto")
+    ax.set_xticks(range(len(cols)), cols, rotation=30, ha="right")
+    ax.set_yticks(range(len(rows)), rows)
+    lo, hi = np.nanmin(mean), np.nanmax(mean)
+    for i in range(len(rows)):
+        for j in range(len(cols)):
+            light = (mean[i, j] - lo) / max(hi - lo, 1e-12) < 0.6
+            is_best = i == int(np.argmax(mean[:, j]))
+            ax.text(j, i, f"{mean[i, j]:.1f}\n±{stderr[i, j]:.1f}", ha="center", va="center",
+                    fontsize=7, color="white" if light else "black",
+                    fontweight="bold" if is_best else "normal")
+    ax.set_xlabel("opponent")
+    ax.set_ylabel("controller")
+    ax.set_title(title + "  (bold: best in column)", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def controller_graph(controller: Controller, agent: int, path: Path,
+                     max_obs_labels: int = 3) -> Path:
+    """Draw one agent's FSC: nodes labelled with macro-actions, edges with observations.
+
+    Edges between the same pair of nodes are merged; the label lists up to
+    ``max_obs_labels`` observation names and then a count. A fused controller's
+    nodes are coloured by the stratagem they belong to.
+    """
+    if not 0 <= agent < controller.n_agents:
+        raise StratagemError(f"agent {agent} is not in [0, {controller.n_agents})")
+    q = controller.n_nodes
+    acts = controller.action_names[agent] if controller.action_names else ()
+    obs = controller.obs_names[agent] if controller.obs_names else ()
+    n_obs = len(obs) if obs else controller.n_obs
+    angle = 2 * np.pi * np.arange(q) / max(q, 1)
+    pos = np.stack([np.cos(angle), np.sin(angle)], axis=1) * (1.0 if q > 1 else 0.0)
+    fig, ax = plt.subplots(figsize=(7, 7))
+    edges: dict[tuple[int, int], list[str]] = {}
+    for u in range(q):
+        for o in range(n_obs):
+            v = int(controller.next[agent, u, o])
+            edges.setdefault((u, v), []).append(obs[o] if obs else str(o))
+    for (u, v), labels in edges.items():
+        text = ", ".join(labels[:max_obs_labels])
+        if len(labels) > max_obs_labels:
+            text += f" +{len(labels) - max_obs_labels}"
+        if u == v:
+            center = pos[u] * 1.25 if q > 1 else np.array([0, 0.25])
+            ax.add_patch(plt.Circle(center, 0.12, fill=False, color="0.5"))
+            ax.text(*(pos[u] * 1.45 if q > 1 else [0, 0.45]), text, fontsize=6, ha="center")
+            continue
+        ax.annotate("", xy=pos[v], xytext=pos[u],
+                    arrowprops=dict(arrowstyle="->", color="0.45", shrinkA=18, shrinkB=18,
+                                    connectionstyle="arc3,rad=0.15"))
+        mid = 0.5 * (pos[u] + pos[v]) + 0.08 * np.array([-(pos[v] - pos[u])[1],
+                                                          (pos[v] - pos[u])[0]])
+        ax.text(*mid, text, fontsize=6, ha="center", color="0.25")
+    owner = controller.node_owner
+    names = controller.stratagem_names
+    for u in range(q):
+        s = int(owner[agent, u]) if owner is not None else 0
+        color = PALETTE[s % len(PALETTE)]
+        ring = 3 if u == int(controller.start[agent]) else 1
+        ax.add_patch(plt.Circle(pos[u], 0.11, color=color, alpha=0.85, ec="black", lw=ring))
+        label = acts[int(controller.action[agent, u])] if acts else str(
+            int(controller.action[agent, u]))
+        ax.text(pos[u][0], pos[u][1] - 0.19, f"q{u}: {label}", ha="center", fontsize=8)
+    if owner is not None and names:
+        for s, name in enumerate(names):
+            ax.plot([], [], "o", color=PALETTE[s % len(PALETTE)], label=name)
+        ax.legend(title="stratagem", loc="upper right", fontsize=8)
+    agent_name = controller.agent_names[agent] if controller.agent_names else f"agent {agent}"
+    ax.set_title(f"controller of {agent_name} (thick ring: start node)")
+    ax.set_xlim(-1.7, 1.7)
+    ax.set_ylim(-1.7, 1.7)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def stratagem_timeline(stratagem: np.ndarray, tactic: np.ndarray, path: Path,
+                       stratagem_names: Sequence[str], tactic_names: Sequence[str],
+                       agent_names: Sequence[str], opponent_names: Sequence[str]) -> Path:
+    """Which stratagem each of our agents is in, and which tactic each opponent plays, over time.
+
+    stratagem: (T, agents) stratagem index per step; tactic: (T, opponents) tactic index.
+    """
+    t = np.arange(stratagem.shape[0])
+    n_a, n_o = stratagem.shape[1], tactic.shape[1]
+    fig, axes = plt.subplots(n_a + n_o, 1, figsize=(9, 0.75 * (n_a + n_o) + 1.2), sharex=True)
+    axes = np.atleast_1d(axes)
+    for k in range(n_a):
+        ax = axes[k]
+        for s in range(len(stratagem_names)):
+            on = stratagem[:, k] == s
+            ax.fill_between(t, 0, 1, where=on, step="post", color=PALETTE[s % len(PALETTE)],
+                            alpha=0.85, linewidth=0)
+        ax.set_yticks([])
+        ax.set_ylabel(agent_names[k], rotation=0, ha="right", va="center", fontsize=8)
+    for k in range(n_o):
+        ax = axes[n_a + k]
+        for s in range(len(tactic_names)):
+            on = tactic[:, k] == s
+            ax.fill_between(t, 0, 1, where=on, step="post", color=PALETTE[s % len(PALETTE)],
+                            alpha=0.45, linewidth=0, hatch="//")
+        ax.set_yticks([])
+        ax.set_ylabel(opponent_names[k], rotation=0, ha="right", va="center", fontsize=8)
+    for s, name in enumerate(stratagem_names):
+        axes[0].plot([], [], "s", color=PALETTE[s % len(PALETTE)],
+                     label=f"{name} / {tactic_names[s] if s < len(tactic_names) else ''}")
+    axes[0].legend(ncol=len(stratagem_names), fontsize=7, loc="lower left",
+                   bbox_to_anchor=(0, 1.02), title="our stratagem (solid) / opponent tactic (hatched)",
+                   title_fontsize=7)
+    axes[-1].set_xlabel("primitive step")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
