@@ -41,10 +41,12 @@ Choices the format leaves open:
   ``ValidationError``. With ``validate=False`` such entries are skipped with one
   warning instead: MADP's own example.dpomdp has several, and MADP itself stops
   reading at the first. Unknown *names* are always a ``ParseError``.
-* Negative, NaN or infinite numbers, vectors of the wrong length, unknown names,
-  missing or repeated header keys, and tables above ``MAX_TABLE_ENTRIES`` are a
-  ``ParseError`` naming the file, the 1-based line and what was expected. Rows
-  that do not sum to one are left to ``TabularModel.validate``.
+* Negative probabilities, NaN or infinite numbers, vectors of the wrong
+  length, unknown names, missing or repeated header keys, and models above
+  ``MAX_JOINT`` joint actions / observations or ``MAX_TABLE_ENTRIES`` table
+  entries are a ``ParseError`` naming the file, the 1-based line and what was
+  expected. Rows that do not sum to one, and a discount outside [0, 1], are
+  left to ``TabularModel.validate`` (a ``ValidationError``).
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ from stratagem.errors import ParseError, ValidationError
 
 MAX_TABLE_ENTRIES = 2**25  # largest T (S*JA*S) or O (JA*S*JO) the reader allocates
 MAX_NAMES = 2**16  # most agents, states, or actions / observations of one agent
+MAX_JOINT = 2**16  # most joint actions, and most joint observations
 R_CHUNK_ENTRIES = 2**22  # size of the R(s, a, s', o) slab rebuilt at a time for the reduction
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "data" / "dpomdp"  # the shipped problems
@@ -184,7 +187,7 @@ def _to_int(tok: str) -> int:
     return int(tok) if len(tok) <= 18 else 10**18
 
 
-def _number(tok: str, what: str, head: str) -> float:
+def _number(tok: str, what: str, head: object) -> float:
     """A finite float written as a plain decimal number (no 'nan', 'inf', '1_0')."""
     if not tok or not _NUMBER_CHARS.issuperset(tok):
         raise _Bad(f"expected {what} after {head}, got {_show(tok)}")
@@ -210,18 +213,33 @@ def _tokens(text: str) -> list[str]:
 
 def _assign(table: np.ndarray, sels: list, value) -> None:
     """``table[sels] = value`` where each selector is an int, ``_ALL`` or an index array."""
-    if any(isinstance(s, np.ndarray) for s in sels):
-        arrays = []
-        for s, dim in zip(sels, table.shape, strict=False):
-            if isinstance(s, np.ndarray):
-                arrays.append(s)
-            elif isinstance(s, slice):
-                arrays.append(np.arange(dim))
-            else:
-                arrays.append(np.array([s]))
-        table[np.ix_(*arrays)] = value
+    for sel in sels:
+        if isinstance(sel, np.ndarray):
+            break
     else:
         table[tuple(sels)] = value
+        return
+    arrays = []
+    for sel, dim in zip(sels, table.shape, strict=False):
+        if isinstance(sel, np.ndarray):
+            arrays.append(sel)
+        elif isinstance(sel, slice):
+            arrays.append(np.arange(dim))
+        else:
+            arrays.append(np.array([sel]))
+    table[np.ix_(*arrays)] = value
+
+
+class _Head:
+    """An entry's fields up to its last ':', formatted only when a message needs it."""
+
+    __slots__ = ("key", "fields")
+
+    def __init__(self, key: str, fields: list[str]):
+        self.key, self.fields = key, fields
+
+    def __str__(self) -> str:
+        return f"'{self.key}: " + " : ".join(f.strip() for f in self.fields) + " :'"
 
 
 class _Reader:
@@ -249,13 +267,13 @@ class _Reader:
             line = text.count("\n", 0, nul) + 1
             raise self.fail("NUL character: this is not a text .dpomdp file", line)
         stmts: list[tuple[str, int, str, list[tuple[int, str]]]] = []
-        lines = text.split("\n")
-        self.last_line = max(1, len(lines))
-        for no, raw in enumerate(lines, 1):
+        self.last_line = 1  # the last line with content
+        for no, raw in enumerate(text.split("\n"), 1):
             cut = raw.find("#")
             line = (raw if cut < 0 else raw[:cut]).strip()
             if not line:
                 continue
+            self.last_line = no
             m = _KEY.match(line)
             if m:
                 key = " ".join(m.group(1).split())
@@ -449,6 +467,11 @@ class _Reader:
         self.n_actions = tuple(len(a) for a in self.action_names)
         self.n_obs = tuple(len(o) for o in self.obs_names)
         self.ja, self.jo = math.prod(self.n_actions), math.prod(self.n_obs)
+        for what, size, limit in (("joint actions", self.ja, MAX_JOINT),
+                                  ("joint observations", self.jo, MAX_JOINT)):
+            if size > limit:
+                raise self.fail(f"the model is too large: {size} {what}, more than "
+                                f"MAX_JOINT = {limit} (stratagem.domains.dpomdp)", line)
         for table, size in (("T", s * self.ja * s), ("O", self.ja * s * self.jo)):
             if size > MAX_TABLE_ENTRIES:
                 raise self.fail(
@@ -476,7 +499,7 @@ class _Reader:
                 f"expected '{key}: ' followed by {least} to {len(kinds)} fields "
                 f"({', '.join(labels)}), each ending in ':', got {_show(key + ':' + rest)}"
             )
-        head = f"'{key}: " + " : ".join(f.strip() for f in index_fields) + " :'"
+        head = _Head(key, index_fields)  # the entry as quoted in messages, built on demand
         sels = []
         out_of_range = None
         for kind, text in zip(kinds, index_fields, strict=False):
@@ -513,8 +536,8 @@ class _Reader:
         """The numbers (or 'uniform' / 'identity') of an entry, as an array of ``shape``."""
         if toks and data:
             no, text = data[0]
-            raise _Bad(f"expected a new entry after {head} (its data is on its own line), "
-                       f"got {_show(text)}", no)
+            raise _Bad(f"expected a new 'key:' line such as 'T:', got {_show(text)} "
+                       f"(keys are case-sensitive; {head} has its data on line {line})", no)
         rows = [(line, toks)] if toks else [(no, _tokens(text)) for no, text in data]
         want = math.prod(shape)
         if not rows:
@@ -663,40 +686,64 @@ class _Reader:
     # -- reward reduction --
 
     def _reduced_reward(self) -> np.ndarray:
-        """R[s, a] = sum_{s', o} T[s, a, s'] O[a, s', o] R(s, a, s', o), where R needs s', o."""
+        """R[s, a] = sum_{s', o} T[s, a, s'] O[a, s', o] R(s, a, s', o), where R needs s', o.
+
+        The full table is rebuilt from the R entries in file order, one block of
+        (joint actions, start states) at a time, so memory stays bounded.
+        """
         reward = self.R_base.copy()  # (S, JA)
-        detailed = np.flatnonzero(self.r_detailed)
+        detailed = np.flatnonzero(self.r_detailed)  # joint actions where R depends on s', o
         if detailed.size == 0:
             return reward
-        buckets: dict[int, list] = {int(a): [] for a in detailed}
-        for entry in self.r_entries:  # the entries touching each detailed joint action
-            sel = entry[0][0]
-            hits = detailed if sel is _ALL else np.atleast_1d(sel)
-            for a in hits:
-                if int(a) in buckets:
-                    buckets[int(a)].append(entry)
         s, jo = len(self.state_names), self.jo
-        chunk = max(1, R_CHUNK_ENTRIES // (s * jo))
-        for a, entries in buckets.items():
-            for lo in range(0, s, chunk):
-                hi = min(s, lo + chunk)
-                slab = np.zeros((hi - lo, s, jo))  # (rows, S', JO) R(s, a, s', o)
+        n_acts = max(1, R_CHUNK_ENTRIES // (s * s * jo))
+        n_rows = s if n_acts > 1 else max(1, min(s, R_CHUNK_ENTRIES // (s * jo)))
+        rank = {int(a): i // n_acts for i, a in enumerate(detailed)}  # joint action -> block
+        blocks: list[list] = [[] for _ in range(-(-detailed.size // n_acts))]
+        for entry in self.r_entries:  # the entries of each block, in file order
+            sel = entry[0][0]
+            if sel is _ALL:
+                touched = range(len(blocks))
+            elif isinstance(sel, np.ndarray):
+                touched = sorted({rank[a] for a in sel.tolist() if a in rank})
+            else:
+                touched = (rank[sel],) if sel in rank else ()
+            for b in touched:
+                blocks[b].append(entry)
+        for b, entries in enumerate(blocks):
+            acts = detailed[b * n_acts : (b + 1) * n_acts]
+            for lo in range(0, s, n_rows):
+                hi = min(s, lo + n_rows)
+                slab = np.zeros((acts.size, hi - lo, s, jo))  # (acts, rows, S', JO)
                 for sels, value in entries:
-                    rows = self._local_rows(sels[1], lo, hi)
+                    a_local = _local_acts(sels[0], acts)
+                    rows = None if a_local is None else _local_rows(sels[1], lo, hi)
                     if rows is not None:
-                        _assign(slab, [rows, *sels[2:]], value)
-                expected = np.einsum("ij,jk,ijk->i", self.T[lo:hi, a, :], self.O[a], slab)
-                flat = slab.reshape(hi - lo, -1)
-                const = flat.min(axis=1) == flat.max(axis=1)
-                reward[lo:hi, a] = np.where(const, flat[:, 0], expected)
+                        _assign(slab, [a_local, rows, *sels[2:]], value)
+                t_block = self.T[lo:hi][:, acts, :].transpose(1, 0, 2)  # (acts, rows, S')
+                expected = np.einsum("ais,aso,aiso->ai", t_block, self.O[acts], slab)
+                flat = slab.reshape(acts.size, hi - lo, -1)
+                const = flat.min(axis=2) == flat.max(axis=2)
+                reward[lo:hi, acts] = np.where(const, flat[:, :, 0], expected).T
         return reward
 
-    @staticmethod
-    def _local_rows(sel, lo: int, hi: int):
-        """A state selector restricted to rows lo..hi-1 of a slab, or None if it misses them."""
-        if sel is _ALL:
-            return _ALL
-        if isinstance(sel, np.ndarray):
-            inside = sel[(sel >= lo) & (sel < hi)] - lo
-            return inside if inside.size else None
-        return sel - lo if lo <= sel < hi else None
+
+def _local_acts(sel, acts: np.ndarray):
+    """A joint-action selector as positions in the sorted block ``acts``, or None if it misses."""
+    if sel is _ALL:
+        return _ALL
+    pos = np.searchsorted(acts, sel)
+    if isinstance(sel, np.ndarray):
+        hit = acts[np.minimum(pos, acts.size - 1)] == sel
+        return pos[hit] if hit.any() else None
+    return int(pos) if pos < acts.size and acts[pos] == sel else None
+
+
+def _local_rows(sel, lo: int, hi: int):
+    """A state selector restricted to rows lo..hi-1 of a slab, or None if it misses them."""
+    if sel is _ALL:
+        return _ALL
+    if isinstance(sel, np.ndarray):
+        inside = sel[(sel >= lo) & (sel < hi)] - lo
+        return inside if inside.size else None
+    return sel - lo if lo <= sel < hi else None
