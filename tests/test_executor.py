@@ -72,7 +72,7 @@ def test_bad_observations_are_clear_errors(scout_file, bad, expected):
     r1 = AgentExecutor.from_file(scout_file, "R1")
     with pytest.raises(ValidationError) as info:
         r1.act(bad)
-    assert str(info.value) == f"agent 'R1': {expected}"
+    assert str(info.value).startswith(f"agent 'R1': {expected}"), str(info.value)
     assert r1.current_node == 0  # a refused observation changes nothing
 
 
@@ -180,3 +180,19 @@ def test_executor_imports_neither_numba_nor_matplotlib():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             timeout=60)
     assert result.returncode == 0, result.stderr
+
+
+def test_stochastic_controller_runs_from_its_file(tmp_path):
+    from stratagem.controller_io import save_controller
+
+    save_controller(tmp_path / "s.json", stochastic_controller())
+    robot = AgentExecutor.from_file(tmp_path / "s.json", "solo", seed=1)
+    seen = {robot.reset()} | {robot.act(o) for o in ["lo", "hi", 0, 1] * 50}
+    assert seen == {"x", "y", "z"}
+
+
+def test_tables_that_do_not_fit_their_names_are_refused():
+    c = Controller(np.array([[0, 5]]), np.array([[[1, 0], [0, 1]]]), np.array([0]),
+                   agent_names=("x",), action_names=(("a", "b"),), obs_names=(("p", "q"),))
+    with pytest.raises(ValidationError, match=r"agent 'x': macro-action indices must lie in"):
+        AgentExecutor(c, "x")

@@ -31,6 +31,7 @@ import shlex
 import sys
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,6 +49,7 @@ PROG = "stratagem"
 DEFAULT_HORIZON = 100  # primitive steps per episode for tabular problems
 DEFAULT_EVAL_EPISODES = 1000  # episodes of `evaluate` (DESIGN.md §9: 1000 per cell)
 EXACT_REPORT_PAIRS = 200_000  # (state, joint node) pairs up to which the exact value is reported
+EXACT_MAX_ENTRIES = 2**24  # S x joint nodes x S x joint obs: the dense table exact.py builds
 SEED_MAX = 2**63 - 1
 
 
@@ -215,15 +217,30 @@ def load_model(file: str, validate: bool = True):
     return model, path
 
 
-def exact_values(model, controller, discount: float, horizon: int,
-                 limit: int = EXACT_REPORT_PAIRS) -> dict[str, Any]:
+def exact_infeasible(model, n_nodes: int, max_pairs: int = EXACT_REPORT_PAIRS) -> str | None:
+    """Why the exact value of an ``n_nodes`` controller is out of reach here (None: it is not).
+
+    ``engine.exact`` solves over (state, joint node) pairs and builds a dense
+    (S, joint nodes, S, joint observations) table on the way, so both are bounded.
+    """
+    joint_nodes = n_nodes**model.n_agents
+    pairs = model.n_states * joint_nodes
+    entries = pairs * model.n_states * math.prod(model.n_obs)
+    if pairs > max_pairs:
+        return (f"{pairs} (state, joint node) pairs exceed the limit of {max_pairs} for exact "
+                f"evaluation")
+    if entries > EXACT_MAX_ENTRIES:
+        return (f"the exact evaluation's table would hold {entries} entries, more than the limit "
+                f"of {EXACT_MAX_ENTRIES}")
+    return None
+
+
+def exact_values(model, controller, discount: float, horizon: int) -> dict[str, Any]:
     """Finite-horizon and (if discount < 1) infinite-horizon exact values, where feasible."""
-    pairs = model.n_states * controller.n_nodes ** model.n_agents
-    out: dict[str, Any] = {"value_exact": None, "value_exact_infinite": None,
-                           "exact_pairs": int(pairs)}
-    if pairs > limit:
-        out["exact_skipped"] = (f"{pairs} (state, joint node) pairs exceed the limit of {limit} "
-                                f"for exact evaluation")
+    out: dict[str, Any] = {"value_exact": None, "value_exact_infinite": None}
+    why = exact_infeasible(model, controller.n_nodes)
+    if why is not None:
+        out["exact_skipped"] = why
         return out
     from stratagem.engine.exact import exact_value
 
@@ -244,12 +261,14 @@ def note(message: str) -> None:
     print(f"{PROG}: note: {message}", file=sys.stderr)
 
 
-def _fmt(x: float | None, digits: int = 4) -> str:
-    return "n/a" if x is None else f"{x:.{digits}f}"
+def _fmt(x: float | None) -> str:
+    if x is None:
+        return "n/a"
+    return f"{x:.4f}" if abs(x) < 1e6 else f"{x:.6g}"
 
 
 def _pm(mean: float, se: float) -> str:
-    return f"{mean:.4f} ± {se:.4f}"
+    return f"{_fmt(mean)} ± {_fmt(se)}"
 
 
 # --- solve ------------------------------------------------------------------------------
@@ -412,11 +431,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if settings["score"] == "exact":
         from stratagem.engine.exact import MAX_PAIRS, exact_scorer
 
-        pairs = model.n_states * config.n_nodes ** model.n_agents
-        if pairs > MAX_PAIRS:
-            raise ConfigError(f"--score exact needs {pairs} (state, joint node) pairs for "
-                              f"{config.n_nodes} nodes on {model.name}; the limit is "
-                              f"{MAX_PAIRS}: use --score mc or fewer --nodes")
+        why = exact_infeasible(model, config.n_nodes, MAX_PAIRS)
+        if why is not None:
+            raise ConfigError(f"--score exact with {config.n_nodes} nodes on {model.name}: {why}; "
+                              f"use --score mc or fewer --nodes")
         scorer = exact_scorer(model, discount, horizon)
     domain = model.to_domain(horizon, discount)
 
@@ -502,7 +520,8 @@ def _warn_if_invalid(model) -> None:
     try:
         model.validate()
     except StratagemError as exc:
-        note(f"loaded without validation: {exc}")
+        text = _one_line(exc).replace(" (load with --no-validate to use it anyway)", "")
+        note(f"loaded without validation: {text}; results are undefined")
 
 
 # --- evaluate ---------------------------------------------------------------------------
@@ -630,17 +649,33 @@ def _meta_number(meta: dict, key: str, kind: type):
 
 def cmd_problems(args: argparse.Namespace) -> int:
     """List the built-in problems (names usable wherever a FILE is expected)."""
-    from stratagem.domains.dpomdp import builtin_problems, problem_path
+    from stratagem.domains.dpomdp import builtin_problems, load_dpomdp, problem_path
 
-    found = builtin_problems()
-    items = found.items() if isinstance(found, dict) else ((n, problem_path(n)) for n in found)
-    rows = [{"name": str(name), "path": str(p)} for name, p in items]
+    rows = []
+    for name in builtin_problems():
+        path = problem_path(name)
+        row: dict[str, Any] = {"name": name, "path": str(path)}
+        try:
+            m = load_dpomdp(path)
+            row.update(agents=m.n_agents, states=m.n_states, actions=list(m.n_actions),
+                       observations=list(m.n_obs), discount=float(m.discount), valid=True)
+        except StratagemError as exc:
+            row.update(valid=False, error=_one_line(exc))
+        rows.append(row)
     if args.json:
         emit_json({"command": "problems", "problems": rows})
         return EXIT_OK
-    width = max((len(r["name"]) for r in rows), default=0)
+    width = max((len(r["name"]) for r in rows), default=4)
+    print(f"{'name':<{width}}  agents  states  actions  observations  discount")
     for r in rows:
-        print(f"{r['name']:<{width}}  {r['path']}")
+        if r["valid"]:
+            acts = ",".join(map(str, r["actions"]))
+            obs = ",".join(map(str, r["observations"]))
+            print(f"{r['name']:<{width}}  {r['agents']:>6}  {r['states']:>6}  {acts:>7}  "
+                  f"{obs:>12}  {r['discount']:>8g}")
+        else:
+            print(f"{r['name']:<{width}}  not a valid model (a syntax test; loads with "
+                  f"--no-validate)")
     return EXIT_OK
 
 
@@ -688,13 +723,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``stratagem`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     parser = build_parser()
     debug = bool(os.environ.get("STRATAGEM_DEBUG"))
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        return _main(parser, argv, debug)
+
+
+def _main(parser: argparse.ArgumentParser, argv: Sequence[str] | None, debug: bool) -> int:
     try:
         try:
             args = parser.parse_args(argv)
         except SystemExit as exc:  # --help, --version
             return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_USAGE
         if getattr(args, "_run", None) is None:
-            parser.print_usage(sys.stderr)
             print(f"{PROG}: error: give a command (see '{PROG} --help')", file=sys.stderr)
             return EXIT_USAGE
         debug = debug or args.debug
@@ -721,6 +761,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except Exception as exc:  # a bug: say so, with the traceback
         return _internal(exc)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (e.g. entries skipped by ``--no-validate``) as one ``stratagem: warning:`` line."""
+    print(f"{PROG}: warning: {_one_line(message)}", file=sys.stderr)
 
 
 def _internal(exc: BaseException) -> int:

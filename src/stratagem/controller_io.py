@@ -149,7 +149,7 @@ def controller_to_dict(controller: Controller | ControllerDistribution,
     doc["agents"] = blocks
     if meta:
         doc["meta"] = _jsonable(meta, "meta")
-    controller_from_dict(doc, where="controller_to_dict")  # never write what we cannot read
+    controller_from_dict(doc, where="the controller to save")  # write only what loads
     return doc
 
 
@@ -239,16 +239,39 @@ def dumps(doc: dict) -> str:
 
 
 def _format(value: Any, indent: int) -> str:
-    flat = json.dumps(value, allow_nan=False)
+    if not isinstance(value, (list, dict)):
+        return json.dumps(value, allow_nan=False)
     scalars = isinstance(value, list) and not any(isinstance(v, (list, dict)) for v in value)
-    if not isinstance(value, (list, dict)) or scalars or indent + len(flat) <= LINE_WIDTH:
-        return flat
+    if scalars or _fits(value, LINE_WIDTH - indent):
+        flat = json.dumps(value, allow_nan=False)
+        if scalars or indent + len(flat) <= LINE_WIDTH:
+            return flat
     pad = " " * (indent + 2)
     if isinstance(value, list):
         items = [pad + _format(v, indent + 2) for v in value]
         return "[\n" + ",\n".join(items) + "\n" + " " * indent + "]"
     items = [f"{pad}{json.dumps(k)}: {_format(v, indent + 2)}" for k, v in value.items()]
     return "{\n" + ",\n".join(items) + "\n" + " " * indent + "}"
+
+
+def _fits(value: Any, width: int) -> bool:
+    """False when ``value`` surely needs more than ``width`` characters (cheap, early exit)."""
+    stack = [value]
+    while stack:
+        item = stack.pop()
+        width -= 2
+        if isinstance(item, dict):
+            width -= sum(len(k) + 4 for k in item)
+            stack.extend(item.values())
+        elif isinstance(item, list):
+            stack.extend(item)
+        elif isinstance(item, str):
+            width -= len(item)
+        else:
+            width -= 1
+        if width < 0:
+            return False
+    return True
 
 
 def _atomic_write_text(path: Path, text: str) -> None:

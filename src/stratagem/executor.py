@@ -69,6 +69,7 @@ class AgentExecutor:
         self._owner = None if owner is None else [int(x) for x in owner[k]]
         self._stratagems = tuple(getattr(controller, "stratagem_names", ()) or ())
         n_obs = len(self.observation_names)
+        _check_tables(controller, k, self.agent_name, len(self.action_names), n_obs)
         if self.stochastic:  # cumulative rows, drawn by bisection
             self._start_cdf = _cdf(controller.p_start[k])
             self._action_cdf = [_cdf(row) for row in controller.p_action[k]]
@@ -144,12 +145,14 @@ class AgentExecutor:
             if not 0 <= o < len(self.observation_names):
                 raise ValidationError(
                     f"agent {self.agent_name!r}: observation index {o} is not in "
-                    f"[0, {len(self.observation_names)}) ({list(self.observation_names)})"
+                    f"[0, {len(self.observation_names)}); its observations are "
+                    f"{list(self.observation_names)}"
                 )
             return o
         raise ValidationError(
             f"agent {self.agent_name!r}: an observation is a name or an index, got "
-            f"{type(observation).__name__} {observation!r}"
+            f"{type(observation).__name__} {observation!r}; its observations are "
+            f"{list(self.observation_names)}"
         )
 
 
@@ -225,6 +228,31 @@ def _agent_index(controller, agent: int | str) -> int:
             raise ValidationError(f"agent index {int(agent)} is not in [0, {len(names)})")
         return int(agent)
     raise ValidationError(f"an agent is a name or an index, got {type(agent).__name__}")
+
+
+def _check_tables(c, k: int, name: str, n_actions: int, n_obs: int) -> None:
+    """Refuse tables an executor could not follow (files are checked on load already)."""
+    where = f"agent {name!r}"
+    if isinstance(c, ControllerDistribution):
+        rows = [("p_start", c.p_start[k][None]), ("p_action", c.p_action[k, :, :n_actions]),
+                ("p_next", c.p_next[k, :, :n_obs].reshape(-1, c.n_nodes))]
+        for label, table in rows:
+            if not np.all(np.isfinite(table)) or np.any(table < 0):
+                raise ValidationError(f"{where}: {label} holds negative or non-finite entries")
+            if np.any(table.sum(axis=-1) <= 0):
+                raise ValidationError(f"{where}: a row of {label} has no probability mass")
+        if np.any(c.p_action[k, :, n_actions:] > 0):
+            raise ValidationError(f"{where}: p_action puts mass on actions beyond its "
+                                  f"{n_actions} names")
+        return
+    q = c.n_nodes
+    if c.action[k].min() < 0 or c.action[k].max() >= n_actions:
+        raise ValidationError(f"{where}: macro-action indices must lie in [0, {n_actions})")
+    if not 0 <= c.start[k] < q:
+        raise ValidationError(f"{where}: start node {int(c.start[k])} is not in [0, {q})")
+    real = c.next[k, :, :n_obs]
+    if real.size and (real.min() < 0 or real.max() >= q):
+        raise ValidationError(f"{where}: next-node entries must lie in [0, {q})")
 
 
 def _cdf(row) -> list[float]:

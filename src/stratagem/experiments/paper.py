@@ -306,11 +306,12 @@ def _replay(controller: Controller, domain, run_dir: Path, config: ReproduceConf
 
 def _write_report(run_dir, config, table2, table3, theory, checks, replay, seconds, quick):
     held = sum(checks.values())
+    kind = ("Quick run (--quick): small budgets, the shapes are not expected to hold."
+            if quick else "Full run.")
     lines = [
         "# Reproduction of Hoang et al., ICRA 2018, on stratagem's capture the flag",
         "",
-        f"{'Quick run (--quick): small budgets, the shapes are not expected to hold.' if quick else 'Full run.'}"
-        f" {config.team_size}v{config.team_size}, horizon {config.horizon}, {config.seeds} seeds, "
+        f"{kind} {config.team_size}v{config.team_size}, horizon {config.horizon}, {config.seeds} seeds, "
         f"{config.eval_episodes} episodes per cell, {seconds:.0f} s.",
         "",
         "## Which of the paper's result shapes held in this run",

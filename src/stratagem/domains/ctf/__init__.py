@@ -1,0 +1,77 @@
+"""Capture the flag: the paper's multi-robot domain (Section VI-A; DESIGN.md §7).
+
+Two teams of 2-3 robots (any n vs m) on a 10 x 10 field split at y = 0: ours
+(blue, y < 0) is driven by finite-state controllers over macro-actions; the
+opposition (red, y > 0) runs hand-coded tactics inside the black-box
+simulator. Each territory has 10 vantage points; each team's flag sits on one
+of its 3 back-row points, drawn per episode.
+
+Quick start::
+
+    from stratagem.domains import ctf
+    from stratagem.engine import simulate
+
+    domain = ctf.make_domain(opponent="E1")            # stationary E^1 = (DL, DC, DR)
+    team = ctf.scripted_controller(domain, "sweep")
+    print(simulate(domain, team, n_episodes=100, seed=0).mean)
+
+Macro-actions (29, same set and order for both teams; names are ours):
+``Move(bF1)..Move(rB3)`` (all 20 points), ``Sentry(left|right|centre|front|back)``,
+``Pincer(rB1..rB3)`` and ``Tag``. Macro-observations: 64, bit j of the index is
+letter j of ``a b c d e f`` (a: in enemy territory at the end; b: enemy flag in
+sight; c: opponent within 1.5; d: opponent within 4; e: ally within 3; f: an ally
+executes a Pincer), named like ``a0b1c0d0e1f0``; bits b-f flip with ``noise``.
+
+Switching opponents E(u): ``make_domain(opponent="E1", switching=u)`` with
+``u[k, s, s']`` the probability that opponent k moves from team tactic s to s'
+at each of its decision points; ``sample_switching_weights`` draws u from pi(u).
+
+Extension point -- your own tactics, no kernel edit. A tactic is data: a small
+finite-state table over the shared macro-actions (``Tactic``, ``TacticState``;
+see ``stratagem.domains.ctf.tactics`` and ``docs/ctf.md``). The built-in DL, DR,
+DC, AS and AA are written the same way::
+
+    guard = ctf.Tactic("GB", (
+        ctf.TacticState("patrol", "Sentry(back)", interrupts=(("intruder", "tag"),)),
+        ctf.TacticState("tag", "Tag", on_end=(("always", "patrol"),)),
+    ), description="guard the back row")
+    domain = ctf.make_domain(
+        opponent="E5",
+        tactics={**ctf.TACTICS, "GB": guard},
+        team_tactics={**ctf.TEAM_TACTICS, "E5": ("GB", "AS", "GB")},
+    )
+"""
+
+from stratagem.domains.ctf.config import CTFConfig, macro_action_names
+from stratagem.domains.ctf.domain import (
+    MODULE,
+    OBS_BITS,
+    CTFSnapshot,
+    decode_snapshot,
+    episode_outcome,
+    make_domain,
+    obs_bits,
+    obs_names,
+    reward_range,
+    sample_switching_weights,
+    scripted_controller,
+    validate_switching,
+    with_switching,
+)
+from stratagem.domains.ctf.tactics import (
+    CONDITIONS,
+    SELECTORS,
+    TACTICS,
+    TEAM_TACTICS,
+    Tactic,
+    TacticState,
+    compile_tactics,
+)
+
+__all__ = [
+    "CONDITIONS", "CTFConfig", "CTFSnapshot", "MODULE", "OBS_BITS", "SELECTORS", "TACTICS",
+    "TEAM_TACTICS", "Tactic", "TacticState", "compile_tactics", "decode_snapshot",
+    "episode_outcome", "macro_action_names", "make_domain", "obs_bits", "obs_names",
+    "reward_range", "sample_switching_weights", "scripted_controller", "validate_switching",
+    "with_switching",
+]
