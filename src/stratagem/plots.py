@@ -186,6 +186,9 @@ def stratagem_timeline(stratagem: np.ndarray, tactic: np.ndarray, path: Path,
 
     stratagem: (T, agents) stratagem index per step; tactic: (T, opponents) tactic index.
     """
+    # one extra step so that the last step's band has a width
+    stratagem = np.vstack([stratagem, stratagem[-1:]])
+    tactic = np.vstack([tactic, tactic[-1:]])
     t = np.arange(stratagem.shape[0])
     n_a, n_o = stratagem.shape[1], tactic.shape[1]
     fig, axes = plt.subplots(n_a + n_o, 1, figsize=(9, 0.75 * (n_a + n_o) + 1.2), sharex=True)

@@ -278,15 +278,16 @@ def _replay(controller: Controller, domain, run_dir: Path, config: ReproduceConf
     from stratagem.engine import trace
     from stratagem.plots import stratagem_timeline
 
-    # pick, among a few episodes, one where the opponents switch at least once
-    chosen = None
-    for episode in range(20):
+    # show, among the first 50 episodes, the one with the most opponent switches
+    # (ties: the longest), since that is where detecting a switch matters
+    chosen, score = None, None
+    for episode in range(50):
         tr = trace(domain, controller, seed=config.seed, episode=episode)
         tactic = np.array([decode_snapshot(domain, row).team_tactic for row in tr.snapshots[:-1]])
-        if chosen is None or len(np.unique(tactic)) > len(np.unique(chosen[1])):
-            chosen = (tr, tactic, episode)
-        if len(np.unique(tactic)) > 1 and len(tr.rewards) > 30:
-            break
+        switches = int((tactic[1:] != tactic[:-1]).sum())
+        key = (switches, len(tr.rewards))
+        if score is None or key > score:
+            chosen, score = (tr, tactic, episode), key
     tr, tactic, episode = chosen
     owner = stratagem_of(controller, tr.nodes)
     path = stratagem_timeline(
