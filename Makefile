@@ -32,8 +32,8 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 demo: install
 	rm -rf $(DEMO_DIR)
-	$(BIN)/stratagem solve dectiger --nodes 3 --discount 0.9 --horizon 100 \
-		--iterations 40 --samples 50 --elites 5 --episodes 100 --seed 0 --out $(DEMO_DIR)
+	$(BIN)/stratagem solve dectiger --nodes 5 --discount 0.9 --horizon 100 --iterations 100 \
+		--samples 100 --elites 5 --episodes 200 --crn --seed 0 --out $(DEMO_DIR)
 	$(BIN)/stratagem evaluate dectiger $(DEMO_DIR)/controller.json
 
 test: install

@@ -211,7 +211,10 @@ def set_threads(n: int | None) -> int:
 def load_model(file: str, validate: bool = True):
     """Resolve a problem name or path and parse it; returns ``(model, path)``."""
     from stratagem.domains.dpomdp import load_dpomdp, problem_path
+    from stratagem.errors import ParseError
 
+    if os.sep in file and not Path(file).exists():  # clearly a path, not a problem name
+        raise ParseError("no such file", file)
     path = Path(problem_path(file))
     model = load_dpomdp(path, validate=validate)
     return model, path
@@ -447,13 +450,15 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
     from stratagem.training import Interrupted, train
 
+    resume = f"{PROG} solve --resume {shlex.quote(str(run.path))}"
     try:
         result = train(domain, config, scorer=scorer, run_dir=run.path, resume=run.resumed,
                        checkpoint_every=int(settings["checkpoint_every"]),
                        progress=not quiet, label=f"G-DICE {model.name}")
     except Interrupted as exc:
-        raise _Interrupted(str(exc), f"{PROG} solve --resume {shlex.quote(str(run.path))}") \
-            from None
+        raise _Interrupted(str(exc), resume) from None
+    except KeyboardInterrupt:  # a second Ctrl-C, or one outside the G-DICE loop
+        raise _Interrupted("interrupted", resume if run.has_checkpoint() else None) from None
 
     from stratagem.controller_io import save_controller
 
@@ -690,11 +695,14 @@ class Command:
     help: str
     add_arguments: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int]
+    epilog: str | None = None  # shown at the end of the command's --help
 
 
 COMMANDS: list[Command] = [
     Command("solve", "optimise joint controllers for a Dec-POMDP with G-DICE", _add_solve,
-            cmd_solve),
+            cmd_solve, "writes the run directory: config.toml (every setting), metrics.jsonl "
+            "(one line per iteration), controller.json (the best joint controller), result.json "
+            "(what --json prints) and the checkpoint state.json / state.npz"),
     Command("evaluate", "score a saved controller on a model", _add_evaluate, cmd_evaluate),
     Command("problems", "list the built-in problems", _add_problems, cmd_problems),
 ]
@@ -711,7 +719,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for cmd in COMMANDS:
-        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help, epilog=cmd.epilog)
         cmd.add_arguments(p)
         p.add_argument("--debug", action="store_true",
                        help="show the traceback of every error, also of bad input")

@@ -34,7 +34,7 @@ import math
 import os
 import tomllib
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +59,6 @@ class RunDir:
     path: Path  # the directory
     command: str  # the command that owns it ("solve", "train", ...)
     resumed: bool = False  # True when continuing an earlier run
-    created: list[Path] = field(default_factory=list)  # directories this process made
 
     def file(self, name: str) -> Path:
         """The path of ``name`` inside the run directory."""
@@ -91,20 +90,12 @@ class RunDir:
 
     def ensure(self) -> RunDir:
         """Create the directory (and missing parents); fail with the path named."""
-        missing = []
-        p = self.path
-        while not p.exists():
-            missing.append(p)
-            if p.parent == p:
-                break
-            p = p.parent
         try:
             self.path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise StratagemError(
                 f"cannot create run directory {self.path}: {exc.strerror or exc}"
             ) from None
-        self.created.extend(reversed(missing))
         return self
 
     def write_config(self, sections: Mapping[str, Mapping[str, Any]]) -> Path:
@@ -131,15 +122,6 @@ class RunDir:
         text = json.dumps(json_safe(result), indent=2, sort_keys=False) + "\n"
         atomic_write_text(self.result_path, text)
         return self.result_path
-
-    def discard_if_unused(self) -> None:
-        """Remove the directories this process created, if nothing was written into them."""
-        for p in reversed(self.created):
-            try:
-                p.rmdir()  # only succeeds on an empty directory
-            except OSError:
-                break
-        self.created.clear()
 
     def _provenance(self) -> dict[str, Any]:
         now = _dt.datetime.now(_dt.UTC).astimezone().isoformat(timespec="seconds")
