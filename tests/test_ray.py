@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+
 from conftest import load_problem
 
 ray = pytest.importorskip("ray", reason="the Ray extra is not installed (pip install 'stratagem[ray]')")

@@ -3,8 +3,9 @@
 A checkpoint is two files written with write -> fsync -> rename, so a crash at
 any moment leaves either the old or the new checkpoint, never a torn one:
 ``state.npz`` (the distribution tables and best controller; loaded with
-``allow_pickle=False``) and ``state.json`` (counters, threshold, history, and a
-digest of the config so a resume with other settings is refused).
+``allow_pickle=False``) and ``state.json`` (counters, threshold, history, and any JSON-able ``extra`` the
+caller stores; the CLI checks a resume's settings against the run's
+``config.toml``).
 """
 
 from __future__ import annotations

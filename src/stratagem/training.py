@@ -153,6 +153,7 @@ class _Progress:
 
     def __enter__(self):
         if self.enabled:
+            from rich.console import Console
             from rich.progress import (
                 BarColumn,
                 MofNCompleteColumn,
@@ -164,6 +165,7 @@ class _Progress:
             self._progress = Progress(
                 TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                 TimeElapsedColumn(), TextColumn("{task.fields[info]}"), transient=False,
+                console=Console(stderr=True),
             )
             self._progress.__enter__()
             self._task = self._progress.add_task(self.label, total=self.total,

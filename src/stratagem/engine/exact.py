@@ -22,6 +22,7 @@ from stratagem.domains.tabular import TabularModel
 from stratagem.errors import ValidationError
 
 MAX_PAIRS = 2_000_000  # state x joint-node pairs beyond which we refuse (memory)
+MAX_ENTRIES = 50_000_000  # (s, q, s', o) transition entries beyond which we refuse
 
 
 def _chain(model: TabularModel, action: np.ndarray, nxt: np.ndarray):
@@ -41,16 +42,24 @@ def _chain(model: TabularModel, action: np.ndarray, nxt: np.ndarray):
     # next joint node for every (q, jo)
     nxt_ind = nxt[np.arange(n_agents)[None, None, :], nodes[:, None, :], split[None, :, :]]
     q_next = np.ravel_multi_index(tuple(np.moveaxis(nxt_ind, -1, 0)), (n_nodes,) * n_agents)
-    # rows index (s, q) as s * QJ + q
+    # rows index (s, q) as s * QJ + q; one block of (S, S', JO) entries per joint node
+    per_node = s_count * s_count * split.shape[0]
+    if per_node * qj > MAX_ENTRIES:
+        raise ValidationError(
+            f"exact evaluation would build {per_node * qj} transition entries (limit "
+            f"{MAX_ENTRIES}): use Monte Carlo (--score mc)"
+        )
     r = model.R[:, ja]  # (S, QJ)
-    t = model.T[:, ja, :]  # (S, QJ, S')
-    o = model.O[ja]  # (QJ, S', JO)
-    w = t[:, :, :, None] * o[None, :, :, :]  # (S, QJ, S', JO)
-    s_i, q_i, s2_i, jo_i = np.nonzero(w)
-    rows = s_i * qj + q_i
-    cols = s2_i * qj + q_next[q_i, jo_i]
+    rows, cols, vals = [], [], []
+    for q in range(qj):
+        w = model.T[:, ja[q], :, None] * model.O[ja[q]][None, :, :]  # (S, S', JO)
+        s_i, s2_i, jo_i = np.nonzero(w)
+        rows.append(s_i * qj + q)
+        cols.append(s2_i * qj + q_next[q, jo_i])
+        vals.append(w[s_i, s2_i, jo_i])
     n = s_count * qj
-    p = sp.csr_matrix((w[s_i, q_i, s2_i, jo_i], (rows, cols)), shape=(n, n))
+    p = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n, n))
     return r.reshape(-1), p, qj
 
 

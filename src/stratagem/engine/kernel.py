@@ -7,9 +7,11 @@ per kernel per process, every time). So the factory writes a copy of
 ``kernel_template.py`` whose import line names the domain's module into the
 kernel cache directory, and imports it; numba then caches it like any module.
 
-The copy's file name holds a hash of the template, the domain module's source
-and the whole ``stratagem`` package, so editing any of them gives a fresh kernel
-(numba alone would keep a stale kernel when only a callee changed).
+The copy's file name holds a hash of the template, the engine's sources and
+every module of the domain's package (the folder of the domain module), so
+editing any of them gives a fresh kernel (numba alone would keep a stale kernel
+when only a callee changed). A domain whose jitted functions live outside its
+own folder should keep them there, or the hash will miss their edits.
 
 The cache directory is ``$STRATAGEM_KERNEL_DIR``, else
 ``$XDG_CACHE_HOME/stratagem/kernels`` (``~/.cache/stratagem/kernels``).
@@ -42,37 +44,31 @@ def kernel_dir() -> Path:
     return Path(base) / "stratagem" / "kernels"
 
 
-def _package_digest() -> str:
-    """A hash of every source file of the stratagem package."""
-    root = Path(__file__).resolve().parents[1]
+def _source_digest(domain_file: str | None) -> str:
+    """A hash of what a kernel is compiled from: the engine and the domain's package."""
+    engine = Path(__file__).resolve().parent
+    files = sorted(engine.glob("*.py")) + [engine.parent / "domains" / "base.py"]
+    if domain_file:
+        files += sorted(Path(domain_file).resolve().parent.glob("*.py"))
     h = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        h.update(str(path.relative_to(root)).encode())
+    for path in files:
+        h.update(str(path).encode())
         h.update(path.read_bytes())
     return h.hexdigest()
 
 
-_DIGEST: str | None = None
-
-
 def kernels_for(module_name: str) -> ModuleType:
     """The kernel module (``evaluate``, ``evaluate_stochastic``, ``trace``) of a domain."""
-    global _DIGEST
     with _LOCK:
         if module_name in _LOADED:
             return _LOADED[module_name]
-        if _DIGEST is None:
-            _DIGEST = _package_digest()
         domain_mod = importlib.import_module(module_name)
         source = _TEMPLATE.read_text()
         if _PLACEHOLDER not in source:  # pragma: no cover - guards the template itself
             raise RuntimeError("kernel template lost its DOMAIN_MODULE import line")
         source = source.replace(_PLACEHOLDER, f"\nfrom {module_name} import", 1)
         h = hashlib.sha256(source.encode())
-        h.update(_DIGEST.encode())
-        domain_file = getattr(domain_mod, "__file__", None)
-        if domain_file:
-            h.update(Path(domain_file).read_bytes())
+        h.update(_source_digest(getattr(domain_mod, "__file__", None)).encode())
         safe = module_name.replace(".", "_")
         name = f"stratagem_kernel_{safe}_{h.hexdigest()[:16]}"
         directory = kernel_dir()
