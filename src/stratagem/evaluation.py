@@ -32,6 +32,19 @@ class Matrix:
     mean: np.ndarray  # (rows, cols)
     stderr: np.ndarray  # (rows, cols)
     episodes: int
+    returns: np.ndarray | None = None  # (rows, cols, episodes) per-episode returns
+
+    def paired_difference(self, r1: int, r2: int) -> tuple[np.ndarray, np.ndarray]:
+        """(cols,) mean and standard error of row r1 minus row r2, episode by episode.
+
+        Cells share their episodes' random streams (common random numbers), so
+        the paired difference is far sharper than the two cells' errors suggest.
+        """
+        if self.returns is None:
+            raise ValueError("this matrix holds no per-episode returns")
+        d = self.returns[r1] - self.returns[r2]  # (cols, episodes)
+        se = d.std(axis=1, ddof=1) / np.sqrt(d.shape[1]) if d.shape[1] > 1 else np.zeros(len(d))
+        return d.mean(axis=1), se
 
     def best_row(self, col: int) -> int:
         """Index of the controller with the highest mean in column ``col``."""
@@ -74,13 +87,15 @@ def evaluate_matrix(controllers: Mapping[str, Controller], opponents: Mapping[st
     rows, cols = list(controllers), list(opponents)
     mean = np.zeros((len(rows), len(cols)))
     stderr = np.zeros_like(mean)
+    returns = np.zeros((len(rows), len(cols), episodes))
     for j, c in enumerate(cols):
         domain = opponents[c]
         for i, r in enumerate(rows):
             res = simulate(domain, controllers[r], episodes, seed=seed, iteration=EVAL_ITERATION,
                            crn=True, backend=backend)
             mean[i, j], stderr[i, j] = res.mean[0], res.stderr[0]
-    return Matrix(rows, cols, mean, stderr, episodes)
+            returns[i, j] = res.returns[0]
+    return Matrix(rows, cols, mean, stderr, episodes, returns)
 
 
 def parse_markdown_table(text: str) -> tuple[list[str], list[str], np.ndarray, np.ndarray]:

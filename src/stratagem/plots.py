@@ -179,43 +179,47 @@ def controller_graph(controller: Controller, agent: int, path: Path,
     return Path(path)
 
 
+def _segments(values: np.ndarray) -> list[tuple[int, int, int]]:
+    """Runs of equal values: (start, length, value)."""
+    out, start = [], 0
+    for t in range(1, len(values) + 1):
+        if t == len(values) or values[t] != values[start]:
+            out.append((start, t - start, int(values[start])))
+            start = t
+    return out
+
+
 def stratagem_timeline(stratagem: np.ndarray, tactic: np.ndarray, path: Path,
                        stratagem_names: Sequence[str], tactic_names: Sequence[str],
-                       agent_names: Sequence[str], opponent_names: Sequence[str]) -> Path:
+                       agent_names: Sequence[str], opponent_names: Sequence[str],
+                       title: str = "") -> Path:
     """Which stratagem each of our agents is in, and which tactic each opponent plays, over time.
 
     stratagem: (T, agents) stratagem index per step; tactic: (T, opponents) tactic index.
+    Stratagem s and tactic s share a colour (C_s is the response to E_s).
     """
-    # one extra step so that the last step's band has a width
-    stratagem = np.vstack([stratagem, stratagem[-1:]])
-    tactic = np.vstack([tactic, tactic[-1:]])
-    t = np.arange(stratagem.shape[0])
     n_a, n_o = stratagem.shape[1], tactic.shape[1]
-    fig, axes = plt.subplots(n_a + n_o, 1, figsize=(9, 0.75 * (n_a + n_o) + 1.2), sharex=True)
-    axes = np.atleast_1d(axes)
-    for k in range(n_a):
-        ax = axes[k]
-        for s in range(len(stratagem_names)):
-            on = stratagem[:, k] == s
-            ax.fill_between(t, 0, 1, where=on, step="post", color=PALETTE[s % len(PALETTE)],
-                            alpha=0.85, linewidth=0)
-        ax.set_yticks([])
-        ax.set_ylabel(agent_names[k], rotation=0, ha="right", va="center", fontsize=8)
-    for k in range(n_o):
-        ax = axes[n_a + k]
-        for s in range(len(tactic_names)):
-            on = tactic[:, k] == s
-            ax.fill_between(t, 0, 1, where=on, step="post", color=PALETTE[s % len(PALETTE)],
-                            alpha=0.45, linewidth=0, hatch="//")
-        ax.set_yticks([])
-        ax.set_ylabel(opponent_names[k], rotation=0, ha="right", va="center", fontsize=8)
+    fig, ax = plt.subplots(figsize=(9, 0.45 * (n_a + n_o) + 1.6))
+    rows = [(agent_names[k], stratagem[:, k], False) for k in range(n_a)]
+    rows += [(opponent_names[k], tactic[:, k], True) for k in range(n_o)]
+    for r, (_, values, hatched) in enumerate(rows):
+        y = len(rows) - 1 - r
+        for start, length, v in _segments(values):
+            ax.broken_barh([(start, length)], (y - 0.38, 0.76),
+                           facecolors=PALETTE[v % len(PALETTE)], alpha=0.5 if hatched else 0.9,
+                           hatch="//" if hatched else None, edgecolor="white")
+    ax.set_yticks(range(len(rows)), [name for name, _, _ in reversed(rows)])
+    ax.axhline(n_o - 0.5, color="black", lw=0.8)
+    ax.set_xlim(0, stratagem.shape[0])
+    ax.set_xlabel("primitive step")
     for s, name in enumerate(stratagem_names):
-        axes[0].plot([], [], "s", color=PALETTE[s % len(PALETTE)],
-                     label=f"{name} / {tactic_names[s] if s < len(tactic_names) else ''}")
-    axes[0].legend(ncol=len(stratagem_names), fontsize=7, loc="lower left",
-                   bbox_to_anchor=(0, 1.02), title="our stratagem (solid) / opponent tactic (hatched)",
-                   title_fontsize=7)
-    axes[-1].set_xlabel("primitive step")
+        other = tactic_names[s] if s < len(tactic_names) else ""
+        ax.plot([], [], "s", color=PALETTE[s % len(PALETTE)], label=f"{name} / {other}")
+    ax.legend(ncol=len(stratagem_names), fontsize=7, loc="lower left", bbox_to_anchor=(0, 1.01),
+              title="our robots: stratagem (solid)   opponents: team tactic (hatched)",
+              title_fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=9, y=0.99)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

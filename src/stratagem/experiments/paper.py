@@ -254,6 +254,7 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
         "theorem1_gap_eps1": bounds.theorem1_gap(1.0, m, config.delta),
         "h_inter_controller_weights": bounds.inter_controller_weights(
             config.team_size, 4, config.stratagem.n_nodes),
+        "m_for_gap_0.1_eps0": bounds.min_weights_for_gap(0.1, 0.0, config.delta),
         "measured_training_mean": train_mean, "measured_unseen_mean": unseen_mean,
         "measured_gap_rescaled": gap,
     }
@@ -278,14 +279,17 @@ def _replay(controller: Controller, domain, run_dir: Path, config: ReproduceConf
     from stratagem.engine import trace
     from stratagem.plots import stratagem_timeline
 
-    # show, among the first 50 episodes, the one with the most opponent switches
-    # (ties: the longest), since that is where detecting a switch matters
+    # show, among the first 50 episodes, one where the opponents switch and our
+    # robots switch stratagem (else one of the two), the longest such: that is
+    # where detecting a switch shows
     chosen, score = None, None
     for episode in range(50):
         tr = trace(domain, controller, seed=config.seed, episode=episode)
         tactic = np.array([decode_snapshot(domain, row).team_tactic for row in tr.snapshots[:-1]])
-        switches = int((tactic[1:] != tactic[:-1]).sum())
-        key = (switches, len(tr.rewards))
+        ours = stratagem_of(controller, tr.nodes)
+        switches = int((tactic[1:] != tactic[:-1]).sum() + (ours[1:] != ours[:-1]).sum())
+        theirs = int((tactic[1:] != tactic[:-1]).sum())
+        key = (min(theirs, 1) + min(switches - theirs, 1), len(tr.rewards))
         if score is None or key > score:
             chosen, score = (tr, tactic, episode), key
     tr, tactic, episode = chosen
@@ -293,7 +297,8 @@ def _replay(controller: Controller, domain, run_dir: Path, config: ReproduceConf
     path = stratagem_timeline(
         owner, tactic, run_dir / "replay_stratagems.png", list(controller.stratagem_names),
         list(TACTIC_NAMES), list(domain.agent_names),
-        [f"red{i + 1}" for i in range(tactic.shape[1])])
+        [f"red{i + 1}" for i in range(tactic.shape[1])],
+        title=f"C(w-hat) against E(u), episode {episode}: return {tr.total:.0f}")
     gif = None
     try:
         from stratagem.domains.ctf.render import render_gif
@@ -331,6 +336,15 @@ def _write_report(run_dir, config, table2, table3, theory, checks, replay, secon
         "## Table 3: good-for-one C(w) against good-for-all C(w-hat) on unseen switching weights",
         "",
         table3.to_markdown(),
+        "Paired difference C(w-hat) - C(w), episode by episode (both rows see the same "
+        "episodes' random streams):",
+        "",
+        "| | " + " | ".join(table3.cols) + " |",
+        "|---|" + "---|" * len(table3.cols),
+        "| difference | " + " | ".join(
+            f"{m:+.2f} ± {e:.2f}" for m, e in zip(*table3.paired_difference(1, 0), strict=True))
+        + " |",
+        "",
         "![Table 3 heatmap](table3_heatmap.png)",
         "",
         "## Figure 3: learning curves of the stratagems",
@@ -358,8 +372,12 @@ def _write_report(run_dir, config, table2, table3, theory, checks, replay, secon
         f"| C(w-hat) mean on the unseen u | {theory['measured_unseen_mean']:.2f} |",
         f"| measured gap, rescaled (training - unseen) | {theory['measured_gap_rescaled']:.4f} |",
         "",
+        f"| m needed for a Theorem 1 gap of 0.1 (eps = 0) | {theory['m_for_gap_0.1_eps0']} |",
+        "",
         "eps bounds D_KL(q || p) of Assumption 1, which cannot be measured; the bound is shown "
-        "for eps = 0 and 1.",
+        "for eps = 0 and 1. On [0, 1]-rescaled returns a gap above 1 says nothing: with the m "
+        "used here the guarantee is vacuous, and the row above gives the m at which it starts "
+        "to bite. The measured gap is what the bound is about.",
         "",
         "## Replay: which stratagem each robot is in, and the opponents' tactics",
         "",
