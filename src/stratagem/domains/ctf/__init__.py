@@ -52,6 +52,7 @@ from stratagem.domains.ctf.domain import (
     make_domain,
     obs_bits,
     obs_names,
+    param_tables,
     reward_range,
     sample_switching_weights,
     scripted_controller,
@@ -72,6 +73,6 @@ __all__ = [
     "CONDITIONS", "CTFConfig", "CTFSnapshot", "MODULE", "OBS_BITS", "SELECTORS", "TACTICS",
     "TEAM_TACTICS", "Tactic", "TacticState", "compile_tactics", "decode_snapshot",
     "episode_outcome", "macro_action_names", "make_domain", "obs_bits", "obs_names",
-    "reward_range", "sample_switching_weights", "scripted_controller", "validate_switching",
+    "param_tables", "reward_range", "sample_switching_weights", "scripted_controller", "validate_switching",
     "with_switching",
 ]

@@ -37,6 +37,11 @@ team "own" is blue, so the relative index is the absolute one):
 enemy back-row point), then Tag. An opponent's tactic may also emit a
 *selector* (index ``>= n_macro``) that resolves to a macro-action at run time
 (``SEL_*`` below). See ``tactics.py`` for the tactic tables.
+
+Speed: an array that crosses a call boundary costs two atomic reference-count
+updates in numba, which dominated the step time. So ``params`` is two flat
+arrays (floats ``pf``, ints ``pi``) whose blocks are found through offsets in
+``pi``'s header, the state is three arrays, and the helpers are inlined.
 """
 
 from __future__ import annotations
@@ -44,58 +49,61 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from stratagem.engine.rng import categorical_cdf, randint, uniform
+from stratagem.engine.rng import randint, uniform
 
-# --- params layout (the tuple built by domain.build_params) ------------------------------
-# params = (pf, pi, pts, sentry, pincer, back, lookout, safe, home, role,
-#           tac_cdf, tac_fixed, tac_end, tac_int, tac_zone, team_tac, u_cdf, u_det, init_tac)
-#   pf:       (N_PF,) float64 scalars, PF_* below
-#   pi:       (N_PI,) int64 scalars, PI_* below
-#   pts:      (2, 2K, 2) float64 team-relative point coordinates (own points first)
-#   sentry:   (5, 3) int64 own point indices of each Sentry loop
-#   pincer:   (B, 4) int64 team-relative points: 3 approaches and the enemy back-row target
-#   back:     (B,) int64 own indices of the back-row points (flag candidates)
-#   lookout:  (B,) int64 team-relative enemy point from which candidate b is in sight
-#   safe:     (n_safe,) int64 own points deep enough to retreat to
-#   home:     (R, 2) float64 start / respawn position of every robot (blue first)
-#   role:     (R,) int64 role index of every robot in its team (Pincer approach)
-#   tac_cdf:  (T, Q, C) float64 cumulative choice distribution of each tactic state
-#   tac_fixed:(T, Q) int64 the choice of a deterministic state, else -1
-#   tac_end:  (T, Q, J, 3) int64 rules (condition, negate, next state) on macro end; -1 pads
-#   tac_int:  (T, Q, I, 3) int64 interrupt rules, checked every primitive step
-#   tac_zone: (T, 2) float64 x-interval a tactic guards
-#   team_tac: (S, m) int64 individual tactic of each opponent in team tactic s
-#   u_cdf:    (m, S, S) float64 cumulative switching weights
-#   u_det:    (m, S) int64 the next team tactic where a row is one-hot, else -1
-#   init_tac: (m,) int64 team tactic each opponent starts in (-1: uniform per episode)
-PF_SPEED = 0
+# --- params = (pf, pi): two flat arrays ----------------------------------------------------
+# pf (float64) header:
+PF_SPEED = 0  # distance per step
 PF_TAG2 = 1  # squared ranges
 PF_FAR2 = 2
 PF_CLOSE2 = 3
 PF_ALLY2 = 4
 PF_SIGHT2 = 5
 PF_CAP2 = 6
-PF_NOISE = 7
+PF_NOISE = 7  # flip probability of bits b-f
 PF_STEP_COST = 8
 PF_TAG_REWARD = 9
 PF_TAGGED_PENALTY = 10
 PF_CAPTURE_REWARD = 11
 PF_CAPTURED_PENALTY = 12
-PF_WIDTH = 13
-N_PF = 14
-
-PI_N_BLUE = 0
-PI_N_RED = 1
+N_PF = 13
+# pi (int64) header: sizes, then the offsets of the blocks (shapes use the sizes).
+PI_N_BLUE = 0  # n: our robots (robots 0..n-1)
+PI_N_RED = 1  # m: opponents (robots n..n+m-1)
 PI_OUT_STEPS = 2
 PI_TAG_STEPS = 3
-PI_K = 4  # vantage points per territory
-PI_N_SENTRY = 5
-PI_N_BACK = 6
-PI_N_MACRO = 7
-N_PI = 8
+PI_K = 4  # K: vantage points per territory
+PI_N_SENTRY = 5  # L: Sentry loops
+PI_N_BACK = 6  # B: flag candidates (back-row points) per territory
+PI_N_MACRO = 7  # macro-actions: 2K Moves, L Sentries, B Pincers, Tag (last)
+PI_N_SAFE = 8  # own points deep enough to retreat to
+PI_N_TACTICS = 9  # T: individual tactics
+PI_N_STATES = 10  # Q: states per tactic table (padded)
+PI_N_CHOICES = 11  # C: macro-actions then selectors
+PI_N_END = 12  # J: on-end rules per state (padded)
+PI_N_INT = 13  # I: interrupt rules per state (padded)
+PI_N_TEAM = 14  # S: team tactics
+PO_PTS = 15  # pf block (2, 2K, 2): team-relative point coordinates, own points first
+PO_HOME = 16  # pf block (R, 2): start / respawn position of every robot
+PO_CDF = 17  # pf block (T, Q, C): cumulative choice distribution of each tactic state
+PO_ZONE = 18  # pf block (T, 2): x-interval each tactic guards
+PO_UCDF = 19  # pf block (m, S, S): cumulative switching weights u
+PO_SENTRY = 20  # pi block (L, 3): own points of each Sentry loop
+PO_PINCER = 21  # pi block (B, 4): 3 enemy approach points and the enemy back-row target
+PO_BACK = 22  # pi block (B,): own indices of the back-row points
+PO_LOOKOUT = 23  # pi block (B,): team-relative enemy point that sees candidate b
+PO_SAFE = 24  # pi block (n_safe,): own points at least retreat_depth deep
+PO_ROLE = 25  # pi block (R,): role index of each robot in its team
+PO_FIXED = 26  # pi block (T, Q): the choice of a deterministic state, else -1
+PO_END = 27  # pi block (T, Q, J, 3): (condition, negate, next state) on macro end, -1 pads
+PO_INT = 28  # pi block (T, Q, I, 3): interrupts, checked every primitive step
+PO_TEAM = 29  # pi block (S, m): individual tactic of each opponent in team tactic s
+PO_UDET = 30  # pi block (m, S): next team tactic where a row of u is one-hot, else -1
+PO_INIT = 31  # pi block (m,): team tactic each opponent starts in (-1: uniform per episode)
+N_PI = 32
 
-# --- state layout (the tuple made by make_state) -----------------------------------------
-# state = (ist (R, N_I) int64, fst (R, N_F) float64, g (N_G,) int64, d2 (n_blue, n_red) float64)
+# --- state = (ist, fst, g) -----------------------------------------------------------------
+# ist (R, N_I) int64 per robot:
 I_ACT = 0  # current macro-action (team-relative index; -1 before our first choice)
 I_PHASE = 1  # leg of a Move / Sentry / Pincer
 I_ELAPSED = 2  # active steps spent in the macro-action
@@ -106,22 +114,22 @@ I_TACTIC = 6  # opponents: individual tactic index
 I_TEAMTAC = 7  # opponents: team tactic index s
 I_FSM = 8  # opponents: state of the tactic's table
 I_NEEDDEC = 9  # opponents: the macro-action ended, decide at the next step
-I_CAND = 10  # bit mask of enemy flag candidates not yet ruled out
-I_KNOWN = 11  # enemy flag candidate known to hold the flag, or -1
+I_CAND = 10  # opponents: bit mask of enemy flag candidates not yet ruled out
+I_KNOWN = 11  # opponents: enemy flag candidate known to hold the flag, or -1
 I_DONE = 12  # the macro-action ended this step
 I_TAGGED = 13  # tagged this step
 I_SENSE = 14  # condition bits (C_*) after the last step
 I_FROZEN = 15  # out of action during this step
 N_I = 16
-
+# fst (R, N_F + max(n, m)) float64 per robot:
 F_X = 0
 F_Y = 1
 F_TX = 2  # Tag pursuit point of this step
 F_TY = 3
-F_TAGX = 4  # where the robot was tagged (this step)
+F_TAGX = 4  # where the robot was tagged (valid where tagged)
 F_TAGY = 5
-N_F = 6
-
+N_F = 6  # then one column per opposing robot: squared distance to it after the last step
+# g (N_G,) int64 globals:
 G_T = 0  # primitive steps taken
 G_FLAG_BLUE = 1  # back-row index of blue's flag
 G_FLAG_RED = 2  # back-row index of red's flag
@@ -131,9 +139,9 @@ G_TAGS_BLUE = 5  # tags made by blue this step
 G_TAGS_RED = 6  # tags made by red this step
 N_G = 7
 
-# --- snapshot layout ---------------------------------------------------------------------
-SNAP_HEADER = N_G  # t, flag_blue, flag_red, cap_blue, cap_red, tags_blue, tags_red
-SNAP_ROBOT = 10  # x, y, act, out, tagged, tag_x, tag_y, team_tactic, tactic, fsm_state
+# --- snapshot layout -----------------------------------------------------------------------
+SNAP_HEADER = N_G  # the globals G_*
+SNAP_ROBOT = 10  # per robot: x, y, act, out, tagged, tag_x, tag_y, team_tactic, tactic, fsm
 
 # --- conditions (bits of I_SENSE) a tactic can test ----------------------------------------
 C_ALWAYS = 0
@@ -169,47 +177,71 @@ N_OBS_BITS = 6
 
 _EPS = 1e-9
 
+# Everything but make_state is compiled without numba's reference counting (``_nrt=False``):
+# these functions never allocate, and an array argument would otherwise cost two atomic
+# updates per call, which took ~40% of the step time (the engine keeps the references).
+_jit = njit(cache=True, _nrt=False)
+
 
 @njit(cache=True)
 def make_state(params):
-    """One episode's state: per-robot ints and floats, globals, cross-team distances."""
+    """One episode's state: per-robot ints, per-robot floats, globals."""
     pi = params[1]
-    n_robots = pi[PI_N_BLUE] + pi[PI_N_RED]
+    n, m = pi[PI_N_BLUE], pi[PI_N_RED]
     return (
-        np.zeros((n_robots, N_I), dtype=np.int64),
-        np.zeros((n_robots, N_F), dtype=np.float64),
+        np.zeros((n + m, N_I), dtype=np.int64),
+        np.zeros((n + m, N_F + max(n, m)), dtype=np.float64),
         np.zeros(N_G, dtype=np.int64),
-        np.zeros((pi[PI_N_BLUE], pi[PI_N_RED]), dtype=np.float64),
     )
 
 
-@njit(cache=True)
-def _pair_d2(state, n_blue, r, o):
-    """Squared distance between robots r and o of opposite teams."""
-    if r < n_blue:
-        return state[3][r, o - n_blue]
-    return state[3][o, r - n_blue]
+# --- small accessors (inlined) ---------------------------------------------------------------
 
 
-@njit(cache=True)
-def _waypoint(params, team, act, phase, role):
+@_jit
+def _pt(pf, pi, team, p):
+    """(x, y) of team-relative point p for ``team``."""
+    o = pi[PO_PTS] + (team * 2 * pi[PI_K] + p) * 2
+    return pf[o], pf[o + 1]
+
+
+@_jit
+def _d2_to(pf, pi, team, p, x, y):
+    """Squared distance from (x, y) to team-relative point p of ``team``."""
+    px, py = _pt(pf, pi, team, p)
+    return (px - x) * (px - x) + (py - y) * (py - y)
+
+
+@_jit
+def _draw_cdf(rng, pf, lo, n):
+    """An index drawn from the cumulative distribution ``pf[lo:lo + n]``."""
+    u = uniform(rng) * pf[lo + n - 1]
+    for j in range(n - 1):
+        if u < pf[lo + j]:
+            return j
+    return n - 1
+
+
+@_jit
+def _waypoint(pf, pi, team, act, phase, role):
     """(x, y, last_phase) of leg ``phase`` of a Move / Sentry / Pincer macro-action."""
-    pi, pts, sentry, pincer = params[1], params[2], params[3], params[4]
-    n_pts = 2 * pi[PI_K]
-    if act < n_pts:
+    k2 = 2 * pi[PI_K]
+    n_sentry = pi[PI_N_SENTRY]
+    if act < k2:
         p = act
         last = 0
-    elif act < n_pts + pi[PI_N_SENTRY]:
-        p = sentry[act - n_pts, phase % 3]
+    elif act < k2 + n_sentry:
+        p = pi[pi[PO_SENTRY] + (act - k2) * 3 + phase % 3]
         last = 3
     else:
-        b = act - n_pts - pi[PI_N_SENTRY]
-        p = pincer[b, role % 3] if phase == 0 else pincer[b, 3]
+        col = role % 3 if phase == 0 else 3
+        p = pi[pi[PO_PINCER] + (act - k2 - n_sentry) * 4 + col]
         last = 1
-    return pts[team, p, 0], pts[team, p, 1], last
+    x, y = _pt(pf, pi, team, p)
+    return x, y, last
 
 
-@njit(cache=True)
+@_jit
 def _begin(ist, r, act):
     """Start macro-action ``act`` for robot r."""
     ist[r, I_ACT] = act
@@ -220,31 +252,29 @@ def _begin(ist, r, act):
     ist[r, I_DONE] = 0
 
 
-@njit(cache=True)
-def _nearest_own_point(params, team, x, y, min_depth):
-    """Own point (team-relative index) nearest to (x, y) at least ``min_depth`` deep."""
-    pts = params[2]
-    best = -1
-    best_d2 = 1e300
-    for p in range(params[1][PI_K]):
-        if abs(pts[team, p, 1]) + _EPS < min_depth:
-            continue
-        dx = pts[team, p, 0] - x
-        dy = pts[team, p, 1] - y
-        d2 = dx * dx + dy * dy
-        if d2 < best_d2:
-            best_d2 = d2
-            best = p
-    return best
+@_jit
+def _next_state(pi, block, n_rules, tac, q, sense):
+    """Target state of the first rule of ``tac``'s state q whose condition holds, or -1."""
+    o = pi[block] + (tac * pi[PI_N_STATES] + q) * n_rules * 3
+    for i in range(n_rules):
+        cond = pi[o + 3 * i]
+        if cond < 0:
+            return -1
+        v = (sense >> cond) & 1
+        if (v == 0) if pi[o + 3 * i + 1] != 0 else (v == 1):
+            return pi[o + 3 * i + 2]
+    return -1
 
 
-@njit(cache=True)
+# --- the opponents' tactics ------------------------------------------------------------------
+
+
+@_jit
 def _random_candidate(mask, n_back, rng):
-    """A uniformly drawn set bit of ``mask`` (all candidates if it is empty)."""
+    """A uniformly drawn set bit of ``mask`` (any candidate if it is empty)."""
     count = 0
     for b in range(n_back):
-        if (mask >> b) & 1:
-            count += 1
+        count += (mask >> b) & 1
     if count == 0:
         return randint(rng, n_back)
     pick = randint(rng, count)
@@ -256,164 +286,129 @@ def _random_candidate(mask, n_back, rng):
     return 0
 
 
-@njit(cache=True)
-def _select(params, state, r, sel, rng):
+@_jit
+def _select(pf, pi, ist, fst, r, sel, rng):
     """The macro-action a selector resolves to for robot r."""
-    pf, pi, pts, lookout, safe = params[0], params[1], params[2], params[6], params[7]
-    ist, fst = state[0], state[1]
     team = 0 if r < pi[PI_N_BLUE] else 1
     k = pi[PI_K]
     n_back = pi[PI_N_BACK]
+    pincer0 = 2 * k + pi[PI_N_SENTRY]
     x, y = fst[r, F_X], fst[r, F_Y]
     if sel == SEL_LOOKOUT:
         b = ist[r, I_KNOWN]
         if b < 0:
             b = _random_candidate(ist[r, I_CAND], n_back, rng)
-        return lookout[b]
+        return pi[pi[PO_LOOKOUT] + b]
     if sel == SEL_ATTACK:
         b = ist[r, I_KNOWN]
         if b < 0:
-            b = _random_candidate(ist[r, I_CAND], n_back, rng)
-            return 2 * k + pi[PI_N_SENTRY] + b
-        p = k + params[5][b]
-        dx = pts[team, p, 0] - x
-        dy = pts[team, p, 1] - y
-        if dx * dx + dy * dy <= pf[PF_SIGHT2] + _EPS:
+            return pincer0 + _random_candidate(ist[r, I_CAND], n_back, rng)
+        p = k + pi[pi[PO_BACK] + b]
+        if _d2_to(pf, pi, team, p, x, y) <= pf[PF_SIGHT2] + _EPS:
             return p
-        return 2 * k + pi[PI_N_SENTRY] + b
+        return pincer0 + b
     if sel == SEL_RETREAT:
-        best = -1
-        best_d2 = 1e300
-        for i in range(safe.shape[0]):
-            p = safe[i]
-            dx = pts[team, p, 0] - x
-            dy = pts[team, p, 1] - y
-            d2 = dx * dx + dy * dy
-            if d2 < best_d2:
-                best_d2 = d2
-                best = p
-        return best
-    return _nearest_own_point(params, team, x, y, 0.0)
+        lo, n = pi[PO_SAFE], pi[PI_N_SAFE]
+    else:  # SEL_HOLD: any own vantage point
+        lo, n = -1, k
+    best = 0
+    best_d2 = 1e300
+    for i in range(n):
+        p = pi[lo + i] if lo >= 0 else i
+        d2 = _d2_to(pf, pi, team, p, x, y)
+        if d2 < best_d2:
+            best_d2 = d2
+            best = p
+    return best
 
 
-@njit(cache=True)
-def _choose(params, state, r, rng):
+@_jit
+def _choose(pf, pi, ist, fst, r, rng):
     """Start the macro-action of opponent r's current tactic state."""
-    tac_cdf, tac_fixed = params[10], params[11]
-    ist = state[0]
     tac = ist[r, I_TACTIC]
     q = ist[r, I_FSM]
-    c = tac_fixed[tac, q]
+    row = tac * pi[PI_N_STATES] + q
+    c = pi[pi[PO_FIXED] + row]
     if c < 0:
-        c = categorical_cdf(rng, tac_cdf[tac, q])
-    n_macro = params[1][PI_N_MACRO]
-    if c >= n_macro:
-        c = _select(params, state, r, c - n_macro, rng)
+        n_c = pi[PI_N_CHOICES]
+        c = _draw_cdf(rng, pf, pi[PO_CDF] + row * n_c, n_c)
+    if c >= pi[PI_N_MACRO]:
+        c = _select(pf, pi, ist, fst, r, c - pi[PI_N_MACRO], rng)
     _begin(ist, r, c)
 
 
-@njit(cache=True)
-def _rule_holds(sense, cond, negate):
-    """Whether condition ``cond`` (negated if asked) holds in the bits ``sense``."""
-    v = (sense >> cond) & 1
-    return (v == 0) if negate else (v == 1)
+@_jit
+def _switch(pf, pi, ist, r, j, rng):
+    """Opponent j (robot r) at a decision point draws its next team tactic from u[j, s, :].
 
-
-@njit(cache=True)
-def _decide(params, state, r, j, rng):
-    """Opponent j (robot r) at a decision point: maybe switch tactic, then pick a macro-action."""
-    team_tac, u_cdf, u_det, tac_end = params[15], params[16], params[17], params[12]
-    ist = state[0]
+    Returns True when its individual tactic changed (its table then restarts)."""
+    n_s = pi[PI_N_TEAM]
     s = ist[r, I_TEAMTAC]
-    s_next = u_det[j, s]
+    s_next = pi[pi[PO_UDET] + j * n_s + s]
     if s_next < 0:
-        s_next = categorical_cdf(rng, u_cdf[j, s])
-    restart = False
-    if s_next != s:
-        ist[r, I_TEAMTAC] = s_next
-        tac = team_tac[s_next, j]
-        if tac != ist[r, I_TACTIC]:
-            ist[r, I_TACTIC] = tac
-            ist[r, I_FSM] = 0
-            restart = True
-    if not restart:
-        tac = ist[r, I_TACTIC]
-        q = ist[r, I_FSM]
-        sense = ist[r, I_SENSE]
-        for i in range(tac_end.shape[2]):
-            cond = tac_end[tac, q, i, 0]
-            if cond < 0:
-                break
-            if _rule_holds(sense, cond, tac_end[tac, q, i, 1] != 0):
-                ist[r, I_FSM] = tac_end[tac, q, i, 2]
-                break
-    _choose(params, state, r, rng)
+        s_next = _draw_cdf(rng, pf, pi[PO_UCDF] + (j * n_s + s) * n_s, n_s)
+    if s_next == s:
+        return False
+    ist[r, I_TEAMTAC] = s_next
+    tac = pi[pi[PO_TEAM] + s_next * pi[PI_N_RED] + j]
+    if tac == ist[r, I_TACTIC]:
+        return False
+    ist[r, I_TACTIC] = tac
+    ist[r, I_FSM] = 0
+    return True
 
 
-@njit(cache=True)
-def _interrupt(params, state, r, rng):
-    """Check opponent r's interrupts; the first that holds restarts it in its target state."""
-    tac_int = params[13]
-    ist = state[0]
-    tac = ist[r, I_TACTIC]
-    q = ist[r, I_FSM]
-    sense = ist[r, I_SENSE]
-    for i in range(tac_int.shape[2]):
-        cond = tac_int[tac, q, i, 0]
-        if cond < 0:
-            return
-        nxt = tac_int[tac, q, i, 2]
-        if nxt != q and _rule_holds(sense, cond, tac_int[tac, q, i, 1] != 0):
-            ist[r, I_FSM] = nxt
-            _choose(params, state, r, rng)
-            return
+# --- sensing -------------------------------------------------------------------------------
 
 
-@njit(cache=True)
-def _sense(params, state):
+@_jit
+def _sense(pf, pi, ist, fst, g):
     """Distances, condition bits and flag knowledge of every robot after a step."""
-    pf, pi, pts, back, tac_zone = params[0], params[1], params[2], params[5], params[14]
-    ist, fst, g, d2m = state
     n_blue = pi[PI_N_BLUE]
     n_robots = n_blue + pi[PI_N_RED]
     k = pi[PI_K]
     n_back = pi[PI_N_BACK]
-    n_pincer0 = 2 * k + pi[PI_N_SENTRY]
+    pincer0 = 2 * k + pi[PI_N_SENTRY]
     close2, far2, ally2, sight2 = pf[PF_CLOSE2], pf[PF_FAR2], pf[PF_ALLY2], pf[PF_SIGHT2]
+    o_back = pi[PO_BACK]
+    o_zone = pi[PO_ZONE]
     for b in range(n_blue):
         for o in range(n_blue, n_robots):
             dx = fst[b, F_X] - fst[o, F_X]
             dy = fst[b, F_Y] - fst[o, F_Y]
-            d2m[b, o - n_blue] = dx * dx + dy * dy
+            d2 = dx * dx + dy * dy
+            fst[b, N_F + o - n_blue] = d2
+            fst[o, N_F + b] = d2
     for r in range(n_robots):
-        team = 0 if r < n_blue else 1
-        side = -1.0 if team == 0 else 1.0  # own territory: side * y > 0
+        blue = r < n_blue
+        team = 0 if blue else 1
         x = fst[r, F_X]
         y = fst[r, F_Y]
+        own_y = -y if blue else y  # > 0 in own territory
         bits = 1 << C_ALWAYS
-        if side * y > 0:
+        if own_y > 0:
             bits |= 1 << C_IN_OWN
-        elif side * y < 0:
+        elif own_y < 0:
             bits |= 1 << C_IN_ENEMY
         if ist[r, I_OUT] > 0:
             bits |= 1 << C_OUT
-        if team == 0:
+        if blue:
             zlo, zhi = -1e300, 1e300
-            o_lo, o_hi = n_blue, n_robots
-            a_lo, a_hi = 0, n_blue
+            o_lo, o_hi, a_lo, a_hi = n_blue, n_robots, 0, n_blue
         else:
-            zlo, zhi = tac_zone[ist[r, I_TACTIC], 0], tac_zone[ist[r, I_TACTIC], 1]
-            o_lo, o_hi = 0, n_blue
-            a_lo, a_hi = n_blue, n_robots
+            zlo = pf[o_zone + 2 * ist[r, I_TACTIC]] - _EPS
+            zhi = pf[o_zone + 2 * ist[r, I_TACTIC] + 1] + _EPS
+            o_lo, o_hi, a_lo, a_hi = 0, n_blue, n_blue, n_robots
         for o in range(o_lo, o_hi):
-            d2 = _pair_d2(state, n_blue, r, o)
+            d2 = fst[r, N_F + o - o_lo]
             if d2 <= far2 + _EPS:
                 bits |= 1 << C_ENEMY_NEAR
                 if d2 <= close2 + _EPS:
                     bits |= 1 << C_ENEMY_CLOSE
-                if side * fst[o, F_Y] > 0:
+                oy = fst[o, F_Y]
+                if (oy < 0) if blue else (oy > 0):
                     bits |= 1 << C_INTRUDER
-                    if zlo - _EPS <= fst[o, F_X] <= zhi + _EPS:
+                    if zlo <= fst[o, F_X] <= zhi:
                         bits |= 1 << C_INTRUDER_IN_ZONE
         for a in range(a_lo, a_hi):
             if a == r:
@@ -423,24 +418,18 @@ def _sense(params, state):
             if dx * dx + dy * dy <= ally2 + _EPS:
                 bits |= 1 << C_ALLY_NEAR
             act = ist[a, I_ACT]
-            if n_pincer0 <= act < n_pincer0 + n_back and ist[a, I_OUT] == 0:
+            if pincer0 <= act < pincer0 + n_back and ist[a, I_OUT] == 0:
                 bits |= 1 << C_ALLY_PINCER
-        if (bits >> C_IN_ENEMY) & 1 and (bits >> C_ENEMY_CLOSE) & 1:
+        if own_y < 0 and (bits >> C_ENEMY_CLOSE) & 1:
             bits |= 1 << C_THREATENED
-        enemy_flag = g[G_FLAG_RED] if team == 0 else g[G_FLAG_BLUE]
-        p = k + back[enemy_flag]
-        dx = pts[team, p, 0] - x
-        dy = pts[team, p, 1] - y
-        if dx * dx + dy * dy <= sight2 + _EPS:
+        enemy_flag = g[G_FLAG_RED] if blue else g[G_FLAG_BLUE]
+        if _d2_to(pf, pi, team, k + pi[o_back + enemy_flag], x, y) <= sight2 + _EPS:
             bits |= 1 << C_FLAG_SEEN
-        if team == 1 and ist[r, I_KNOWN] < 0:
+        if not blue and ist[r, I_KNOWN] < 0:  # the opponents remember what they have seen
             cand = ist[r, I_CAND]
             for c in range(n_back):
                 if (cand >> c) & 1:
-                    q = k + back[c]
-                    dx = pts[team, q, 0] - x
-                    dy = pts[team, q, 1] - y
-                    if dx * dx + dy * dy <= sight2 + _EPS:
+                    if _d2_to(pf, pi, team, k + pi[o_back + c], x, y) <= sight2 + _EPS:
                         if c == enemy_flag:
                             ist[r, I_KNOWN] = c
                         else:
@@ -453,7 +442,7 @@ def _sense(params, state):
         if ist[r, I_KNOWN] >= 0:
             bits |= 1 << C_FLAG_KNOWN
         ist[r, I_SENSE] = bits
-        if team == 0:
+        if blue:
             acc = ist[r, I_ACC]
             acc |= ((bits >> C_FLAG_SEEN) & 1) << OBS_B
             acc |= ((bits >> C_ENEMY_CLOSE) & 1) << OBS_C
@@ -463,49 +452,47 @@ def _sense(params, state):
             ist[r, I_ACC] = acc
 
 
-@njit(cache=True)
+@_jit
 def reset(params, state, rng):
     """Draw both flags, put every robot on its start, start the opponents' tactics."""
-    pi, home, team_tac, init_tac = params[1], params[8], params[15], params[18]
-    ist, fst, g, _ = state
+    pf, pi = params
+    ist, fst, g = state
     n_blue = pi[PI_N_BLUE]
-    n_robots = n_blue + pi[PI_N_RED]
+    n_red = pi[PI_N_RED]
     n_back = pi[PI_N_BACK]
     ist[:, :] = 0
     fst[:, :] = 0.0
     g[:] = 0
     g[G_FLAG_BLUE] = randint(rng, n_back)
     g[G_FLAG_RED] = randint(rng, n_back)
-    for r in range(n_robots):
-        fst[r, F_X] = home[r, 0]
-        fst[r, F_Y] = home[r, 1]
+    o_home = pi[PO_HOME]
+    for r in range(n_blue + n_red):
+        fst[r, F_X] = pf[o_home + 2 * r]
+        fst[r, F_Y] = pf[o_home + 2 * r + 1]
         ist[r, I_ACT] = -1
         ist[r, I_TGT] = -1
         ist[r, I_KNOWN] = -1
         ist[r, I_CAND] = (1 << n_back) - 1
         ist[r, I_TEAMTAC] = -1
         ist[r, I_TACTIC] = -1
-    for j in range(n_robots - n_blue):
+    for j in range(n_red):
         r = n_blue + j
-        s = init_tac[j]
+        s = pi[pi[PO_INIT] + j]
         if s < 0:
-            s = randint(rng, team_tac.shape[0])
+            s = randint(rng, pi[PI_N_TEAM])
         ist[r, I_TEAMTAC] = s
-        ist[r, I_TACTIC] = team_tac[s, j]
-    _sense(params, state)
-    for j in range(n_robots - n_blue):
-        _choose(params, state, n_blue + j, rng)
+        ist[r, I_TACTIC] = pi[pi[PO_TEAM] + s * n_red + j]
+    _sense(pf, pi, ist, fst, g)
+    for r in range(n_blue, n_blue + n_red):
+        _choose(pf, pi, ist, fst, r, rng)
 
 
-@njit(cache=True)
-def _move(params, state, r, team):
-    """Move robot r one step along its macro-action; mark it done when it ends."""
-    pf, pi, role = params[0], params[1], params[9]
-    ist, fst = state[0], state[1]
-    speed = pf[PF_SPEED]
+@_jit
+def _move(pf, pi, ist, fst, r, team, tag_act, speed):
+    """Move robot r one step along its macro-action; mark it done when the action ends."""
     x, y = fst[r, F_X], fst[r, F_Y]
     act = ist[r, I_ACT]
-    if act == pi[PI_N_MACRO] - 1:  # Tag: towards this step's pursuit point
+    if act == tag_act:  # towards this step's pursuit point
         dx = fst[r, F_TX] - x
         dy = fst[r, F_TY] - y
         d2 = dx * dx + dy * dy
@@ -517,14 +504,15 @@ def _move(params, state, r, team):
             fst[r, F_X] = x + dx * f
             fst[r, F_Y] = y + dy * f
         return
+    role = pi[pi[PO_ROLE] + r]
     phase = ist[r, I_PHASE]
-    tx, ty, last = _waypoint(params, team, act, phase, role[r])
+    tx, ty, last = _waypoint(pf, pi, team, act, phase, role)
     dx = tx - x
     dy = ty - y
     d2 = dx * dx + dy * dy
     while d2 <= _EPS and phase < last:  # skip legs of length zero
         phase += 1
-        tx, ty, last = _waypoint(params, team, act, phase, role[r])
+        tx, ty, last = _waypoint(pf, pi, team, act, phase, role)
         dx = tx - x
         dy = ty - y
         d2 = dx * dx + dy * dy
@@ -542,11 +530,11 @@ def _move(params, state, r, team):
     ist[r, I_PHASE] = phase
 
 
-@njit(cache=True)
+@_jit
 def step(params, state, actions, started, obs, done, rng):
     """One primitive step of the game (see the module docstring for the order)."""
-    pf, pi, home, tac_zone = params[0], params[1], params[8], params[14]
-    ist, fst, g, _ = state
+    pf, pi = params
+    ist, fst, g = state
     n_blue = pi[PI_N_BLUE]
     n_robots = n_blue + pi[PI_N_RED]
     tag_act = pi[PI_N_MACRO] - 1
@@ -554,7 +542,7 @@ def step(params, state, actions, started, obs, done, rng):
     g[G_CAP_RED] = 0
     g[G_TAGS_BLUE] = 0
     g[G_TAGS_RED] = 0
-    # 1. our robots begin newly chosen macro-actions
+    # 1. our robots begin newly chosen macro-actions; out-of-action robots count down
     for r in range(n_blue):
         if started[r]:
             _begin(ist, r, actions[r])
@@ -566,36 +554,45 @@ def step(params, state, actions, started, obs, done, rng):
             ist[r, I_FROZEN] = 1
         else:
             ist[r, I_FROZEN] = 0
-    # 2. the opponents decide, then check their interrupts
+    # 2. the opponents decide (maybe switching tactic), then check their interrupts
+    n_end, n_int = pi[PI_N_END], pi[PI_N_INT]
     for r in range(n_blue, n_robots):
         if ist[r, I_NEEDDEC]:
             ist[r, I_NEEDDEC] = 0
-            _decide(params, state, r, r - n_blue, rng)
+            if not _switch(pf, pi, ist, r, r - n_blue, rng):
+                q = _next_state(pi, PO_END, n_end, ist[r, I_TACTIC], ist[r, I_FSM],
+                                ist[r, I_SENSE])
+                if q >= 0:
+                    ist[r, I_FSM] = q
+            _choose(pf, pi, ist, fst, r, rng)
         if not ist[r, I_FROZEN]:
-            _interrupt(params, state, r, rng)
+            q = _next_state(pi, PO_INT, n_int, ist[r, I_TACTIC], ist[r, I_FSM], ist[r, I_SENSE])
+            if q >= 0 and q != ist[r, I_FSM]:
+                ist[r, I_FSM] = q
+                _choose(pf, pi, ist, fst, r, rng)
     # 3. every active Tag picks its target (positions at the start of the step)
-    far2 = pf[PF_FAR2]
+    far2 = pf[PF_FAR2] + _EPS
+    o_zone = pi[PO_ZONE]
     for r in range(n_robots):
         if ist[r, I_FROZEN] or ist[r, I_ACT] != tag_act:
             continue
-        if r < n_blue:
-            side = -1.0
+        blue = r < n_blue
+        if blue:
             zlo, zhi = -1e300, 1e300
             o_lo, o_hi = n_blue, n_robots
         else:
-            side = 1.0
-            zlo, zhi = tac_zone[ist[r, I_TACTIC], 0], tac_zone[ist[r, I_TACTIC], 1]
+            zlo = pf[o_zone + 2 * ist[r, I_TACTIC]] - _EPS
+            zhi = pf[o_zone + 2 * ist[r, I_TACTIC] + 1] + _EPS
             o_lo, o_hi = 0, n_blue
         best = -1
-        best_d2 = far2 + _EPS
+        best_d2 = far2
         for o in range(o_lo, o_hi):
-            ox = fst[o, F_X]
-            if side * fst[o, F_Y] <= 0 or ox < zlo - _EPS or ox > zhi + _EPS:
-                continue
-            d2 = _pair_d2(state, n_blue, r, o)
-            if d2 <= best_d2:
-                best_d2 = d2
-                best = o
+            oy = fst[o, F_Y]
+            if ((oy < 0) if blue else (oy > 0)) and zlo <= fst[o, F_X] <= zhi:
+                d2 = fst[r, N_F + o - o_lo]
+                if d2 <= best_d2:
+                    best_d2 = d2
+                    best = o
         ist[r, I_TGT] = best
         if best < 0:
             ist[r, I_DONE] = 1  # no intruder left
@@ -603,28 +600,32 @@ def step(params, state, actions, started, obs, done, rng):
             fst[r, F_TX] = fst[best, F_X]
             fst[r, F_TY] = fst[best, F_Y]
     # 4. everyone moves at once
+    speed = pf[PF_SPEED]
     for r in range(n_robots):
         if not ist[r, I_FROZEN] and not ist[r, I_DONE]:
-            _move(params, state, r, 0 if r < n_blue else 1)
+            _move(pf, pi, ist, fst, r, 0 if r < n_blue else 1, tag_act, speed)
     # 5. catches
     reward = 0.0
-    tag2 = pf[PF_TAG2]
+    tag2 = pf[PF_TAG2] + _EPS
+    o_home = pi[PO_HOME]
     for r in range(n_robots):
         v = ist[r, I_TGT]
         if v < 0 or ist[r, I_FROZEN] or ist[r, I_TAGGED] or ist[r, I_ACT] != tag_act:
             continue
-        side = -1.0 if r < n_blue else 1.0
+        vy = fst[v, F_Y]
+        if ist[v, I_TAGGED] or not ((vy < 0) if r < n_blue else (vy > 0)):
+            continue
         dx = fst[r, F_X] - fst[v, F_X]
-        dy = fst[r, F_Y] - fst[v, F_Y]
-        if ist[v, I_TAGGED] or side * fst[v, F_Y] <= 0 or dx * dx + dy * dy > tag2 + _EPS:
+        dy = fst[r, F_Y] - vy
+        if dx * dx + dy * dy > tag2:
             continue
         ist[v, I_TAGGED] = 1
         ist[v, I_DONE] = 1
         ist[v, I_OUT] = pi[PI_OUT_STEPS]
         fst[v, F_TAGX] = fst[v, F_X]
-        fst[v, F_TAGY] = fst[v, F_Y]
-        fst[v, F_X] = home[v, 0]
-        fst[v, F_Y] = home[v, 1]
+        fst[v, F_TAGY] = vy
+        fst[v, F_X] = pf[o_home + 2 * v]
+        fst[v, F_Y] = pf[o_home + 2 * v + 1]
         ist[r, I_DONE] = 1
         if r < n_blue:
             g[G_TAGS_BLUE] += 1
@@ -632,37 +633,34 @@ def step(params, state, actions, started, obs, done, rng):
         else:
             g[G_TAGS_RED] += 1
             reward -= pf[PF_TAGGED_PENALTY]
+    # 6. Tag time limits and captures
     tag_steps = pi[PI_TAG_STEPS]
-    for r in range(n_robots):
-        if not ist[r, I_FROZEN]:
-            ist[r, I_ELAPSED] += 1
-            if ist[r, I_ACT] == tag_act and ist[r, I_ELAPSED] >= tag_steps:
-                ist[r, I_DONE] = 1
-    # 6. captures
-    pts, back = params[2], params[5]
+    cap2 = pf[PF_CAP2] + _EPS
     k = pi[PI_K]
-    cap2 = pf[PF_CAP2]
-    terminal = False
+    o_back = pi[PO_BACK]
+    flag_of_red = k + pi[o_back + g[G_FLAG_RED]]  # team-relative for blue
+    flag_of_blue = k + pi[o_back + g[G_FLAG_BLUE]]  # team-relative for red
     for r in range(n_robots):
         if ist[r, I_FROZEN] or ist[r, I_TAGGED]:
             continue
-        team = 0 if r < n_blue else 1
-        p = k + back[g[G_FLAG_RED] if team == 0 else g[G_FLAG_BLUE]]
-        dx = pts[team, p, 0] - fst[r, F_X]
-        dy = pts[team, p, 1] - fst[r, F_Y]
-        if dx * dx + dy * dy <= cap2 + _EPS:
-            terminal = True
-            if team == 0:
+        ist[r, I_ELAPSED] += 1
+        if ist[r, I_ACT] == tag_act and ist[r, I_ELAPSED] >= tag_steps:
+            ist[r, I_DONE] = 1
+        if r < n_blue:
+            if _d2_to(pf, pi, 0, flag_of_red, fst[r, F_X], fst[r, F_Y]) <= cap2:
                 g[G_CAP_BLUE] = 1
-            else:
-                g[G_CAP_RED] = 1
+        elif _d2_to(pf, pi, 1, flag_of_blue, fst[r, F_X], fst[r, F_Y]) <= cap2:
+            g[G_CAP_RED] = 1
+    terminal = False
     if g[G_CAP_BLUE]:
         reward += pf[PF_CAPTURE_REWARD]
+        terminal = True
     if g[G_CAP_RED]:
         reward -= pf[PF_CAPTURED_PENALTY]
+        terminal = True
     reward -= pf[PF_STEP_COST] * n_blue
     # 7. sensing, our macro-observations, the opponents' next decisions
-    _sense(params, state)
+    _sense(pf, pi, ist, fst, g)
     noise = pf[PF_NOISE]
     for r in range(n_blue):
         d = ist[r, I_DONE] != 0
@@ -683,10 +681,10 @@ def step(params, state, actions, started, obs, done, rng):
     return reward, terminal
 
 
-@njit(cache=True)
+@_jit
 def snapshot(params, state, out):
-    """Header (N_G values), then per robot: x, y, act, out, tagged, tag_x, tag_y, s, tactic, fsm."""
-    ist, fst, g, _ = state
+    """The globals, then per robot: x, y, act, out, tagged, tag_x, tag_y, s, tactic, fsm."""
+    ist, fst, g = state
     for i in range(N_G):
         out[i] = g[i]
     for r in range(ist.shape[0]):
