@@ -1,3 +1,100 @@
-"""stratagem: adversarial policy switching for decentralised asynchronous teams."""
+"""stratagem: adversarial policy switching for decentralised asynchronous teams.
+
+Hoang, Xiao, Sivakumar, Amato & How, *Near-Optimal Adversarial Policy Switching
+for Decentralized Asynchronous Multi-Agent Systems*, ICRA 2018. The entry points
+below are loaded on first use, so ``import stratagem.executor`` on a robot stays
+free of numba, scipy and matplotlib.
+
+Domains
+    load_problem     a tabular Dec-POMDP from a ``.dpomdp`` file or a shipped problem's name
+    ctf_domain       capture the flag against an opponent tactic (``ctf.make_domain``)
+    CTFConfig        every number of the capture-the-flag game (field, rules, rewards)
+Planning
+    GDiceConfig      the settings of a G-DICE run
+    train            G-DICE on a domain: the best joint controller (a stratagem)
+    fuse             stratagem fusion: one controller that switches between stratagems
+Evaluation
+    evaluate         one controller's mean return and standard error on fresh episodes
+    evaluate_matrix  every controller against every opponent (paper Tables 2-3)
+    simulate         raw batch simulation of controllers (the engine)
+    trace            one episode recorded step by step
+    render           a replay picture of one episode (``.gif`` or ``.png``)
+Controllers and robots
+    Controller       a deterministic joint finite-state controller
+    load_controller  read and validate a controller file (``stratagem.controller/1`` JSON)
+    save_controller  write a controller file atomically
+    AgentExecutor    one robot's controller: ``reset()``, ``act(observation)``
+    TeamExecutor     every agent's executor, for simulations and tests
+
+Example::
+
+    import stratagem
+
+    domain = stratagem.ctf_domain(opponent="E1")
+    result = stratagem.train(domain, stratagem.GDiceConfig(n_nodes=3, iterations=10))
+    stratagem.save_controller("vs-E1.json", result.controller)
+    print(stratagem.evaluate(domain, "vs-E1.json", episodes=500).mean[0])
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+# public name -> (module, attribute); imported on first access (PEP 562)
+_EXPORTS: dict[str, tuple[str, str]] = {
+    "load_problem": ("stratagem.api", "load_problem"),
+    "ctf_domain": ("stratagem.domains.ctf", "make_domain"),
+    "CTFConfig": ("stratagem.domains.ctf", "CTFConfig"),
+    "GDiceConfig": ("stratagem.gdice", "GDiceConfig"),
+    "train": ("stratagem.training", "train"),
+    "fuse": ("stratagem.fusion", "fuse"),
+    "evaluate": ("stratagem.api", "evaluate"),
+    "evaluate_matrix": ("stratagem.evaluation", "evaluate_matrix"),
+    "simulate": ("stratagem.engine", "simulate"),
+    "trace": ("stratagem.engine", "trace"),
+    "render": ("stratagem.api", "render"),
+    "Controller": ("stratagem.controller", "Controller"),
+    "load_controller": ("stratagem.controller_io", "load_controller"),
+    "save_controller": ("stratagem.controller_io", "save_controller"),
+    "AgentExecutor": ("stratagem.executor", "AgentExecutor"),
+    "TeamExecutor": ("stratagem.executor", "TeamExecutor"),
+}
+
+__all__ = [  # a literal list, so linters and IDEs read it (tests check it matches _EXPORTS)
+    "__version__",
+    "load_problem", "ctf_domain", "CTFConfig",
+    "GDiceConfig", "train", "fuse",
+    "evaluate", "evaluate_matrix", "simulate", "trace", "render",
+    "Controller", "load_controller", "save_controller", "AgentExecutor", "TeamExecutor",
+]
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module, attr = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'stratagem' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module), attr)
+    globals()[name] = value  # later lookups skip this hook
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs; never executed
+    from stratagem.api import evaluate, load_problem, render
+    from stratagem.controller import Controller
+    from stratagem.controller_io import load_controller, save_controller
+    from stratagem.domains.ctf import CTFConfig
+    from stratagem.domains.ctf import make_domain as ctf_domain
+    from stratagem.engine import simulate, trace
+    from stratagem.evaluation import evaluate_matrix
+    from stratagem.executor import AgentExecutor, TeamExecutor
+    from stratagem.fusion import fuse
+    from stratagem.gdice import GDiceConfig
+    from stratagem.training import train
