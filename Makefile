@@ -6,13 +6,13 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
-DEMO_DIR ?= runs/demo-dectiger
+DEMO_DIR ?= runs/demo
 
 .PHONY: help install demo test test-slow bench lint clean distclean
 
 help:
 	@echo "make install    create $(VENV) and install stratagem with all extras (editable)"
-	@echo "make demo       solve Dec-Tiger with G-DICE and print the result"
+	@echo "make demo       the paper's experiments, quick version (< 2 min): prints where the report is"
 	@echo "make test       the test suite (fast; slow tests excluded)"
 	@echo "make test-slow  only the slow tests"
 	@echo "make bench      the benchmarks (benchmarks/run_all.py)"
@@ -30,11 +30,11 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --disable-pip-version-check -e '.[all]'
 	@touch $@
 
+# Replaces $(DEMO_DIR) each time (stratagem itself never overwrites a run).
 demo: install
 	rm -rf $(DEMO_DIR)
-	$(BIN)/stratagem solve dectiger --nodes 5 --discount 0.9 --horizon 100 --iterations 100 \
-		--samples 100 --elites 5 --episodes 200 --crn --seed 0 --out $(DEMO_DIR)
-	$(BIN)/stratagem evaluate dectiger $(DEMO_DIR)/controller.json
+	$(BIN)/stratagem reproduce --quick --out $(DEMO_DIR)
+	@echo "demo report: $(DEMO_DIR)/report.md (tables, figures, replay and which of the paper's shapes held)"
 
 test: install
 	$(BIN)/python -m pytest -q

@@ -17,6 +17,10 @@ layout every command shares::
     controller.json the best controller found (stratagem.controller_io)
     result.json     the final numbers, also printed by ``--json``
 
+Commands add their own outputs (``learning_curve.png`` and, for fuse,
+``weights.json``; ``matrix.md/.csv`` and ``heatmap.png`` for evaluate-matrix;
+the report, tables, figures and sub-runs of reproduce); the README lists them.
+
 Resuming: ``open_for_resume`` reads ``config.toml`` back and ``reconcile``
 merges it with what the command line gave: an option that contradicts the
 stored value is an error (the run would no longer be the one it started as),
@@ -211,7 +215,9 @@ def read_toml(path: Path) -> dict[str, Any]:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as exc:
-        raise StratagemError(f"{path}: invalid TOML ({exc})") from None
+        from stratagem.configfile import toml_error
+
+        raise StratagemError(toml_error(exc, str(path))) from None
     except OSError as exc:
         raise StratagemError(f"cannot read {path}: {exc.strerror or exc}") from None
 
