@@ -1720,17 +1720,6 @@ def _reproduce_config(doc: Any, where: str):
         raise StratagemError(f"{where}: not a reproduce configuration ({exc})") from None
 
 
-def _check_reproduce_backend(args: argparse.Namespace) -> None:
-    """Refuse ``--backend ray`` now if ``paper.reproduce`` cannot take a backend."""
-    import inspect
-
-    from stratagem.experiments import paper
-
-    if args.backend == "ray" and "backend" not in inspect.signature(paper.reproduce).parameters:
-        raise ConfigError("--backend ray: this version of stratagem.experiments.paper.reproduce "
-                          "runs on local threads only; leave --backend out")
-
-
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """The paper's experiments: stratagems, fusion, Tables 2-3, Figures 3-4, Theorem 1, report."""
     import json as _json
@@ -1754,7 +1743,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         config = _reproduce_config(doc.get("experiment", {}), f"{run.config_path} [experiment]")
     threads = set_threads(args.threads)
     quiet = args.quiet or args.json
-    _check_reproduce_backend(args)
     with open_backend(args) as backend:
         run.ensure()
         run.write_config({"reproduce": {"quick": quick, "threads": threads,
@@ -1766,8 +1754,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                   f"{config.seeds} seeds, Tables 2-3; run directory {run.path}", flush=True)
         resume = f"{PROG} reproduce --resume {shlex.quote(str(run.path))}"
         try:
-            extra = {} if backend is None else {"backend": backend}
-            result = paper.reproduce(config, run.path, progress=not quiet, quick=quick, **extra)
+            result = paper.reproduce(config, run.path, progress=not quiet, quick=quick,
+                                     backend=backend)
         except (StratagemError, KeyboardInterrupt) as exc:
             from stratagem.training import Interrupted
 
@@ -1847,47 +1835,11 @@ def _read_matrix_csv(path: Path):
     return rows, cols, mean, se
 
 
-def _curve_runs(dirs: Sequence[Path]) -> list[list[float]]:
-    from stratagem import plots
-
-    runs = []
-    for d in dirs:
-        rows = plots.read_metrics(d / rundir.METRICS)
-        if rows:
-            runs.append([r["elite_mean"] for r in rows])
-    return runs
-
-
 def _plot_reproduce(run: Path, out: Path) -> list[Path]:
-    """Figures 3 and 4 from the sub-runs' metrics (as ``stratagem.experiments.paper`` draws them)."""
-    from stratagem import plots
-    from stratagem.experiments.paper import TACTIC_NAMES
+    """Figures 3 and 4 from the sub-runs' metrics (``stratagem.experiments.paper.figures``)."""
+    from stratagem.experiments.paper import figures
 
-    written = []
-    fig3 = {}
-    for d in sorted((run / "stratagems").glob("C*")):
-        m = re.fullmatch(r"C(\d+)", d.name)
-        j = int(m.group(1)) if m else 0
-        label = f"{d.name} vs {TACTIC_NAMES[j - 1]}" if 1 <= j <= len(TACTIC_NAMES) else d.name
-        runs = _curve_runs(sorted(d.glob("seed*")))
-        if runs:
-            fig3[label] = runs
-    if fig3:
-        written.append(plots.learning_curves(
-            fig3, out / "fig3_stratagems.png", panels=True,
-            title="Figure 3: stratagems, elite mean per G-DICE iteration",
-            ylabel="elite mean return"))
-    fig4 = {}
-    for key, label in (("known", "C(w) (known u)"), ("sampled", "C(w-hat) (sampled u)")):
-        runs = _curve_runs(sorted((run / "fusion" / key).glob("seed*")))
-        if runs:
-            fig4[label] = runs
-    if fig4:
-        written.append(plots.learning_curves(
-            fig4, out / "fig4_fusion.png",
-            title="Figure 4: fusion, elite mean per G-DICE iteration",
-            ylabel="elite mean return"))
-    return written
+    return figures(run, out)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

@@ -117,15 +117,21 @@ def heatmap(rows: Sequence[str], cols: Sequence[str], mean: np.ndarray, stderr: 
 
 
 def controller_graph(controller: Controller, agent: int, path: Path,
-                     max_obs_labels: int = 3) -> Path:
+                     max_obs_labels: int = 3, style: str = "auto") -> Path:
     """Draw one agent's FSC: nodes labelled with macro-actions, edges with observations.
 
     Edges between the same pair of nodes are merged; the label lists up to
     ``max_obs_labels`` observation names and then a count. A fused controller's
-    nodes are coloured by the stratagem they belong to.
+    nodes are coloured by the stratagem they belong to. A controller too big to
+    read as a graph (``style="auto"``: more than 8 nodes) is drawn as its
+    transition matrix instead (``controller_matrix``).
     """
     if not 0 <= agent < controller.n_agents:
         raise StratagemError(f"agent {agent} is not in [0, {controller.n_agents})")
+    if style not in ("auto", "graph", "matrix"):
+        raise StratagemError(f"style must be auto, graph or matrix, got {style!r}")
+    if style == "matrix" or (style == "auto" and controller.n_nodes > 8):
+        return controller_matrix(controller, agent, path)
     q = controller.n_nodes
     acts = controller.action_names[agent] if controller.action_names else ()
     obs = controller.obs_names[agent] if controller.obs_names else ()
@@ -138,10 +144,12 @@ def controller_graph(controller: Controller, agent: int, path: Path,
         for o in range(n_obs):
             v = int(controller.next[agent, u, o])
             edges.setdefault((u, v), []).append(obs[o] if obs else str(o))
+    if n_obs > 8:  # 64 CTF observations: names would pile up, counts stay readable
+        max_obs_labels = 0
     for (u, v), labels in edges.items():
         text = ", ".join(labels[:max_obs_labels])
         if len(labels) > max_obs_labels:
-            text += f" +{len(labels) - max_obs_labels}"
+            text = (text + f" +{len(labels) - max_obs_labels}") if text else f"{len(labels)} obs"
         if u == v:
             center = pos[u] * 1.25 if q > 1 else np.array([0, 0.25])
             ax.add_patch(plt.Circle(center, 0.12, fill=False, color="0.5"))
@@ -150,7 +158,7 @@ def controller_graph(controller: Controller, agent: int, path: Path,
         ax.annotate("", xy=pos[v], xytext=pos[u],
                     arrowprops=dict(arrowstyle="->", color="0.45", shrinkA=18, shrinkB=18,
                                     connectionstyle="arc3,rad=0.15"))
-        mid = 0.5 * (pos[u] + pos[v]) + 0.08 * np.array([-(pos[v] - pos[u])[1],
+        mid = 0.5 * (pos[u] + pos[v]) + 0.12 * np.array([-(pos[v] - pos[u])[1],
                                                           (pos[v] - pos[u])[0]])
         ax.text(*mid, text, fontsize=6, ha="center", color="0.25")
     owner = controller.node_owner
@@ -187,6 +195,53 @@ def _segments(values: np.ndarray) -> list[tuple[int, int, int]]:
             out.append((start, t - start, int(values[start])))
             start = t
     return out
+
+
+def controller_matrix(controller: Controller, agent: int, path: Path) -> Path:
+    """One agent's FSC as a matrix: cell (q, q') counts the observations that lead q -> q'.
+
+    Rows are labelled with the node's macro-action; a fused controller's
+    stratagem blocks are outlined and named, so the off-diagonal blocks are its
+    learnt inter-controller transitions.
+    """
+    q = controller.n_nodes
+    obs = controller.obs_names[agent] if controller.obs_names else ()
+    n_obs = len(obs) if obs else controller.n_obs
+    counts = np.zeros((q, q))
+    for u in range(q):
+        for o in range(n_obs):
+            counts[u, int(controller.next[agent, u, o])] += 1
+    acts = controller.action_names[agent] if controller.action_names else ()
+    labels = [f"q{u}: {acts[int(controller.action[agent, u])] if acts else int(controller.action[agent, u])}"
+              for u in range(q)]
+    size = min(14, 3 + 0.32 * q)
+    fig, ax = plt.subplots(figsize=(size + 1.5, size))
+    im = ax.imshow(np.where(counts > 0, counts, np.nan), cmap="magma_r", vmin=0, vmax=n_obs)
+    ax.set_xticks(range(q), [f"q{u}" for u in range(q)], rotation=90, fontsize=6)
+    ax.set_yticks(range(q), labels, fontsize=6)
+    ax.set_xlabel("next node")
+    ax.set_ylabel("node (its macro-action)")
+    start = int(controller.start[agent])
+    ax.get_yticklabels()[start].set_fontweight("bold")
+    owner, names = controller.node_owner, controller.stratagem_names
+    if owner is not None:
+        row = owner[agent]
+        edges = [0] + [u for u in range(1, q) if row[u] != row[u - 1]] + [q]
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            color = PALETTE[int(row[lo]) % len(PALETTE)]
+            ax.add_patch(plt.Rectangle((lo - 0.5, lo - 0.5), hi - lo, hi - lo, fill=False,
+                                       ec=color, lw=2))
+            name = names[int(row[lo])] if names else str(int(row[lo]))
+            ax.text(lo - 0.35, lo - 0.35, name, color=color, fontsize=9, ha="left", va="top",
+                    fontweight="bold")
+    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label="observations leading there")
+    agent_name = controller.agent_names[agent] if controller.agent_names else f"agent {agent}"
+    ax.set_title(f"controller of {agent_name}: transitions (bold row: start node; "
+                 f"boxes: stratagems)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
 
 
 def stratagem_timeline(stratagem: np.ndarray, tactic: np.ndarray, path: Path,

@@ -144,6 +144,43 @@ def _train_seeds(label: str, root: Path, config: ReproduceConfig, fn, progress: 
     return best, curves
 
 
+def curves(run_dir: Path) -> tuple[dict[str, list[list[float]]], dict[str, list[list[float]]]]:
+    """Figure 3's and Figure 4's curves (label -> seeds -> elite mean per iteration), from files."""
+    run_dir = Path(run_dir)
+    fig3 = {}
+    for j, e in enumerate(TACTIC_NAMES):
+        runs = [_history(d) for d in sorted((run_dir / "stratagems" / f"C{j + 1}").glob("seed*"))
+                if (d / "metrics.jsonl").exists()]
+        if runs:
+            fig3[f"C{j + 1} vs {e}"] = runs
+    fig4 = {}
+    for key, label in (("known", "C(w)"), ("sampled", "C(w-hat)")):
+        runs = [_history(d) for d in sorted((run_dir / "fusion" / key).glob("seed*"))
+                if (d / "metrics.jsonl").exists()]
+        if runs:
+            fig4[f"{label} ({key} u)"] = runs
+    return fig3, fig4
+
+
+def figures(run_dir: Path, out: Path | None = None) -> list[Path]:
+    """Draw Figures 3 and 4 of a reproduction from its sub-runs' metrics into ``out``."""
+    from stratagem import plots
+
+    out = Path(run_dir) if out is None else Path(out)
+    fig3, fig4 = curves(run_dir)
+    written = []
+    if fig3:
+        written.append(plots.learning_curves(
+            fig3, out / "fig3_stratagems.png", panels=True,
+            title="Figure 3: stratagems, elite mean per G-DICE iteration",
+            ylabel="elite mean return"))
+    if fig4:
+        written.append(plots.learning_curves(
+            fig4, out / "fig4_fusion.png",
+            title="Figure 4: fusion, elite mean per G-DICE iteration", ylabel="elite mean return"))
+    return written
+
+
 def _shape_checks(t2: Matrix, t3: Matrix) -> dict[str, bool]:
     checks = {}
     for j, e in enumerate(TACTIC_NAMES):
@@ -177,8 +214,12 @@ def _rises_and_levels(curves: list[list[float]]) -> bool:
 
 
 def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
-              quick: bool = False) -> ReproduceResult:
-    """Run the experiments into ``run_dir`` (resumes whatever is already there)."""
+              quick: bool = False, backend=None) -> ReproduceResult:
+    """Run the experiments into ``run_dir`` (resumes whatever is already there).
+
+    ``backend`` (e.g. ``stratagem.engine.backends.RayBackend()``) runs every
+    simulation there; the numbers are those of local threads.
+    """
     from stratagem import plots
 
     t0 = time.perf_counter()
@@ -196,7 +237,7 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
         def fn(seed, d, resume, label, e=e):
             cfg = replace(config.stratagem, seed=seed)
             return train(stationary[e], cfg, run_dir=d, resume=resume, progress=progress,
-                         label=label)
+                         label=label, backend=backend)
 
         stratagems[name], fig3[f"{name} vs {e}"] = _train_seeds(
             f"{name} vs {e}", run_dir / "stratagems" / name, config, fn, progress)
@@ -209,7 +250,8 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
         def fn(seed, d, resume, lab, domains=domains):
             cfg = replace(config.fusion, seed=seed)
             return fuse(ordered, domains, cfg, names=list(stratagems), run_dir=d, resume=resume,
-                        progress=progress, label=lab, switch_prior=config.switch_prior)
+                        progress=progress, label=lab, switch_prior=config.switch_prior,
+                        backend=backend)
 
         fused[label], fig4[f"{label} ({key} u)"] = _train_seeds(
             label, run_dir / "fusion" / key, config, fn, progress)
@@ -217,24 +259,19 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
     # 3. tables
     opponents = {**{f"{e}": stationary[e] for e in TACTIC_NAMES}, "E(u)": known_domain}
     table2 = evaluate_matrix({**stratagems, "C(w)": fused["C(w)"]}, opponents,
-                             config.eval_episodes, seed=config.seed)
+                             config.eval_episodes, seed=config.seed, backend=backend)
     table3 = evaluate_matrix({"C(w)": fused["C(w)"], "C(w-hat)": fused["C(w-hat)"]},
                              {f"E(u{i + 1})": d for i, d in enumerate(unseen_domains)},
-                             config.eval_episodes, seed=config.seed)
+                             config.eval_episodes, seed=config.seed, backend=backend)
     train3 = evaluate_matrix({"C(w-hat)": fused["C(w-hat)"]},
                              {f"E(u{i + 1})": d for i, d in enumerate(training_domains)},
-                             config.eval_episodes, seed=config.seed)
+                             config.eval_episodes, seed=config.seed, backend=backend)
     for stem, m in (("table2", table2), ("table3", table3), ("table3_training", train3)):
         (run_dir / f"{stem}.md").write_text(m.to_markdown())
         (run_dir / f"{stem}.csv").write_text(m.to_csv())
 
     # 4. figures
-    plots.learning_curves(fig3, run_dir / "fig3_stratagems.png", panels=True,
-                          title="Figure 3: stratagems, elite mean per G-DICE iteration",
-                          ylabel="elite mean return")
-    plots.learning_curves(fig4, run_dir / "fig4_fusion.png",
-                          title="Figure 4: fusion, elite mean per G-DICE iteration",
-                          ylabel="elite mean return")
+    figures(run_dir)
     plots.heatmap(table2.rows, table2.cols, table2.mean, table2.stderr,
                   run_dir / "table2_heatmap.png", title="Table 2")
     plots.heatmap(table3.rows, table3.cols, table3.mean, table3.stderr,
