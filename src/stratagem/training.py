@@ -112,10 +112,11 @@ def run_gdice(
                 if on_iteration is not None:
                     on_iteration(state)
                 last = state.iteration >= config.iterations
-                if run_dir is not None and (last or flag["stop"]
+                stop = flag["stop"]  # read once: a Ctrl-C from here on waits for the next round
+                if run_dir is not None and (last or stop
                                             or state.iteration % checkpoint_every == 0):
                     save_state(run_dir, state, extra)
-                if flag["stop"] and not last:
+                if stop and not last:
                     where = f" --resume {run_dir}" if run_dir is not None else ""
                     raise Interrupted(
                         f"interrupted after iteration {state.iteration}/{config.iterations}; "
@@ -141,6 +142,19 @@ def _truncate_metrics(path: Path, iteration: int) -> None:
         except ValueError:
             continue  # a torn last line
     path.write_text("".join(x + "\n" for x in keep))
+
+
+def _check_checkpoint_fits(state: gdice.GDiceState, domain: Domain, config: gdice.GDiceConfig,
+                           run_dir: Path) -> None:
+    """Refuse a checkpoint whose tables do not fit the domain and the settings of the run."""
+    k, q, n_act = state.dist.p_action.shape
+    n_obs = state.dist.p_next.shape[2]
+    want = (domain.n_agents, config.n_nodes, domain.n_actions, domain.n_obs)
+    if (k, q, n_act, n_obs) != want:
+        raise StratagemError(
+            f"{run_dir}: the checkpoint holds controllers for {k} agents, {q} nodes, {n_act} "
+            f"macro-actions and {n_obs} observations; this run needs {want[0]}, {want[1]}, "
+            f"{want[2]} and {want[3]} (is it another run's checkpoint?)")
 
 
 class _Progress:
@@ -183,6 +197,32 @@ class _Progress:
         return False
 
 
+SELECT_ITERATION = 2**31 - 3  # stream that picks the returned controller among candidates
+
+
+def _select(state: gdice.GDiceState, domains: list[Domain], config: gdice.GDiceConfig,
+            backend) -> tuple[SampleBatch, str]:
+    """The best-ever sample or the final distribution's mode, whichever scores higher.
+
+    The best-ever sample's training score is the maximum of many noisy estimates,
+    so it flatters a lucky controller (the winner's curse), the more so the
+    longer the run. Both candidates are re-scored on ``final_episodes`` fresh
+    episodes of a selection stream; the value reported is then measured on yet
+    another stream, so the selection does not bias it.
+    """
+    best = gdice.best_batch(state)
+    mode = state.dist.mode()
+    if all(np.array_equal(a, b) for a, b in zip(best.take(0), mode.take(0), strict=True)):
+        return best, "best-sample"
+    scores = []
+    for cand in (best, mode):
+        scores.append(np.mean([
+            simulate(d, cand, config.final_episodes, seed=config.seed,
+                     iteration=SELECT_ITERATION, backend=backend).mean[0]
+            for d in domains]))
+    return (best, "best-sample") if scores[0] >= scores[1] else (mode, "distribution-mode")
+
+
 def train(
     domain: Domain,
     config: gdice.GDiceConfig,
@@ -201,9 +241,11 @@ def train(
 
     ``scorer`` defaults to the Monte Carlo mean over ``config.n_episodes``
     episodes; ``prior`` replaces the uniform start distribution (fusion).
-    With ``resume`` the state is read from ``run_dir``'s checkpoint. The final
-    value is the mean over ``config.final_episodes`` fresh episodes (a stream
-    never used in training), averaged over ``final_domains`` if given.
+    With ``resume`` the state is read from ``run_dir``'s checkpoint. The
+    controller returned is the best sample seen or the final distribution's
+    mode, whichever does better on fresh episodes (``_select``); its value is
+    the mean over ``config.final_episodes`` further fresh episodes (a stream
+    never used in training or selection), averaged over ``final_domains`` if given.
     """
     config.validate()
     if scorer is None:
@@ -212,6 +254,7 @@ def train(
         if run_dir is None:
             raise StratagemError("resume needs a run directory")
         state, _ = load_state(run_dir)
+        _check_checkpoint_fits(state, domain, config, run_dir)
     else:
         state = gdice.init(config, domain.n_agents, domain.n_actions, domain.n_obs,
                            domain.action_mask(), domain.obs_counts(), prior=prior)
@@ -219,20 +262,22 @@ def train(
     state = run_gdice(scorer, state, config, run_dir=run_dir, checkpoint_every=checkpoint_every,
                       progress=progress, label=label or f"G-DICE {domain.name}")
     seconds = time.perf_counter() - t0
-    best = gdice.best_batch(state)
     domains = final_domains or [domain]
+    best, chosen = _select(state, domains, config, backend)
     returns = np.concatenate([
         simulate(d, best, config.final_episodes, seed=config.seed, iteration=FINAL_ITERATION,
                  backend=backend).returns[0]
         for d in domains
     ])
+    action, nxt, start = (t.copy() for t in best.take(0))
     controller = Controller(
-        state.best_action.copy(), state.best_next.copy(), state.best_start.copy(),
+        action, nxt, start,
         agent_names=domain.agent_names, action_names=domain.action_names,
         obs_names=domain.obs_names,
         meta={"domain": domain.name, "value_mc": float(returns.mean()),
               "stderr_mc": float(returns.std(ddof=1) / np.sqrt(returns.size)),
-              "final_episodes": int(returns.size), "gdice": config.to_dict()},
+              "final_episodes": int(returns.size), "selected": chosen,
+              "gdice": config.to_dict()},
     )
     return TrainResult(controller, float(returns.mean()),
                        float(returns.std(ddof=1) / np.sqrt(returns.size)), state, seconds)
