@@ -25,7 +25,8 @@ One primitive step, in order:
    Tags also end after ``tag_steps`` steps;
 6. captures: a robot within ``capture_range`` of the enemy flag ends the game;
 7. sensing: condition bits for every robot (bits b-f of our macro-observations
-   are OR-ed over the macro-action's steps), and the opponents' flag knowledge.
+   are OR-ed over the macro-action: the state it starts in and the state after
+   each of its steps), and the opponents' flag knowledge.
 
 Rewards (our team): ``-step_cost`` per robot of ours per step, ``+tag_reward``
 per enemy we tag, ``-tagged_penalty`` per robot of ours tagged,
@@ -38,10 +39,13 @@ enemy back-row point), then Tag. An opponent's tactic may also emit a
 *selector* (index ``>= n_macro``) that resolves to a macro-action at run time
 (``SEL_*`` below). See ``tactics.py`` for the tactic tables.
 
-Speed: an array that crosses a call boundary costs two atomic reference-count
-updates in numba, which dominated the step time. So ``params`` is two flat
-arrays (floats ``pf``, ints ``pi``) whose blocks are found through offsets in
-``pi``'s header, the state is three arrays, and the helpers are inlined.
+Speed: numba updates an array's reference count atomically each time the array
+crosses a call boundary, which took ~40% of the step time. So ``params`` is two
+flat arrays (floats ``pf``, ints ``pi``) whose blocks are found through offsets
+in ``pi``'s header, the state is three arrays, small helpers are inlined, and
+every function but ``make_state`` is compiled without reference counting
+(``_nrt=False``): none of them allocates, and the engine's loop holds the
+references. (An allocation inside them fails to compile, which keeps it so.)
 """
 
 from __future__ import annotations
@@ -177,10 +181,9 @@ N_OBS_BITS = 6
 
 _EPS = 1e-9
 
-# Everything but make_state is compiled without numba's reference counting (``_nrt=False``):
-# these functions never allocate, and an array argument would otherwise cost two atomic
-# updates per call, which took ~40% of the step time (the engine keeps the references).
+# See the module docstring (Speed) for why the simulator is compiled without NRT.
 _jit = njit(cache=True, _nrt=False)
+_inline = njit(cache=True, _nrt=False, inline="always")
 
 
 @njit(cache=True)
@@ -198,21 +201,21 @@ def make_state(params):
 # --- small accessors (inlined) ---------------------------------------------------------------
 
 
-@_jit
+@_inline
 def _pt(pf, pi, team, p):
     """(x, y) of team-relative point p for ``team``."""
     o = pi[PO_PTS] + (team * 2 * pi[PI_K] + p) * 2
     return pf[o], pf[o + 1]
 
 
-@_jit
+@_inline
 def _d2_to(pf, pi, team, p, x, y):
     """Squared distance from (x, y) to team-relative point p of ``team``."""
     px, py = _pt(pf, pi, team, p)
     return (px - x) * (px - x) + (py - y) * (py - y)
 
 
-@_jit
+@_inline
 def _draw_cdf(rng, pf, lo, n):
     """An index drawn from the cumulative distribution ``pf[lo:lo + n]``."""
     u = uniform(rng) * pf[lo + n - 1]
@@ -222,7 +225,7 @@ def _draw_cdf(rng, pf, lo, n):
     return n - 1
 
 
-@_jit
+@_inline
 def _waypoint(pf, pi, team, act, phase, role):
     """(x, y, last_phase) of leg ``phase`` of a Move / Sentry / Pincer macro-action."""
     k2 = 2 * pi[PI_K]
@@ -241,7 +244,7 @@ def _waypoint(pf, pi, team, act, phase, role):
     return x, y, last
 
 
-@_jit
+@_inline
 def _begin(ist, r, act):
     """Start macro-action ``act`` for robot r."""
     ist[r, I_ACT] = act
@@ -252,7 +255,7 @@ def _begin(ist, r, act):
     ist[r, I_DONE] = 0
 
 
-@_jit
+@_inline
 def _next_state(pi, block, n_rules, tac, q, sense):
     """Target state of the first rule of ``tac``'s state q whose condition holds, or -1."""
     o = pi[block] + (tac * pi[PI_N_STATES] + q) * n_rules * 3
@@ -266,10 +269,18 @@ def _next_state(pi, block, n_rules, tac, q, sense):
     return -1
 
 
+@_inline
+def _obs_bits(bits):
+    """Bits b-f of a macro-observation (in observation layout) from condition bits."""
+    return ((((bits >> C_FLAG_SEEN) & 1) << OBS_B) | (((bits >> C_ENEMY_CLOSE) & 1) << OBS_C)
+            | (((bits >> C_ENEMY_NEAR) & 1) << OBS_D) | (((bits >> C_ALLY_NEAR) & 1) << OBS_E)
+            | (((bits >> C_ALLY_PINCER) & 1) << OBS_F))
+
+
 # --- the opponents' tactics ------------------------------------------------------------------
 
 
-@_jit
+@_inline
 def _random_candidate(mask, n_back, rng):
     """A uniformly drawn set bit of ``mask`` (any candidate if it is empty)."""
     count = 0
@@ -337,7 +348,7 @@ def _choose(pf, pi, ist, fst, r, rng):
     _begin(ist, r, c)
 
 
-@_jit
+@_inline
 def _switch(pf, pi, ist, r, j, rng):
     """Opponent j (robot r) at a decision point draws its next team tactic from u[j, s, :].
 
@@ -443,13 +454,7 @@ def _sense(pf, pi, ist, fst, g):
             bits |= 1 << C_FLAG_KNOWN
         ist[r, I_SENSE] = bits
         if blue:
-            acc = ist[r, I_ACC]
-            acc |= ((bits >> C_FLAG_SEEN) & 1) << OBS_B
-            acc |= ((bits >> C_ENEMY_CLOSE) & 1) << OBS_C
-            acc |= ((bits >> C_ENEMY_NEAR) & 1) << OBS_D
-            acc |= ((bits >> C_ALLY_NEAR) & 1) << OBS_E
-            acc |= ((bits >> C_ALLY_PINCER) & 1) << OBS_F
-            ist[r, I_ACC] = acc
+            ist[r, I_ACC] |= _obs_bits(bits)
 
 
 @_jit
@@ -487,7 +492,7 @@ def reset(params, state, rng):
         _choose(pf, pi, ist, fst, r, rng)
 
 
-@_jit
+@_inline
 def _move(pf, pi, ist, fst, r, team, tag_act, speed):
     """Move robot r one step along its macro-action; mark it done when the action ends."""
     x, y = fst[r, F_X], fst[r, F_Y]
@@ -546,6 +551,7 @@ def step(params, state, actions, started, obs, done, rng):
     for r in range(n_blue):
         if started[r]:
             _begin(ist, r, actions[r])
+            ist[r, I_ACC] = _obs_bits(ist[r, I_SENSE])  # what it senses as it starts counts
     for r in range(n_robots):
         ist[r, I_TAGGED] = 0
         ist[r, I_DONE] = 0

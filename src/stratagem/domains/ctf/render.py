@@ -1,0 +1,203 @@
+"""Pictures of capture-the-flag episodes: a still of the whole episode and a GIF replay.
+
+Both draw from a ``stratagem.engine.Trace`` (``trace(domain, controller, seed)``)
+of a CTF domain, decoding its snapshot rows with ``decode_snapshot``. They use
+matplotlib's Agg canvas directly (no pyplot, no global backend change) and
+Pillow for the GIF.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from PIL import Image
+
+from stratagem.domains.base import Domain
+from stratagem.domains.ctf.domain import CTFSnapshot, decode_snapshot
+from stratagem.engine.simulate import Trace
+
+TEAM_COLOURS = (("#1f4e9c", "#3a7bd5", "#79a9ec", "#0b2a5e"),  # blue robots
+                ("#b2182b", "#e6550d", "#f4a582", "#67001f"))  # red robots
+TERRITORY = ("#dce9fb", "#fbe0dc")  # blue (y < 0), red (y > 0)
+BOUNDARY = "#00b8c8"
+
+
+def _colour(team: int, i: int) -> str:
+    shades = TEAM_COLOURS[team]
+    return shades[i % len(shades)]
+
+
+def _decode_all(domain: Domain, trace: Trace) -> list[CTFSnapshot]:
+    return [decode_snapshot(domain, row) for row in trace.snapshots]
+
+
+def _draw_field(ax, domain: Domain, first: CTFSnapshot, labels: bool = True) -> None:
+    """Territories, boundary, vantage points (labelled) and both flags."""
+    cfg = domain.info["config"]
+    w, h = cfg.width, cfg.half_depth
+    ax.add_patch(_rect((0, -h), w, h, TERRITORY[0]))
+    ax.add_patch(_rect((0, 0), w, h, TERRITORY[1]))
+    ax.axhline(0.0, color=BOUNDARY, lw=2.5, zorder=1)
+    for x in (cfg.left_flank_x, cfg.right_flank_x):
+        ax.plot([x, x], [-h, h], color="#999999", lw=0.6, ls=":", zorder=1)
+    pts = domain.info["points"]
+    ax.scatter(pts[:, 0], pts[:, 1], s=22, c="#555555", marker="s", zorder=2)
+    if labels:
+        for (x, y), name in zip(pts, domain.info["point_names"], strict=True):
+            ax.annotate(name, (x, y), xytext=(4, -9), textcoords="offset points", fontsize=6.5,
+                        color="#444444", zorder=2)
+    for team, marker_colour in ((0, TEAM_COLOURS[0][0]), (1, TEAM_COLOURS[1][0])):
+        fx, fy = first.flag_pos[team]
+        ax.plot([fx, fx], [fy, fy + 0.7], color="#222222", lw=1.2, zorder=3)
+        ax.scatter([fx + 0.22], [fy + 0.55], marker=">", s=140, c=marker_colour,
+                   edgecolors="#222222", zorder=3)
+    ax.set_xlim(-0.3, w + 0.3)
+    ax.set_ylim(-h - 0.3, h + 0.3)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _rect(xy, w, h, colour):
+    from matplotlib.patches import Rectangle
+
+    return Rectangle(xy, w, h, facecolor=colour, edgecolor="none", zorder=0)
+
+
+def _outcome(snaps: list[CTFSnapshot]) -> str:
+    if any(s.captured[0] for s in snaps):
+        return "blue captured the red flag"
+    if any(s.captured[1] for s in snaps):
+        return "red captured the blue flag"
+    return "no capture"
+
+
+def _robot_labels(domain: Domain) -> tuple[str, ...]:
+    return domain.info["robots"]
+
+
+def render_still(domain: Domain, trace: Trace, path: str | Path, title: str | None = None,
+                 dpi: int = 120) -> Path:
+    """A PNG of the episode: field, flags, every robot's path, tags (x) and the capture (*)."""
+    snaps = _decode_all(domain, trace)
+    fig = Figure(figsize=(6.4, 7.0))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    _draw_field(ax, domain, snaps[0])
+    names = list(_robot_labels(domain))
+    n_blue = int((snaps[0].team == 0).sum())
+    for j, tactic in enumerate(snaps[0].tactic):
+        names[n_blue + j] += f" ({tactic})"
+    pos = np.stack([s.pos for s in snaps])  # (T + 1, R, 2)
+    tagged = np.stack([s.tagged for s in snaps])  # (T + 1, R): tagged in the step before
+    teams = snaps[0].team
+    count = [0, 0]
+    for r, name in enumerate(names):
+        team = int(teams[r])
+        colour = _colour(team, count[team])
+        count[team] += 1
+        breaks = np.flatnonzero(tagged[:, r])  # a respawn: do not draw the jump
+        start = 0
+        for b in list(breaks) + [len(snaps)]:
+            seg = pos[start:b, r]
+            if b < len(snaps):
+                seg = np.vstack([seg, snaps[b].tag_pos[r][None]])
+            if len(seg):
+                ax.plot(seg[:, 0], seg[:, 1], color=colour, lw=1.8, alpha=0.85, zorder=4,
+                        label=name if start == 0 else None)
+            start = b
+        ax.scatter([pos[0, r, 0]], [pos[0, r, 1]], s=45, facecolors="white", edgecolors=colour,
+                   lw=1.5, zorder=5)
+        ax.scatter([pos[-1, r, 0]], [pos[-1, r, 1]], s=60, c=colour, edgecolors="black",
+                   lw=0.6, zorder=6)
+        for b in breaks:
+            tx, ty = snaps[b].tag_pos[r]
+            ax.scatter([tx], [ty], marker="x", s=90, c=colour, lw=2.2, zorder=7)
+    for s in snaps:
+        for team in (0, 1):
+            if s.captured[team]:
+                fx, fy = s.flag_pos[1 - team]
+                ax.scatter([fx], [fy], marker="*", s=420, c="gold", edgecolors="black",
+                           lw=0.8, zorder=8)
+    n_tags = [int(sum(s.tags[t] for s in snaps)) for t in (0, 1)]
+    head = title or f"{domain.name}: {_outcome(snaps)}"
+    ax.set_title(f"{head}\nreturn {trace.total:.0f} in {len(trace.rewards)} steps; tags by "
+                 f"blue {n_tags[0]}, by red {n_tags[1]}  (o start, x tagged, * capture)",
+                 fontsize=8.5)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=dpi)
+    return path
+
+
+def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
+               trail: int = 6, dpi: int = 80) -> Path:
+    """An animated replay: robots by team with their macro-actions, tags, capture, score."""
+    snaps = _decode_all(domain, trace)
+    names = _robot_labels(domain)
+    teams = snaps[0].team
+    n_blue = int((teams == 0).sum())
+    score = np.concatenate([[0.0], np.cumsum(trace.rewards)])
+    fig = Figure(figsize=(6.4, 6.4))
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.02, 0.02, 0.96, 0.84))
+    _draw_field(ax, domain, snaps[0], labels=False)
+    colours, count = [], [0, 0]
+    for r in range(len(names)):
+        team = int(teams[r])
+        colours.append(_colour(team, count[team]))
+        count[team] += 1
+    trails = [ax.plot([], [], color=c, lw=1.5, alpha=0.6, zorder=4)[0] for c in colours]
+    dots = ax.scatter(snaps[0].pos[:, 0], snaps[0].pos[:, 1], s=110, c=colours,
+                      edgecolors="black", lw=0.8, zorder=6)
+    texts = [ax.text(0, 0, "", fontsize=6.5, zorder=7, color=c) for c in colours]
+    tag_marks = ax.scatter([], [], marker="x", s=140, c="black", lw=2.5, zorder=8)
+    cap_mark = ax.scatter([], [], marker="*", s=600, c="gold", edgecolors="black", zorder=5)
+    header = fig.text(0.02, 0.965, "", fontsize=9, va="top", family="monospace")
+    frames = []
+    horizon = domain.horizon
+    for t, s in enumerate(snaps):
+        lo = max(0, t - trail)
+        placed: list[tuple[float, float]] = []
+        for r in range(len(names)):
+            seg = np.array([snaps[u].pos[r] for u in range(lo, t + 1)
+                            if not any(snaps[v].tagged[r] for v in range(u + 1, t + 1))])
+            trails[r].set_data(seg[:, 0] if len(seg) else [], seg[:, 1] if len(seg) else [])
+            x, y = s.pos[r]
+            label = f"{names[r]}: {s.action_name[r] or '-'}"
+            if r >= n_blue:
+                label += f" [{s.tactic[r - n_blue]}]"
+            if s.out[r] > 0:
+                label += f" (out {s.out[r]})"
+            lx, ly = x + 0.18, y + 0.18
+            while any(abs(lx - px) < 2.8 and abs(ly - py) < 0.34 for px, py in placed):
+                ly += 0.36  # keep labels from overlapping
+            placed.append((lx, ly))
+            texts[r].set_position((lx, ly))
+            texts[r].set_text(label)
+        dots.set_offsets(s.pos)
+        dots.set_alpha(None)
+        face = [("#cccccc" if s.out[r] > 0 else colours[r]) for r in range(len(names))]
+        dots.set_facecolor(face)
+        tags = s.tag_pos[s.tagged]
+        tag_marks.set_offsets(tags if len(tags) else np.empty((0, 2)))
+        caps = [s.flag_pos[1 - team] for team in (0, 1) if s.captured[team]]
+        cap_mark.set_offsets(np.array(caps) if caps else np.empty((0, 2)))
+        event = ""
+        if s.captured[0]:
+            event = "  BLUE CAPTURES THE FLAG"
+        elif s.captured[1]:
+            event = "  RED CAPTURES THE FLAG"
+        elif s.tags.any():
+            event = f"  tag! (blue {s.tags[0]}, red {s.tags[1]})"
+        header.set_text(f"{domain.name}   step {t:3d}/{horizon}   score {score[t]:7.1f}{event}")
+        canvas.draw()
+        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
+    path = Path(path)
+    frames[0].save(path, save_all=True, append_images=frames[1:],
+                   duration=int(round(1000.0 / fps)), loop=0, optimize=False)
+    return path
