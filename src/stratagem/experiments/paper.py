@@ -53,9 +53,9 @@ class ReproduceConfig:
         n_nodes=4, iterations=60, n_samples=60, n_elites=6, alpha=0.2, n_episodes=60,
         final_episodes=500))  # G-DICE for each stratagem
     fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
-        iterations=60, n_samples=60, n_elites=6, alpha=0.2, n_episodes=120,
+        iterations=100, n_samples=100, n_elites=10, alpha=0.2, n_episodes=200,
         final_episodes=500))  # G-DICE for fusion (n_nodes is set by the stratagems)
-    switch_prior: float = 0.05  # prior mass on inter-controller transitions
+    switch_prior: float = 0.1  # prior mass on inter-controller transitions
     n_training_weights: int = 8  # m: u(1..m) drawn from pi(u) for C(w-hat)
     n_unseen_weights: int = 6  # unseen u for Table 3
     concentration: float = 1.0  # pi(u): Dirichlet concentration on every tactic
