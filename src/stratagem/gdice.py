@@ -36,6 +36,7 @@ from stratagem.controller import ControllerDistribution, SampleBatch, frequencie
 from stratagem.errors import ConfigError
 
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
+MAX_TABLE_ENTRIES = 2**27  # largest distribution table init allocates (agents x nodes x ...)
 
 
 @dataclass(frozen=True)
@@ -59,23 +60,44 @@ class GDiceConfig:
         positive = ("n_nodes", "iterations", "n_samples", "n_elites", "n_episodes", "final_episodes")
         for name in positive:
             value = getattr(self, name)
-            if not isinstance(value, int | np.integer) or value < 1:
+            if not _is_int(value) or value < 1:
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        from stratagem.engine.simulate import MAX_SIMULATIONS
+
+        for what, count in (("n_samples x n_episodes", self.n_samples * self.n_episodes),
+                            ("final_episodes", self.final_episodes)):
+            if count > MAX_SIMULATIONS:
+                raise ConfigError(f"{what} = {count} simulations at once, more than "
+                                  f"MAX_SIMULATIONS = {MAX_SIMULATIONS}; use fewer")
         if self.n_elites > self.n_samples:
             raise ConfigError(
                 f"n_elites ({self.n_elites}) must not exceed n_samples ({self.n_samples})"
             )
-        if not (isinstance(self.alpha, float | int) and 0.0 < self.alpha <= 1.0):
+        if not (_is_real(self.alpha) and 0.0 < self.alpha <= 1.0):
             raise ConfigError(f"alpha must lie in (0, 1], got {self.alpha!r}")
-        if not 0.0 <= self.entropy_floor < 1.0:
+        if not (_is_real(self.entropy_floor) and 0.0 <= self.entropy_floor < 1.0):
             raise ConfigError(f"entropy_floor must lie in [0, 1), got {self.entropy_floor!r}")
-        if self.seed < 0:
-            raise ConfigError(f"seed must be non-negative, got {self.seed!r}")
+        if not _is_int(self.seed) or self.seed < 0:
+            raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")
+        for name in ("crn", "learn_start"):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         return self
 
     def to_dict(self) -> dict:
         """Plain dict (for TOML / JSON)."""
         return asdict(self)
+
+
+def _is_int(value) -> bool:
+    """An integer that is not a boolean (``True`` is no count)."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
+def _is_real(value) -> bool:
+    """A real number that is not a boolean (NaN is one; the range checks then refuse it)."""
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+        value, bool | np.bool_)
 
 
 @dataclass
@@ -92,6 +114,17 @@ class GDiceState:
     history: list[dict] = field(default_factory=list)  # per-iteration metrics
 
 
+def check_table_size(config: GDiceConfig, n_agents: int, n_actions: int, n_obs: int) -> None:
+    """Raise ``ConfigError`` if ``init`` would allocate a table above ``MAX_TABLE_ENTRIES``."""
+    q = config.n_nodes
+    entries = n_agents * q * max(n_actions, n_obs * q)  # the larger of p_action and p_next
+    if entries > MAX_TABLE_ENTRIES:
+        raise ConfigError(
+            f"n_nodes = {q} needs {entries} entries per distribution table (p_next: "
+            f"{n_agents} agents x {q} nodes x {n_obs} observations x {q} nodes), more than "
+            f"MAX_TABLE_ENTRIES = {MAX_TABLE_ENTRIES} (stratagem.gdice); use fewer nodes")
+
+
 def init(
     config: GDiceConfig,
     n_agents: int,
@@ -104,6 +137,7 @@ def init(
     """A fresh state: uniform over allowed entries, or ``prior`` (fusion's prior)."""
     config.validate()
     if prior is None:
+        check_table_size(config, n_agents, n_actions, n_obs)
         prior = ControllerDistribution.uniform(
             n_agents, config.n_nodes, n_actions, n_obs, action_mask, obs_counts,
             learn_start=config.learn_start,

@@ -18,6 +18,7 @@ from stratagem.engine.kernel import kernels_for
 from stratagem.errors import ValidationError
 
 FINAL_ITERATION = 2**31 - 1  # stream index of fresh re-evaluations, never used by training
+MAX_SIMULATIONS = 2**28  # (sample, episode) pairs of one call: 16 bytes of results each
 
 
 @dataclass
@@ -63,6 +64,15 @@ def _check_batch(domain: Domain, batch: SampleBatch) -> None:
         raise ValidationError(f"controller node indices outside [0, {q})")
 
 
+def _check_size(n: int, n_episodes: int) -> None:
+    """Refuse a call whose results alone would not fit in memory (before allocating them)."""
+    if n * n_episodes > MAX_SIMULATIONS:
+        raise ValidationError(
+            f"{n} controllers x {n_episodes} episodes = {n * n_episodes} simulations in one "
+            f"call, more than MAX_SIMULATIONS = {MAX_SIMULATIONS} (stratagem.engine.simulate); "
+            f"use fewer samples or episodes")
+
+
 def simulate(
     domain: Domain,
     batch: SampleBatch | Controller,
@@ -83,6 +93,7 @@ def simulate(
     _check_batch(domain, batch)
     if n_episodes < 1:
         raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
+    _check_size(len(batch), n_episodes)
     if backend is not None:
         return backend.simulate(domain, batch, n_episodes, seed, iteration, crn)
     return simulate_local(domain, batch, n_episodes, seed, iteration, crn, offset=0)
@@ -111,6 +122,7 @@ def simulate_stochastic(
         raise ValidationError(
             f"controller has {dist.n_agents} agents, domain {domain.name!r} has {domain.n_agents}"
         )
+    _check_size(1, n_episodes)
     kern = kernels_for(domain.module)
     a_cdf, n_cdf, s_cdf = dist.cdfs()
     r, ln = kern.evaluate_stochastic(

@@ -1,0 +1,202 @@
+"""Checkpoint and resume end to end (issue 6 §1): nothing lost, whatever stops the run.
+
+A real ``python -m stratagem solve`` runs in a subprocess; the test waits until
+it has written a few iterations to ``metrics.jsonl``, stops it (SIGKILL, or
+SIGINT as Ctrl-C does), resumes it with ``--resume DIR`` and checks that the
+final controller file, its values and the per-iteration metrics are exactly
+those of a run that was never stopped. Also: a checkpoint torn between its two
+files, a corrupt checkpoint, and resuming a finished run.
+
+The reference runs and the resumes run in-process (``cli.main``, two numba
+threads where there are two), the stopped runs in a subprocess with one, so
+the comparison also spans thread counts. Every wait polls with a generous
+deadline, for a loaded machine.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+import pytest
+
+from stratagem import cli, gdice
+from stratagem.checkpoint import load_state, save_state
+
+ITERATIONS = 24
+SETTINGS = ["recycling", "--horizon", "50", "--nodes", "3", "--samples", "20", "--elites", "4",
+            "--episodes", "2000", "--final-episodes", "500", "--seed", "3"]
+STOP_AFTER = 3  # iterations written before the run is stopped
+THREADS = str(min(2, numba.config.NUMBA_NUM_THREADS))  # in-process runs; the stopped ones use 1
+DEADLINE = 180.0  # seconds any one wait may take (a cold numba cache compiles first)
+
+
+@pytest.fixture(autouse=True)
+def _keep_thread_count():
+    """``--threads`` in-process changes numba's count for the process; put it back."""
+    old = numba.get_num_threads()
+    yield
+    numba.set_num_threads(old)
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    src = str(Path(cli.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def solve(capsys, *argv: str) -> dict:
+    """``stratagem solve ... --json`` in-process; the JSON it printed."""
+    code = cli.main(["solve", *map(str, argv), "--threads", THREADS, "--json"])
+    out, err = capsys.readouterr()
+    assert code == cli.EXIT_OK, err
+    return json.loads(out)
+
+
+def metrics(run: Path) -> list[dict]:
+    """The run's per-iteration metrics without wall times."""
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    return [{k: v for k, v in row.items() if k != "seconds"} for row in rows]
+
+
+def assert_same_result(run: Path, res: dict, ref_run: Path, ref: dict) -> None:
+    """Same controller file (byte for byte), same values, same metrics, every iteration once."""
+    assert (run / "controller.json").read_text() == (ref_run / "controller.json").read_text()
+    for key in ("value_mc", "stderr_mc", "value_exact", "best_training_score", "iterations"):
+        assert res[key] == ref[key], key
+    assert metrics(run) == metrics(ref_run)
+    assert [row["iteration"] for row in metrics(run)] == list(range(1, ITERATIONS + 1))
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> tuple[Path, dict]:
+    """The run that is never stopped."""
+    run = tmp_path_factory.mktemp("resume") / "reference"
+    code = cli.main(["solve", *SETTINGS, "--iterations", str(ITERATIONS), "--out", str(run),
+                     "--threads", THREADS, "--quiet", "--json"])
+    assert code == cli.EXIT_OK
+    return run, json.loads((run / "result.json").read_text())
+
+
+def start_and_stop(run: Path, sig: int) -> subprocess.CompletedProcess:
+    """Start the run in a subprocess, send ``sig`` once it has done STOP_AFTER iterations."""
+    argv = [sys.executable, "-m", "stratagem", "solve", *SETTINGS, "--iterations",
+            str(ITERATIONS), "--threads", "1", "--out", str(run), "--quiet"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_env())
+    try:
+        deadline = time.monotonic() + DEADLINE
+        lines = run / "metrics.jsonl"
+        while not (lines.exists() and lines.read_text().count("\n") >= STOP_AFTER):
+            if proc.poll() is not None:
+                pytest.fail(f"the run ended before it was stopped: {proc.communicate()}")
+            assert time.monotonic() < deadline, f"no {STOP_AFTER} iterations in {DEADLINE} s"
+            time.sleep(0.01)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=DEADLINE)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return subprocess.CompletedProcess(argv, proc.returncode, out, err)
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_result(reference, tmp_path, capsys):
+    ref_run, ref = reference
+    run = tmp_path / "killed"
+    proc = start_and_stop(run, signal.SIGKILL)
+    assert proc.returncode == -signal.SIGKILL
+    done = load_state(run)[0].iteration
+    assert STOP_AFTER - 1 <= done < ITERATIONS, "the kill did not land part way through"
+    assert not (run / "result.json").exists()
+    res = solve(capsys, "--resume", run)
+    assert res["resumed"] is True
+    assert_same_result(run, res, ref_run, ref)
+
+
+def test_ctrl_c_stops_cleanly_says_how_to_resume_and_resumes_exactly(reference, tmp_path, capsys):
+    ref_run, ref = reference
+    run = tmp_path / "interrupted"
+    proc = start_and_stop(run, signal.SIGINT)
+    assert proc.returncode == cli.EXIT_INTERRUPTED, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert f"resume with: stratagem solve --resume {run}" in proc.stderr, proc.stderr
+    assert proc.stdout == ""
+    state, _ = load_state(run)
+    assert STOP_AFTER <= state.iteration < ITERATIONS
+    # the iteration under way when Ctrl-C came was finished and checkpointed: nothing lost
+    assert len(metrics(run)) == state.iteration
+    assert json.loads((run / "state.json").read_text())["iteration"] == state.iteration
+    res = solve(capsys, "--resume", run)
+    assert_same_result(run, res, ref_run, ref)
+
+
+def test_resuming_a_finished_run_repeats_its_result(reference, tmp_path, capsys):
+    ref_run, ref = reference
+    run = tmp_path / "finished"
+    shutil.copytree(ref_run, run)
+    res = solve(capsys, "--resume", run)
+    assert_same_result(run, res, ref_run, ref)
+
+
+def test_a_checkpoint_torn_between_its_files_resumes_exactly(reference, tmp_path, capsys):
+    """A kill between the renames of state.npz and state.json: the .npz (k + 1) wins."""
+    ref_run, ref = reference
+    k = 5
+    older, newer = tmp_path / "older", tmp_path / "torn"
+    solve(capsys, *SETTINGS, "--iterations", k, "--out", older)
+    solve(capsys, *SETTINGS, "--iterations", k + 1, "--out", newer)
+    shutil.copy(older / "state.json", newer / "state.json")  # json of k, npz of k + 1
+    (newer / "result.json").unlink()
+    assert json.loads((newer / "state.json").read_text())["iteration"] == k
+    assert load_state(newer)[0].iteration == k + 1
+    res = solve(capsys, "--resume", newer, "--iterations", ITERATIONS)
+    # everything but the stored iteration count (k + 1, extended on resume) is the reference's
+    assert (newer / "controller.json").read_text() == (
+        (ref_run / "controller.json").read_text())
+    assert res["value_mc"] == ref["value_mc"] and res["value_exact"] == ref["value_exact"]
+    assert metrics(newer) == metrics(ref_run)
+
+
+@pytest.mark.parametrize("damage", ["truncate-npz", "garbage-npz", "empty-npz", "flip-npz",
+                                    "garbage-json", "no-npz", "wrong-shape"])
+def test_a_corrupt_checkpoint_is_one_clear_error(damage, reference, tmp_path, capsys):
+    ref_run, _ = reference
+    run = tmp_path / "damaged"
+    shutil.copytree(ref_run, run)
+    npz, meta = run / "state.npz", run / "state.json"
+    raw = npz.read_bytes()
+    if damage == "truncate-npz":
+        npz.write_bytes(raw[: len(raw) // 2])
+    elif damage == "garbage-npz":
+        npz.write_bytes(b"not a zip file at all")
+    elif damage == "empty-npz":
+        npz.write_bytes(b"")
+    elif damage == "flip-npz":
+        flipped = bytearray(raw)
+        flipped[len(raw) // 3] ^= 0xFF
+        npz.write_bytes(bytes(flipped))
+    elif damage == "garbage-json":
+        meta.write_text('{"iteration": ')
+    elif damage == "no-npz":
+        npz.unlink()
+    else:  # another run's checkpoint: 2 nodes where the run has 3
+        config = gdice.GDiceConfig(n_nodes=2, n_samples=4, n_elites=2)
+        state = gdice.init(config, 2, 3, 2)
+        save_state(run, gdice.tell(state, config, gdice.ask(state, config), np.arange(4.0)))
+    code = cli.main(["solve", "--resume", str(run), "--json"])
+    out, err = capsys.readouterr()
+    assert code == cli.EXIT_USAGE, err
+    assert out == "" and "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("stratagem: error: "), err
+    assert "state." in lines[0] or "checkpoint" in lines[0], lines[0]

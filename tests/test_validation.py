@@ -1,0 +1,380 @@
+"""Every row of docs/validation.md is a test: the bad input gets the error and the message shown.
+
+The table is read from the doc, so the two cannot drift: each row names a case
+(its ``id``), the error type or exit code expected, and a phrase the message
+must contain. A row whose input is a ``stratagem ...`` command line runs that
+command (in-process, ``{tmp}`` and friends filled in from ``FILES``) with G-DICE
+training replaced by a trap, so a pass also shows the error came before any
+work started. Every other row runs the function of the same id in ``CASES``.
+Every case must have a row and every row a case.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import re
+import shlex
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stratagem import cli, errors, gdice
+from stratagem.checkpoint import load_state, save_state
+from stratagem.controller_io import controller_to_dict, dumps, load_controller
+from stratagem.domains import dpomdp
+from stratagem.domains.dpomdp import DATA_DIR, load_dpomdp, parse_dpomdp
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "validation.md"
+DECTIGER = (DATA_DIR / "dectiger.dpomdp").read_text()
+HEADER = ("agents: 2\ndiscount: 1\nvalues: reward\nstates: s0 s1\nstart: uniform\n"
+          "actions:\nlisten open\nlisten open\nobservations:\nhl hr\nhl hr\n")
+VALID_BODY = "T: * : * : uniform\nO: * : * : uniform\nR: * : * : * : * : -1\n"
+
+
+# --- the table --------------------------------------------------------------------------
+
+
+def doc_rows() -> list[dict[str, str]]:
+    """The rows of every table in docs/validation.md that has an ``id`` column."""
+    rows, columns = [], None
+    for line in DOC.read_text().splitlines():
+        if not line.startswith("|"):
+            columns = None
+            continue
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if columns is None:
+            columns = [c.lower() for c in cells] if "id" in [c.lower() for c in cells] else []
+        elif columns and not set(line) <= set("|-: "):
+            rows.append(dict(zip(columns, cells, strict=True)))
+    return [r for r in rows if r.get("id")]
+
+
+def _code(cell: str) -> str:
+    """The text of the first `...` span of a cell (backslash-escaped pipes restored)."""
+    m = re.search(r"`(.+?)`(?!`)", cell)
+    assert m, f"no `code` in {cell!r}"
+    return m.group(1).replace("\\|", "|")
+
+
+ROWS = doc_rows()
+
+
+# --- files the command-line rows use ------------------------------------------------------
+
+FILES = {
+    "rows.dpomdp": HEADER + VALID_BODY + "T: listen listen : s0 :\n0.5 0.4\n",
+    "nan-reward.dpomdp": HEADER + VALID_BODY + "R: * : s1 : * : * : nan\n",
+    "inf-reward.dpomdp": HEADER + VALID_BODY + "R: * : s1 : * : * : 1e999\n",
+    "neg-range.toml": "[ctf]\ntag_range = -1.0\n",
+    "outside.toml": "[ctf]\nback_x = [1.0, 5.0, 11.0]\n",
+    "bad-rows.toml": "[switching]\nweights = [[[0.5, 0.4, 0.0, 0.0], [0, 1, 0, 0], "
+                     "[0, 0, 1, 0], [0, 0, 0, 1]]"
+                     + ", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]" * 2 + "]\n",
+    "bad-tactic.toml": '[team_tactics]\nE9 = ["DL", "ZZ"]\n',
+}
+
+
+def _fill(tmp: Path) -> dict[str, str]:
+    for name, text in FILES.items():
+        (tmp / name).write_text(text)
+    readonly = tmp / "readonly"
+    readonly.mkdir()
+    readonly.chmod(0o500)
+    if os.access(readonly, os.W_OK):  # root writes anywhere: use a directory it cannot
+        readonly = Path("/proc/self")
+    return {"tmp": str(tmp), "readonly": str(readonly)}
+
+
+# --- the cases of rows that are not command lines -----------------------------------------
+
+
+def _dectiger(extra: str) -> str:
+    return DECTIGER.rstrip("\n") + "\n" + extra + "\n"
+
+
+def _controller_doc(**changes) -> dict:
+    from stratagem.controller import Controller
+
+    c = Controller(np.array([[0, 1, 2], [0, 0, 1]]), np.array([[[1, 2], [0, 0], [2, 1]]] * 2),
+                   np.array([0, 0]), agent_names=("R1", "R2"),
+                   action_names=(("listen", "open-left", "open-right"),) * 2,
+                   obs_names=(("hear-left", "hear-right"),) * 2)
+    return controller_to_dict(c)
+
+
+def _stochastic_doc() -> dict:
+    from stratagem.controller import ControllerDistribution
+
+    return controller_to_dict(ControllerDistribution.uniform(2, 2, 3, 2, learn_start=True))
+
+
+def _load_text(tmp: Path, text: str | bytes):
+    path = tmp / "c.json"
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    return load_controller(path)
+
+
+def _load_doc(tmp: Path, edit) -> object:
+    doc = _controller_doc()
+    edit(doc)
+    return _load_text(tmp, json.dumps(doc))
+
+
+def _node(doc, agent=0, node=0):
+    return doc["agents"][agent]["nodes"][node]
+
+
+def _checkpoint(tmp: Path, edit=None):
+    config = gdice.GDiceConfig(n_nodes=2, n_samples=6, n_elites=2)
+    state = gdice.init(config, 2, 3, 2)
+    state = gdice.tell(state, config, gdice.ask(state, config), np.arange(6.0))
+    save_state(tmp, state)
+    if edit is not None:
+        arrays = dict(np.load(tmp / "state.npz"))
+        meta = json.loads(str(arrays["meta"]))
+        edit(arrays, meta)
+        arrays["meta"] = np.array(json.dumps(meta))
+        np.savez(tmp / "state.npz", **arrays)
+    return load_state(tmp)
+
+
+def _set(arrays, name, value):
+    arrays[name] = value
+
+
+def _gdice(**changes):
+    return gdice.GDiceConfig(**changes).validate()
+
+
+def _ctf():
+    return pytest.importorskip("stratagem.domains.ctf")
+
+
+def _configfile():
+    return pytest.importorskip("stratagem.configfile")
+
+
+def _toml(text: str):
+    cf = _configfile()
+    return cf.parse_domain_config(cf.parse_toml(text, "game.toml"), "game.toml", text)
+
+
+def _weights_json(tmp: Path, doc) -> object:
+    path = tmp / "u.json"
+    path.write_text(json.dumps(doc))
+    return _configfile().load_weights(path, 3, ("E1", "E2", "E3", "E4"))
+
+
+def _npz(**arrays) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def _resume_other_run(tmp: Path):
+    """``train(resume=True)`` on a checkpoint of 2-node controllers for a 3-node run."""
+    from conftest import load_problem
+    from stratagem.training import train
+
+    _checkpoint(tmp)
+    domain = load_problem("dectiger").to_domain(10)
+    return train(domain, gdice.GDiceConfig(n_nodes=3, iterations=2, n_samples=6, n_elites=2),
+                 run_dir=tmp, resume=True)
+
+
+U_OK = np.full((3, 4, 4), 0.25)
+
+CASES = {
+    # .dpomdp files
+    "dpomdp-not-a-number": lambda tmp: parse_dpomdp(_dectiger("T: * : * : * : banana"),
+                                                    "dectiger.dpomdp"),
+    "dpomdp-nan-reward": lambda tmp: parse_dpomdp(_dectiger("R: * : * : * : * : nan"),
+                                                  "dectiger.dpomdp"),
+    "dpomdp-inf-reward": lambda tmp: parse_dpomdp(_dectiger("R: * : * : * : * : 1e999"),
+                                                  "dectiger.dpomdp"),
+    "dpomdp-negative-probability": lambda tmp: parse_dpomdp(_dectiger("O: * : * : * : -0.5"),
+                                                            "dectiger.dpomdp"),
+    "dpomdp-row-sum": lambda tmp: parse_dpomdp(HEADER + VALID_BODY
+                                               + "T: listen listen : s0 :\n0.5 0.4\n", "m.dpomdp"),
+    "dpomdp-start-sum": lambda tmp: parse_dpomdp(
+        HEADER.replace("start: uniform", "start: 0.5 0.4") + VALID_BODY, "m.dpomdp"),
+    "dpomdp-discount-range": lambda tmp: parse_dpomdp(
+        HEADER.replace("discount: 1", "discount: 1.5") + VALID_BODY, "m.dpomdp"),
+    "dpomdp-unknown-state": lambda tmp: parse_dpomdp(_dectiger("T: * : tiger-middle : * : 0.5"),
+                                                     "dectiger.dpomdp"),
+    "dpomdp-unknown-action": lambda tmp: parse_dpomdp(_dectiger("O: listen jump : * : * : 0.5"),
+                                                      "dectiger.dpomdp"),
+    "dpomdp-index-range": lambda tmp: parse_dpomdp(_dectiger("R: * : 2 : * : * : 1"),
+                                                   "dectiger.dpomdp"),
+    "dpomdp-vector-length": lambda tmp: parse_dpomdp(_dectiger("T: * : tiger-left :\n0.5 0.25 0.25"),
+                                                     "dectiger.dpomdp"),
+    "dpomdp-missing-header": lambda tmp: parse_dpomdp(
+        HEADER.replace("discount: 1\n", "") + VALID_BODY, "m.dpomdp"),
+    "dpomdp-repeated-header": lambda tmp: parse_dpomdp(
+        HEADER.replace("values: reward", "states: 3") + VALID_BODY, "m.dpomdp"),
+    "dpomdp-zero-states": lambda tmp: parse_dpomdp(
+        HEADER.replace("states: s0 s1", "states: 0").replace("start: uniform", "start: 0")
+        + VALID_BODY, "m.dpomdp"),
+    "dpomdp-empty": lambda tmp: parse_dpomdp("# nothing here\n", "m.dpomdp"),
+    "dpomdp-binary": lambda tmp: parse_dpomdp(b"agents: 2\n\x00\x01garbage", "m.dpomdp"),
+    "dpomdp-too-large": lambda tmp: parse_dpomdp(
+        "agents: 2\ndiscount: 1\nvalues: reward\nstates: 60000\nstart: 0\n"
+        "actions:\n1000\n1000\nobservations:\n1\n1\n", "m.dpomdp"),
+    "dpomdp-missing-file": lambda tmp: load_dpomdp(tmp / "missing.dpomdp"),
+    # controller files
+    "controller-truncated": lambda tmp: _load_text(tmp, dumps(_controller_doc())[:200]),
+    "controller-binary": lambda tmp: _load_text(tmp, b"\x80\x03}q\x00(X\x06\x00\x00"),
+    "controller-nan": lambda tmp: _load_text(
+        tmp, dumps(_controller_doc()).replace('"start": 0', '"start": NaN', 1)),
+    "controller-duplicate-key": lambda tmp: _load_text(
+        tmp, dumps(_controller_doc()).replace('"start": 0', '"start": 0, "start": 1', 1)),
+    "controller-deep": lambda tmp: _load_doc(tmp, lambda d: d.update(meta={"x": json.loads(
+        "[" * 100 + "]" * 100)})),
+    "controller-missing-key": lambda tmp: _load_doc(tmp, lambda d: d.pop("format")),
+    "controller-version": lambda tmp: _load_doc(
+        tmp, lambda d: d.update(format="stratagem.controller/2")),
+    "controller-kind": lambda tmp: _load_doc(tmp, lambda d: d.update(kind="probabilistic")),
+    "controller-node-index": lambda tmp: _load_doc(
+        tmp, lambda d: _node(d, 1, 1)["next"].__setitem__(0, 9)),
+    "controller-action-index": lambda tmp: _load_doc(tmp, lambda d: _node(d).update(action=3)),
+    "controller-negative-start": lambda tmp: _load_doc(
+        tmp, lambda d: d["agents"][0].update(start=-1)),
+    "controller-wrong-type": lambda tmp: _load_doc(tmp, lambda d: _node(d).update(action=True)),
+    "controller-unknown-key": lambda tmp: _load_doc(tmp, lambda d: _node(d).update(nxt=[0, 0])),
+    "controller-node-counts": lambda tmp: _load_doc(tmp, lambda d: d["agents"][1]["nodes"].pop()),
+    "controller-probability-sum": lambda tmp: _load_text(tmp, json.dumps(
+        _edit(_stochastic_doc(), lambda d: _node(d).update(p_action=[0.5, 0.3, 0.1])))),
+    "controller-probability-range": lambda tmp: _load_text(tmp, json.dumps(
+        _edit(_stochastic_doc(), lambda d: _node(d).update(p_action=[1.5, -0.5, 0.0])))),
+    "controller-masked-mass": lambda tmp: _load_text(tmp, json.dumps(
+        _edit(_stochastic_doc(), lambda d: _node(d).update(mask_action=[True, False, True])))),
+    "controller-missing-file": lambda tmp: load_controller(tmp / "none.json"),
+    # checkpoints
+    "checkpoint-missing": lambda tmp: load_state(tmp),
+    "checkpoint-torn": lambda tmp: (_checkpoint(tmp), (tmp / "state.npz").write_bytes(
+        (tmp / "state.npz").read_bytes()[:300]), load_state(tmp)),
+    "checkpoint-format": lambda tmp: _checkpoint(tmp, lambda a, m: m.update(format="other/1")),
+    "checkpoint-iteration": lambda tmp: _checkpoint(tmp, lambda a, m: m.update(iteration=-1)),
+    "checkpoint-threshold": lambda tmp: _checkpoint(tmp, lambda a, m: m.update(threshold="x")),
+    "checkpoint-rows": lambda tmp: _checkpoint(
+        tmp, lambda a, m: _set(a, "p_action", a["p_action"] * 0.5)),
+    "checkpoint-shapes": lambda tmp: _checkpoint(
+        tmp, lambda a, m: _set(a, "p_action", a["p_action"][:, :1])),
+    "checkpoint-best-index": lambda tmp: _checkpoint(
+        tmp, lambda a, m: _set(a, "best_action", a["best_action"] + 7)),
+    "checkpoint-other-run": _resume_other_run,
+    # G-DICE settings
+    "gdice-negative-count": lambda tmp: _gdice(n_samples=-5),
+    "gdice-boolean-count": lambda tmp: _gdice(n_nodes=True),
+    "gdice-elites": lambda tmp: _gdice(n_elites=6, n_samples=5),
+    "gdice-alpha-zero": lambda tmp: _gdice(alpha=0.0),
+    "gdice-alpha-nan": lambda tmp: _gdice(alpha=math.nan),
+    "gdice-entropy-floor": lambda tmp: _gdice(entropy_floor=1.0),
+    "gdice-seed": lambda tmp: _gdice(seed=1.5),
+    "gdice-crn": lambda tmp: _gdice(crn=None),
+    "gdice-too-many-simulations": lambda tmp: _gdice(n_samples=1000, n_episodes=10**6),
+    "gdice-too-many-nodes": lambda tmp: gdice.init(gdice.GDiceConfig(n_nodes=100_000), 2, 3, 2),
+    "gdice-nan-score": lambda tmp: (lambda c, s: gdice.tell(
+        s, c, gdice.ask(s, c), np.array([0.0, math.nan])))(
+        *(lambda c: (c, gdice.init(c, 1, 2, 2)))(gdice.GDiceConfig(n_samples=2, n_elites=1))),
+    # capture the flag
+    "ctf-vantage-outside": lambda tmp: _ctf().CTFConfig(front_x=(1.0, 3.0, 5.0, 7.0, 12.0)),
+    "ctf-depth-outside": lambda tmp: _ctf().CTFConfig(back_depth=6.0),
+    "ctf-range-zero": lambda tmp: _ctf().CTFConfig(tag_range=0.0),
+    "ctf-speed-negative": lambda tmp: _ctf().CTFConfig(speed=-1.0),
+    "ctf-noise": lambda tmp: _ctf().CTFConfig(noise=0.7),
+    "ctf-team-size": lambda tmp: _ctf().CTFConfig(n_blue=0),
+    "ctf-sentry-label": lambda tmp: _ctf().CTFConfig(sentry_loops=(("F1", "F2", "Z9"),) * 5),
+    "ctf-unknown-opponent": lambda tmp: _ctf().make_domain(opponent="E9"),
+    "ctf-unknown-tactic": lambda tmp: _ctf().make_domain(
+        opponent="E5", team_tactics={"E5": ("DL", "ZZ", "DR")}),
+    "switching-shape": lambda tmp: _ctf().validate_switching(np.full((3, 4), 0.25), 3, 4),
+    "switching-negative": lambda tmp: _ctf().validate_switching(
+        U_OK + np.eye(4)[None] * 0.5 - np.eye(4)[[1]][None] * 0.75, 3, 4),
+    "switching-row-sum": lambda tmp: _ctf().validate_switching(U_OK * 0.9, 3, 4),
+    "switching-nan": lambda tmp: _ctf().validate_switching(U_OK * np.nan, 3, 4),
+    "weights-file-rows": lambda tmp: _weights_json(tmp, {"weights": (U_OK * 0.9).tolist()}),
+    "weights-file-shape": lambda tmp: _weights_json(tmp, {"weights": [[0.5, 0.5]]}),
+    # domain config files
+    "config-syntax": lambda tmp: _toml("[ctf]\nnoise = = 0.1\n"),
+    "config-unknown-key": lambda tmp: _toml("[ctf]\nsped = 2.0\n"),
+    "config-wrong-type": lambda tmp: _toml('[ctf]\nspeed = "fast"\n'),
+    "config-not-finite": lambda tmp: _toml("[ctf]\nspeed = inf\n"),
+    "config-range": lambda tmp: _toml("[ctf]\nfar_range = 0.0\n"),
+    "config-initial-tactic": lambda tmp: _toml('[switching]\ninitial_tactic = "E9"\n'),
+}
+
+
+def _edit(doc, fn):
+    fn(doc)
+    return doc
+
+
+# --- the tests --------------------------------------------------------------------------
+
+
+def test_every_case_has_a_row_and_every_row_a_case():
+    ids = [r["id"] for r in ROWS]
+    assert len(ids) == len(set(ids)), "an id appears twice in docs/validation.md"
+    commands = {r["id"] for r in ROWS if _code(r["input"]).startswith("stratagem ")}
+    assert set(CASES) == set(ids) - commands, (
+        f"no row for {sorted(set(CASES) - set(ids))}; no case for "
+        f"{sorted(set(ids) - commands - set(CASES))}")
+    assert not commands & set(CASES), "a command-line row also has a case function"
+    for r in ROWS:  # every row states its expectation in the form the test reads
+        assert re.fullmatch(r"exit 2|`?\w+`?", r["expected"]), r
+
+
+@pytest.mark.parametrize("row", ROWS, ids=[r["id"] for r in ROWS])
+def test_bad_input_gets_the_error_and_message_of_its_row(row, tmp_path, capsys, monkeypatch):
+    phrase = _code(row["message contains"])
+    expected = row["expected"].strip("`")
+    command = _code(row["input"])
+    if command.startswith("stratagem "):
+        assert expected == "exit 2", row
+        _check_command(command, phrase, tmp_path, capsys, monkeypatch)
+        return
+    error = getattr(errors, expected, None) or getattr(dpomdp, expected, None)
+    assert isinstance(error, type) and issubclass(error, errors.StratagemError), expected
+    with pytest.raises(error) as info:
+        CASES[row["id"]](tmp_path)
+    assert phrase in str(info.value), (phrase, str(info.value))
+
+
+def _check_command(command: str, phrase: str, tmp_path, capsys, monkeypatch) -> None:
+    """Exit 2 with one line naming ``phrase``, before any G-DICE iteration."""
+    import stratagem.training
+
+    def trap(*args, **kwargs):  # pragma: no cover - reaching it is the failure
+        raise AssertionError("work started before the bad input was refused")
+
+    monkeypatch.setattr(stratagem.training, "run_gdice", trap)
+    monkeypatch.chdir(tmp_path)
+    fill = _fill(tmp_path)
+    argv = [a.format(**fill) for a in shlex.split(command)[1:]]
+    code = cli.main(argv)
+    out, err = capsys.readouterr()
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == cli.EXIT_USAGE, err
+    assert len(lines) == 1 and lines[0].startswith("stratagem: error: "), err
+    assert "Traceback" not in err and out == ""
+    assert phrase.format(**fill) in lines[0], (phrase, lines[0])
+
+
+def test_the_open_bugs_table_lists_the_xfail_reproducers():
+    from test_fuzz import OPEN_BUGS
+
+    listed, in_table = [], False
+    for line in DOC.read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("|") and cells[0] == "open bug":
+            in_table = True
+        elif in_table and line.startswith("|") and not set(line) <= set("|-: "):
+            listed.append(cells[0])
+        elif not line.startswith("|"):
+            in_table = False
+    assert sorted(listed) == sorted(OPEN_BUGS)
