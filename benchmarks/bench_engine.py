@@ -6,7 +6,10 @@ numba threads (after a warm-up call, best of ``REPEATS``), of the plain-Python
 reference evaluator ``stratagem.engine.reference`` on a smaller batch in the
 same process, their ratio, and the machine. The targets are printed next to the
 figures. It also checks that the two evaluators agree on the controllers both
-ran. Takes well under a minute::
+ran. A second baseline is printed for context: the engine's own code run by the
+Python interpreter (``NUMBA_DISABLE_JIT=1`` in a subprocess), which shows what
+compiling buys; the target is judged against the hand-written reference, the
+stronger baseline. Takes well under a minute::
 
     .venv/bin/python benchmarks/bench_engine.py            # report
     .venv/bin/python benchmarks/bench_engine.py --check    # exit 1 if a target is missed
@@ -78,6 +81,38 @@ def fmt(rate: float) -> str:
     return f"{rate / 1e6:8.2f} M/s"
 
 
+UNJITTED = """
+import time, numpy as np, warnings
+warnings.simplefilter("ignore")  # uint64 wrap-around warnings of the interpreted hash
+from stratagem.controller import ControllerDistribution
+from stratagem.domains.dpomdp import load_dpomdp, problem_path
+from stratagem.engine import simulate
+model = load_dpomdp(problem_path({name!r}))
+domain = model.to_domain(horizon={horizon})
+dist = ControllerDistribution.uniform(model.n_agents, {nodes}, domain.n_actions, domain.n_obs,
+                                      action_mask=domain.action_mask(),
+                                      obs_counts=domain.obs_counts())
+batch = dist.sample(5, np.random.default_rng(0))
+t0 = time.perf_counter()
+steps = simulate(domain, batch, 20, seed=2).steps
+print(steps / (time.perf_counter() - t0))
+"""
+
+
+def unjitted_rate(name: str) -> float | None:
+    """Steps/s of the engine's own code with numba switched off (None if it fails)."""
+    import subprocess
+
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    code = UNJITTED.format(name=name, horizon=HORIZON, nodes=N_NODES)
+    try:
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, timeout=300, check=True)
+        return float(out.stdout.strip().splitlines()[-1])
+    except (subprocess.SubprocessError, ValueError, IndexError):
+        return None
+
+
 def bench_problem(name: str) -> dict:
     """Time the engine and the reference on one problem; return the figures."""
     model = load_dpomdp(problem_path(name))
@@ -117,7 +152,7 @@ def bench_problem(name: str) -> dict:
                                                      1e-12)
             for i in range(REF_CONTROLLERS))
     return {"name": name, "first_call": first_call, "engine": engine, "reference": ref_rate,
-            "z": z}
+            "z": z, "unjitted": unjitted_rate(name)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -155,6 +190,10 @@ def main(argv: list[str] | None = None) -> int:
         if 1 in r["engine"]:
             print(f"  ratio per thread (engine 1 thread / reference)  "
                   f"{r['engine'][1] / r['reference']:8.1f}x")
+        if r["unjitted"]:
+            print(f"  the engine's code uncompiled (NUMBA_DISABLE_JIT=1)  {fmt(r['unjitted'])}   "
+                  f"engine ({best_threads} threads) is "
+                  f"{r['engine'][best_threads] / r['unjitted']:.0f}x that")
         print(f"  agreement engine vs reference on {REF_CONTROLLERS} controllers: "
               f"max |z| = {r['z']:.2f}")
         if not ok:
