@@ -8,12 +8,14 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 DEMO_DIR ?= runs/demo
 
-.PHONY: help install demo test test-slow bench lint clean distclean
+.PHONY: help install demo test test-fast test-slow fuzz bench lint clean distclean
 
 help:
 	@echo "make install    create $(VENV) and install stratagem with all extras (editable)"
 	@echo "make demo       the paper's experiments, quick version (< 2 min): prints where the report is"
-	@echo "make test       the test suite (fast; slow tests excluded)"
+	@echo "make test       the test suite (all but the long fuzz runs; ~4 min)"
+	@echo "make test-fast  the fast tests only (~1 min)"
+	@echo "make fuzz       the long hypothesis fuzz runs (~3 min)"
 	@echo "make test-slow  only the slow tests"
 	@echo "make bench      the benchmarks (benchmarks/run_all.py)"
 	@echo "make lint       ruff"
@@ -36,11 +38,20 @@ demo: install
 	$(BIN)/stratagem reproduce --quick --out $(DEMO_DIR)
 	@echo "demo report: $(DEMO_DIR)/report.md (tables, figures, replay and which of the paper's shapes held)"
 
+# The whole suite but the long fuzz runs: the fast tests (~1 min) and the slow ones
+# that still fit (the full reproduction's shape checks, the README's shell blocks:
+# ~3 min more on 2 cores). `make test-fast` skips the slow ones.
 test: install
+	$(BIN)/python -m pytest -q -m "not fuzz"
+
+test-fast: install
 	$(BIN)/python -m pytest -q
 
 test-slow: install
 	$(BIN)/python -m pytest -q -m slow
+
+fuzz: install
+	$(BIN)/python -m pytest -q -m fuzz
 
 bench: install
 	$(BIN)/python benchmarks/run_all.py
