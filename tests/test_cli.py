@@ -237,6 +237,23 @@ def test_unwritable_out_fails_before_any_work(tmp_path, capsys, monkeypatch):
     assert_usage_error(code, err, str(blocker), "not a directory")
 
 
+def test_check_new_tries_the_directory_instead_of_trusting_its_mode_bits(tmp_path, monkeypatch):
+    """``os.access`` says yes to root everywhere; check_new creates and removes a probe."""
+    from stratagem import rundir
+
+    monkeypatch.setattr(os, "access", lambda *a, **k: True)  # as root sees every directory
+    rundir.check_new(tmp_path / "new" / "run")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    rundir.check_new(empty)
+    assert list(tmp_path.iterdir()) == [empty] and not list(empty.iterdir())  # probes removed
+    if not Path("/proc/self").is_dir():  # pragma: no cover - not Linux
+        pytest.skip("needs a directory nobody can create entries in (/proc/self)")
+    with pytest.raises(StratagemError, match="cannot create run directory /proc/self/run: "
+                                             "/proc/self is not writable"):
+        rundir.check_new(Path("/proc/self/run"))
+
+
 def test_refuses_to_overwrite_a_run(solved, capsys):
     code, _, err = run_cli(capsys, "solve", "dectiger", "--nodes", "1", "--out", solved["dir"])
     assert_usage_error(code, err, str(solved["dir"]), "not empty", "--resume")

@@ -108,6 +108,23 @@ def test_reward_range_is_tight_where_it_should_be():
     assert idle.min() == pytest.approx(-300.0)  # the cost part of the bound is reached
 
 
+@pytest.mark.parametrize("discount", [1.0, 0.95, 0.5, 0.0])
+def test_reward_range_sums_the_steps_in_closed_form(discount):
+    """The closed form equals the sum over the horizon, and the longest horizon is instant."""
+    cfg = ctf.CTFConfig(step_cost=1.0)
+    for h in (1, 3, 8, 100):
+        lo, hi = ctf.reward_range(cfg, h, discount)
+        t_min = min(h, cfg.min_capture_steps())
+        tags = 0 if h < cfg.reentry_steps() else (
+            1 + (h - cfg.reentry_steps()) // (cfg.out_steps + cfg.reentry_steps()))
+        total = sum(discount**t for t in range(h))
+        early = sum(discount**t for t in range(t_min))
+        assert lo == pytest.approx(-500 - 10 * 3 * tags - 3 * total, rel=1e-12)
+        assert hi == pytest.approx(500 + 10 * 3 * tags - 3 * early, rel=1e-12)
+    d = ctf.make_domain(ctf.CTFConfig(horizon=ctf.MAX_STEPS, discount=discount))
+    assert np.all(np.isfinite(d.reward_range)) and d.horizon == ctf.MAX_STEPS
+
+
 def test_the_domain_gives_a_learnable_signal():
     """Against E1 a sensible team captures, random controllers mostly do not."""
     d = domain("E1")
@@ -166,7 +183,11 @@ def test_scripted_controllers_are_valid():
     "change, field",
     [({"noise": 0.7}, "noise"), ({"n_blue": 0}, "n_blue"), ({"speed": 0.0}, "speed"),
      ({"sentry_loops": (("F1", "F2", "Q9"),) * 5}, "sentry_loops"),
-     ({"discount": 1.5}, "discount")],
+     ({"discount": 1.5}, "discount"), ({"n_red": 9}, "n_red"), ({"tag_steps": 10**6}, "tag_steps"),
+     ({"out_steps": -1}, "out_steps"), ({"retreat_depth": 6.0}, "retreat_depth"),
+     ({"right_flank_x": 11.0}, "right_flank_x"), ({"front_x": [1.0, "3"]}, "front_x"),
+     ({"pincer_routes": (("F1", "F2"), 3, None)}, "pincer_routes"),
+     ({"far_range": 1e300}, "far_range"), ({"n_blue": True}, "n_blue")],
 )
 def test_config_errors_name_the_field(change, field):
     with pytest.raises(ConfigError, match=field):

@@ -458,7 +458,7 @@ except ImportError:  # pragma: no cover - the domain is optional for these loade
 needs_ctf = pytest.mark.skipif(ctf is None, reason="the capture-the-flag domain is absent")
 
 def numbers(wild: bool) -> st.SearchStrategy:
-    """Numbers in range or not; ``wild`` adds NaN, infinities and huge values (open bugs)."""
+    """Numbers in range or not; ``wild`` adds NaN, infinities and huge values."""
     finite = st.one_of(st.floats(-1e3, 1e3, allow_subnormal=False), st.integers(-5, 20),
                        st.sampled_from((0, 0.0, -0.0, 1e-12, -1e-12)))
     if not wild:
@@ -630,7 +630,7 @@ CONFIG_TEXTS = ({p.name: p.read_text() for p in sorted(configfile.CONFIG_DIR.glo
 @st.composite
 def mutated_toml(draw, wild: bool) -> str:
     """A shipped config file with lines deleted or duplicated and values replaced (``wild``:
-    also huge ones, which reach open bugs)."""
+    also huge ones)."""
     lines = CONFIG_TEXTS[draw(st.sampled_from(sorted(CONFIG_TEXTS)))].split("\n")
     values = st.sampled_from(("0", "-1", "inf", "nan", "true", '"x"', "[]", "[1, 2]", "[[1]]",
                               "{}", '{a = 1}', "0.5", "3", "-0.0", '"E9"', '["DL"]',
@@ -685,67 +685,12 @@ def test_ctf_config_tables_of_toml_types_raise_only_config_errors(budget):
 
 
 # --- open bugs the fuzzers found in modules owned elsewhere ---------------------------------
-# Each is a minimal reproducer marked xfail(strict=True): when its module is fixed the test
-# passes, strict xfail reports it, and the mark comes off. The quick fuzz budgets above steer
-# clear of these inputs; the long ones (-m fuzz) do not.
+# Each is a minimal reproducer marked xfail(strict=True), with a row in the open-bugs table of
+# docs/validation.md: when its module is fixed the test passes, strict xfail reports it, the
+# mark comes off and the case moves into that doc's main tables (tests/test_validation.py).
+# None is open at present; the fuzzers' long runs (-m fuzz) try values the quick ones do not.
 
-
-def _ctf_domain(**changes):
-    return ctf.make_domain(ctf.CTFConfig(**changes))
-
-
-def _weights_file(tmp_path, name: str, data: bytes):
-    path = tmp_path / name
-    path.write_bytes(data)
-    return configfile.load_weights(path, 3, ("E1", "E2", "E3", "E4"))
-
-
-def _npz_bytes() -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    np.savez(buf, weights=np.full((3, 4, 4), 0.25))
-    return buf.getvalue()
-
-
-def _npy_bytes() -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    np.save(buf, np.full((3, 4, 4), 0.25))
-    return buf.getvalue()
-
-
-def _cli_leaves_no_run_dir(tmp_path, *argv: str) -> None:
-    from stratagem import cli
-
-    code = cli.main([*argv, "--out", str(tmp_path / "run"), "--quiet"])
-    assert code == cli.EXIT_USAGE
-    if (tmp_path / "run").exists():
-        return  # the bug: a run directory for a run that never started
-    raise StratagemError("refused before the run directory was made")
-
-
-OPEN_BUGS = {
-    # domains/ctf/config.py: CTFConfig.validate
-    "ctf-width-inf": lambda tmp: ctf.CTFConfig(width=float("inf")),
-    "ctf-flank-nan": lambda tmp: ctf.CTFConfig(left_flank_x=float("nan")),
-    "ctf-flanks-crossed": lambda tmp: ctf.CTFConfig(left_flank_x=8.0, right_flank_x=2.0),
-    "ctf-n-blue-fraction": lambda tmp: ctf.CTFConfig(n_blue=1.5),
-    "ctf-reward-nan": lambda tmp: ctf.CTFConfig(capture_reward=float("nan")),
-    "ctf-horizon-huge-hangs": lambda tmp: _ctf_domain(horizon=10**9),
-    "ctf-speed-subnormal-overflows": lambda tmp: _ctf_domain(speed=2.2e-311),
-    "ctf-team-size-huge": lambda tmp: _ctf_domain(n_blue=10**9),
-    "ctf-width-as-string": lambda tmp: ctf.CTFConfig(width="10"),
-    # configfile.py: load_weights
-    "weights-torn-npz": lambda tmp: _weights_file(tmp, "w.npz", _npz_bytes()[:100]),
-    "weights-npy-named-npz": lambda tmp: _weights_file(tmp, "w.npz", _npy_bytes()),
-    # cli.py: options checked after the run directory is made
-    "cli-huge-nodes-makes-a-run-dir": lambda tmp: _cli_leaves_no_run_dir(
-        tmp, "solve", "dectiger", "--nodes", "100000"),
-    "weights-team-tactics-not-a-list": lambda tmp: _weights_file(
-        tmp, "w.json", b'{"team_tactics": 5, "weights": []}'),
-}
+OPEN_BUGS: dict[str, Callable] = {}
 
 
 @needs_configfile

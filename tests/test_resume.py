@@ -5,7 +5,8 @@ it has written a few iterations to ``metrics.jsonl``, stops it (SIGKILL, or
 SIGINT as Ctrl-C does), resumes it with ``--resume DIR`` and checks that the
 final controller file, its values and the per-iteration metrics are exactly
 those of a run that was never stopped. Also: a checkpoint torn between its two
-files, a corrupt checkpoint, and resuming a finished run.
+files, a damaged or missing ``state.json`` beside a good ``state.npz``, a corrupt
+checkpoint (refused before the run directory changes), and resuming a finished run.
 
 The reference runs and the resumes run in-process (``cli.main``, two numba
 threads where there are two), the stopped runs in a subprocess with one, so
@@ -167,13 +168,31 @@ def test_a_checkpoint_torn_between_its_files_resumes_exactly(reference, tmp_path
     assert metrics(newer) == metrics(ref_run)
 
 
+@pytest.mark.parametrize("damage", ["garbage-json", "no-json"])
+def test_the_npz_alone_resumes_whatever_state_json_holds(damage, reference, tmp_path, capsys):
+    """state.json is only a readable copy of the counters: garbage there, or no file, does not
+    block the checkpoint in state.npz."""
+    ref_run, ref = reference
+    run = tmp_path / damage
+    solve(capsys, *SETTINGS, "--iterations", 5, "--out", run)
+    (run / "result.json").unlink()
+    if damage == "garbage-json":
+        (run / "state.json").write_text('{"iteration": ')
+    else:
+        (run / "state.json").unlink()
+    res = solve(capsys, "--resume", run, "--iterations", ITERATIONS)
+    assert (run / "controller.json").read_text() == (ref_run / "controller.json").read_text()
+    assert res["value_mc"] == ref["value_mc"] and metrics(run) == metrics(ref_run)
+
+
 @pytest.mark.parametrize("damage", ["truncate-npz", "garbage-npz", "empty-npz", "flip-npz",
-                                    "garbage-json", "no-npz", "wrong-shape"])
+                                    "no-npz", "wrong-shape"])
 def test_a_corrupt_checkpoint_is_one_clear_error(damage, reference, tmp_path, capsys):
+    """... before anything in the run directory changes (config.toml's resume count too)."""
     ref_run, _ = reference
     run = tmp_path / "damaged"
     shutil.copytree(ref_run, run)
-    npz, meta = run / "state.npz", run / "state.json"
+    npz = run / "state.npz"
     raw = npz.read_bytes()
     if damage == "truncate-npz":
         npz.write_bytes(raw[: len(raw) // 2])
@@ -185,17 +204,17 @@ def test_a_corrupt_checkpoint_is_one_clear_error(damage, reference, tmp_path, ca
         flipped = bytearray(raw)
         flipped[len(raw) // 3] ^= 0xFF
         npz.write_bytes(bytes(flipped))
-    elif damage == "garbage-json":
-        meta.write_text('{"iteration": ')
     elif damage == "no-npz":
         npz.unlink()
     else:  # another run's checkpoint: 2 nodes where the run has 3
         config = gdice.GDiceConfig(n_nodes=2, n_samples=4, n_elites=2)
         state = gdice.init(config, 2, 3, 2)
         save_state(run, gdice.tell(state, config, gdice.ask(state, config), np.arange(4.0)))
+    before = {p.name: p.read_bytes() for p in run.iterdir()}
     code = cli.main(["solve", "--resume", str(run), "--json"])
     out, err = capsys.readouterr()
     assert code == cli.EXIT_USAGE, err
+    assert {p.name: p.read_bytes() for p in run.iterdir()} == before
     assert out == "" and "Traceback" not in err
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("stratagem: error: "), err

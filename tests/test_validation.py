@@ -142,6 +142,22 @@ def _checkpoint(tmp: Path, edit=None):
     return load_state(tmp)
 
 
+def _corrupt_header(data: bytes, after: bytes = b"") -> bytes:
+    """``data`` with the first .npy array header after ``after`` made unparsable."""
+    raw = bytearray(data)
+    raw[raw.index(b"{'descr'", raw.index(after))] = ord("z")
+    return bytes(raw)
+
+
+def _checkpoint_header(tmp: Path):
+    """A checkpoint whose p_next has a corrupt header; the table is larger than zipfile reads
+    ahead, so numpy parses the header before zipfile checks the CRC."""
+    save_state(tmp, gdice.init(gdice.GDiceConfig(n_nodes=5), 3, 29, 64))
+    path = tmp / "state.npz"
+    path.write_bytes(_corrupt_header(path.read_bytes(), b"p_next.npy"))
+    return load_state(tmp)
+
+
 def _set(arrays, name, value):
     arrays[name] = value
 
@@ -173,6 +189,18 @@ def _npz(**arrays) -> bytes:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     return buf.getvalue()
+
+
+def _npy(array) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, array)
+    return buf.getvalue()
+
+
+def _weights_bytes(tmp: Path, name: str, data: bytes) -> object:
+    path = tmp / name
+    path.write_bytes(data)
+    return _configfile().load_weights(path, 3, ("E1", "E2", "E3", "E4"))
 
 
 def _resume_other_run(tmp: Path):
@@ -257,6 +285,7 @@ CASES = {
     "checkpoint-missing": lambda tmp: load_state(tmp),
     "checkpoint-torn": lambda tmp: (_checkpoint(tmp), (tmp / "state.npz").write_bytes(
         (tmp / "state.npz").read_bytes()[:300]), load_state(tmp)),
+    "checkpoint-array-header": _checkpoint_header,
     "checkpoint-format": lambda tmp: _checkpoint(tmp, lambda a, m: m.update(format="other/1")),
     "checkpoint-iteration": lambda tmp: _checkpoint(tmp, lambda a, m: m.update(iteration=-1)),
     "checkpoint-threshold": lambda tmp: _checkpoint(tmp, lambda a, m: m.update(threshold="x")),
@@ -289,6 +318,17 @@ CASES = {
     "ctf-noise": lambda tmp: _ctf().CTFConfig(noise=0.7),
     "ctf-team-size": lambda tmp: _ctf().CTFConfig(n_blue=0),
     "ctf-sentry-label": lambda tmp: _ctf().CTFConfig(sentry_loops=(("F1", "F2", "Z9"),) * 5),
+    "ctf-width-inf": lambda tmp: _ctf().CTFConfig(width=math.inf),
+    "ctf-width-as-string": lambda tmp: _ctf().CTFConfig(width="10"),
+    "ctf-flank-nan": lambda tmp: _ctf().CTFConfig(left_flank_x=math.nan),
+    "ctf-flanks-crossed": lambda tmp: _ctf().CTFConfig(left_flank_x=8.0, right_flank_x=2.0),
+    "ctf-n-blue-fraction": lambda tmp: _ctf().CTFConfig(n_blue=1.5),
+    "ctf-team-size-huge": lambda tmp: _ctf().CTFConfig(n_blue=10**9),
+    "ctf-reward-nan": lambda tmp: _ctf().CTFConfig(capture_reward=math.nan),
+    "ctf-horizon-huge": lambda tmp: _ctf().CTFConfig(horizon=10**9),
+    "ctf-domain-horizon-huge": lambda tmp: _ctf().make_domain(horizon=10**9),
+    "ctf-speed-subnormal": lambda tmp: _ctf().CTFConfig(speed=2.2e-311),
+    "ctf-negative-cost": lambda tmp: _ctf().CTFConfig(step_cost=-3.0),
     "ctf-unknown-opponent": lambda tmp: _ctf().make_domain(opponent="E9"),
     "ctf-unknown-tactic": lambda tmp: _ctf().make_domain(
         opponent="E5", team_tactics={"E5": ("DL", "ZZ", "DR")}),
@@ -299,12 +339,22 @@ CASES = {
     "switching-nan": lambda tmp: _ctf().validate_switching(U_OK * np.nan, 3, 4),
     "weights-file-rows": lambda tmp: _weights_json(tmp, {"weights": (U_OK * 0.9).tolist()}),
     "weights-file-shape": lambda tmp: _weights_json(tmp, {"weights": [[0.5, 0.5]]}),
+    "weights-team-tactics-not-a-list": lambda tmp: _weights_bytes(
+        tmp, "w.json", b'{"team_tactics": 5, "weights": []}'),
+    "weights-torn-npz": lambda tmp: _weights_bytes(tmp, "w.npz", _npz(weights=U_OK)[:100]),
+    "weights-npy-named-npz": lambda tmp: _weights_bytes(tmp, "w.npz", _npy(U_OK)),
+    "weights-array-header": lambda tmp: _weights_bytes(
+        tmp, "w.npz", _corrupt_header(_npz(weights=np.full((3, 4, 4, 40), 0.25)))),
     # domain config files
     "config-syntax": lambda tmp: _toml("[ctf]\nnoise = = 0.1\n"),
     "config-unknown-key": lambda tmp: _toml("[ctf]\nsped = 2.0\n"),
     "config-wrong-type": lambda tmp: _toml('[ctf]\nspeed = "fast"\n'),
     "config-not-finite": lambda tmp: _toml("[ctf]\nspeed = inf\n"),
     "config-range": lambda tmp: _toml("[ctf]\nfar_range = 0.0\n"),
+    "config-huge-integer": lambda tmp: _toml("[ctf]\nwidth = 1" + "0" * 400 + "\n"),
+    "config-integer-too-long": lambda tmp: _toml("[ctf]\nn_blue = " + "1" * 5000 + "\n"),
+    "config-huge-horizon": lambda tmp: _toml("[ctf]\nhorizon = 1000000000\n"),
+    "config-huge-team": lambda tmp: _toml("[ctf]\nn_blue = 9223372036854775807\n"),
     "config-initial-tactic": lambda tmp: _toml('[switching]\ninitial_tactic = "E9"\n'),
 }
 
@@ -346,7 +396,7 @@ def test_bad_input_gets_the_error_and_message_of_its_row(row, tmp_path, capsys, 
 
 
 def _check_command(command: str, phrase: str, tmp_path, capsys, monkeypatch) -> None:
-    """Exit 2 with one line naming ``phrase``, before any G-DICE iteration."""
+    """Exit 2 with one line naming ``phrase``, before any G-DICE iteration, writing nothing."""
     import stratagem.training
 
     def trap(*args, **kwargs):  # pragma: no cover - reaching it is the failure
@@ -356,6 +406,7 @@ def _check_command(command: str, phrase: str, tmp_path, capsys, monkeypatch) -> 
     monkeypatch.chdir(tmp_path)
     fill = _fill(tmp_path)
     argv = [a.format(**fill) for a in shlex.split(command)[1:]]
+    before = sorted(tmp_path.rglob("*"))
     code = cli.main(argv)
     out, err = capsys.readouterr()
     lines = [line for line in err.splitlines() if line.strip()]
@@ -363,6 +414,7 @@ def _check_command(command: str, phrase: str, tmp_path, capsys, monkeypatch) -> 
     assert len(lines) == 1 and lines[0].startswith("stratagem: error: "), err
     assert "Traceback" not in err and out == ""
     assert phrase.format(**fill) in lines[0], (phrase, lines[0])
+    assert sorted(tmp_path.rglob("*")) == before, "a refused command left files behind"
 
 
 def test_the_open_bugs_table_lists_the_xfail_reproducers():

@@ -24,6 +24,7 @@ import json
 import math
 import os
 import tempfile
+import tokenize
 import zipfile
 import zlib
 from pathlib import Path
@@ -103,7 +104,8 @@ def load_state(directory: Path) -> tuple[GDiceState, dict]:
     try:
         with np.load(npz_path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+    except (OSError, ValueError, EOFError, KeyError, SyntaxError, tokenize.TokenError,
+            zipfile.BadZipFile, zlib.error) as exc:  # SyntaxError, TokenError: an array header
         raise ValidationError(f"{npz_path}: checkpoint is unreadable, torn or not a checkpoint "
                               f"({type(exc).__name__}: {exc})") from None
     if "meta" in arrays:  # the counters saved with the tables

@@ -525,10 +525,20 @@ def _gdice_config(s: dict[str, Any]):
 
 
 def _checkpoint_iteration(run: rundir.RunDir) -> int:
-    try:
-        return int(json.loads(run.file("state.json").read_text())["iteration"])
-    except (OSError, ValueError, KeyError, TypeError):
-        raise StratagemError(f"{run.file('state.json')}: checkpoint is unreadable") from None
+    """Iterations done by the run's checkpoint, read by ``load_state`` (which checks it whole)."""
+    from stratagem.checkpoint import load_state
+
+    return load_state(run.path)[0].iteration
+
+
+def _check_before_work(run: rundir.RunDir, config, domain) -> None:
+    """Before the run directory is touched: the distribution tables fit in memory and, on
+    ``--resume``, the checkpoint fits this run (not another run's)."""
+    from stratagem import gdice, training
+
+    gdice.check_table_size(config, domain.n_agents, domain.n_actions, domain.n_obs)
+    if run.resumed:
+        training.load_checkpoint(run.path, domain, config)
 
 
 def _solve_settings(args: argparse.Namespace) -> tuple[dict[str, Any], rundir.RunDir]:
@@ -596,6 +606,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if settings["discount"] is None:
         settings["discount"] = float(model.discount)
     discount, horizon = float(settings["discount"]), int(settings["horizon"])
+    domain = model.to_domain(horizon, discount)
+    _check_before_work(run, config, domain)
 
     scorer = None
     if settings["score"] == "exact":
@@ -606,7 +618,6 @@ def cmd_solve(args: argparse.Namespace) -> int:
             raise ConfigError(f"--score exact with {config.n_nodes} nodes on {model.name}: {why}; "
                               f"use --score mc or fewer --nodes")
         scorer = exact_scorer(model, discount, horizon)
-    domain = model.to_domain(horizon, discount)
 
     sections = _settings_sections(settings, config, threads)
     sections["solve"]["backend"] = args.backend or "local"
@@ -895,7 +906,15 @@ def ctf_spec(args: argparse.Namespace, controllers: Sequence[tuple[str, Any]] = 
             spec = DomainSpec(CTFConfig())
             if team_size is None and controllers:
                 team_size = controllers[0][1].n_agents
-    return spec.resize(team_size, getattr(args, "horizon", None))
+    try:
+        return spec.resize(team_size, getattr(args, "horizon", None))
+    except ConfigError as exc:  # out of CTFConfig's bounds: name the option that set the field
+        m = re.match(r"CTFConfig\.(n_blue|n_red|horizon) (.*)", str(exc))
+        option = None if m is None else "horizon" if m.group(1) == "horizon" else "team_size"
+        if option is None or getattr(args, option, None) is None:
+            raise
+        raise ConfigError(f"argument --{option.replace('_', '-')}: {m.group(2)} "
+                          f"(CTFConfig.{m.group(1)})") from None
 
 
 def check_fits_domain(domain, controller, where: str) -> None:
@@ -1113,6 +1132,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     threads = set_threads(args.threads)
     quiet = args.quiet or args.json
     name, opponent = settings["name"], settings["opponent"]
+    _check_before_work(run, config, domain)
     sections = _sections(settings, _TRAIN_FIELDS, gdice=config.to_dict(),
                          train={"threads": threads, "backend": args.backend or "local"})
     sections["domain"] = spec.to_doc()
@@ -1452,6 +1472,7 @@ def cmd_fuse(args: argparse.Namespace) -> int:
     domains = [spec.switching(u) for u in ws]
     for path, c in controllers:
         check_fits_domain(domains[0], c, path)
+    _check_before_work(run, config, domains[0])
     threads = set_threads(args.threads)
     quiet = args.quiet or args.json
     mode, name, names = settings["opponent_switching"], settings["name"], settings["names"]

@@ -50,7 +50,10 @@ from __future__ import annotations
 import math
 import os
 import re
+import tokenize
 import tomllib
+import zipfile
+import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -275,6 +278,8 @@ def parse_toml(text: str, where: str) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(toml_error(exc, where)) from None
+    except ValueError as exc:  # tomllib's int(), e.g. an integer of more than 4300 digits
+        raise ConfigError(f"{where}: invalid TOML: {exc}") from None
 
 
 def toml_error(exc: tomllib.TOMLDecodeError, where: str) -> str:
@@ -355,7 +360,7 @@ def _coerce(value: Any, default: Any, at: _Locator, key: str) -> Any:
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise fail("a number")
-        if not math.isfinite(value):
+        if not _finite_number(value):
             raise fail("a finite number")
         return float(value)
     if isinstance(default, tuple) and default and isinstance(default[0], tuple):
@@ -364,9 +369,7 @@ def _coerce(value: Any, default: Any, at: _Locator, key: str) -> Any:
             raise fail('a list of lists of point labels, e.g. [["F1", "F2", "M1"], ...]')
         return tuple(tuple(row) for row in value)
     if isinstance(default, tuple):
-        ok = isinstance(value, list) and all(
-            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-            for x in value)
+        ok = isinstance(value, list) and all(_finite_number(x) for x in value)
         if not ok:
             raise fail("a list of numbers, e.g. [1.0, 5.0, 9.0]")
         return tuple(float(x) for x in value)
@@ -391,8 +394,7 @@ def _parse_tactic(name: str, body: Any, at: _Locator):
         raise at.error(path, "description", f"must be a string, got {_type(description)}")
     zone = body.get("zone", "all")
     if isinstance(zone, list):
-        if not (len(zone) == 2 and all(isinstance(x, int | float) and not isinstance(x, bool)
-                                       for x in zone)):
+        if not (len(zone) == 2 and all(_finite_number(x) for x in zone)):
             raise at.error(path, "zone", f"must be a name or [x_lo, x_hi], got {_show(zone)}")
         zone = (float(zone[0]), float(zone[1]))
     elif not isinstance(zone, str):
@@ -415,9 +417,8 @@ def _parse_tactic(name: str, body: Any, at: _Locator):
             raise ConfigError(f"{at.where}: {where} needs name = \"...\" (a string)")
         action = st.get("action")
         if isinstance(action, Mapping):
-            if not all(isinstance(w, int | float) and not isinstance(w, bool)
-                       for w in action.values()):
-                raise ConfigError(f"{at.where}: {where} action weights must be numbers")
+            if not all(_finite_number(w) for w in action.values()):
+                raise ConfigError(f"{at.where}: {where} action weights must be finite numbers")
             action = {str(k): float(w) for k, w in action.items()}
         elif not isinstance(action, str):
             raise ConfigError(f"{at.where}: {where} needs action = a macro-action or selector "
@@ -482,12 +483,11 @@ def _parse_switching(table: Mapping[str, Any], spec: DomainSpec, at: _Locator) -
             if key not in _PRIOR_KEYS:
                 raise at.error(("switching", "prior"), key,
                                f"unknown key; expected one of {', '.join(_PRIOR_KEYS)}")
-            numeric = isinstance(value, int | float) and not isinstance(value, bool)
             if key == "seed":
                 if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
                     raise at.error(("switching", "prior"), key,
                                    f"must be a non-negative integer, got {_show(value)}")
-            elif not numeric or not math.isfinite(value):
+            elif not _finite_number(value):
                 raise at.error(("switching", "prior"), key, f"must be a number, got {_show(value)}")
             elif key == "concentration" and not value > 0:
                 raise at.error(("switching", "prior"), key, f"must be > 0, got {value}")
@@ -582,6 +582,16 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _finite_number(value: Any) -> bool:
+    """A number, not a boolean, that a float holds finitely (TOML integers are unbounded)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an integer beyond the range of a float
+        return False
+
+
 def _type(value: Any) -> str:
     return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
             list: "a list", dict: "a table"}.get(type(value), type(value).__name__)
@@ -643,7 +653,10 @@ def _json_weights(data: bytes, where: str, key: str | None, names: tuple[str, ..
     except ValidationError as exc:
         raise ConfigError(str(exc)) from None
     if isinstance(doc, dict):
-        if "team_tactics" in doc and list(doc["team_tactics"]) != list(names):
+        if "team_tactics" in doc and not isinstance(doc["team_tactics"], list):
+            raise ConfigError(f"{where}: team_tactics must be a list of team tactic names, got "
+                              f"{_show(doc['team_tactics'])}")
+        if "team_tactics" in doc and doc["team_tactics"] != list(names):
             raise ConfigError(f"{where}: the weights are over the team tactics "
                               f"{doc['team_tactics']}, the game has {list(names)}")
         field_name = key or "weights"
@@ -659,7 +672,11 @@ def _json_weights(data: bytes, where: str, key: str | None, names: tuple[str, ..
 
 def _npz_weights(path: Path, where: str, key: str | None) -> np.ndarray:
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        npz = np.load(path, allow_pickle=False)
+        if not isinstance(npz, np.lib.npyio.NpzFile):  # a .npy file: np.load gives the array
+            raise ConfigError(f"{where}: a single .npy array, not a .npz archive; save the "
+                              f"weights with np.savez(FILE, weights=u)")
+        with npz:
             keys = list(npz.keys())
             if key is None:
                 key = next((k for k in _WEIGHT_KEYS if k in keys), None)
@@ -671,8 +688,10 @@ def _npz_weights(path: Path, where: str, key: str | None) -> np.ndarray:
             arr = npz[key]
     except ConfigError:
         raise
-    except (OSError, ValueError, EOFError) as exc:
-        raise ConfigError(f"{where}: not a readable .npz file ({exc})") from None
+    except (OSError, ValueError, EOFError, KeyError, SyntaxError, tokenize.TokenError,
+            zipfile.BadZipFile, zlib.error) as exc:  # SyntaxError, TokenError: an array header
+        raise ConfigError(f"{where}: not a readable .npz file, torn or corrupt "
+                          f"({type(exc).__name__}: {exc})") from None
     if arr.dtype.kind not in "fiu":
         raise ConfigError(f"{where}: weights must be numbers, got dtype {arr.dtype}")
     return arr.astype(np.float64)

@@ -12,8 +12,9 @@ layout every command shares::
 
     config.toml     every setting the run used ([run] provenance + per-command sections)
     metrics.jsonl   one JSON object per G-DICE iteration (written by stratagem.training)
-    state.json      checkpoint: counters, threshold, history (stratagem.checkpoint)
-    state.npz       checkpoint: distribution tables, best controller (no pickle)
+    state.npz       checkpoint: distribution tables, best controller, and the counters,
+                    threshold and history (stratagem.checkpoint; no pickle)
+    state.json      a readable copy of the checkpoint's counters, threshold and history
     controller.json the best controller found (stratagem.controller_io)
     result.json     the final numbers, also printed by ``--json``
 
@@ -36,6 +37,7 @@ import hashlib
 import json
 import math
 import os
+import tempfile
 import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -52,7 +54,6 @@ CONFIG = "config.toml"
 RESULT = "result.json"
 METRICS = "metrics.jsonl"
 CONTROLLER = "controller.json"
-CHECKPOINT_FILES = ("state.json", "state.npz")
 DEFAULT_ROOT = Path("runs")  # relative to the current directory
 
 
@@ -89,8 +90,8 @@ class RunDir:
         return self.file(CONTROLLER)
 
     def has_checkpoint(self) -> bool:
-        """Whether a checkpoint (``state.json`` and ``state.npz``) is present."""
-        return all(self.file(n).is_file() for n in CHECKPOINT_FILES)
+        """Whether a checkpoint is present: ``state.npz`` (``load_state`` checks the rest)."""
+        return self.file("state.npz").is_file()
 
     def ensure(self) -> RunDir:
         """Create the directory (and missing parents); fail with the path named."""
@@ -148,7 +149,8 @@ def check_new(path: Path) -> None:
     """Fail now, naming ``path``, unless a new run can be written there.
 
     It can if ``path`` is an empty directory we may write to, or does not exist
-    and its nearest existing ancestor is a directory we may write to.
+    and its nearest existing ancestor is a directory we may write to; either is
+    probed by creating and removing a temporary directory there.
     """
     path = Path(path)
     if path.exists():
@@ -174,8 +176,18 @@ def check_new(path: Path) -> None:
 
 
 def _check_writable_dir(directory: Path, target: Path) -> None:
-    if not os.access(directory, os.W_OK | os.X_OK):
+    if not _writable(directory):
         raise StratagemError(f"cannot create run directory {target}: {directory} is not writable")
+
+
+def _writable(directory: Path) -> bool:
+    """Whether we can create entries in ``directory``: tried, not guessed from its mode bits
+    (``os.access`` says yes to root everywhere, and knows nothing of read-only mounts)."""
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=directory, prefix=".stratagem-probe-"))
+    except OSError:
+        return False
+    return True
 
 
 def prepare(out: str | os.PathLike | None, command: str) -> RunDir:
@@ -204,7 +216,7 @@ def open_for_resume(path: str | os.PathLike, command: str, need_checkpoint: bool
         raise StratagemError(
             f"--resume {path}: no checkpoint to resume from (state.json / state.npz missing)"
         )
-    if not os.access(path, os.W_OK | os.X_OK):
+    if not _writable(path):
         raise StratagemError(f"--resume {path}: the directory is not writable")
     return run
 

@@ -144,6 +144,13 @@ def _truncate_metrics(path: Path, iteration: int) -> None:
     path.write_text("".join(x + "\n" for x in keep))
 
 
+def load_checkpoint(run_dir: Path, domain: Domain, config: gdice.GDiceConfig) -> gdice.GDiceState:
+    """The state checkpointed in ``run_dir``, checked whole and to fit ``domain`` and ``config``."""
+    state, _ = load_state(run_dir)
+    _check_checkpoint_fits(state, domain, config, run_dir)
+    return state
+
+
 def _check_checkpoint_fits(state: gdice.GDiceState, domain: Domain, config: gdice.GDiceConfig,
                            run_dir: Path) -> None:
     """Refuse a checkpoint whose tables do not fit the domain and the settings of the run."""
@@ -253,8 +260,7 @@ def train(
     if resume:
         if run_dir is None:
             raise StratagemError("resume needs a run directory")
-        state, _ = load_state(run_dir)
-        _check_checkpoint_fits(state, domain, config, run_dir)
+        state = load_checkpoint(run_dir, domain, config)
     else:
         state = gdice.init(config, domain.n_agents, domain.n_actions, domain.n_obs,
                            domain.action_mask(), domain.obs_counts(), prior=prior)

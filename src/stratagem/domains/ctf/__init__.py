@@ -42,7 +42,7 @@ DC, AS and AA are written the same way::
     )
 """
 
-from stratagem.domains.ctf.config import CTFConfig, macro_action_names
+from stratagem.domains.ctf.config import MAX_STEPS, MAX_TEAM, CTFConfig, macro_action_names
 from stratagem.domains.ctf.domain import (
     MODULE,
     OBS_BITS,
@@ -70,8 +70,8 @@ from stratagem.domains.ctf.tactics import (
 )
 
 __all__ = [
-    "CONDITIONS", "CTFConfig", "CTFSnapshot", "MODULE", "OBS_BITS", "SELECTORS", "TACTICS",
-    "TEAM_TACTICS", "Tactic", "TacticState", "compile_tactics", "decode_snapshot",
+    "CONDITIONS", "CTFConfig", "CTFSnapshot", "MAX_STEPS", "MAX_TEAM", "MODULE", "OBS_BITS",
+    "SELECTORS", "TACTICS", "TEAM_TACTICS", "Tactic", "TacticState", "compile_tactics", "decode_snapshot",
     "episode_outcome", "macro_action_names", "make_domain", "obs_bits", "obs_names",
     "param_tables", "reward_range", "sample_switching_weights", "scripted_controller", "validate_switching",
     "with_switching",

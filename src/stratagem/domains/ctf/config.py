@@ -23,6 +23,11 @@ from stratagem.errors import ConfigError
 TEAMS = ("blue", "red")  # team 0 is ours (the agents the controllers drive), team 1 the opposition
 TEAM_PREFIX = ("b", "r")
 SENTRY_NAMES = ("left", "right", "centre", "front", "back")
+MAX_TEAM = 8  # robots per team at most (n_blue, n_red)
+MAX_STEPS = 100_000  # longest horizon, Tag pursuit and time out of action, in primitive steps
+MAX_LENGTH = 1e6  # largest field size, speed and range, in field units
+MAX_ROW = 30  # vantage points per row at most (front_x, middle_x, back_x)
+MAX_REWARD = 1e9  # largest reward, penalty or cost (returns stay finite over any horizon)
 
 
 @dataclass(frozen=True)
@@ -51,8 +56,8 @@ class CTFConfig:
         ("M1", "F3", "M2"),  # approaches to enemy B2
         ("F4", "F5", "M2"),  # approaches to enemy B3
     )  # Pincer(p1, p2, p3, p4): enemy points p_i per back-row target p4, in back_x order
-    n_blue: int = 3  # our team's size (the agents the controllers drive)
-    n_red: int = 3  # the opposition's size
+    n_blue: int = 3  # our team's size (the agents the controllers drive), <= MAX_TEAM
+    n_red: int = 3  # the opposition's size, <= MAX_TEAM
     speed: float = 1.0  # distance a robot covers per primitive step (straight lines)
     tag_range: float = 1.0  # a Tag catches an intruder within this distance
     tag_steps: int = 5  # longest Tag pursuit, in primitive steps
@@ -69,7 +74,7 @@ class CTFConfig:
     tagged_penalty: float = 10.0  # penalty when one of ours is tagged
     capture_reward: float = 500.0  # reward for capturing the enemy flag
     captured_penalty: float = 500.0  # penalty when our flag is captured
-    horizon: int = 100  # primitive steps per episode
+    horizon: int = 100  # primitive steps per episode, <= MAX_STEPS
     discount: float = 1.0  # discount per primitive step
     dirichlet_concentration: float = 1.0  # pi(u): each switching row ~ Dirichlet(concentration)
 
@@ -77,17 +82,37 @@ class CTFConfig:
         self.validate()
 
     def validate(self) -> None:
-        """Raise ``ConfigError`` naming the first field out of its range."""
-        positive = ("width", "half_depth", "speed", "tag_range", "far_range", "close_range",
-                    "ally_range", "sight_range", "capture_range")
-        for name in positive:
+        """Raise ``ConfigError`` naming the first field of the wrong type or out of its range."""
+        for f in fields(self):
+            _check_type(f.name, getattr(self, f.name), f.default)
+        lengths = ("width", "half_depth", "speed", "tag_range", "far_range", "close_range",
+                   "ally_range", "sight_range", "capture_range")
+        for name in lengths:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"CTFConfig.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("n_blue", "n_red", "tag_steps", "horizon"):
-            if int(getattr(self, name)) < 1:
-                raise ConfigError(f"CTFConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.out_steps < 0:
-            raise ConfigError(f"CTFConfig.out_steps must be >= 0, got {self.out_steps}")
+            if getattr(self, name) > MAX_LENGTH:
+                raise ConfigError(f"CTFConfig.{name} must be at most MAX_LENGTH = {MAX_LENGTH:g}"
+                                  f", got {getattr(self, name)}")
+        for name, high in (("n_blue", MAX_TEAM), ("n_red", MAX_TEAM), ("tag_steps", MAX_STEPS),
+                           ("horizon", MAX_STEPS)):
+            value = getattr(self, name)
+            if value < 1:
+                raise ConfigError(f"CTFConfig.{name} must be >= 1, got {value}")
+            if value > high:
+                raise ConfigError(f"CTFConfig.{name} must lie in [1, {high}], got {value}")
+        if not 0 <= self.out_steps <= MAX_STEPS:
+            raise ConfigError(f"CTFConfig.out_steps must lie in [0, {MAX_STEPS}], got "
+                              f"{self.out_steps}")
+        crossing = 2 * self.half_depth / MAX_STEPS  # slowest speed that crosses in MAX_STEPS
+        if self.speed < crossing:
+            raise ConfigError(f"CTFConfig.speed must be at least 2 * half_depth / MAX_STEPS = "
+                              f"{crossing:g} (the field's depth in at most {MAX_STEPS} steps), "
+                              f"got {self.speed}")
+        for name in ("step_cost", "tag_reward", "tagged_penalty", "capture_reward",
+                     "captured_penalty"):  # magnitudes: the sign is in the rules (reward_range)
+            if not 0 <= getattr(self, name) <= MAX_REWARD:
+                raise ConfigError(f"CTFConfig.{name} must lie in [0, MAX_REWARD = "
+                                  f"{MAX_REWARD:g}], got {getattr(self, name)}")
         if not 0.0 <= self.noise <= 0.5:
             raise ConfigError(f"CTFConfig.noise must lie in [0, 0.5], got {self.noise}")
         if not 0.0 <= self.discount <= 1.0:
@@ -99,14 +124,25 @@ class CTFConfig:
             d = getattr(self, name)
             if not 0 < d <= self.half_depth:
                 raise ConfigError(f"CTFConfig.{name} must lie in (0, half_depth], got {d}")
+        if not 0 <= self.retreat_depth <= self.half_depth:
+            raise ConfigError(f"CTFConfig.retreat_depth must lie in [0, half_depth], got "
+                              f"{self.retreat_depth}")
+        for name in ("left_flank_x", "right_flank_x"):
+            if not 0 <= getattr(self, name) <= self.width:
+                raise ConfigError(f"CTFConfig.{name} must lie in [0, width={self.width}], got "
+                                  f"{getattr(self, name)}")
+        if self.left_flank_x > self.right_flank_x:
+            raise ConfigError(f"CTFConfig.left_flank_x ({self.left_flank_x}) must not exceed "
+                              f"right_flank_x ({self.right_flank_x}): the centre lies between")
         for name in ("front_x", "middle_x", "back_x"):
+            if len(getattr(self, name)) > MAX_ROW:
+                raise ConfigError(f"CTFConfig.{name} holds {len(getattr(self, name))} points, "
+                                  f"more than MAX_ROW = {MAX_ROW}")
             for x in getattr(self, name):
                 if not 0 <= x <= self.width:
                     raise ConfigError(f"CTFConfig.{name} holds {x}, outside [0, width={self.width}]")
         if not self.back_x:
             raise ConfigError("CTFConfig.back_x must hold at least one flag candidate")
-        if len(self.back_x) > 30:
-            raise ConfigError("CTFConfig.back_x holds more than 30 flag candidates")
         if len(self.sentry_loops) != len(SENTRY_NAMES):
             raise ConfigError(f"CTFConfig.sentry_loops must hold {len(SENTRY_NAMES)} loops "
                               f"({', '.join(SENTRY_NAMES)}), got {len(self.sentry_loops)}")
@@ -208,6 +244,36 @@ class CTFConfig:
     def as_dict(self) -> dict:
         """The fields as plain values (for run directories and reports)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _is_finite_real(value) -> bool:
+    """A real number that is not a boolean, and finite as a float (a huge int is not)."""
+    if not isinstance(value, int | float | np.integer | np.floating) or isinstance(
+            value, bool | np.bool_):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond the range of a float
+        return False
+
+
+def _check_type(name: str, value, default) -> None:
+    """Raise ``ConfigError`` unless ``value`` is of the kind of the field's ``default``."""
+    if isinstance(default, int):
+        if not isinstance(value, int | np.integer) or isinstance(value, bool | np.bool_):
+            raise ConfigError(f"CTFConfig.{name} must be an integer, got {value!r}")
+    elif isinstance(default, float):
+        if not _is_finite_real(value):
+            raise ConfigError(f"CTFConfig.{name} must be a finite number, got {value!r}")
+    elif default and isinstance(default[0], tuple):
+        if not (isinstance(value, tuple | list) and all(
+                isinstance(route, tuple | list) and all(isinstance(p, str) for p in route)
+                for route in value)):
+            raise ConfigError(f"CTFConfig.{name} must be a sequence of (point, point, point) "
+                              f"label triples, got {value!r}")
+    elif not (isinstance(value, tuple | list)
+              and all(_is_finite_real(x) for x in value)):
+        raise ConfigError(f"CTFConfig.{name} must be a sequence of finite numbers, got {value!r}")
 
 
 def macro_action_names(config: CTFConfig, team: int | None = None) -> tuple[str, ...]:

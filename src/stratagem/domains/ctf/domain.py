@@ -17,7 +17,7 @@ import numpy as np
 from stratagem.controller import Controller
 from stratagem.domains.base import Domain
 from stratagem.domains.ctf import sim
-from stratagem.domains.ctf.config import TEAMS, CTFConfig, macro_action_names
+from stratagem.domains.ctf.config import MAX_STEPS, TEAMS, CTFConfig, macro_action_names
 from stratagem.domains.ctf.tactics import (
     TACTICS,
     TEAM_TACTICS,
@@ -227,11 +227,17 @@ def reward_range(config: CTFConfig, horizon: int, discount: float) -> tuple[floa
     reentry = c.reentry_steps()
     tags = 0 if h < reentry else 1 + (h - reentry) // (c.out_steps + reentry)
     t_min = min(h, c.min_capture_steps())
-    early = sum(discount**t for t in range(t_min))
-    total = sum(discount**t for t in range(h))
+    early, total = _discounted_steps(t_min, discount), _discounted_steps(h, discount)
     lo = -c.captured_penalty - c.tagged_penalty * c.n_blue * tags - c.step_cost * c.n_blue * total
     hi = c.capture_reward + c.tag_reward * c.n_red * tags - c.step_cost * c.n_blue * early
     return float(lo), float(hi)
+
+
+def _discounted_steps(n: int, discount: float) -> float:
+    """sum_{t < n} discount**t, in closed form (n itself when undiscounted)."""
+    if discount == 1.0:
+        return float(n)
+    return (1.0 - discount**n) / (1.0 - discount)
 
 
 def _initial(initial_tactic, start: int, n_opponents: int, n_tactics: int) -> np.ndarray:
@@ -290,9 +296,10 @@ def make_domain(
     u = np.eye(n_s)[None].repeat(cfg.n_red, axis=0) if switching is None else (
         validate_switching(switching, cfg.n_red, n_s))
     init = _initial(initial_tactic, start, cfg.n_red, n_s)
-    h = cfg.horizon if horizon is None else int(horizon)
-    if h < 1:
-        raise ConfigError(f"horizon must be >= 1, got {h}")
+    h = cfg.horizon if horizon is None else horizon
+    if isinstance(h, bool) or not isinstance(h, int | np.integer) or not 1 <= h <= MAX_STEPS:
+        raise ConfigError(f"horizon must be an integer in [1, {MAX_STEPS}], got {h!r}")
+    h = int(h)
     params = build_params(cfg, compiled, u, init)
     n_robots = cfg.n_blue + cfg.n_red
     actions = macro_action_names(cfg, 0)
