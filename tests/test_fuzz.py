@@ -30,6 +30,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from stratagem import configfile
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.controller_io import (
     PROB_ATOL,
@@ -40,6 +41,7 @@ from stratagem.controller_io import (
     load_controller,
     parse_json,
 )
+from stratagem.domains import ctf
 from stratagem.domains.dpomdp import DATA_DIR, parse_dpomdp
 from stratagem.domains.tabular import TabularModel
 from stratagem.errors import ConfigError, StratagemError, ValidationError
@@ -451,11 +453,6 @@ def test_load_controller_on_mutated_files_raises_only_validation_errors(tmp_path
 
 # --- capture-the-flag config and switching weights ----------------------------------------
 
-try:
-    from stratagem.domains import ctf
-except ImportError:  # pragma: no cover - the domain is optional for these loaders' tests
-    ctf = None
-needs_ctf = pytest.mark.skipif(ctf is None, reason="the capture-the-flag domain is absent")
 
 def numbers(wild: bool) -> st.SearchStrategy:
     """Numbers in range or not; ``wild`` adds NaN, infinities and huge values."""
@@ -484,7 +481,6 @@ def _ctf_changes(wild: bool):
         lambda d: st.fixed_dictionaries({n: value(n) for n in d}))
 
 
-@needs_ctf
 @budgets(quick=60)
 def test_ctf_config_values_raise_only_config_errors(budget):
     def check(changes):
@@ -519,7 +515,6 @@ def switching_weights(draw):
     return u, k, s
 
 
-@needs_ctf
 @budgets(quick=60)
 def test_switching_weights_raise_only_validation_errors(budget):
     def check(case):
@@ -617,14 +612,7 @@ def test_mutated_checkpoints_raise_only_our_errors(checkpoint_files, tmp_path):
 
 # --- domain config files (TOML) and switching-weight files -----------------------------------
 
-try:
-    from stratagem import configfile
-except ImportError:  # pragma: no cover
-    configfile = None
-needs_configfile = pytest.mark.skipif(configfile is None or ctf is None,
-                                      reason="no domain config files in this version")
-CONFIG_TEXTS = ({p.name: p.read_text() for p in sorted(configfile.CONFIG_DIR.glob("*.toml"))}
-                if configfile is not None else {})
+CONFIG_TEXTS = {p.name: p.read_text() for p in sorted(configfile.CONFIG_DIR.glob("*.toml"))}
 
 
 @st.composite
@@ -668,34 +656,15 @@ def check_config(text: str) -> None:
         only_our_errors(lambda: spec.opponent(spec.opponent_names()[0]))
 
 
-@needs_configfile
 @budgets(quick=40)
 def test_mutated_config_files_raise_only_config_errors(budget):
     budget.run(mutated_toml(wild=not budget.quick), check_config)
 
 
-@needs_configfile
 @budgets(quick=40)
 def test_ctf_config_tables_of_toml_types_raise_only_config_errors(budget):
-    defaults = {f.name: f.default for f in fields(ctf.CTFConfig)} if ctf is not None else {}
+    defaults = {f.name: f.default for f in fields(ctf.CTFConfig)}
     lines = st.lists(st.sampled_from(sorted(defaults)), min_size=1, max_size=3, unique=True)\
         .flatmap(lambda names: st.tuples(*(_ctf_toml_line(n, defaults[n], not budget.quick)
                                            for n in names)))
     budget.run(lines.map(lambda ls: "[ctf]\n" + "\n".join(ls)), check_config)
-
-
-# --- open bugs the fuzzers found in modules owned elsewhere ---------------------------------
-# Each is a minimal reproducer marked xfail(strict=True), with a row in the open-bugs table of
-# docs/validation.md: when its module is fixed the test passes, strict xfail reports it, the
-# mark comes off and the case moves into that doc's main tables (tests/test_validation.py).
-# None is open at present; the fuzzers' long runs (-m fuzz) try values the quick ones do not.
-
-OPEN_BUGS: dict[str, Callable] = {}
-
-
-@needs_configfile
-@pytest.mark.parametrize("case", [pytest.param(k, marks=pytest.mark.xfail(
-    strict=True, reason="open bug, see docs/validation.md")) for k in OPEN_BUGS])
-def test_open_bug_is_refused_with_our_error(case, tmp_path):
-    with watchdog(2.0), pytest.raises(StratagemError):  # a hang or MemoryError: the bug
-        OPEN_BUGS[case](tmp_path)

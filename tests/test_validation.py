@@ -167,11 +167,15 @@ def _gdice(**changes):
 
 
 def _ctf():
-    return pytest.importorskip("stratagem.domains.ctf")
+    from stratagem.domains import ctf
+
+    return ctf
 
 
 def _configfile():
-    return pytest.importorskip("stratagem.configfile")
+    from stratagem import configfile
+
+    return configfile
 
 
 def _toml(text: str):
@@ -415,18 +419,3 @@ def _check_command(command: str, phrase: str, tmp_path, capsys, monkeypatch) -> 
     assert "Traceback" not in err and out == ""
     assert phrase.format(**fill) in lines[0], (phrase, lines[0])
     assert sorted(tmp_path.rglob("*")) == before, "a refused command left files behind"
-
-
-def test_the_open_bugs_table_lists_the_xfail_reproducers():
-    from test_fuzz import OPEN_BUGS
-
-    listed, in_table = [], False
-    for line in DOC.read_text().splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if line.startswith("|") and cells[0] == "open bug":
-            in_table = True
-        elif in_table and line.startswith("|") and not set(line) <= set("|-: "):
-            listed.append(cells[0])
-        elif not line.startswith("|"):
-            in_table = False
-    assert sorted(listed) == sorted(OPEN_BUGS)
