@@ -18,12 +18,9 @@ raises ``ValidationError`` naming the file and the field, whatever the bytes.
 
 from __future__ import annotations
 
-import contextlib
 import io
 import json
 import math
-import os
-import tempfile
 import tokenize
 import zipfile
 import zlib
@@ -32,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from stratagem.atomic import atomic_write_bytes, atomic_write_text
 from stratagem.controller import ControllerDistribution
 from stratagem.errors import StratagemError, ValidationError
 from stratagem.gdice import GDiceState
@@ -40,35 +38,6 @@ FORMAT = "stratagem.checkpoint/1"
 _TABLES = ("p_action", "p_next", "p_start", "mask_action", "mask_next", "mask_start")
 _BEST = ("best_action", "best_next", "best_start")
 PROB_ATOL = 1e-6  # how far a stored probability row may sum from 1
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers see the old or the new file, never half."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    try:
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-    except OSError:  # pragma: no cover - platforms without directory fsync
-        pass
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Text version of ``atomic_write_bytes``."""
-    atomic_write_bytes(path, text.encode())
 
 
 def save_state(directory: Path, state: GDiceState, extra: dict | None = None) -> None:

@@ -1483,7 +1483,7 @@ def cmd_fuse(args: argparse.Namespace) -> int:
         run.ensure()
         run.write_config(sections)
         if not run.resumed:
-            from stratagem.checkpoint import atomic_write_text
+            from stratagem.atomic import atomic_write_text
 
             atomic_write_text(run.file(WEIGHTS_FILE), weights_doc(
                 ws, spec.team_tactic_names, mode=mode, opponents=spec.ctf.n_red))
@@ -1666,7 +1666,7 @@ def cmd_evaluate_matrix(args: argparse.Namespace) -> int:
                 "threads": threads, "backend": args.backend or "local"}
 
     from stratagem import plots
-    from stratagem.checkpoint import atomic_write_text
+    from stratagem.atomic import atomic_write_text
     from stratagem.evaluation import evaluate_matrix
 
     with open_backend(args) as backend:

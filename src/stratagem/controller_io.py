@@ -50,13 +50,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from stratagem.atomic import atomic_write_text
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.errors import ValidationError
 
@@ -103,7 +103,7 @@ def save_controller(path: str | os.PathLike, controller: Controller | Controller
     ``Domain``), else they are made up (``agent0``, ``a0``, ``o0``...).
     """
     text = dumps(controller_to_dict(controller, domain))
-    _atomic_write_text(Path(path), text)
+    atomic_write_text(Path(path), text)
 
 
 def controller_to_dict(controller: Controller | ControllerDistribution,
@@ -272,29 +272,6 @@ def _fits(value: Any, width: int) -> bool:
         if width < 0:
             return False
     return True
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    """Readers see the old file or the new one, never half of one."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    try:
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-    except OSError:  # pragma: no cover - platforms without directory fsync
-        pass
 
 
 # --- reading ----------------------------------------------------------------------------

@@ -47,7 +47,7 @@ from typing import Any
 import tomli_w
 
 from stratagem import __version__
-from stratagem.checkpoint import atomic_write_text
+from stratagem.atomic import atomic_write_text
 from stratagem.errors import ConfigError, StratagemError
 
 CONFIG = "config.toml"
