@@ -13,6 +13,12 @@ Every episode's randomness comes from ``stream_key(seed, iteration, i, e)``
 (``i`` is 0 for all samples with common random numbers), and every episode
 writes its own output slot, so the results are the same for any thread count.
 
+The loop is written out three times (a batch of deterministic controllers, one
+stochastic controller, one recorded episode) on purpose: folding them into one
+loop that takes the policy as a function argument makes numba refuse to cache
+the kernels ("uses dynamic globals", probed with numba 0.68), and a loop with
+flags for each case puts branches in the hot path. Change all three together.
+
 ``error_model="numpy"`` drops numba's Python-style zero-division checks from the
 hot loop (measured on Dec-Tiger: 13 -> 22 M steps/s on one thread); a domain's
 ``step`` compiled with ``inline="always"`` gains again (22 -> 25 M, 43 -> 58 M on
