@@ -128,7 +128,8 @@ class DomainSpec:
             raise ConfigError(f"unknown opponent {name!r}: expected a team tactic "
                               f"({', '.join(self.teams())}), an individual tactic "
                               f"({', '.join(self.library())}) or {SWITCHING} (the switching "
-                              f"opponent of a --config file's [switching] table)")
+                              f"opponent: a --config file's [switching] weights, else u drawn "
+                              f"from pi(u) with the seed)")
         from stratagem.domains import ctf
 
         return ctf.make_domain(self.ctf, name, tactics=self.library(),

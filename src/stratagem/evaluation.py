@@ -56,16 +56,16 @@ class Matrix:
         return float((self.mean[r1, col] - self.mean[r2, col]) / max(se, 1e-12))
 
     def to_markdown(self, digits: int = 2, bold_best: bool = True) -> str:
-        """A Markdown table, best mean of each column in bold."""
+        """A Markdown table, the best mean of each column in bold (all of them, if tied)."""
         head = "| | " + " | ".join(self.cols) + " |"
         sep = "|---|" + "---|" * len(self.cols)
         lines = [head, sep]
-        best = [self.best_row(j) for j in range(len(self.cols))]
+        top = self.mean.max(axis=0)  # every row that reaches a column's best is bold (ties)
         for i, name in enumerate(self.rows):
             cells = []
             for j in range(len(self.cols)):
                 cell = f"{self.mean[i, j]:.{digits}f} ± {self.stderr[i, j]:.{digits}f}"
-                cells.append(f"**{cell}**" if bold_best and best[j] == i else cell)
+                cells.append(f"**{cell}**" if bold_best and self.mean[i, j] == top[j] else cell)
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         return "\n".join(lines) + "\n"
 

@@ -102,7 +102,7 @@ def heatmap(rows: Sequence[str], cols: Sequence[str], mean: np.ndarray, stderr: 
     for i in range(len(rows)):
         for j in range(len(cols)):
             light = (mean[i, j] - lo) / max(hi - lo, 1e-12) < 0.6
-            is_best = i == int(np.argmax(mean[:, j]))
+            is_best = mean[i, j] == mean[:, j].max()  # ties are all bold
             ax.text(j, i, f"{mean[i, j]:.1f}\n±{stderr[i, j]:.1f}", ha="center", va="center",
                     fontsize=7, color="white" if light else "black",
                     fontweight="bold" if is_best else "normal")
@@ -216,7 +216,8 @@ def controller_matrix(controller: Controller, agent: int, path: Path) -> Path:
               for u in range(q)]
     size = min(14, 3 + 0.32 * q)
     fig, ax = plt.subplots(figsize=(size + 1.5, size))
-    im = ax.imshow(np.where(counts > 0, counts, np.nan), cmap="magma_r", vmin=0, vmax=n_obs)
+    im = ax.imshow(np.where(counts > 0, counts, np.nan), cmap="magma_r", vmin=0,
+                   vmax=max(1.0, counts.max()))
     ax.set_xticks(range(q), [f"q{u}" for u in range(q)], rotation=90, fontsize=6)
     ax.set_yticks(range(q), labels, fontsize=6)
     ax.set_xlabel("next node")

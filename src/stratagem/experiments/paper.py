@@ -200,6 +200,7 @@ def _shape_checks(t2: Matrix, t3: Matrix) -> dict[str, bool]:
 
 
 def _rises_and_levels(curves: list[list[float]]) -> bool:
+    """The seeds' mean curve ends higher than it starts and its last fifth is nearly flat."""
     from stratagem.plots import curve_band
 
     mean, _, _ = curve_band(curves)
@@ -209,8 +210,10 @@ def _rises_and_levels(curves: list[list[float]]) -> bool:
     k = max(1, n // 5)
     first, last = mean[:k].mean(), mean[-k:].mean()
     rise = last - first
+    # levelled off: the last fifth gains less than a quarter of the whole rise over the
+    # fifth before it
     late = mean[-k:].mean() - mean[-2 * k:-k].mean()
-    return bool(rise > 0 and late < 0.5 * rise)
+    return bool(rise > 0 and late < 0.25 * rise)
 
 
 def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
@@ -408,7 +411,6 @@ def _write_report(run_dir, config, table2, table3, theory, checks, replay, secon
         f"| C(w-hat) mean on its training u(1..m) | {theory['measured_training_mean']:.2f} |",
         f"| C(w-hat) mean on the unseen u | {theory['measured_unseen_mean']:.2f} |",
         f"| measured gap, rescaled (training - unseen) | {theory['measured_gap_rescaled']:.4f} |",
-        "",
         f"| m needed for a Theorem 1 gap of 0.1 (eps = 0) | {theory['m_for_gap_0.1_eps0']} |",
         "",
         "eps bounds D_KL(q || p) of Assumption 1, which cannot be measured; the bound is shown "
@@ -427,7 +429,9 @@ def _write_report(run_dir, config, table2, table3, theory, checks, replay, secon
     ]
     if replay.get("gif"):
         lines += [f"![replay]({replay['gif']})", ""]
-    lines += ["## Settings", "", "```json", json.dumps(config.to_dict(), indent=1), "```", ""]
+    lines += ["## Settings", "",
+              "(`fusion.n_nodes` is unused: a fused controller has the stratagems' nodes.)", "",
+              "```json", json.dumps(config.to_dict(), indent=1), "```", ""]
     path = run_dir / "report.md"
     path.write_text("\n".join(lines))
     return path
