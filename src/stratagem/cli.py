@@ -645,32 +645,16 @@ def cmd_solve(args: argparse.Namespace) -> int:
                            value_exact_infinite=exact["value_exact_infinite"])
     controller.meta = {k: v for k, v in controller.meta.items() if v is not None}
     save_controller(run.controller_path, controller)
-    history = result.state.history
     out = {
         "command": "solve",
         "problem": settings["problem"],
         "problem_path": settings["problem_path"],
-        "value_mc": result.value,
-        "stderr_mc": result.stderr,
-        "final_episodes": config.final_episodes,
         **exact,
-        "best_training_score": result.state.best_value,
-        "iterations": result.state.iteration,
-        "seconds": time.perf_counter() - t_start,
-        "train_seconds": float(sum(row.get("seconds", 0.0) for row in history)),
         "nodes": config.n_nodes,
         "horizon": horizon,
         "discount": discount,
         "score": settings["score"],
-        "seed": config.seed,
-        "threads": threads,
-        "backend": args.backend or "local",
-        "resumed": run.resumed,
-        "run_dir": str(run.path),
-        "controller_path": str(run.controller_path),
-        "config_path": str(run.config_path),
-        "metrics_path": str(run.metrics_path),
-        "result_path": str(run.result_path),
+        **_optimisation_result(args, run, result, config, t_start, threads),
     }
     run.write_result(out)
     if args.json:
@@ -685,6 +669,29 @@ def cmd_solve(args: argparse.Namespace) -> int:
           f"result.json, checkpoint)")
     print(f"controller: {run.controller_path}")
     return EXIT_OK
+
+
+def _optimisation_result(args: argparse.Namespace, run, result, config, t_start: float,
+                         threads: int) -> dict[str, Any]:
+    """The fields every optimising command (solve, train, fuse) puts in result.json."""
+    return {
+        "value_mc": result.value,
+        "stderr_mc": result.stderr,
+        "final_episodes": config.final_episodes,
+        "best_training_score": result.state.best_value,
+        "iterations": result.state.iteration,
+        "seconds": time.perf_counter() - t_start,
+        "train_seconds": float(sum(row.get("seconds", 0.0) for row in result.state.history)),
+        "seed": config.seed,
+        "threads": threads,
+        "backend": args.backend or "local",
+        "resumed": run.resumed,
+        "run_dir": str(run.path),
+        "controller_path": str(run.controller_path),
+        "config_path": str(run.config_path),
+        "metrics_path": str(run.metrics_path),
+        "result_path": str(run.result_path),
+    }
 
 
 def _print_exact(exact: dict[str, Any], horizon: int, discount: float) -> None:
@@ -1166,28 +1173,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         "domain": domain.name,
         "name": name,
         "opponent": opponent,
-        "value_mc": result.value,
-        "stderr_mc": result.stderr,
-        "final_episodes": config.final_episodes,
         "compare": compare,
-        "best_training_score": result.state.best_value,
-        "iterations": result.state.iteration,
-        "seconds": time.perf_counter() - t_start,
-        "train_seconds": float(sum(row.get("seconds", 0.0) for row in result.state.history)),
         "nodes": config.n_nodes,
         "team_size": spec.ctf.n_blue,
         "horizon": domain.horizon,
         "config_file": settings["config"] or None,
-        "seed": config.seed,
-        "threads": threads,
-        "backend": args.backend or "local",
-        "resumed": run.resumed,
-        "run_dir": str(run.path),
-        "controller_path": str(run.controller_path),
-        "config_path": str(run.config_path),
-        "metrics_path": str(run.metrics_path),
+        **_optimisation_result(args, run, result, config, t_start, threads),
         "learning_curve_path": str(curve) if curve else None,
-        "result_path": str(run.result_path),
     }
     run.write_result(out)
     if args.json:
@@ -1520,29 +1512,14 @@ def cmd_fuse(args: argparse.Namespace) -> int:
         "stratagems": list(settings["stratagems"]),
         "stratagem_names": list(names),
         "weights_samples": len(ws),
-        "value_mc": result.value,
-        "stderr_mc": result.stderr,
-        "final_episodes": config.final_episodes,
         "compare": compare,
-        "best_training_score": result.state.best_value,
-        "iterations": result.state.iteration,
-        "seconds": time.perf_counter() - t_start,
-        "train_seconds": float(sum(row.get("seconds", 0.0) for row in result.state.history)),
         "nodes": controller.n_nodes,
         "team_size": spec.ctf.n_blue,
         "horizon": domains[0].horizon,
         "switch_prior": settings["switch_prior"],
-        "seed": config.seed,
-        "threads": threads,
-        "backend": args.backend or "local",
-        "resumed": run.resumed,
-        "run_dir": str(run.path),
-        "controller_path": str(run.controller_path),
+        **_optimisation_result(args, run, result, config, t_start, threads),
         "weights_path": str(run.file(WEIGHTS_FILE)),
-        "config_path": str(run.config_path),
-        "metrics_path": str(run.metrics_path),
         "learning_curve_path": str(curve) if curve else None,
-        "result_path": str(run.result_path),
     }
     run.write_result(out)
     if args.json:
