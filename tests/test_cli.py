@@ -239,7 +239,7 @@ def test_unwritable_out_fails_before_any_work(tmp_path, capsys, monkeypatch):
 
 def test_check_new_tries_the_directory_instead_of_trusting_its_mode_bits(tmp_path, monkeypatch):
     """``os.access`` says yes to root everywhere; check_new creates and removes a probe."""
-    from stratagem import rundir
+    from stratagem.runs import rundir
 
     monkeypatch.setattr(os, "access", lambda *a, **k: True)  # as root sees every directory
     rundir.check_new(tmp_path / "new" / "run")
@@ -396,7 +396,7 @@ def test_every_stratagem_error_is_exit_2(capsys, monkeypatch):
 
 
 def test_rundir_reconcile_and_default_path(tmp_path):
-    from stratagem import rundir
+    from stratagem.runs import rundir
     from stratagem.errors import ConfigError
 
     stored = {"nodes": 3, "alpha": 0.2, "crn": False, "iterations": 10}

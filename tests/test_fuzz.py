@@ -30,7 +30,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stratagem import configfile
+from stratagem.domains.ctf import configfile
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.controller_io import (
     PROB_ATOL,

@@ -173,7 +173,7 @@ def _ctf():
 
 
 def _configfile():
-    from stratagem import configfile
+    from stratagem.domains.ctf import configfile
 
     return configfile
 

@@ -56,7 +56,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from stratagem import __version__, rundir
+from stratagem import __version__
+from stratagem.runs import rundir
 from stratagem.errors import ConfigError, StratagemError
 
 EXIT_OK = 0
@@ -891,7 +892,7 @@ def ctf_spec(args: argparse.Namespace, controllers: Sequence[tuple[str, Any]] = 
     """The game: ``--config``, else the first controller's stored ``domain_config``, else
     the default game (with our team as large as the first controller's); then
     ``--team-size`` and ``--horizon``."""
-    from stratagem.configfile import DomainSpec, load_domain_config, parse_domain_config
+    from stratagem.domains.ctf.configfile import DomainSpec, load_domain_config, parse_domain_config
     from stratagem.domains.ctf import CTFConfig
 
     team_size = getattr(args, "team_size", None)
@@ -1089,14 +1090,14 @@ def _train_defaults() -> dict[str, Any]:
 
 def _config_given(args: argparse.Namespace, given: dict[str, Any]) -> None:
     if getattr(args, "config", None) is not None:
-        from stratagem.configfile import resolve_config_path
+        from stratagem.domains.ctf.configfile import resolve_config_path
 
         given["config"] = str(resolve_config_path(args.config).resolve())
 
 
 def _train_settings(args: argparse.Namespace):
     """Every setting of this train run, its (checked) run directory, the game and the domain."""
-    from stratagem.configfile import SWITCHING, parse_domain_config
+    from stratagem.domains.ctf.configfile import SWITCHING, parse_domain_config
 
     if args.domain != CTF_DOMAIN:
         raise UsageError(f"--domain {args.domain}: train optimises capture-the-flag stratagems "
@@ -1371,7 +1372,7 @@ def _check_team(controllers: Sequence[tuple[str, Any]], what: str) -> None:
 
 def _fuse_weights(args, settings: dict[str, Any], spec, seed: int):
     """The training switching weights ``(m, opponents, S, S)`` of a new fuse run."""
-    from stratagem.configfile import load_weights
+    from stratagem.domains.ctf.configfile import load_weights
 
     mode = settings["opponent_switching"]
     c, s = settings.get("concentration"), settings.get("stay")
@@ -1392,7 +1393,7 @@ def _fuse_weights(args, settings: dict[str, Any], spec, seed: int):
 
 def _fuse_settings(args: argparse.Namespace):
     """Settings, run directory, game, stratagems and training weights of this fuse run."""
-    from stratagem.configfile import load_weights, parse_domain_config
+    from stratagem.domains.ctf.configfile import load_weights, parse_domain_config
 
     given = _given(args, _FUSE_FIELDS)
     _config_given(args, given)
@@ -1454,7 +1455,7 @@ def _fuse_settings(args: argparse.Namespace):
 
 def cmd_fuse(args: argparse.Namespace) -> int:
     """Stratagem fusion: one controller per robot over all stratagems, switching learned."""
-    from stratagem.configfile import weights_doc
+    from stratagem.domains.ctf.configfile import weights_doc
 
     t_start = time.perf_counter()
     check_backend_args(args)
@@ -1591,7 +1592,7 @@ def _matrix_columns(args, spec) -> tuple[dict[str, Any], dict[str, Any]]:
     """Column name -> Domain, and column name -> switching weights of the E(u) columns."""
     import numpy as np
 
-    from stratagem.configfile import SWITCHING, load_weights
+    from stratagem.domains.ctf.configfile import SWITCHING, load_weights
 
     cols: dict[str, Any] = {}
     weights: dict[str, np.ndarray] = {}
@@ -1621,7 +1622,7 @@ def cmd_evaluate_matrix(args: argparse.Namespace) -> int:
     """Every controller against every opponent: mean ± s.e. as Markdown, CSV and a heatmap."""
     import numpy as np
 
-    from stratagem.configfile import weights_doc
+    from stratagem.domains.ctf.configfile import weights_doc
 
     t_start = time.perf_counter()
     check_backend_args(args)

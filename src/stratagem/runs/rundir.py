@@ -38,7 +38,6 @@ import json
 import math
 import os
 import tempfile
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +48,7 @@ import tomli_w
 from stratagem import __version__
 from stratagem.atomic import atomic_write_text
 from stratagem.errors import ConfigError, StratagemError
+from stratagem.tomlfile import read_toml
 
 CONFIG = "config.toml"
 RESULT = "result.json"
@@ -219,19 +219,6 @@ def open_for_resume(path: str | os.PathLike, command: str, need_checkpoint: bool
     if not _writable(path):
         raise StratagemError(f"--resume {path}: the directory is not writable")
     return run
-
-
-def read_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file; a syntax error names the file and what went wrong."""
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except tomllib.TOMLDecodeError as exc:
-        from stratagem.configfile import toml_error
-
-        raise StratagemError(toml_error(exc, str(path))) from None
-    except OSError as exc:
-        raise StratagemError(f"cannot read {path}: {exc.strerror or exc}") from None
 
 
 def reconcile(

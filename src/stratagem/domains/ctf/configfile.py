@@ -51,7 +51,6 @@ import math
 import os
 import re
 import tokenize
-import tomllib
 import zipfile
 import zlib
 from collections.abc import Mapping, Sequence
@@ -62,10 +61,12 @@ from typing import Any
 import numpy as np
 
 from stratagem.errors import ConfigError, StratagemError, ValidationError
+from stratagem.tomlfile import Locator as _Locator
+from stratagem.tomlfile import parse_toml, toml_error  # noqa: F401 - re-exported
 
 SWITCHING = "E(u)"  # the opponent name of the config's switching opponent
 DEFAULT_STAY = 8.0  # pi(u): extra concentration on keeping the current tactic (adversary.py)
-CONFIG_DIR = Path(__file__).resolve().parent / "data" / "configs"  # shipped config files
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "data" / "configs"  # shipped config files
 _TOP = ("ctf", "tactics", "team_tactics", "switching")
 _TACTIC_KEYS = ("description", "zone", "states")
 _STATE_KEYS = ("name", "action", "on_end", "interrupts")
@@ -271,28 +272,6 @@ def load_domain_config(path: str | os.PathLike) -> DomainSpec:
         raise ConfigError(f"{where}: byte {exc.start} is not UTF-8 text; a config file is "
                           f"TOML") from None
     return parse_domain_config(parse_toml(text, where), where, text)
-
-
-def parse_toml(text: str, where: str) -> dict[str, Any]:
-    """TOML text to a dict; a syntax error becomes ``FILE:LINE:COL: invalid TOML: ...``."""
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(toml_error(exc, where)) from None
-    except ValueError as exc:  # tomllib's int(), e.g. an integer of more than 4300 digits
-        raise ConfigError(f"{where}: invalid TOML: {exc}") from None
-
-
-def toml_error(exc: tomllib.TOMLDecodeError, where: str) -> str:
-    """``where:line:col: invalid TOML: message`` from a ``TOMLDecodeError``."""
-    text = str(exc)
-    m = re.match(r"(.*) \(at line (\d+), column (\d+)\)$", text)
-    if m:
-        return f"{where}:{m.group(2)}:{m.group(3)}: invalid TOML: {m.group(1)}"
-    m = re.match(r"(.*) \(at end of document\)$", text)
-    if m:
-        return f"{where}: invalid TOML at the end of the file: {m.group(1)}"
-    return f"{where}: invalid TOML: {text}"
 
 
 def parse_domain_config(doc: Mapping[str, Any], where: str, text: str | None = None) -> DomainSpec:
@@ -525,40 +504,6 @@ def _table(doc: Mapping[str, Any], key: str, at: _Locator, path: tuple[str, ...]
     if not isinstance(value, Mapping):
         raise at.error(path, key, f"must be a table ([{key}]), got {_type(value)}")
     return value
-
-
-class _Locator:
-    """Names ``file:line: [table] key`` in messages (the line when the file text is known)."""
-
-    def __init__(self, where: str, text: str | None):
-        self.where = where
-        self.lines = text.splitlines() if text is not None else None
-
-    def line_of(self, path: tuple[str, ...], key: str) -> int | None:
-        """The line of ``key = ...`` inside table ``path`` (or of the header ``[path.key]``)."""
-        if self.lines is None:
-            return None
-        header = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
-        key_re = re.compile(rf"^\s*(\"{re.escape(key)}\"|'{re.escape(key)}'|{re.escape(key)})"
-                            r"\s*=")
-        current: tuple[str, ...] = ()
-        for i, line in enumerate(self.lines, start=1):
-            m = header.match(line)
-            if m:
-                current = tuple(p.strip().strip("\"'") for p in m.group(1).split("."))
-                if current == path + (key,):
-                    return i
-                continue
-            if current == path and key_re.match(line):
-                return i
-        return None
-
-    def error(self, path: tuple[str, ...], key: str, message: str) -> ConfigError:
-        """A ``ConfigError`` naming the file, the line (if found) and ``[table] key``."""
-        line = self.line_of(path, key)
-        where = f"{self.where}:{line}" if line is not None else self.where
-        table = f"[{'.'.join(path)}] " if path else ""
-        return ConfigError(f"{where}: {table}{key}: {message}")
 
 
 def _tactic_doc(t) -> dict[str, Any]:
