@@ -32,7 +32,7 @@ JSON_KEYS = ("value_mc", "stderr_mc", "value_exact", "value_exact_infinite", "co
 
 def _env() -> dict[str, str]:
     env = dict(os.environ)
-    src = str(Path(cli.__file__).resolve().parents[1])
+    src = str(Path(cli.__file__).resolve().parents[2])
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
     return env
 
@@ -396,8 +396,8 @@ def test_every_stratagem_error_is_exit_2(capsys, monkeypatch):
 
 
 def test_rundir_reconcile_and_default_path(tmp_path):
-    from stratagem.runs import rundir
     from stratagem.errors import ConfigError
+    from stratagem.runs import rundir
 
     stored = {"nodes": 3, "alpha": 0.2, "crn": False, "iterations": 10}
     merged = rundir.reconcile(stored, {"nodes": 3, "alpha": None, "iterations": 20},

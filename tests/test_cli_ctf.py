@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from stratagem import cli
-from stratagem.domains.ctf.configfile import load_domain_config, parse_domain_config
 from stratagem.controller_io import load_controller
+from stratagem.domains.ctf.configfile import load_domain_config, parse_domain_config
 from stratagem.evaluation import parse_markdown_table
 from test_cli import _env, assert_usage_error, run_cli
 

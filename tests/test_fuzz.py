@@ -30,7 +30,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stratagem.domains.ctf import configfile
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.controller_io import (
     PROB_ATOL,
@@ -42,6 +41,7 @@ from stratagem.controller_io import (
     parse_json,
 )
 from stratagem.domains import ctf
+from stratagem.domains.ctf import configfile
 from stratagem.domains.dpomdp import DATA_DIR, parse_dpomdp
 from stratagem.domains.tabular import TabularModel
 from stratagem.errors import ConfigError, StratagemError, ValidationError

@@ -50,7 +50,7 @@ def _keep_thread_count():
 
 def _env() -> dict[str, str]:
     env = dict(os.environ)
-    src = str(Path(cli.__file__).resolve().parents[1])
+    src = str(Path(cli.__file__).resolve().parents[2])
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
     return env
 

@@ -19,8 +19,9 @@ import numpy as np
 from stratagem.controller import Controller
 from stratagem.domains.base import Domain
 from stratagem.engine import simulate
+from stratagem.engine.rng import Stream
 
-EVAL_ITERATION = 2**31 - 2  # evaluation stream, distinct from training and final re-scoring
+EVAL_ITERATION = int(Stream.EVALUATE)  # evaluation stream, distinct from training and final re-scoring
 
 
 @dataclass

@@ -29,6 +29,7 @@ from stratagem import gdice
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.domains.base import Domain
 from stratagem.engine import simulate
+from stratagem.engine.rng import FUSION_SEED_STRIDE
 from stratagem.errors import ValidationError
 from stratagem.training import TrainResult, train
 
@@ -102,7 +103,7 @@ def meta_scorer(domains: Sequence[Domain], config: gdice.GDiceConfig, backend=No
     def score(batch: SampleBatch, iteration: int) -> np.ndarray:
         total = np.zeros(len(batch))
         for j, d in enumerate(domains):
-            total += simulate(d, batch, per, seed=config.seed + 7919 * j, iteration=iteration,
+            total += simulate(d, batch, per, seed=config.seed + FUSION_SEED_STRIDE * j, iteration=iteration,
                               crn=config.crn, backend=backend).mean
         return total / len(domains)
 

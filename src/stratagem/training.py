@@ -30,6 +30,7 @@ from stratagem.checkpoint import load_state, save_state
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.domains.base import Domain
 from stratagem.engine import FINAL_ITERATION, simulate
+from stratagem.engine.rng import Stream
 from stratagem.errors import StratagemError
 
 
@@ -204,7 +205,7 @@ class _Progress:
         return False
 
 
-SELECT_ITERATION = 2**31 - 3  # stream that picks the returned controller among candidates
+SELECT_ITERATION = int(Stream.SELECT)  # stream that picks the returned controller among candidates
 
 
 def _select(state: gdice.GDiceState, domains: list[Domain], config: gdice.GDiceConfig,

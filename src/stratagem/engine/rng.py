@@ -11,8 +11,39 @@ passed through a strong bit mixer. A stream is a ``uint64`` array of length 1
 
 from __future__ import annotations
 
+from enum import IntEnum
+
 import numpy as np
 from numba import njit, uint64
+
+
+class Stream(IntEnum):
+    """What each simulation stream is for: the ``iteration`` of ``stream_key``.
+
+    G-DICE's training iterations use 0, 1, 2, ...; the purposes below sit at the
+    top of the int32 range, apart from them and from each other. Two paths that
+    should see the same episodes use the same member.
+    """
+
+    FINAL = 2**31 - 1  # re-scoring a run's best controller (value_mc), its baselines, `evaluate`
+    EVALUATE = 2**31 - 2  # saved controllers: evaluate-matrix cells, stratagem.evaluate, render
+    SELECT = 2**31 - 3  # choosing the returned controller among candidates (training._select)
+
+
+class Draw(IntEnum):
+    """What each numpy stream ``np.random.default_rng([seed, purpose])`` is for.
+
+    (G-DICE's own sampling draws from ``default_rng([seed, iteration, 0])``, see
+    ``stratagem.gdice``.)
+    """
+
+    SWITCHING_WEIGHTS = 1  # u of E(u) (the first draw) and u(1..m) of C(w-hat) (the next m)
+    UNSEEN_WEIGHTS = 2  # unseen switching weights: Table 3, evaluate-matrix --unseen
+    RANDOM_BASELINES = 3  # the random controllers a trained stratagem is compared with
+
+
+FUSION_SEED_STRIDE = 7919  # fusion's scorer simulates training weights j on seed + stride * j
+
 
 _GOLDEN = uint64(0x9E3779B97F4A7C15)
 _M1 = uint64(0xBF58476D1CE4E5B9)

@@ -15,9 +15,10 @@ import numpy as np
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.domains.base import Domain
 from stratagem.engine.kernel import kernels_for
+from stratagem.engine.rng import Stream
 from stratagem.errors import ValidationError
 
-FINAL_ITERATION = 2**31 - 1  # stream index of fresh re-evaluations, never used by training
+FINAL_ITERATION = int(Stream.FINAL)  # fresh re-evaluations, never used by training
 MAX_SIMULATIONS = 2**28  # (sample, episode) pairs of one call: 16 bytes of results each
 
 

@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from stratagem.engine.rng import Draw
 from stratagem.errors import ConfigError, StratagemError, ValidationError
 from stratagem.tomlfile import Locator as _Locator
 from stratagem.tomlfile import parse_toml, toml_error  # noqa: F401 - re-exported
@@ -169,14 +170,14 @@ class DomainSpec:
         """
         if self.weights is not None:
             return self.weights
-        rng = np.random.default_rng([self.draw_seed(seed), 1])
+        rng = np.random.default_rng([self.draw_seed(seed), Draw.SWITCHING_WEIGHTS])
         return self.switching_prior(concentration, stay).draw(rng)
 
     def training_weights(self, m: int, seed: int = 0, concentration: float | None = None,
                          stay: float | None = None) -> np.ndarray:
         """u(1..m) drawn from pi(u) (the draws after the known u): ``(m, opponents, S, S)``."""
         prior = self.switching_prior(concentration, stay)
-        rng = np.random.default_rng([self.draw_seed(seed), 1])
+        rng = np.random.default_rng([self.draw_seed(seed), Draw.SWITCHING_WEIGHTS])
         prior.draw(rng)  # the known u
         return np.array(prior.draw_many(m, rng))
 
@@ -184,7 +185,8 @@ class DomainSpec:
                        stay: float | None = None) -> np.ndarray:
         """n weights from pi(u) on a stream training never uses, ``(seed, 2)``."""
         prior = self.switching_prior(concentration, stay)
-        return np.array(prior.draw_many(n, np.random.default_rng([self.draw_seed(seed), 2])))
+        rng = np.random.default_rng([self.draw_seed(seed), Draw.UNSEEN_WEIGHTS])
+        return np.array(prior.draw_many(n, rng))
 
     # --- changes ----------------------------------------------------------------------
 

@@ -1,0 +1,155 @@
+"""Command-line options generated from the run layer's spec dataclasses.
+
+``add_spec(parser, SpecClass)`` adds one option per field of the spec (and per
+G-DICE field it takes, from ``GDiceConfig``): the flag from ``option_label``,
+the help from the field's doc with its default, the check from ``PARSERS``.
+Every option defaults to None, so ``given`` returns exactly what the user
+typed; the run layer fills in the defaults (new run) or the stored settings
+(``--resume``). Adding a setting to a command is adding a field to its spec.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import MISSING, Field, fields
+from typing import Any
+
+from stratagem.gdice import GDiceConfig
+from stratagem.runs.specs import GDICE_OPTIONS, field_docs, option_label
+
+SEED_MAX = 2**63 - 1
+
+
+def _int_at_least(low: int, high: int | None = None) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            what = "a positive integer" if low == 1 else f"an integer >= {low}"
+            raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"must be at most {high}, got {value}")
+        return value
+
+    return parse
+
+
+def _float_in(low: float, high: float, low_open: bool, high_open: bool) -> Callable[[str], float]:
+    interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        ok = math.isfinite(value) and (value > low if low_open else value >= low) and (
+            value < high if high_open else value <= high)
+        if not ok:
+            raise argparse.ArgumentTypeError(f"must lie in {interval}, got {text}")
+        return value
+
+    return parse
+
+
+def _names(text: str) -> list[str]:
+    return [n.strip() for n in text.split(",")]
+
+
+# the checks a spec field names in its ``parse``
+PARSERS: dict[str, Callable[[str], Any]] = {
+    "positive_int": _int_at_least(1),
+    "nonneg_int": _int_at_least(0),
+    "seed": _int_at_least(0, SEED_MAX),
+    "alpha": _float_in(0.0, 1.0, low_open=True, high_open=False),
+    "discount": _float_in(0.0, 1.0, low_open=False, high_open=False),
+    "floor": _float_in(0.0, 1.0, low_open=False, high_open=True),
+    "positive_float": _float_in(0.0, math.inf, low_open=True, high_open=True),
+    "nonneg_float": _float_in(0.0, math.inf, low_open=False, high_open=True),
+    "switch_prior": _float_in(0.0, 1.0, low_open=False, high_open=True),
+    "names": _names,
+}
+
+
+def _help(doc: str, default: Any, flag: str) -> str:
+    if (default is None or default == [] or flag.startswith("--no-") or default is False
+            or "required" in doc or "(default" in doc):
+        return doc
+    shown = f"{default:g}" if isinstance(default, float) else str(default)
+    return f"{doc} (default {shown})"
+
+
+def _add(group, f: Field, doc: str, default: Any, parse: str | None = None,
+         metavar: str | None = None) -> None:
+    meta = f.metadata
+    parse = meta.get("parse") or parse
+    metavar = meta.get("metavar") or metavar
+    kwargs: dict[str, Any] = {"default": None}
+    if meta.get("positional"):
+        kwargs.update(metavar=metavar, help=doc)
+        if meta.get("nargs"):
+            kwargs["nargs"] = meta["nargs"]
+        if meta.get("nargs") in ("*", "+"):
+            kwargs.pop("default")
+        group.add_argument(f.name, **kwargs)
+        return
+    flag = option_label(f)
+    if f.type in ("bool", bool):
+        kwargs.update(action="store_const", const=not default, dest=f.name, help=doc)
+        group.add_argument(flag, **kwargs)
+        return
+    kwargs.update(dest=f.name, help=_help(doc, default, flag), metavar=metavar)
+    if parse:
+        kwargs["type"] = PARSERS[parse]
+    if meta.get("choices"):
+        kwargs["choices"] = meta["choices"]
+        kwargs.pop("metavar")
+    if meta.get("nargs"):
+        kwargs["nargs"] = meta["nargs"]
+    if meta.get("required"):
+        kwargs["required"] = True
+    group.add_argument(flag, **kwargs)
+
+
+def add_spec(parser: argparse.ArgumentParser, cls: type, *, exclude: Iterable[str] = (),
+             gdice_help: dict[str, str] | None = None) -> None:
+    """One option per command-line field of ``cls`` (and its G-DICE fields), in groups."""
+    exclude = set(exclude)
+    groups: dict[str | None, Any] = {None: parser}
+
+    def group(name: str | None):
+        if name not in groups:
+            groups[name] = parser.add_argument_group(name)
+        return groups[name]
+
+    docs = field_docs(cls)
+    own = [f for f in fields(cls) if f.metadata.get("cli", True) and f.name not in exclude]
+    for f in [f for f in own if f.metadata.get("positional")]:
+        _add(parser, f, docs[f.name], None)
+    gdice_docs, gdice_default = field_docs(GDiceConfig), GDiceConfig()
+    taken = [f for f in fields(GDiceConfig)
+             if f.name in getattr(cls, "GDICE", ()) and f.name not in exclude]
+    for g in taken:
+        parse, metavar = GDICE_OPTIONS[g.name]
+        doc = (gdice_help or {}).get(g.name, gdice_docs[g.name])
+        _add(group("G-DICE"), g, doc, getattr(gdice_default, g.name), parse, metavar)
+    for f in [f for f in own if not f.metadata.get("positional")]:
+        default = f.default if f.default is not MISSING else None
+        _add(group(f.metadata.get("group")), f, docs[f.name], default)
+
+
+def given(args: argparse.Namespace, cls: type) -> dict[str, Any]:
+    """The settings of ``cls`` (and its G-DICE fields) the command line gave; None: not given."""
+    names = [f.name for f in fields(cls)] + list(getattr(cls, "GDICE", ()))
+    return {k: getattr(args, k) for k in names if hasattr(args, k)}
+
+
+def add_output_options(p: argparse.ArgumentParser, quiet: bool = True) -> None:
+    """``--json`` (one JSON object on stdout, nothing else) and ``--quiet``."""
+    p.add_argument("--json", action="store_true",
+                   help="print exactly one JSON object on stdout (implies --quiet)")
+    if quiet:
+        p.add_argument("--quiet", action="store_true", help="no progress display")

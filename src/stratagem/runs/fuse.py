@@ -1,0 +1,158 @@
+"""The ``fuse`` run: stratagem fusion (paper Section IV), C(w) against one known u or
+C(w-hat) against u(1..m) drawn from pi(u)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from stratagem.errors import ConfigError, StratagemError
+from stratagem.runs import ctf, rundir, session
+from stratagem.runs.specs import DEFAULT_WEIGHTS_SAMPLES, FuseSpec
+from stratagem.runs.tabular import as_given
+
+
+def _weights(given: Mapping[str, Any], settings: dict[str, Any], spec, seed: int):
+    """The training switching weights ``(m, opponents, S, S)`` of a new fuse run."""
+    from stratagem.domains.ctf.configfile import load_weights
+
+    mode = settings["opponent_switching"]
+    c, s = settings.get("concentration"), settings.get("stay")
+    if given.get("weights") is not None:
+        ws = load_weights(given["weights"], spec.ctf.n_red, spec.team_tactic_names)
+        if mode == "known" and len(ws) != 1:
+            raise ConfigError(f"--weights {given['weights']} holds {len(ws)} sets of switching "
+                              f"weights; --opponent-switching known trains against one (pick "
+                              f"one with FILE.npz:NAME, or use sampled)")
+        m = given.get("weights_samples")
+        if m is not None and m != len(ws):
+            raise ConfigError(f"--weights-samples {m} contradicts --weights "
+                              f"{given['weights']}, which holds {len(ws)} sets")
+        return ws
+    if mode == "known":
+        return spec.known_weights(seed, c, s)[None]
+    return spec.training_weights(settings["weights_samples"], seed, c, s)
+
+
+def _settings(given: Mapping[str, Any]):
+    """Settings, run directory, game, stratagems and training weights of this fuse run."""
+    from stratagem.domains.ctf.configfile import load_weights, parse_domain_config
+
+    paths = list(given.get("stratagems") or [])
+    typed = dict(given, config=ctf.config_path(given),
+                 stratagems=[str(Path(p).resolve()) for p in paths] or None,
+                 weights=(str(Path(given["weights"]).resolve())
+                          if given.get("weights") is not None else None))
+    if given.get("resume") is None:
+        mode = given.get("opponent_switching")
+        if mode is None:
+            raise session.UsageError("fuse needs --opponent-switching known or sampled (see "
+                                     "'stratagem fuse --help')")
+        if len(paths) < 2:
+            raise session.UsageError(f"fuse needs two or more STRATAGEM.json files, got "
+                                     f"{len(paths)}")
+        if mode == "known" and given.get("weights_samples") is not None:
+            raise session.UsageError("--weights-samples is for --opponent-switching sampled; "
+                                     "known trains against one u")
+        settings, run, _ = session.open_run(FuseSpec, "fuse", typed)
+        settings.setdefault("weights_samples", DEFAULT_WEIGHTS_SAMPLES)
+        if settings["weights_samples"] is None:
+            settings["weights_samples"] = DEFAULT_WEIGHTS_SAMPLES
+        controllers = ctf.load_controllers(paths)
+        names = (ctf.names_for(given.get("names"), controllers, "stratagem")
+                 if given.get("names") is not None else None)
+    else:
+        settings, run, doc = session.open_run(
+            FuseSpec, "fuse", typed,
+            required=("opponent_switching", "stratagems", "names", "stratagem_sha256"))
+        if not isinstance(doc.get("domain"), dict):
+            raise StratagemError(f"{run.config_path}: lacks the settings [domain]")
+        ctf.check_unchanged(run, settings["stratagems"], settings["stratagem_sha256"])
+        controllers = ctf.load_controllers(settings["stratagems"])
+    ctf.check_team(controllers, "fusion")
+    settings["n_nodes"] = sum(c.n_nodes for _, c in controllers)  # the unified controller's
+    config = session.gdice_config(settings)
+    if given.get("resume") is None:
+        spec = ctf.game(given, controllers)
+        ws = _weights(given, settings, spec, config.seed)
+        default_name = "C(w)" if settings["opponent_switching"] == "known" else "C(w-hat)"
+        settings.update(
+            names=names or ctf.unique([ctf.controller_label(p, c) for p, c in controllers]),
+            stratagem_sha256=[rundir.file_sha256(Path(p)) for p, _ in controllers],
+            weights_samples=len(ws), team_size=spec.ctf.n_blue, horizon=spec.ctf.horizon,
+            config=typed.get("config") or "", weights=typed.get("weights") or "",
+            name=settings.get("name") or default_name)
+    else:
+        spec = parse_domain_config(doc["domain"], f"{run.config_path} [domain]")
+        ws = load_weights(run.file(ctf.WEIGHTS_FILE), spec.ctf.n_red, spec.team_tactic_names)
+    return settings, run, spec, controllers, ws, config
+
+
+def fuse(given: Mapping[str, Any] | FuseSpec, say: Callable[[str], None] | None = None,
+         progress: bool = False) -> dict[str, Any]:
+    """A fused controller into a run directory; returns what result.json holds."""
+    from stratagem.domains.ctf.configfile import weights_doc
+
+    t_start = time.perf_counter()
+    given = as_given(given)
+    sim = session.sim_options(given)
+    settings, run, spec, controllers, ws, config = _settings(given)
+    stratagems = [c for _, c in controllers]
+    domains = [spec.switching(u) for u in ws]
+    for path, c in controllers:
+        ctf.check_fits_domain(domains[0], c, path)
+    session.check_before_work(run, config, domains[0])
+    mode, name, names = settings["opponent_switching"], settings["name"], settings["names"]
+    doc = session.sections(FuseSpec, settings, config, domain=spec.to_doc())
+
+    def write_weights():
+        if not run.resumed:
+            from stratagem.atomic import atomic_write_text
+
+            atomic_write_text(run.file(ctf.WEIGHTS_FILE), weights_doc(
+                ws, spec.team_tactic_names, mode=mode, opponents=spec.ctf.n_red))
+
+    def work(backend):
+        from stratagem import fusion
+
+        result = fusion.fuse(stratagems, domains, config, names=names,
+                             switch_prior=settings["switch_prior"], run_dir=run.path,
+                             resume=run.resumed, progress=progress, backend=backend,
+                             label=f"fusion {name}")
+        compare = (ctf.stratagems_alone(stratagems, names, domains, config, result, backend)
+                   if settings["compare"] else {})
+        return result, compare
+
+    header = (f"{name}: fusing {', '.join(names)} against {len(ws)} switching "
+              f"weight{'s' if len(ws) > 1 else ''} ({mode}) on {domains[0].name}, "
+              f"{config.n_nodes} nodes per agent")
+    (result, compare), threads = session.optimise(run, sim, doc, "fuse", header, work, say,
+                                                  before=write_weights)
+    controller = result.controller
+    stored_spec = spec.with_weights(ws[0]) if mode == "known" else spec
+    ctf.save_ctf_controller(run, controller, stored_spec, name=name, opponent="E(u)",
+                            horizon=domains[0].horizon,
+                            stratagem_files=list(settings["stratagems"]),
+                            fusion={**controller.meta.get("fusion", {}), "mode": mode})
+    curve = session.learning_curve(run.metrics_path, run.path,
+                                   f"{name}: fusion of {', '.join(names)}")
+    out = {
+        "command": "fuse",
+        "name": name,
+        "opponent_switching": mode,
+        "stratagems": list(settings["stratagems"]),
+        "stratagem_names": list(names),
+        "weights_samples": len(ws),
+        "compare": compare,
+        "nodes": controller.n_nodes,
+        "team_size": spec.ctf.n_blue,
+        "horizon": domains[0].horizon,
+        "switch_prior": settings["switch_prior"],
+        **session.optimisation_result(run, result, config, t_start, threads, sim),
+        "weights_path": str(run.file(ctf.WEIGHTS_FILE)),
+        "learning_curve_path": str(curve) if curve else None,
+    }
+    run.write_result(out)
+    return out

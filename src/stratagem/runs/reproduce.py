@@ -1,0 +1,99 @@
+"""The ``reproduce`` run: the paper's experiments (``stratagem.experiments.paper``) in a
+run directory, new or resumed."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from stratagem.errors import ConfigError, StratagemError
+from stratagem.runs import session
+from stratagem.runs.specs import ReproduceSpec
+from stratagem.runs.tabular import as_given
+
+
+def _stored_config(doc: Any, where: str):
+    """A ``ReproduceConfig`` back from its stored table."""
+    from stratagem.experiments.paper import ReproduceConfig
+    from stratagem.gdice import GDiceConfig
+
+    try:
+        d = dict(doc)
+        return ReproduceConfig(**{**d, "stratagem": GDiceConfig(**d["stratagem"]),
+                                  "fusion": GDiceConfig(**d["fusion"])})
+    except (TypeError, KeyError, ValueError) as exc:
+        raise StratagemError(f"{where}: not a reproduce configuration ({exc})") from None
+
+
+def reproduce(given: Mapping[str, Any] | ReproduceSpec,
+              say: Callable[[str], None] | None = None, progress: bool = False
+              ) -> dict[str, Any]:
+    """Stratagems, fusion, Tables 2-3, Figures 3-4, Theorem 1 and the report."""
+    from stratagem.experiments import paper
+
+    t_start = time.perf_counter()
+    given = as_given(given)
+    sim = session.sim_options(given)
+    settings, run, doc = session.open_run(ReproduceSpec, "reproduce", given,
+                                          need_checkpoint=False)
+    if run.resumed:
+        quick = bool(doc.get("reproduce", {}).get("quick", False))
+        if given.get("quick") and not quick:
+            raise ConfigError(f"--resume {run.path}: --quick contradicts the run's stored "
+                              f"config.toml (a full run); leave it out")
+        config = _stored_config(doc.get("experiment", {}), f"{run.config_path} [experiment]")
+    else:
+        quick = bool(settings["quick"])
+        config = paper.ReproduceConfig.quick() if quick else paper.ReproduceConfig()
+    threads = session.set_threads(sim.threads)
+    with session.open_backend(sim) as backend:
+        run.ensure()
+        run.write_config({"reproduce": {"quick": quick, "threads": threads,
+                                        "backend": sim.backend or "local"},
+                          "experiment": config.to_dict()})
+        if say is not None:
+            say(f"{'resuming ' if run.resumed else ''}reproduce{' --quick' if quick else ''}: "
+                f"4 stratagems x {config.seeds} seeds, fusion known / sampled x "
+                f"{config.seeds} seeds, Tables 2-3; run directory {run.path}")
+        try:
+            result = paper.reproduce(config, run.path, progress=progress, quick=quick,
+                                     backend=backend)
+        except (StratagemError, KeyboardInterrupt) as exc:
+            from stratagem.training import Interrupted
+
+            if isinstance(exc, Interrupted | KeyboardInterrupt):
+                raise session.RunInterrupted("interrupted; every finished part of the "
+                                             "reproduction is saved in the run directory",
+                                             session.resume_command(run)) from None
+            raise
+    stored = {}
+    try:
+        stored = json.loads(run.result_path.read_text())
+    except (OSError, ValueError):
+        pass
+    files = sorted(p.name for p in run.path.iterdir() if p.is_file())
+    out = {
+        "command": "reproduce",
+        "quick": quick,
+        "report": str(result.report),
+        "checks": result.checks,
+        "held": int(sum(result.checks.values())),
+        "total": len(result.checks),
+        "theory": stored.get("theory"),
+        "seconds": time.perf_counter() - t_start,
+        "experiment_seconds": result.seconds,
+        "threads": threads,
+        "backend": sim.backend or "local",
+        "resumed": run.resumed,
+        "run_dir": str(run.path),
+        "tables": [str(run.file(f)) for f in files if f.endswith(".md") and f != "report.md"],
+        "figures": [str(run.file(f)) for f in files if f.endswith((".png", ".gif"))],
+        "result_path": str(run.result_path),
+    }
+    run.write_result(out)
+    return out
+
+
+

@@ -1,0 +1,347 @@
+"""One spec dataclass per command: the only place its settings and their defaults are declared.
+
+A spec's fields are the settings a run stores in ``config.toml`` and checks on
+``--resume`` (``stored``), and the options that only steer where and how it runs
+(``Session``, ``Simulation``: not stored, free to differ on resume). The
+G-DICE settings are ``GDiceConfig``'s own fields, reused as they are (a spec
+names the ones it takes in ``GDICE``). Every field's metadata (``opt``) says
+its help text, how its value is checked (``parse``, a name of
+``stratagem.cli.options.PARSERS``) and where ``config.toml`` keeps it;
+``stratagem.cli.options`` builds the command line from it, and the run layer
+(``stratagem.runs.session``) the stored sections.
+
+Option names follow one rule (``option_label``): ``--`` and the field name with
+``_`` as ``-``, a leading ``n_`` dropped (``n_samples`` is ``--samples``), and a
+boolean that defaults to true spelt ``--no-NAME``.
+"""
+
+from __future__ import annotations
+
+import inspect
+import io
+import tokenize
+from dataclasses import MISSING, Field, dataclass, field, fields
+from functools import cache
+from typing import Any
+
+from stratagem.gdice import GDiceConfig
+
+DEFAULT_HORIZON = 100  # primitive steps per episode for tabular problems
+DEFAULT_EVAL_EPISODES = 1000  # episodes of `evaluate` (DESIGN.md §9: 1000 per cell)
+DEFAULT_WEIGHTS_SAMPLES = 8  # m: training weights of good-for-all fusion (as in reproduce)
+DEFAULT_SWITCH_PRIOR = 0.05  # prior mass on inter-controller transitions (as in reproduce)
+
+# How the command line checks and shows each G-DICE field (names, defaults and help are
+# GDiceConfig's own): field -> (parser name, metavar).
+GDICE_OPTIONS = {
+    "n_nodes": ("positive_int", "K"),
+    "iterations": ("positive_int", "N"),
+    "n_samples": ("positive_int", "N"),
+    "n_elites": ("positive_int", "N"),
+    "n_episodes": ("positive_int", "N"),
+    "alpha": ("alpha", "A"),
+    "seed": ("seed", "S"),
+    "final_episodes": ("positive_int", "N"),
+    "entropy_floor": ("floor", "E"),
+    "crn": (None, None),
+}
+
+
+def opt(default: Any = None, doc: str = "", *, parse: str | None = None,
+        metavar: str | None = None, choices: tuple | None = None, nargs: str | None = None,
+        positional: bool = False, group: str | None = None, section: str | None = None,
+        key: str | None = None, cli: bool = True, stored: bool = True,
+        label: str | None = None, required: bool = False) -> Any:
+    """A spec field: its default, help (``doc``) and how the CLI and config.toml spell it.
+
+    ``cli=False``: derived by the run, not an option. ``stored=False``: not kept in
+    config.toml (where and how the run goes, not what it computes). ``section`` /
+    ``key``: its place in config.toml (default: the command's table, the field name).
+    """
+    meta = dict(doc=doc, parse=parse, metavar=metavar, choices=choices, nargs=nargs,
+                positional=positional, group=group, section=section, key=key, cli=cli,
+                stored=stored, label=label, required=required)
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def option_label(f: Field) -> str:
+    """How messages and ``--help`` name a field: ``--samples``, ``--no-validate``, ``FILE``."""
+    meta = f.metadata
+    if meta.get("label"):
+        return meta["label"]
+    name = f.name[2:] if f.name.startswith("n_") else f.name
+    if f.type in ("bool", bool) and f.default is True:
+        name = "no_" + name
+    return "--" + name.replace("_", "-")
+
+
+@cache
+def field_docs(cls: type) -> dict[str, str]:
+    """Each field's help: its ``opt(doc=...)``, else the comment that ends its line."""
+    docs = {f.name: f.metadata.get("doc", "") for f in fields(cls)}
+    try:
+        source = inspect.getsource(cls)
+    except (OSError, TypeError):
+        return docs
+    for tok in tokenize.generate_tokens(io.StringIO(source).readline):
+        if tok.type == tokenize.COMMENT:
+            line = tok.line.strip()
+            name = line.split(":", 1)[0].strip()
+            if name in docs and not docs[name]:
+                docs[name] = tok.string.lstrip("#").strip()
+    return docs
+
+
+def defaults(cls: type) -> dict[str, Any]:
+    """``field -> default`` of a spec, the G-DICE fields it takes included."""
+    out = {f.name: (f.default if f.default is not MISSING else f.default_factory())
+           for f in fields(cls) if f.default is not MISSING or f.default_factory is not MISSING}
+    gdice = GDiceConfig()
+    for name in getattr(cls, "GDICE", ()):
+        out[name] = getattr(gdice, name)
+    return out
+
+
+def stored_fields(cls: type) -> dict[str, tuple[str, str, str]]:
+    """``setting -> (config.toml section, key, option label)`` of what a run stores."""
+    out = {}
+    for f in fields(cls):
+        if f.metadata.get("stored", True):
+            out[f.name] = (f.metadata.get("section") or cls.SECTION,
+                           f.metadata.get("key") or f.name, option_label(f))
+    for f in fields(GDiceConfig):
+        if f.name in getattr(cls, "GDICE", ()):
+            out[f.name] = ("gdice", f.name, option_label(f))
+    return out
+
+
+# --- where and how a run goes (not stored) ----------------------------------------------
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Where simulations run; results do not depend on any of it."""
+
+    backend: str | None = opt(
+        None, "where simulations run: local = numba threads in this process (default), ray = "
+        "Ray tasks (pip install 'stratagem[ray]'); the same seed gives the same numbers on both",
+        choices=("local", "ray"), group="simulation backend", stored=False)
+    address: str | None = opt(
+        None, "with --backend ray: the cluster to join ('auto' on a cluster node, or "
+        "'ray://HOST:10001'); default: start a local Ray runtime for this command and stop it "
+        "at the end", metavar="ADDR", group="simulation backend", stored=False)
+    threads: int | None = opt(
+        None, "numba threads for simulation (default: all cores; results are the same for any "
+        "count)", parse="positive_int", metavar="T", stored=False)
+
+
+@dataclass(frozen=True)
+class Session(Simulation):
+    """The run directory: a new one (``out``) or one to continue (``resume``)."""
+
+    out: str | None = opt(None, "run directory to create (default: runs/<command>-<timestamp>); "
+                          "must not exist or be empty", metavar="DIR", group="run directory",
+                          stored=False)
+    resume: str | None = opt(None, "continue the run in DIR from its checkpoint, with its "
+                             "stored settings", metavar="DIR", group="run directory",
+                             stored=False)
+
+
+_CHECKPOINT_DOC = "checkpoint every K iterations (always at the end and on Ctrl-C)"
+_CTF = "capture the flag"
+_CONFIG_DOC = ("domain config file ([ctf] fields, own tactics and team tactics, [switching]; see "
+               "docs/cli.md), or a shipped one by name: ctf-default, ctf-custom-tactic "
+               "(default: the game stored in the (first) controller file, else the default game)")
+
+
+@dataclass(frozen=True)
+class Game:
+    """The capture-the-flag game: a config file, then the team size and horizon on top."""
+
+    config: str | None = opt(None, _CONFIG_DOC, metavar="FILE.toml", group=_CTF,
+                             key="config_file")
+    team_size: int | None = opt(None, "robots per team, ours and theirs (default: the config's, "
+                                "3)", parse="positive_int", metavar="N", group=_CTF)
+    horizon: int | None = opt(None, "primitive steps per episode (default: the config's, 100)",
+                              parse="positive_int", metavar="H", group=_CTF)
+
+
+# --- the commands -----------------------------------------------------------------------
+
+_GDICE_ALL = tuple(GDICE_OPTIONS)
+
+
+@dataclass(frozen=True)
+class SolveSpec(Session):
+    """``solve``: G-DICE on a tabular Dec-POMDP."""
+
+    SECTION = "solve"
+    GDICE = _GDICE_ALL
+    FREE = ("iterations", "checkpoint_every")  # may differ on resume: same trajectory
+
+    problem: str | None = opt(None, "a .dpomdp file, or the name of a built-in problem (see "
+                              "'stratagem problems')", metavar="FILE", positional=True,
+                              nargs="?", section="problem", key="file", label="FILE")
+    problem_path: str | None = opt(None, cli=False, section="problem", key="path")
+    problem_sha256: str | None = opt(None, cli=False, section="problem", key="sha256")
+    validate: bool = opt(True, "load a model whose rows do not sum to one (results are then "
+                         "undefined)", section="problem")
+    horizon: int = opt(DEFAULT_HORIZON, "primitive steps per episode", parse="positive_int",
+                       metavar="H", section="problem")
+    discount: float | None = opt(None, "discount factor in [0, 1] (default: the file's)",
+                                 parse="discount", metavar="G", section="problem")
+    score: str = opt("mc", "how G-DICE scores samples: mc = Monte Carlo mean over --episodes, "
+                     "exact = the exact finite-horizon value (tabular models)",
+                     choices=("mc", "exact"))
+    checkpoint_every: int = opt(1, _CHECKPOINT_DOC, parse="positive_int", metavar="K",
+                                group="run directory")
+
+
+@dataclass(frozen=True)
+class EvaluateSpec(Simulation):
+    """``evaluate``: score a saved controller on a tabular model."""
+
+    problem: str = opt(None, "a .dpomdp file, or the name of a built-in problem (see "
+                       "'stratagem problems')", metavar="FILE", positional=True, label="FILE")
+    controller: str = opt(None, "a controller file", metavar="CONTROLLER.json", positional=True)
+    validate: bool = opt(True, "load a model whose rows do not sum to one (results are then "
+                         "undefined)")
+    horizon: int | None = opt(None, f"primitive steps per episode (default: the controller "
+                              f"file's, else {DEFAULT_HORIZON})", parse="positive_int",
+                              metavar="H")
+    discount: float | None = opt(None, "discount factor in [0, 1] (default: the controller "
+                                 "file's, else the model's)", parse="discount", metavar="G")
+    episodes: int = opt(DEFAULT_EVAL_EPISODES, "simulated episodes", parse="positive_int",
+                        metavar="N")
+    seed: int = opt(0, "random seed (the stream of a solve run's final re-scoring, so the same "
+                    "seed and episode count reproduce its value_mc)", parse="seed", metavar="S")
+
+
+@dataclass(frozen=True)
+class TrainSpec(Game, Session):
+    """``train``: G-DICE against one opponent tactic of capture the flag, a stratagem."""
+
+    SECTION = "train"
+    GDICE = _GDICE_ALL
+    FREE = ("iterations", "checkpoint_every", "compare", "name")
+
+    domain: str = opt("ctf", "the game: ctf, capture the flag (the only one; for a tabular "
+                      ".dpomdp problem use 'stratagem solve')", metavar="DOMAIN", stored=False)
+    opponent: str | None = opt(
+        None, "the tactic to train against: a team tactic E1..E4 (paper Table 1) or one of the "
+        "config file's, an individual tactic (DL, DR, DC, AS, AA: every opponent plays it) or "
+        "E(u), the config's switching opponent", metavar="NAME")
+    name: str | None = opt(None, "the stratagem's name in its file (default: C1 for E1 ... "
+                           "C[NAME] for other opponents)", metavar="NAME")
+    compare: bool = opt(True, "skip the comparison with scripted teams and random controllers")
+    checkpoint_every: int = opt(1, _CHECKPOINT_DOC, parse="positive_int", metavar="K",
+                                group="run directory")
+
+
+@dataclass(frozen=True)
+class FuseSpec(Game, Session):
+    """``fuse``: stratagem fusion, one controller that switches between stratagems."""
+
+    SECTION = "fuse"
+    GDICE = tuple(k for k in _GDICE_ALL if k != "n_nodes")  # the stratagems set the nodes
+    FREE = ("iterations", "checkpoint_every", "compare", "name")
+
+    stratagems: list = opt([], "two or more stratagems of one team (controller files of train)",
+                           metavar="STRATAGEM.json", positional=True, nargs="*")
+    stratagem_sha256: list | None = opt(None, cli=False)
+    opponent_switching: str | None = opt(
+        None, "known: good-for-one C(w) against one u (from --weights, the config's [switching] "
+        "weights, or one draw from pi(u)); sampled: good-for-all C(w-hat) against u(1..m) drawn "
+        "from pi(u) (or all sets of --weights)", choices=("known", "sampled"))
+    weights_samples: int | None = opt(None, f"m, the training weights drawn for sampled "
+                                      f"(default {DEFAULT_WEIGHTS_SAMPLES})",
+                                      parse="positive_int", metavar="M")
+    weights: str | None = opt(None, "switching weights u to train against: .json or .npz (one "
+                              "u for known, a stack for sampled; FILE.npz:NAME picks an array)",
+                              metavar="FILE", key="weights_file")
+    concentration: float | None = opt(None, "pi(u): Dirichlet concentration on every tactic "
+                                      "(default: the config's [switching.prior], else 1)",
+                                      parse="positive_float", metavar="C")
+    stay: float | None = opt(None, "pi(u): extra concentration on keeping the current tactic "
+                             "(default: the config's, else 8)", parse="nonneg_float",
+                             metavar="S")
+    switch_prior: float = opt(DEFAULT_SWITCH_PRIOR, "prior mass on the inter-controller "
+                              "transitions, in [0, 1)", parse="switch_prior", metavar="P")
+    names: list | None = opt(None, "the stratagems' names, comma-separated (default: from the "
+                             "files: C1..C4 for stratagems against E1..E4)",
+                             metavar="N1,N2,...", parse="names")
+    name: str | None = opt(None, "the fused controller's name (default C(w) for known, "
+                           "C(w-hat) for sampled)", metavar="NAME")
+    compare: bool = opt(True, "skip scoring each stratagem alone on the training weights")
+    checkpoint_every: int = opt(1, _CHECKPOINT_DOC, parse="positive_int", metavar="K",
+                                group="run directory")
+
+
+@dataclass(frozen=True)
+class MatrixSpec(Game, Session):
+    """``evaluate-matrix``: every controller against every opponent."""
+
+    SECTION = "evaluate_matrix"
+
+    controllers: list = opt([], "controller files (of train or fuse), one row each",
+                            metavar="CONTROLLER.json", positional=True, nargs="+")
+    opponents: list = opt([], "stationary opponents, one column each: E1..E4, tactics, the "
+                          "config's team tactics; E(u) is the config's (or a fused C(w)'s) "
+                          "switching opponent", metavar="NAME", nargs="+")
+    switching_weights: list = opt([], "columns E(u) with these weights (.json / .npz, one u or "
+                                  "a stack; e.g. a fuse run's weights.json)", metavar="FILE",
+                                  nargs="+")
+    unseen: int | None = opt(None, "N columns E(u'1..N) against weights drawn from pi(u) on a "
+                             "stream training never uses", parse="positive_int", metavar="N")
+    concentration: float | None = opt(None, "pi(u) of --unseen: Dirichlet concentration "
+                                      "(default: the config's, else 1)",
+                                      parse="positive_float", metavar="C")
+    stay: float | None = opt(None, "pi(u) of --unseen: extra concentration on the current "
+                             "tactic (default: the config's, else 8)", parse="nonneg_float",
+                             metavar="S")
+    names: list | None = opt(None, "row names, comma-separated (default: each file's stored "
+                             "name, else its run directory)", metavar="N1,N2,...",
+                             parse="names")
+    episodes: int = opt(DEFAULT_EVAL_EPISODES, "episodes per cell", parse="positive_int",
+                        metavar="N")
+    seed: int = opt(0, "random seed of the evaluation episodes and of --unseen", parse="seed",
+                    metavar="S")
+
+
+@dataclass(frozen=True)
+class RenderSpec(Game):
+    """``render``: one episode of a controller against an opponent, drawn."""
+
+    controller: str = opt(None, "a deterministic controller file (of train or fuse)",
+                          metavar="CONTROLLER.json", positional=True)
+    opponent: str = opt(None, "the opponent: E1..E4, a tactic (DL, DR, DC, AS, AA), a team "
+                        "tactic of the config, or E(u)", metavar="NAME", required=True)
+    seed: int = opt(0, "random seed", parse="seed", metavar="S")
+    episode: int = opt(0, "which episode of that seed's stream: the episode 'evaluate' counts "
+                       "as number E", parse="nonneg_int", metavar="E")
+    out: str = opt(None, "the picture: FILE.gif (an animated replay) or FILE.png (a still of "
+                   "the field with every robot's path)", metavar="FILE", required=True)
+    threads: int | None = opt(None, "numba threads for simulation (default: all cores)",
+                              parse="positive_int", metavar="T")
+
+
+@dataclass(frozen=True)
+class ReproduceSpec(Session):
+    """``reproduce``: the paper's experiments (``stratagem.experiments.paper``)."""
+
+    SECTION = "reproduce"
+
+    quick: bool = opt(False, "small budgets that show the whole pipeline in under 2 minutes "
+                      "(the paper's result shapes are then not expected to hold)")
+
+
+@dataclass(frozen=True)
+class PlotSpec:
+    """``plot``: remake a run's figures from its files."""
+
+    run_dir: str = opt(None, "a run directory of any command", metavar="RUN_DIR",
+                       positional=True)
+    out: str | None = opt(None, "where to write the figures (default: RUN_DIR itself, "
+                          "replacing them)", metavar="DIR")

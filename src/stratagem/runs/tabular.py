@@ -1,0 +1,303 @@
+"""The tabular runs: ``solve`` (G-DICE on a ``.dpomdp`` model) and ``evaluate`` (a saved
+controller's Monte Carlo and exact values), for the CLI and the Python API alike."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from stratagem.errors import ConfigError, StratagemError
+from stratagem.runs import rundir, session
+from stratagem.runs.specs import DEFAULT_HORIZON, EvaluateSpec, SolveSpec, defaults
+
+EXACT_REPORT_PAIRS = 200_000  # (state, joint node) pairs up to which the exact value is reported
+EXACT_MAX_ENTRIES = 2**24  # S x joint nodes x S x joint obs: the dense table exact.py builds
+
+
+def load_model(file: str, validate: bool = True):
+    """Resolve a problem name or path and parse it; returns ``(model, path)``."""
+    from stratagem.domains.dpomdp import load_dpomdp, problem_path
+    from stratagem.errors import ParseError
+
+    if os.sep in file and not Path(file).exists():  # clearly a path, not a problem name
+        raise ParseError("no such file", file)
+    path = Path(problem_path(file))
+    model = load_dpomdp(path, validate=validate)
+    return model, path
+
+
+def warn_if_invalid(model) -> None:
+    """A note on what a model loaded with ``--no-validate`` gets wrong."""
+    try:
+        model.validate()
+    except StratagemError as exc:
+        text = " ".join(str(exc).split()).replace(
+            " (load with --no-validate to use it anyway)", "")
+        session.note(f"loaded without validation: {text}; results are undefined")
+
+
+def exact_infeasible(model, n_nodes: int, max_pairs: int = EXACT_REPORT_PAIRS) -> str | None:
+    """Why the exact value of an ``n_nodes`` controller is out of reach here (None: it is not).
+
+    ``engine.exact`` solves over (state, joint node) pairs and builds a dense
+    (S, joint nodes, S, joint observations) table on the way, so both are bounded.
+    """
+    joint_nodes = n_nodes**model.n_agents
+    pairs = model.n_states * joint_nodes
+    entries = pairs * model.n_states * math.prod(model.n_obs)
+    if pairs > max_pairs:
+        return (f"{pairs} (state, joint node) pairs exceed the limit of {max_pairs} for exact "
+                f"evaluation")
+    if entries > EXACT_MAX_ENTRIES:
+        return (f"the exact evaluation's table would hold {entries} entries, more than the limit "
+                f"of {EXACT_MAX_ENTRIES}")
+    return None
+
+
+def exact_values(model, controller, discount: float, horizon: int) -> dict[str, Any]:
+    """Finite-horizon and (if discount < 1) infinite-horizon exact values, where feasible."""
+    out: dict[str, Any] = {"value_exact": None, "value_exact_infinite": None}
+    why = exact_infeasible(model, controller.n_nodes)
+    if why is not None:
+        out["exact_skipped"] = why
+        return out
+    from stratagem.engine.exact import exact_value
+
+    out["value_exact"] = exact_value(model, controller, discount, horizon)
+    if discount < 1.0:
+        out["value_exact_infinite"] = exact_value(model, controller, discount)
+    return out
+
+
+# --- solve ------------------------------------------------------------------------------
+
+
+def _solve_settings(given: Mapping[str, Any]) -> tuple[dict[str, Any], rundir.RunDir]:
+    """Every setting of this solve run, and its (checked, not yet created) run directory."""
+    if given.get("resume") is None:
+        if given.get("problem") is None:
+            raise session.UsageError("solve needs FILE (a .dpomdp file or a built-in problem "
+                                     "name), or --resume DIR (see 'stratagem solve --help')")
+        if given.get("n_nodes") is None:
+            raise session.UsageError("solve needs --nodes K, the controller nodes per agent "
+                                     "(see 'stratagem solve --help')")
+        settings, run, _ = session.open_run(SolveSpec, "solve", given)
+        session.gdice_config(settings)  # every option checked before anything else happens
+        return settings, run
+    rest = {k: v for k, v in given.items() if k != "problem"}
+    settings, run, _ = session.open_run(SolveSpec, "solve", rest,
+                                        required=("problem", "problem_path", "discount"))
+    if given.get("problem") is not None:
+        from stratagem.domains.dpomdp import problem_path
+
+        if (Path(problem_path(given["problem"])).resolve()
+                != Path(settings.get("problem_path", "")).resolve()):
+            raise ConfigError(f"--resume {run.path}: FILE {given['problem']} is not the run's "
+                              f"problem {settings.get('problem')} ({settings.get('problem_path')})")
+    session.gdice_config(settings)
+    return settings, run
+
+
+def _solve_model(settings: dict[str, Any], run: rundir.RunDir):
+    """The run's model: the stored file, unchanged, on resume; else the given one."""
+    if run.resumed:
+        path = Path(settings["problem_path"])
+        if not path.is_file():
+            raise StratagemError(f"--resume {run.path}: the run's problem file {path} is gone")
+        if settings.get("problem_sha256") and rundir.file_sha256(path) != settings["problem_sha256"]:
+            raise StratagemError(f"--resume {run.path}: the problem file {path} changed since "
+                                 f"the run started; start a new run")
+        model, _ = load_model(str(path), settings["validate"])
+    else:
+        model, path = load_model(settings["problem"], settings["validate"])
+        settings["problem_path"] = str(path.resolve())
+        settings["problem_sha256"] = rundir.file_sha256(path)
+    if not settings["validate"]:
+        warn_if_invalid(model)
+    if settings["discount"] is None:
+        settings["discount"] = float(model.discount)
+    return model
+
+
+def solve(given: Mapping[str, Any] | SolveSpec, say: Callable[[str], None] | None = None,
+          progress: bool = False) -> dict[str, Any]:
+    """G-DICE on a tabular Dec-POMDP into a run directory; returns what result.json holds.
+
+    ``given``: a ``SolveSpec`` or its settings by field name (None: not given), with
+    ``out`` / ``resume``. ``say``: where the progress lines go (None: nowhere).
+    """
+    t_start = time.perf_counter()
+    given = as_given(given)
+    sim = session.sim_options(given)
+    settings, run = _solve_settings(given)
+    config = session.gdice_config(settings)
+    model = _solve_model(settings, run)
+    discount, horizon = float(settings["discount"]), int(settings["horizon"])
+    domain = model.to_domain(horizon, discount)
+    session.check_before_work(run, config, domain)
+    scorer = None
+    if settings["score"] == "exact":
+        from stratagem.engine.exact import MAX_PAIRS, exact_scorer
+
+        why = exact_infeasible(model, config.n_nodes, MAX_PAIRS)
+        if why is not None:
+            raise ConfigError(f"--score exact with {config.n_nodes} nodes on {model.name}: {why}; "
+                              f"use --score mc or fewer --nodes")
+        scorer = exact_scorer(model, discount, horizon)
+
+    def work(backend):
+        from stratagem import training
+
+        return training.train(domain, config, scorer=scorer, run_dir=run.path,
+                              resume=run.resumed,
+                              checkpoint_every=int(settings["checkpoint_every"]),
+                              progress=progress, label=f"G-DICE {model.name}", backend=backend)
+
+    header = (f"{model.name}: {model.n_agents} agents, {model.n_states} states; horizon "
+              f"{horizon}, discount {discount:g}; {config.n_nodes} nodes per agent")
+    result, threads = session.optimise(run, sim, session.sections(SolveSpec, settings, config),
+                                       "solve", header, work, say)
+    from stratagem.controller_io import save_controller
+
+    controller = result.controller
+    exact = exact_values(model, controller, discount, horizon)
+    controller.meta.update(problem=settings["problem"], horizon=horizon, discount=discount,
+                           value_exact=exact["value_exact"],
+                           value_exact_infinite=exact["value_exact_infinite"])
+    controller.meta = {k: v for k, v in controller.meta.items() if v is not None}
+    save_controller(run.controller_path, controller)
+    out = {
+        "command": "solve",
+        "problem": settings["problem"],
+        "problem_path": settings["problem_path"],
+        **exact,
+        "nodes": config.n_nodes,
+        "horizon": horizon,
+        "discount": discount,
+        "score": settings["score"],
+        **session.optimisation_result(run, result, config, t_start, threads, sim),
+    }
+    run.write_result(out)
+    return out
+
+
+def as_given(spec: Mapping[str, Any] | Any) -> dict[str, Any]:
+    """A spec's settings by field name (its G-DICE fields from its ``gdice``, if any)."""
+    if isinstance(spec, Mapping):
+        return dict(spec)
+    from dataclasses import fields
+
+    out = {f.name: getattr(spec, f.name) for f in fields(spec)}
+    gdice = out.pop("gdice", None)
+    if gdice is not None:
+        out.update({k: getattr(gdice, k) for k in getattr(type(spec), "GDICE", ())})
+    return out
+
+
+# --- evaluate ---------------------------------------------------------------------------
+
+
+def check_fits(model, controller, where: str) -> None:
+    """Raise ``ValidationError`` unless the controller's agents, actions and observations fit."""
+    from stratagem.controller import ControllerDistribution
+    from stratagem.errors import ValidationError
+
+    stochastic = isinstance(controller, ControllerDistribution)
+    n_agents = controller.n_agents
+    if n_agents != model.n_agents:
+        raise ValidationError(f"{where}: the controller has {n_agents} agents, the model "
+                              f"{model.name} has {model.n_agents}")
+    names = getattr(controller, "action_names", ()) or ()
+    obs_names = getattr(controller, "obs_names", ()) or ()
+    for k in range(n_agents):
+        agent = model.agent_names[k]
+        n_act, n_obs = model.n_actions[k], model.n_obs[k]
+        if names:
+            c_act, c_obs = len(names[k]), len(obs_names[k])
+        elif stochastic:
+            c_act, c_obs = controller.p_action.shape[2], controller.p_next.shape[2]
+        else:
+            c_act, c_obs = int(controller.action[k].max()) + 1, controller.next.shape[2]
+        if (c_act > n_act) if not names else (c_act != n_act):
+            raise ValidationError(
+                f"{where}: agent {k} ({agent}) has {c_act} macro-actions in the controller, "
+                f"{n_act} in the model {model.name} ({', '.join(model.action_names[k])})")
+        if (c_obs < n_obs) if not names else (c_obs != n_obs):
+            raise ValidationError(
+                f"{where}: agent {k} ({agent}) has {c_obs} observations in the controller, "
+                f"{n_obs} in the model {model.name} ({', '.join(model.obs_names[k])})")
+        if names and (tuple(names[k]) != tuple(model.action_names[k])
+                      or tuple(obs_names[k]) != tuple(model.obs_names[k])):
+            session.note(f"agent {k} ({agent}): the controller's action or observation names "
+                         f"differ from the model's; evaluating by index")
+
+
+def _meta_number(meta: dict, key: str, kind: type):
+    value = meta.get(key)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    if kind is int and (value != int(value) or value < 1):
+        return None
+    return kind(value)
+
+
+def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
+    """Score a saved controller on a model: Monte Carlo mean ± SE, and exact where tabular."""
+    from stratagem.controller import Controller
+    from stratagem.controller_io import load_controller
+    from stratagem.engine import simulate, simulate_stochastic
+    from stratagem.engine.rng import Stream
+
+    t_start = time.perf_counter()
+    given = as_given(given)
+    sim = session.sim_options(given)
+    s = defaults(EvaluateSpec) | session.given_only(given)
+    threads = session.set_threads(sim.threads)
+    model, path = load_model(s["problem"], validate=s["validate"] is not False)
+    if s["validate"] is False:
+        warn_if_invalid(model)
+    controller = load_controller(s["controller"])
+    check_fits(model, controller, s["controller"])
+    meta = dict(getattr(controller, "meta", {}) or {})
+    horizon = s["horizon"] or _meta_number(meta, "horizon", int) or DEFAULT_HORIZON
+    discount = s["discount"]
+    if discount is None:
+        stored = _meta_number(meta, "discount", float)
+        discount = stored if stored is not None and 0.0 <= stored <= 1.0 else model.discount
+    discount = float(discount)
+    domain = model.to_domain(horizon, discount)
+    if isinstance(controller, Controller):
+        with session.open_backend(sim) as backend:
+            res = simulate(domain, controller, s["episodes"], seed=s["seed"],
+                           iteration=Stream.FINAL, backend=backend)
+        exact = exact_values(model, controller, discount, horizon)
+    else:
+        if sim.backend == "ray":
+            session.note("a stochastic controller is simulated on local threads (--backend ray "
+                         "runs deterministic controllers only)")
+        res = simulate_stochastic(domain, controller, s["episodes"], seed=s["seed"],
+                                  iteration=Stream.FINAL)
+        exact = {"value_exact": None, "value_exact_infinite": None,
+                 "exact_skipped": "a stochastic controller has no exact value here"}
+    return {
+        "command": "evaluate",
+        "problem": s["problem"],
+        "problem_path": str(path.resolve()),
+        "controller_path": str(s["controller"]),
+        "kind": "deterministic" if isinstance(controller, Controller) else "stochastic",
+        "value_mc": float(res.mean[0]),
+        "stderr_mc": float(res.stderr[0]),
+        "episodes": s["episodes"],
+        **exact,
+        "horizon": horizon,
+        "discount": discount,
+        "seed": s["seed"],
+        "threads": threads,
+        "backend": sim.backend or "local",
+        "seconds": time.perf_counter() - t_start,
+        "model": model.name,
+    }
