@@ -27,7 +27,7 @@ from stratagem.domains.base import Domain
 from stratagem.domains.tabular import TabularModel
 from stratagem.engine import SimResult, simulate, simulate_stochastic, trace
 from stratagem.errors import StratagemError, ValidationError
-from stratagem.evaluation import EVAL_ITERATION
+from stratagem.engine.rng import Stream
 
 ControllerLike = Controller | ControllerDistribution | str | os.PathLike
 
@@ -74,8 +74,8 @@ def evaluate(domain: Domain, controller: ControllerLike, episodes: int = 1000, s
     """
     d, c = _domain(domain), _controller(controller)
     if isinstance(c, ControllerDistribution):
-        return simulate_stochastic(d, c, episodes, seed=seed, iteration=EVAL_ITERATION)
-    return simulate(d, c, episodes, seed=seed, iteration=EVAL_ITERATION, crn=True,
+        return simulate_stochastic(d, c, episodes, seed=seed, iteration=Stream.EVALUATE)
+    return simulate(d, c, episodes, seed=seed, iteration=Stream.EVALUATE, crn=True,
                     backend=backend)
 
 
@@ -87,8 +87,8 @@ def render(domain: Domain, controller: ControllerLike, path: str | os.PathLike, 
     ``render_still`` (field, flags, every robot's path, tags, the capture) and
     ``.gif`` ``render_gif`` (an animated replay). Any other domain gets a ``.png`` timeline of
     every agent's macro-actions and macro-observations and the team's return.
-    The episode is the one ``simulate(domain, controller, n, seed=seed)`` runs as
-    episode ``episode``.
+    The episode is the one ``evaluate(domain, controller, n, seed=seed)`` counts as
+    episode ``episode`` (the evaluation stream, ``Stream.EVALUATE``).
     """
     d, c = _domain(domain), _controller(controller)
     if not isinstance(c, Controller):
@@ -98,7 +98,7 @@ def render(domain: Domain, controller: ControllerLike, path: str | os.PathLike, 
     suffix = out.suffix.lower()
     if suffix not in (".gif", ".png"):
         raise ValidationError(f"{out}: render writes .gif or .png files, not {suffix or 'no suffix'!r}")
-    rec = trace(d, c, seed=seed, episode=episode)
+    rec = trace(d, c, seed=seed, episode=episode, iteration=Stream.EVALUATE)
     out.parent.mkdir(parents=True, exist_ok=True)
     drawer = _ctf_drawer(d, suffix)
     if drawer is not None:
