@@ -50,7 +50,7 @@ import numpy as np
 from numba import njit
 
 from stratagem.controller import Controller
-from stratagem.domains.base import Domain
+from stratagem.engine.domain import Domain
 from stratagem.engine.rng import randint, uniform
 from stratagem.errors import ConfigError
 

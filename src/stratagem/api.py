@@ -23,11 +23,11 @@ import numpy as np
 
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.controller_io import load_controller
-from stratagem.domains.base import Domain
 from stratagem.domains.tabular import TabularModel
 from stratagem.engine import SimResult, simulate, simulate_stochastic, trace
-from stratagem.errors import StratagemError, ValidationError
+from stratagem.engine.domain import Domain
 from stratagem.engine.rng import Stream
+from stratagem.errors import StratagemError, ValidationError
 
 ControllerLike = Controller | ControllerDistribution | str | os.PathLike
 

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stratagem.controller import Controller
-from stratagem.domains.base import Domain
 from stratagem.engine import simulate
+from stratagem.engine.domain import Domain
 from stratagem.engine.rng import Stream
 
 EVAL_ITERATION = int(Stream.EVALUATE)  # evaluation stream, distinct from training and final re-scoring

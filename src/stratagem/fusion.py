@@ -27,8 +27,8 @@ import numpy as np
 
 from stratagem import gdice
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
-from stratagem.domains.base import Domain
 from stratagem.engine import simulate
+from stratagem.engine.domain import Domain
 from stratagem.engine.rng import FUSION_SEED_STRIDE
 from stratagem.errors import ValidationError
 from stratagem.training import TrainResult, train

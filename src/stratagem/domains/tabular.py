@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from stratagem.domains.base import Domain
+from stratagem.engine.domain import Domain
 from stratagem.engine.rng import categorical_cdf
 from stratagem.errors import ValidationError
 
@@ -148,7 +148,7 @@ class TabularModel:
         )
 
 
-# --- simulator functions (the Domain interface of stratagem.domains.base) -------------
+# --- simulator functions (the Domain interface of stratagem.engine.domain) -------------
 
 
 @njit(cache=True)

@@ -22,7 +22,7 @@ import os
 import numpy as np
 
 from stratagem.controller import SampleBatch
-from stratagem.domains.base import Domain
+from stratagem.engine.domain import Domain
 from stratagem.engine.simulate import SimResult, simulate_local
 from stratagem.errors import ConfigError
 

@@ -22,7 +22,10 @@ needs no new simulation loop (see ``docs/domains.md``)::
         Write a picture of the state into ``out: (snapshot_size,) float64``
         (used only by traces, replays and rendering).
 
-A tabular Dec-POMDP is the case where every macro-action lasts one step.
+A tabular Dec-POMDP is the case where every macro-action lasts one step; the
+engine's exact evaluation reads such a model through ``TabularModel`` below
+(``stratagem.domains.tabular.TabularModel`` implements it). The engine imports
+nothing from ``stratagem.domains``: the domains implement what it defines here.
 
 Compile them with ``@njit(cache=True)``; ``step`` with ``inline="always"`` too,
 so numba optimises it together with the rollout loop (worth ~1.3x on small
@@ -32,7 +35,7 @@ domains). Use only ``stratagem.engine.rng`` for randomness.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -84,3 +87,27 @@ class Domain:
         from dataclasses import replace
 
         return replace(self, params=params, **changes)
+
+
+class TabularModel(Protocol):
+    """What the engine's exact evaluation and reference simulator read of a finite Dec-POMDP
+    (implemented by ``stratagem.domains.tabular.TabularModel``)."""
+
+    T: np.ndarray  # (S, JA, S)  P(s' | s, a)
+    O: np.ndarray  # (JA, S, JO) P(o | a, s')
+    R: np.ndarray  # (S, JA)     expected immediate reward
+    b0: np.ndarray  # (S,)        initial state distribution
+    discount: float  # per step
+
+    @property
+    def n_agents(self) -> int: ...  # noqa: D102
+
+    @property
+    def n_states(self) -> int: ...  # noqa: D102
+
+    @property
+    def n_actions(self) -> tuple[int, ...]: ...  # noqa: D102
+
+    def joint_action(self, actions: np.ndarray) -> np.ndarray: ...  # noqa: D102
+
+    def split_joint_obs(self) -> np.ndarray: ...  # noqa: D102

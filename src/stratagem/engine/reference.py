@@ -23,7 +23,7 @@ from itertools import accumulate
 
 import numpy as np
 
-from stratagem.domains.tabular import TabularModel
+from stratagem.engine.domain import TabularModel
 
 
 def reference_returns(

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
-from stratagem.domains.base import Domain
+from stratagem.engine.domain import Domain
 from stratagem.engine.kernel import kernels_for
 from stratagem.engine.rng import Stream
 from stratagem.errors import ValidationError

@@ -3,7 +3,7 @@
 ``MacroActionParallelEnv(domain)`` exposes a MacDec-POMDP (paper Section III;
 DESIGN.md §1, §5) to PettingZoo's parallel API. It is generic: it calls the
 domain module's numba functions (``make_state``, ``reset``, ``step``,
-``snapshot``; see ``stratagem.domains.base``) from Python one primitive step at
+``snapshot``; see ``stratagem.engine.domain``) from Python one primitive step at
 a time, so capture the flag, a tabular ``.dpomdp`` model or your own domain all
 work. The opponents run inside the domain, as in training. Install with
 ``pip install 'stratagem[pettingzoo]'``::
@@ -79,7 +79,7 @@ except ImportError as err:  # the tests check this message in a subprocess
         f"installed ({err}); install the extra: pip install 'stratagem[pettingzoo]'"
     ) from err
 
-from stratagem.domains.base import Domain
+from stratagem.engine.domain import Domain
 from stratagem.engine.rng import new_stream
 from stratagem.errors import ValidationError
 

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from stratagem.controller import Controller
-from stratagem.domains.base import Domain
 from stratagem.domains.ctf import sim
 from stratagem.domains.ctf.config import MAX_STEPS, TEAMS, CTFConfig, macro_action_names
 from stratagem.domains.ctf.tactics import (
@@ -25,6 +24,7 @@ from stratagem.domains.ctf.tactics import (
     Tactic,
     compile_tactics,
 )
+from stratagem.engine.domain import Domain
 from stratagem.errors import ConfigError, ValidationError
 
 MODULE = "stratagem.domains.ctf.sim"

@@ -15,8 +15,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from PIL import Image
 
-from stratagem.domains.base import Domain
 from stratagem.domains.ctf.domain import CTFSnapshot, decode_snapshot
+from stratagem.engine.domain import Domain
 from stratagem.engine.simulate import Trace
 
 TEAM_COLOURS = (("#1f4e9c", "#3a7bd5", "#79a9ec", "#0b2a5e"),  # blue robots

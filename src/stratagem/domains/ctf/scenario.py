@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stratagem.domains.base import Domain
 from stratagem.domains.ctf import sim
 from stratagem.domains.ctf.domain import (
     CTFSnapshot,
@@ -26,6 +25,7 @@ from stratagem.domains.ctf.domain import (
     obs_bits,
     scripted_controller,
 )
+from stratagem.engine.domain import Domain
 from stratagem.engine.rng import new_stream
 from stratagem.errors import ValidationError
 
