@@ -18,7 +18,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from stratagem.controller import Controller, SampleBatch
-from stratagem.domains.tabular import TabularModel
+from stratagem.engine.domain import TabularModel
 from stratagem.errors import ValidationError
 
 MAX_PAIRS = 2_000_000  # state x joint-node pairs beyond which we refuse (memory)
