@@ -30,6 +30,7 @@ Rules every command follows:
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import os
 import sys
@@ -39,6 +40,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from stratagem import __version__
+from stratagem.cli import options, output
 from stratagem.cli.output import PROG, one_line
 from stratagem.errors import StratagemError
 from stratagem.runs.session import RunInterrupted, UsageError
@@ -62,7 +64,7 @@ class Command:
     """One subcommand: its name, its module in this package, one-line help, epilog."""
 
     name: str
-    module: str  # stratagem.cli.<module> holds add_arguments(parser) and run(args) -> int
+    module: str  # stratagem.cli.<module>: its SPEC, FLOW ("module:function") and show(out)
     help: str
     epilog: str | None = None  # shown at the end of the command's --help
 
@@ -99,6 +101,32 @@ def _module(cmd: Command):
     return importlib.import_module(f"stratagem.cli.{cmd.module}")
 
 
+def _add_arguments(p: argparse.ArgumentParser, module) -> None:
+    """The options of a command module's ``SPEC``, then ``--json`` (and ``--quiet``)."""
+    if module.SPEC is not None:
+        options.add_spec(p, module.SPEC, exclude=getattr(module, "EXCLUDE", ()),
+                         gdice_help=getattr(module, "GDICE_HELP", None))
+    progress = getattr(module, "PROGRESS", False)
+    options.add_output_options(p, quiet=progress or getattr(module, "QUIET", False))
+
+
+def _run(module, args: argparse.Namespace) -> int:
+    """Parse into the spec's settings, call the flow, print its result (text or ``--json``)."""
+    where, name = module.FLOW.split(":")
+    flow = getattr(importlib.import_module(where), name)
+    given = options.given(args, module.SPEC) if module.SPEC is not None else {}
+    if getattr(module, "PROGRESS", False):
+        quiet = args.quiet or args.json
+        out = flow(given, say=None if quiet else output.say, progress=not quiet)
+    else:
+        out = flow(given)
+    if args.json:
+        output.emit_json({k: v for k, v in out.items() if not k.startswith("_")})
+    else:
+        module.show(out)
+    return EXIT_OK
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The ``stratagem`` parser; the options of command ``only`` (None: every command)."""
     parser = _Parser(
@@ -113,8 +141,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help, epilog=cmd.epilog)
         if only is None or only == cmd.name:
             module = _module(cmd)
-            module.add_arguments(p)
-            p.set_defaults(_run=module.run)
+            _add_arguments(p, module)
+            p.set_defaults(_run=functools.partial(_run, module))
         p.add_argument("--debug", action="store_true",
                        help="show the traceback of every error, also of bad input")
     return parser

@@ -56,6 +56,15 @@ def print_comparisons(name: str, rows: dict[str, dict]) -> None:
         print(f"  {label + ':':<{width + 1}} {pm(r['mean'], r['stderr'])}  ({verdict})")
 
 
+def print_optimised(out: dict[str, Any], headline: str, value: str, files: str) -> None:
+    """What an optimising command found: ``headline``, the value (``value``: on which
+    episodes), the baselines, the run directory and the controller."""
+    print(headline)
+    print(f"  {value}: {pm(out['value_mc'], out['stderr_mc'])}")
+    print_comparisons(out["name"], out["compare"])
+    print_run(out, files)
+
+
 def print_run(out: dict[str, Any], files: str) -> None:
     """The closing lines of an optimising command: the run directory and the controller."""
     print(f"run directory: {out['run_dir']} ({files})")

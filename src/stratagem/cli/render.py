@@ -2,26 +2,16 @@
 
 from __future__ import annotations
 
-import argparse
+from typing import Any
 
-from stratagem.cli import options, output
 from stratagem.runs.specs import RenderSpec
 
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The controller, --opponent, --seed, --episode, the game, --out, --threads, --json."""
-    options.add_spec(p, RenderSpec)
-    options.add_output_options(p, quiet=False)
+SPEC = RenderSpec
+FLOW = "stratagem.runs.replay:render"
 
 
-def run(args: argparse.Namespace) -> int:
-    """Draw the episode, then say what happened in it (or the JSON object)."""
-    from stratagem.runs.replay import render
-
-    out = render(options.given(args, RenderSpec))
-    if args.json:
-        output.emit_json(out)
-        return 0
+def show(out: dict[str, Any]) -> None:
+    """The result as text."""
     o = out["outcome"]
     print(f"{out['path']}: {out['name']} against {out['opponent']} on {out['domain']}, episode "
           f"{out['episode']} (seed {out['seed']}): return {out['return']:.0f} over {o['steps']} "
@@ -30,4 +20,3 @@ def run(args: argparse.Namespace) -> int:
     if "stratagem_share" in out:
         shares = ", ".join(f"{n} {100 * v:.0f}%" for n, v in out["stratagem_share"].items())
         print(f"  time in each stratagem (robot-steps): {shares}")
-    return 0

@@ -43,8 +43,8 @@ def columns(s: Mapping[str, Any], spec) -> tuple[dict[str, Any], dict[str, Any]]
     return cols, weights
 
 
-def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> tuple[dict[str, Any], Any]:
-    """The matrix into a run directory; returns what result.json holds and the ``Matrix``."""
+def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
+    """The matrix into a run directory; returns what result.json holds."""
     import numpy as np
 
     from stratagem import plots
@@ -108,4 +108,4 @@ def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> tuple[dict[str, An
         "result_path": str(run.result_path),
     }
     run.write_result(out)
-    return out, matrix
+    return out

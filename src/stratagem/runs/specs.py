@@ -168,13 +168,33 @@ class Game:
                               parse="positive_int", metavar="H", group=_CTF)
 
 
+@dataclass(frozen=True)
+class Checkpointed(Session):
+    """A run that checkpoints its G-DICE state (and so can be resumed after Ctrl-C)."""
+
+    checkpoint_every: int = opt(1, _CHECKPOINT_DOC, parse="positive_int", metavar="K",
+                                group="run directory")
+
+
+@dataclass(frozen=True)
+class Prior:
+    """pi(u), the prior the switching weights are drawn from (paper Section IV)."""
+
+    concentration: float | None = opt(None, "pi(u): Dirichlet concentration on every tactic "
+                                      "(default: the config's [switching.prior], else 1)",
+                                      parse="positive_float", metavar="C")
+    stay: float | None = opt(None, "pi(u): extra concentration on keeping the current tactic "
+                             "(default: the config's, else 8)", parse="nonneg_float",
+                             metavar="S")
+
+
 # --- the commands -----------------------------------------------------------------------
 
 _GDICE_ALL = tuple(GDICE_OPTIONS)
 
 
 @dataclass(frozen=True)
-class SolveSpec(Session):
+class SolveSpec(Checkpointed):
     """``solve``: G-DICE on a tabular Dec-POMDP."""
 
     SECTION = "solve"
@@ -195,8 +215,6 @@ class SolveSpec(Session):
     score: str = opt("mc", "how G-DICE scores samples: mc = Monte Carlo mean over --episodes, "
                      "exact = the exact finite-horizon value (tabular models)",
                      choices=("mc", "exact"))
-    checkpoint_every: int = opt(1, _CHECKPOINT_DOC, parse="positive_int", metavar="K",
-                                group="run directory")
 
 
 @dataclass(frozen=True)
@@ -220,7 +238,7 @@ class EvaluateSpec(Simulation):
 
 
 @dataclass(frozen=True)
-class TrainSpec(Game, Session):
+class TrainSpec(Game, Checkpointed):
     """``train``: G-DICE against one opponent tactic of capture the flag, a stratagem."""
 
     SECTION = "train"
@@ -236,18 +254,19 @@ class TrainSpec(Game, Session):
     name: str | None = opt(None, "the stratagem's name in its file (default: C1 for E1 ... "
                            "C[NAME] for other opponents)", metavar="NAME")
     compare: bool = opt(True, "skip the comparison with scripted teams and random controllers")
-    checkpoint_every: int = opt(1, _CHECKPOINT_DOC, parse="positive_int", metavar="K",
-                                group="run directory")
 
 
 @dataclass(frozen=True)
-class FuseSpec(Game, Session):
+class FuseSpec(Prior, Game, Checkpointed):
     """``fuse``: stratagem fusion, one controller that switches between stratagems."""
 
     SECTION = "fuse"
     GDICE = tuple(k for k in _GDICE_ALL if k != "n_nodes")  # the stratagems set the nodes
     FREE = ("iterations", "checkpoint_every", "compare", "name")
 
+    name: str | None = opt(None, "the fused controller's name (default C(w) for known, "
+                           "C(w-hat) for sampled)", metavar="NAME")
+    compare: bool = opt(True, "skip scoring each stratagem alone on the training weights")
     stratagems: list = opt([], "two or more stratagems of one team (controller files of train)",
                            metavar="STRATAGEM.json", positional=True, nargs="*")
     stratagem_sha256: list | None = opt(None, cli=False)
@@ -261,26 +280,15 @@ class FuseSpec(Game, Session):
     weights: str | None = opt(None, "switching weights u to train against: .json or .npz (one "
                               "u for known, a stack for sampled; FILE.npz:NAME picks an array)",
                               metavar="FILE", key="weights_file")
-    concentration: float | None = opt(None, "pi(u): Dirichlet concentration on every tactic "
-                                      "(default: the config's [switching.prior], else 1)",
-                                      parse="positive_float", metavar="C")
-    stay: float | None = opt(None, "pi(u): extra concentration on keeping the current tactic "
-                             "(default: the config's, else 8)", parse="nonneg_float",
-                             metavar="S")
     switch_prior: float = opt(DEFAULT_SWITCH_PRIOR, "prior mass on the inter-controller "
                               "transitions, in [0, 1)", parse="switch_prior", metavar="P")
     names: list | None = opt(None, "the stratagems' names, comma-separated (default: from the "
                              "files: C1..C4 for stratagems against E1..E4)",
                              metavar="N1,N2,...", parse="names")
-    name: str | None = opt(None, "the fused controller's name (default C(w) for known, "
-                           "C(w-hat) for sampled)", metavar="NAME")
-    compare: bool = opt(True, "skip scoring each stratagem alone on the training weights")
-    checkpoint_every: int = opt(1, _CHECKPOINT_DOC, parse="positive_int", metavar="K",
-                                group="run directory")
 
 
 @dataclass(frozen=True)
-class MatrixSpec(Game, Session):
+class MatrixSpec(Prior, Game, Session):
     """``evaluate-matrix``: every controller against every opponent."""
 
     SECTION = "evaluate_matrix"
@@ -295,12 +303,6 @@ class MatrixSpec(Game, Session):
                                   nargs="+")
     unseen: int | None = opt(None, "N columns E(u'1..N) against weights drawn from pi(u) on a "
                              "stream training never uses", parse="positive_int", metavar="N")
-    concentration: float | None = opt(None, "pi(u) of --unseen: Dirichlet concentration "
-                                      "(default: the config's, else 1)",
-                                      parse="positive_float", metavar="C")
-    stay: float | None = opt(None, "pi(u) of --unseen: extra concentration on the current "
-                             "tactic (default: the config's, else 8)", parse="nonneg_float",
-                             metavar="S")
     names: list | None = opt(None, "row names, comma-separated (default: each file's stored "
                              "name, else its run directory)", metavar="N1,N2,...",
                              parse="names")

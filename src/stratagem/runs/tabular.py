@@ -73,6 +73,24 @@ def exact_values(model, controller, discount: float, horizon: int) -> dict[str, 
     return out
 
 
+def problems(given: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """One row per built-in problem: its sizes and discount, or why it does not validate."""
+    from stratagem.domains.dpomdp import builtin_problems, load_dpomdp, problem_path
+
+    rows = []
+    for name in builtin_problems():
+        path = problem_path(name)
+        row: dict[str, Any] = {"name": name, "path": str(path)}
+        try:
+            m = load_dpomdp(path)
+            row.update(agents=m.n_agents, states=m.n_states, actions=list(m.n_actions),
+                       observations=list(m.n_obs), discount=float(m.discount), valid=True)
+        except StratagemError as exc:
+            row.update(valid=False, error=" ".join(str(exc).split()))
+        rows.append(row)
+    return {"command": "problems", "problems": rows}
+
+
 # --- solve ------------------------------------------------------------------------------
 
 
@@ -299,5 +317,5 @@ def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
         "threads": threads,
         "backend": sim.backend or "local",
         "seconds": time.perf_counter() - t_start,
-        "model": model.name,
+        "_model": model.name,  # for the text output, not the JSON object
     }
