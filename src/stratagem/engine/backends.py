@@ -21,6 +21,7 @@ import os
 
 import numpy as np
 
+from stratagem.compat import ray_local_init_options
 from stratagem.controller import SampleBatch
 from stratagem.engine.domain import Domain
 from stratagem.engine.simulate import SimResult, simulate_local
@@ -77,7 +78,7 @@ class RayBackend:
                                     if k in (KILL_ONCE_ENV, "STRATAGEM_KERNEL_DIR",
                                              "NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}}
                 ray.init(num_cpus=num_cpus or os.cpu_count(), runtime_env=env,
-                         _node_ip_address="127.0.0.1", **kwargs)
+                         **ray_local_init_options(), **kwargs)
         self._cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self.chunks = chunks or self._cpus
         self._task = ray.remote(max_retries=max_retries, retry_exceptions=False)(_chunk_task)
