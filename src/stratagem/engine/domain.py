@@ -54,7 +54,7 @@ class Domain:
     discount: float  # per primitive step
     snapshot_size: int = 1  # length of one snapshot row
     reward_range: tuple[float, float] | None = None  # bounds of an episode's return, if known
-    info: dict[str, Any] = field(default_factory=dict, compare=False)  # domain extras
+    info: Any = field(default_factory=dict, compare=False)  # domain extras (ctf: a CTFInfo)
 
     @property
     def n_agents(self) -> int:

@@ -59,6 +59,7 @@ from stratagem.domains.ctf.domain import (
     validate_switching,
     with_switching,
 )
+from stratagem.domains.ctf.info import CTFInfo
 from stratagem.domains.ctf.tactics import (
     CONDITIONS,
     SELECTORS,
@@ -70,7 +71,7 @@ from stratagem.domains.ctf.tactics import (
 )
 
 __all__ = [
-    "CONDITIONS", "CTFConfig", "CTFSnapshot", "MAX_STEPS", "MAX_TEAM", "MODULE", "OBS_BITS",
+    "CONDITIONS", "CTFConfig", "CTFInfo", "CTFSnapshot", "MAX_STEPS", "MAX_TEAM", "MODULE", "OBS_BITS",
     "SELECTORS", "TACTICS", "TEAM_TACTICS", "Tactic", "TacticState", "compile_tactics", "decode_snapshot",
     "episode_outcome", "macro_action_names", "make_domain", "obs_bits", "obs_names",
     "param_tables", "reward_range", "sample_switching_weights", "scripted_controller", "validate_switching",

@@ -17,6 +17,7 @@ import numpy as np
 from stratagem.controller import Controller
 from stratagem.domains.ctf import sim
 from stratagem.domains.ctf.config import MAX_STEPS, TEAMS, CTFConfig, macro_action_names
+from stratagem.domains.ctf.info import CTFInfo
 from stratagem.domains.ctf.tactics import (
     TACTICS,
     TEAM_TACTICS,
@@ -303,25 +304,15 @@ def make_domain(
     params = build_params(cfg, compiled, u, init)
     n_robots = cfg.n_blue + cfg.n_red
     actions = macro_action_names(cfg, 0)
-    info = {
-        "config": cfg,
-        "opponent": opponent,
-        "switching": None if switching is None else u,
-        "initial_tactic": init,
-        "tactics": compiled.tactic_names,
-        "tactic_states": compiled.state_names,
-        "team_tactics": compiled.team_tactic_names,
-        "team_members": compiled.members,
-        "tactic_library": lib,
-        "robots": robot_names(cfg),
-        "teams": TEAMS,
-        "point_names": cfg.point_names(),
-        "points": cfg.points(),
-        "red_action_names": macro_action_names(cfg, 1),
-        "relative_action_names": macro_action_names(cfg),
-        "obs_bits": OBS_BITS,
-        "obs_bit_meanings": OBS_BIT_MEANINGS,
-    }
+    info = CTFInfo(
+        config=cfg, opponent=opponent, switching=None if switching is None else u,
+        initial_tactic=init, tactics=compiled.tactic_names,
+        tactic_states=compiled.state_names, team_tactics=compiled.team_tactic_names,
+        team_members=compiled.members, tactic_library=lib, robots=robot_names(cfg),
+        teams=TEAMS, point_names=cfg.point_names(), points=cfg.points(),
+        red_action_names=macro_action_names(cfg, 1),
+        relative_action_names=macro_action_names(cfg), obs_bits=OBS_BITS,
+        obs_bit_meanings=OBS_BIT_MEANINGS)
     name = f"ctf-{cfg.n_blue}v{cfg.n_red}-{opponent}" + ("" if switching is None else "-switching")
     return Domain(
         name=name,
@@ -341,12 +332,12 @@ def make_domain(
 def with_switching(domain: Domain, switching: np.ndarray | None,
                    initial_tactic: int | Sequence[int] | None = None) -> Domain:
     """The same game against the same tactic library with other switching weights u."""
-    info = domain.info
+    info: CTFInfo = domain.info
     return make_domain(
-        info["config"], info["opponent"], switching,
-        info["initial_tactic"] if initial_tactic is None else initial_tactic,
-        domain.horizon, tactics=info["tactic_library"],
-        team_tactics=dict(zip(info["team_tactics"], info["team_members"], strict=True)),
+        info.config, info.opponent, switching,
+        info.initial_tactic if initial_tactic is None else initial_tactic,
+        domain.horizon, tactics=info.tactic_library,
+        team_tactics=dict(zip(info.team_tactics, info.team_members, strict=True)),
     )
 
 
@@ -360,7 +351,7 @@ def scripted_controller(domain: Domain, kind: str = "middle-flag") -> Controller
     ``sweep``: everyone visits the enemy flag candidates, middle first (one node each).
     ``idle``: everyone moves to the own back-row point nearest its start and stays.
     """
-    cfg: CTFConfig = domain.info["config"]
+    cfg: CTFConfig = domain.info.config
     names = domain.action_names[0]
     k, nb = cfg.n_points, cfg.n_back
     labels = cfg.point_labels()
@@ -416,7 +407,7 @@ class CTFSnapshot:
 
 def decode_snapshot(domain: Domain, row: np.ndarray) -> CTFSnapshot:
     """A snapshot row of ``trace(...).snapshots`` as named fields (for rendering and tests)."""
-    cfg: CTFConfig = domain.info["config"]
+    cfg: CTFConfig = domain.info.config
     n, m = cfg.n_blue, cfg.n_red
     row = np.asarray(row, dtype=np.float64)
     per = row[sim.SNAP_HEADER:].reshape(n + m, sim.SNAP_ROBOT)
@@ -425,10 +416,10 @@ def decode_snapshot(domain: Domain, row: np.ndarray) -> CTFSnapshot:
     k, nb = cfg.n_points, cfg.n_back
     flag_pos = np.stack([pts[k - nb + flags[0]], pts[2 * k - nb + flags[1]]])
     act = per[:, 2].astype(np.int64)
-    names = (domain.action_names[0], domain.info["red_action_names"])
+    names = (domain.action_names[0], domain.info.red_action_names)
     team = np.array([0] * n + [1] * m)
-    tactics = domain.info["tactics"]
-    states = domain.info["tactic_states"]
+    tactics = domain.info.tactics
+    states = domain.info.tactic_states
     tac = per[n:, 8].astype(np.int64)
     fsm = per[n:, 9].astype(np.int64)
     return CTFSnapshot(

@@ -36,17 +36,17 @@ def _decode_all(domain: Domain, trace: Trace) -> list[CTFSnapshot]:
 
 def _draw_field(ax, domain: Domain, first: CTFSnapshot, labels: bool = True) -> None:
     """Territories, boundary, vantage points (labelled) and both flags."""
-    cfg = domain.info["config"]
+    cfg = domain.info.config
     w, h = cfg.width, cfg.half_depth
     ax.add_patch(_rect((0, -h), w, h, TERRITORY[0]))
     ax.add_patch(_rect((0, 0), w, h, TERRITORY[1]))
     ax.axhline(0.0, color=BOUNDARY, lw=2.5, zorder=1)
     for x in (cfg.left_flank_x, cfg.right_flank_x):
         ax.plot([x, x], [-h, h], color="#999999", lw=0.6, ls=":", zorder=1)
-    pts = domain.info["points"]
+    pts = domain.info.points
     ax.scatter(pts[:, 0], pts[:, 1], s=22, c="#555555", marker="s", zorder=2)
     if labels:
-        for (x, y), name in zip(pts, domain.info["point_names"], strict=True):
+        for (x, y), name in zip(pts, domain.info.point_names, strict=True):
             ax.annotate(name, (x, y), xytext=(4, -9), textcoords="offset points", fontsize=6.5,
                         color="#444444", zorder=2)
     for team, marker_colour in ((0, TEAM_COLOURS[0][0]), (1, TEAM_COLOURS[1][0])):
@@ -76,7 +76,7 @@ def _outcome(snaps: list[CTFSnapshot]) -> str:
 
 
 def _robot_labels(domain: Domain) -> tuple[str, ...]:
-    return domain.info["robots"]
+    return domain.info.robots
 
 
 def render_still(domain: Domain, trace: Trace, path: str | Path, title: str | None = None,

@@ -50,7 +50,7 @@ class Scenario:
     def __init__(self, domain: Domain, seed: int = 0, episode: int = 0):
         self.domain = domain
         self.params = domain.params
-        self.names = domain.info["robots"]
+        self.names = domain.info.robots
         self.rng = new_stream(seed, 0, 0, episode)
         self.state = sim.make_state(self.params)
         sim.reset(self.params, self.state, self.rng)
@@ -89,8 +89,8 @@ class Scenario:
         r = self.robot(who)
         team = 0 if r < self.domain.n_agents else 1
         info = self.domain.info
-        absolute = self.domain.action_names[0] if team == 0 else info["red_action_names"]
-        for names in (absolute, info["relative_action_names"]):
+        absolute = self.domain.action_names[0] if team == 0 else info.red_action_names
+        for names in (absolute, info.relative_action_names):
             if name in names:
                 return names.index(name)
         raise ValidationError(f"{name!r} is not a macro-action; expected one of {absolute}")
