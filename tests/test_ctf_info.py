@@ -29,4 +29,4 @@ def test_with_switching_keeps_the_record():
     swapped = ctf.with_switching(d, u)
     assert isinstance(swapped.info, ctf.CTFInfo)
     assert swapped.info.tactic_library == d.info.tactic_library
-    assert np.array_equal(swapped.info.switching, u)
+    assert np.allclose(swapped.info.switching, u)  # (renormalised on validation)
