@@ -1,7 +1,8 @@
 """Figures people expect: learning curves with bands, payoff heatmaps, controller graphs.
 
-All functions write a PNG (matplotlib's Agg backend, no display needed) and
-return the path. Learning curves read G-DICE's per-iteration metrics
+All functions draw on their own ``matplotlib.figure.Figure`` (no pyplot, so the
+user's backend and open figures are left alone; no display needed), write a PNG
+and return the path. Learning curves read G-DICE's per-iteration metrics
 (``metrics.jsonl`` rows); the band is mean ± 1.96 standard errors over seeds.
 """
 
@@ -11,17 +12,20 @@ import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from stratagem.controller import Controller  # noqa: E402
-from stratagem.errors import StratagemError  # noqa: E402
+from stratagem.controller import Controller
+from stratagem.errors import StratagemError
 
 PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
            "#17becf"]
+
+
+def _save(fig: Figure, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
 
 
 def read_metrics(path: Path) -> list[dict]:
@@ -62,10 +66,12 @@ def learning_curves(curves: Mapping[str, Sequence[Sequence[float]]], path: Path,
     if panels:
         cols = min(2, len(names))
         rows = int(np.ceil(len(names) / cols))
-        fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.4 * rows), squeeze=False)
+        fig = Figure(figsize=(5.2 * cols, 3.4 * rows))
+        axes = fig.subplots(rows, cols, squeeze=False)
         axes_list = list(axes.flat)
     else:
-        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        fig = Figure(figsize=(6.4, 4.0))
+        ax = fig.subplots()
         axes_list = [ax] * len(names)
     for i, name in enumerate(names):
         ax = axes_list[i]
@@ -84,9 +90,7 @@ def learning_curves(curves: Mapping[str, Sequence[Sequence[float]]], path: Path,
         ax.axis("off")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return Path(path)
 
 
@@ -94,7 +98,8 @@ def heatmap(rows: Sequence[str], cols: Sequence[str], mean: np.ndarray, stderr: 
             path: Path, title: str = "mean return (± s.e.)") -> Path:
     """Controller x opponent heatmap, each cell annotated with mean ± standard error."""
     mean = np.asarray(mean)
-    fig, ax = plt.subplots(figsize=(1.6 + 1.5 * len(cols), 1.2 + 0.6 * len(rows)))
+    fig = Figure(figsize=(1.6 + 1.5 * len(cols), 1.2 + 0.6 * len(rows)))
+    ax = fig.subplots()
     im = ax.imshow(mean, cmap="viridis", aspect="auto")
     ax.set_xticks(range(len(cols)), cols, rotation=30, ha="right")
     ax.set_yticks(range(len(rows)), rows)
@@ -110,9 +115,7 @@ def heatmap(rows: Sequence[str], cols: Sequence[str], mean: np.ndarray, stderr: 
     ax.set_ylabel("controller")
     ax.set_title(title + "  (bold: best in column)", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return Path(path)
 
 
@@ -138,7 +141,8 @@ def controller_graph(controller: Controller, agent: int, path: Path,
     n_obs = len(obs) if obs else controller.n_obs
     angle = 2 * np.pi * np.arange(q) / max(q, 1)
     pos = np.stack([np.cos(angle), np.sin(angle)], axis=1) * (1.0 if q > 1 else 0.0)
-    fig, ax = plt.subplots(figsize=(7, 7))
+    fig = Figure(figsize=(7, 7))
+    ax = fig.subplots()
     edges: dict[tuple[int, int], list[str]] = {}
     for u in range(q):
         for o in range(n_obs):
@@ -152,7 +156,7 @@ def controller_graph(controller: Controller, agent: int, path: Path,
             text = (text + f" +{len(labels) - max_obs_labels}") if text else f"{len(labels)} obs"
         if u == v:
             center = pos[u] * 1.25 if q > 1 else np.array([0, 0.25])
-            ax.add_patch(plt.Circle(center, 0.12, fill=False, color="0.5"))
+            ax.add_patch(Circle(center, 0.12, fill=False, color="0.5"))
             ax.text(*(pos[u] * 1.45 if q > 1 else [0, 0.45]), text, fontsize=6, ha="center")
             continue
         ax.annotate("", xy=pos[v], xytext=pos[u],
@@ -167,7 +171,7 @@ def controller_graph(controller: Controller, agent: int, path: Path,
         s = int(owner[agent, u]) if owner is not None else 0
         color = PALETTE[s % len(PALETTE)]
         ring = 3 if u == int(controller.start[agent]) else 1
-        ax.add_patch(plt.Circle(pos[u], 0.11, color=color, alpha=0.85, ec="black", lw=ring))
+        ax.add_patch(Circle(pos[u], 0.11, color=color, alpha=0.85, ec="black", lw=ring))
         label = acts[int(controller.action[agent, u])] if acts else str(
             int(controller.action[agent, u]))
         ax.text(pos[u][0], pos[u][1] - 0.19, f"q{u}: {label}", ha="center", fontsize=8)
@@ -181,9 +185,7 @@ def controller_graph(controller: Controller, agent: int, path: Path,
     ax.set_ylim(-1.7, 1.7)
     ax.set_aspect("equal")
     ax.axis("off")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return Path(path)
 
 
@@ -215,7 +217,8 @@ def controller_matrix(controller: Controller, agent: int, path: Path) -> Path:
     labels = [f"q{u}: {acts[int(controller.action[agent, u])] if acts else int(controller.action[agent, u])}"
               for u in range(q)]
     size = min(14, 3 + 0.32 * q)
-    fig, ax = plt.subplots(figsize=(size + 1.5, size))
+    fig = Figure(figsize=(size + 1.5, size))
+    ax = fig.subplots()
     im = ax.imshow(np.where(counts > 0, counts, np.nan), cmap="magma_r", vmin=0,
                    vmax=max(1.0, counts.max()))
     ax.set_xticks(range(q), [f"q{u}" for u in range(q)], rotation=90, fontsize=6)
@@ -230,7 +233,7 @@ def controller_matrix(controller: Controller, agent: int, path: Path) -> Path:
         edges = [0] + [u for u in range(1, q) if row[u] != row[u - 1]] + [q]
         for lo, hi in zip(edges[:-1], edges[1:], strict=True):
             color = PALETTE[int(row[lo]) % len(PALETTE)]
-            ax.add_patch(plt.Rectangle((lo - 0.5, lo - 0.5), hi - lo, hi - lo, fill=False,
+            ax.add_patch(Rectangle((lo - 0.5, lo - 0.5), hi - lo, hi - lo, fill=False,
                                        ec=color, lw=2))
             name = names[int(row[lo])] if names else str(int(row[lo]))
             ax.text(lo - 0.35, lo - 0.35, name, color=color, fontsize=9, ha="left", va="top",
@@ -239,9 +242,7 @@ def controller_matrix(controller: Controller, agent: int, path: Path) -> Path:
     agent_name = controller.agent_names[agent] if controller.agent_names else f"agent {agent}"
     ax.set_title(f"controller of {agent_name}: transitions (bold row: start node; "
                  f"boxes: stratagems)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return Path(path)
 
 
@@ -255,7 +256,8 @@ def stratagem_timeline(stratagem: np.ndarray, tactic: np.ndarray, path: Path,
     Stratagem s and tactic s share a colour (C_s is the response to E_s).
     """
     n_a, n_o = stratagem.shape[1], tactic.shape[1]
-    fig, ax = plt.subplots(figsize=(9, 0.45 * (n_a + n_o) + 1.6))
+    fig = Figure(figsize=(9, 0.45 * (n_a + n_o) + 1.6))
+    ax = fig.subplots()
     rows = [(agent_names[k], stratagem[:, k], False) for k in range(n_a)]
     rows += [(opponent_names[k], tactic[:, k], True) for k in range(n_o)]
     for r, (_, values, hatched) in enumerate(rows):
@@ -276,7 +278,5 @@ def stratagem_timeline(stratagem: np.ndarray, tactic: np.ndarray, path: Path,
               title_fontsize=7)
     if title:
         fig.suptitle(title, fontsize=9, y=0.99)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return Path(path)
