@@ -19,6 +19,15 @@ Evaluation
     simulate         raw batch simulation of controllers (the engine)
     trace            one episode recorded step by step
     render           a replay picture of one episode (``.gif`` or ``.png``)
+Runs (what the commands do, into a run directory; the same numbers as the CLI)
+    SolveSpec        the settings of ``stratagem solve`` (``stratagem.runs.specs``)
+    TrainSpec        the settings of ``stratagem train``
+    FuseSpec         the settings of ``stratagem fuse``
+    MatrixSpec       the settings of ``stratagem evaluate-matrix``
+    run_solve        run a ``SolveSpec``; returns what its result.json holds
+    run_train        run a ``TrainSpec`` (a stratagem, compared with baselines)
+    run_fuse         run a ``FuseSpec`` (a fused controller)
+    run_matrix       run a ``MatrixSpec`` (matrix.md, matrix.csv, heatmap.png)
 Controllers and robots
     Controller       a deterministic joint finite-state controller
     load_controller  read and validate a controller file (``stratagem.controller/1`` JSON)
@@ -56,6 +65,14 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "simulate": ("stratagem.engine", "simulate"),
     "trace": ("stratagem.engine", "trace"),
     "render": ("stratagem.api", "render"),
+    "SolveSpec": ("stratagem.runs.specs", "SolveSpec"),
+    "TrainSpec": ("stratagem.runs.specs", "TrainSpec"),
+    "FuseSpec": ("stratagem.runs.specs", "FuseSpec"),
+    "MatrixSpec": ("stratagem.runs.specs", "MatrixSpec"),
+    "run_solve": ("stratagem.runs.tabular", "solve"),
+    "run_train": ("stratagem.runs.train", "train"),
+    "run_fuse": ("stratagem.runs.fuse", "fuse"),
+    "run_matrix": ("stratagem.runs.matrix", "evaluate_matrix"),
     "Controller": ("stratagem.controller", "Controller"),
     "load_controller": ("stratagem.controller_io", "load_controller"),
     "save_controller": ("stratagem.controller_io", "save_controller"),
@@ -68,6 +85,8 @@ __all__ = [  # a literal list, so linters and IDEs read it (tests check it match
     "load_problem", "ctf_domain", "CTFConfig",
     "GDiceConfig", "train", "fuse",
     "evaluate", "evaluate_matrix", "simulate", "trace", "render",
+    "SolveSpec", "TrainSpec", "FuseSpec", "MatrixSpec",
+    "run_solve", "run_train", "run_fuse", "run_matrix",
     "Controller", "load_controller", "save_controller", "AgentExecutor", "TeamExecutor",
 ]
 
@@ -97,4 +116,9 @@ if TYPE_CHECKING:  # for type checkers and IDEs; never executed
     from stratagem.executor import AgentExecutor, TeamExecutor
     from stratagem.fusion import fuse
     from stratagem.gdice import GDiceConfig
+    from stratagem.runs.fuse import fuse as run_fuse
+    from stratagem.runs.matrix import evaluate_matrix as run_matrix
+    from stratagem.runs.specs import FuseSpec, MatrixSpec, SolveSpec, TrainSpec
+    from stratagem.runs.tabular import solve as run_solve
+    from stratagem.runs.train import train as run_train
     from stratagem.training import train

@@ -174,6 +174,9 @@ class Checkpointed(Session):
 
     checkpoint_every: int = opt(1, _CHECKPOINT_DOC, parse="positive_int", metavar="K",
                                 group="run directory")
+    gdice: GDiceConfig | None = opt(None, "the G-DICE settings as one GDiceConfig (Python API; "
+                                    "the command line sets its fields one by one)", cli=False,
+                                    stored=False)
 
 
 @dataclass(frozen=True)
