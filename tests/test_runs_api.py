@@ -10,12 +10,12 @@ import pytest
 import stratagem
 from stratagem import cli
 
-TINY = dict(n_nodes=1, iterations=2, n_samples=4, n_elites=2, n_episodes=5, final_episodes=20,
+TINY = dict(n_nodes=2, iterations=2, n_samples=4, n_elites=2, n_episodes=5, final_episodes=20,
             seed=3)
 
 
 def test_api_solve_gives_the_cli_numbers(tmp_path, capsys):
-    code = cli.main(["solve", "dectiger", "--nodes", "1", "--iterations", "2", "--samples", "4",
+    code = cli.main(["solve", "dectiger", "--nodes", "2", "--iterations", "2", "--samples", "4",
                      "--elites", "2", "--episodes", "5", "--final-episodes", "20", "--seed",
                      "3", "--discount", "0.9", "--out", str(tmp_path / "cli"), "--json"])
     out, err = capsys.readouterr()
