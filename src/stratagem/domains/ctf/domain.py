@@ -171,19 +171,19 @@ def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
         sim.PO_UDET: u_det,
         sim.PO_INIT: initial,
     }
-    pf_parts, size = [pf_head], sim.N_PF
-    for key, block in float_blocks.items():
-        pi_head[key] = size
-        flat = np.asarray(block, dtype=np.float64).ravel()
-        pf_parts.append(flat)
+    pf = _pack(pf_head, sim.N_PF, float_blocks, np.float64, pi_head)
+    return pf, _pack(pi_head, sim.N_PI, int_blocks, np.int64, pi_head)
+
+
+def _pack(head: np.ndarray, start: int, blocks: dict, dtype, offsets: np.ndarray) -> np.ndarray:
+    """``head`` then every block flattened; each block's offset goes to ``offsets[key]``."""
+    parts, size = [head], start
+    for key, block in blocks.items():
+        offsets[key] = size
+        flat = np.asarray(block, dtype=dtype).ravel()
+        parts.append(flat)
         size += flat.size
-    pi_parts, size = [pi_head], sim.N_PI
-    for key, block in int_blocks.items():
-        pi_head[key] = size
-        flat = np.asarray(block, dtype=np.int64).ravel()
-        pi_parts.append(flat)
-        size += flat.size
-    return np.concatenate(pf_parts), np.concatenate(pi_parts)
+    return np.concatenate(parts)
 
 
 def param_tables(domain: Domain) -> dict[str, np.ndarray]:
