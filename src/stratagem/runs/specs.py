@@ -121,7 +121,16 @@ def stored_fields(cls: type) -> dict[str, tuple[str, str, str]]:
 
 
 @dataclass(frozen=True)
-class Simulation:
+class Threads:
+    """How many numba threads simulate; results do not depend on it."""
+
+    threads: int | None = opt(
+        None, "numba threads for simulation (default: all cores; results are the same for any "
+        "count)", parse="positive_int", metavar="T", stored=False)
+
+
+@dataclass(frozen=True)
+class Simulation(Threads):
     """Where simulations run; results do not depend on any of it."""
 
     backend: str | None = opt(
@@ -132,9 +141,6 @@ class Simulation:
         None, "with --backend ray: the cluster to join ('auto' on a cluster node, or "
         "'ray://HOST:10001'); default: start a local Ray runtime for this command and stop it "
         "at the end", metavar="ADDR", group="simulation backend", stored=False)
-    threads: int | None = opt(
-        None, "numba threads for simulation (default: all cores; results are the same for any "
-        "count)", parse="positive_int", metavar="T", stored=False)
 
 
 @dataclass(frozen=True)
@@ -316,7 +322,7 @@ class MatrixSpec(Prior, Game, Session):
 
 
 @dataclass(frozen=True)
-class RenderSpec(Game):
+class RenderSpec(Game, Threads):
     """``render``: one episode of a controller against an opponent, drawn."""
 
     controller: str = opt(None, "a deterministic controller file (of train or fuse)",
@@ -328,8 +334,6 @@ class RenderSpec(Game):
                        "as number E", parse="nonneg_int", metavar="E")
     out: str = opt(None, "the picture: FILE.gif (an animated replay) or FILE.png (a still of "
                    "the field with every robot's path)", metavar="FILE", required=True)
-    threads: int | None = opt(None, "numba threads for simulation (default: all cores)",
-                              parse="positive_int", metavar="T")
 
 
 @dataclass(frozen=True)
