@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stratagem.atomic import save_figure
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.controller_io import load_controller
 from stratagem.domains.base import Domain
@@ -147,5 +148,5 @@ def _timeline_png(domain: Domain, rec, path: Path) -> Path:
     bottom.set_xlabel("primitive step")
     bottom.set_ylabel("return")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     return path

@@ -30,3 +30,31 @@ class ValidationError(StratagemError):
 
 class ConfigError(StratagemError):
     """An option or config field outside its allowed range."""
+
+
+class UserEnvironmentError(StratagemError):
+    """The user's environment refused: out of space, no permission, a read-only disk, a
+    symbolic link at an output path, a name the file system cannot encode. Not a bug.
+
+    ``path`` is the file concerned and ``reason`` what went wrong; the message is
+    ``cannot write PATH: REASON`` (the command line exits 2).
+    """
+
+    def __init__(self, path, reason: str, action: str = "write"):
+        self.path = path
+        self.reason = reason
+        super().__init__(f"cannot {action} {show_path(path)}: {reason}")
+
+
+def show_path(path) -> str:
+    """A path as printable text: bytes that are not UTF-8 shown as ``\\xNN`` escapes."""
+    text = str(path)
+    return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+
+
+class RunLockedError(StratagemError):
+    """A run directory is in use by another live process (``owner``: pid, host, started)."""
+
+    def __init__(self, message: str, owner: dict | None = None):
+        self.owner = owner or {}
+        super().__init__(message)

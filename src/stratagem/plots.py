@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from stratagem.atomic import save_figure  # noqa: E402
 from stratagem.controller import Controller  # noqa: E402
 from stratagem.errors import StratagemError  # noqa: E402
 
@@ -85,7 +86,7 @@ def learning_curves(curves: Mapping[str, Sequence[Sequence[float]]], path: Path,
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return Path(path)
 
@@ -111,7 +112,7 @@ def heatmap(rows: Sequence[str], cols: Sequence[str], mean: np.ndarray, stderr: 
     ax.set_title(title + "  (bold: best in column)", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return Path(path)
 
@@ -182,7 +183,7 @@ def controller_graph(controller: Controller, agent: int, path: Path,
     ax.set_aspect("equal")
     ax.axis("off")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return Path(path)
 
@@ -240,7 +241,7 @@ def controller_matrix(controller: Controller, agent: int, path: Path) -> Path:
     ax.set_title(f"controller of {agent_name}: transitions (bold row: start node; "
                  f"boxes: stratagems)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return Path(path)
 
@@ -277,6 +278,6 @@ def stratagem_timeline(stratagem: np.ndarray, tactic: np.ndarray, path: Path,
     if title:
         fig.suptitle(title, fontsize=9, y=0.99)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return Path(path)

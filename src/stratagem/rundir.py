@@ -28,19 +28,34 @@ stored value is an error (the run would no longer be the one it started as),
 except for options listed as free to change (thread count, output flags, and
 for G-DICE a larger iteration count, which extends the run exactly as an
 uninterrupted longer run would have gone).
+
+One process at a time (issue 12): ``RunDir.ensure`` takes the directory's lock
+file ``.lock`` before anything is written, and a second writer or resumer gets
+a ``RunLockedError`` naming the owner (pid, host, command, start time). The
+lock is a file created atomically (a private temporary file, ``flock``-ed, then
+hard-linked into place, which fails if a lock exists) and kept ``flock``-ed for
+as long as the process holds it, so a process that died (SIGKILL, a crash)
+leaves a lock nobody holds: the next process detects that and takes it over.
+The lock goes when the last ``RunDir`` holding it is released (``with run:``,
+``run.release()``, garbage collection, or interpreter exit). A default run name
+(``runs/<command>-<timestamp>``) is reserved by an atomic ``mkdir`` in ``ensure``
+and gets ``-2``, ``-3``... if another run took it, even within one second.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import fcntl
 import hashlib
 import json
 import math
 import os
+import socket
 import tempfile
 import tomllib
+import weakref
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -48,12 +63,13 @@ import tomli_w
 
 from stratagem import __version__
 from stratagem.atomic import atomic_write_text
-from stratagem.errors import ConfigError, StratagemError
+from stratagem.errors import ConfigError, RunLockedError, StratagemError
 
 CONFIG = "config.toml"
 RESULT = "result.json"
 METRICS = "metrics.jsonl"
 CONTROLLER = "controller.json"
+LOCK = ".lock"  # the owner's pid, host, command and start time (JSON), flock-ed while held
 DEFAULT_ROOT = Path("runs")  # relative to the current directory
 
 
@@ -64,6 +80,31 @@ class RunDir:
     path: Path  # the directory
     command: str  # the command that owns it ("solve", "train", ...)
     resumed: bool = False  # True when continuing an earlier run
+    default_name: bool = False  # the path is the default name: ensure() may bump it if taken
+    _lock: _Lock | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __enter__(self) -> RunDir:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+    @property
+    def locked(self) -> bool:
+        """Whether this process holds the directory's lock through this object."""
+        return self._lock is not None
+
+    def lock(self) -> RunDir:
+        """Take the directory's lock (see the module docstring); ``RunLockedError`` if owned."""
+        if self._lock is None:
+            self._lock = _Lock.acquire(self.path, self.command)
+        return self
+
+    def release(self) -> None:
+        """Give the lock back (the file goes once no ``RunDir`` of this process holds it)."""
+        lock, self._lock = self._lock, None
+        if lock is not None:
+            lock.drop()
 
     def file(self, name: str) -> Path:
         """The path of ``name`` inside the run directory."""
@@ -94,13 +135,28 @@ class RunDir:
         return self.file("state.npz").is_file()
 
     def ensure(self) -> RunDir:
-        """Create the directory (and missing parents); fail with the path named."""
+        """Create the directory (and missing parents) and take its lock; fail with the path named.
+
+        A new run's directory must still be empty (but for a stale lock) once
+        locked: another process may have filled it since ``check_new``.
+        """
         try:
-            self.path.mkdir(parents=True, exist_ok=True)
+            if self.default_name and not self.resumed and not self.locked:
+                self.path = _reserve(self.path)
+            else:
+                self.path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise StratagemError(
                 f"cannot create run directory {self.path}: {exc.strerror or exc}"
             ) from None
+        if not self.locked:
+            self.lock()
+            if not self.resumed:
+                try:
+                    check_new(self.path, ignore=(LOCK,))
+                except StratagemError:
+                    self.release()
+                    raise
         return self
 
     def write_config(self, sections: Mapping[str, Mapping[str, Any]]) -> Path:
@@ -135,7 +191,11 @@ class RunDir:
 
 
 def default_path(command: str, root: Path = DEFAULT_ROOT, now: _dt.datetime | None = None) -> Path:
-    """``runs/<command>-<YYYYmmdd-HHMMSS>``, with ``-2``, ``-3``... if that exists."""
+    """``runs/<command>-<YYYYmmdd-HHMMSS>``, with ``-2``, ``-3``... if that exists.
+
+    Only a proposal: ``RunDir.ensure`` reserves it with an atomic ``mkdir`` and
+    moves on to the next free suffix if another process got there first.
+    """
     stamp = (now or _dt.datetime.now()).strftime("%Y%m%d-%H%M%S")
     base = Path(root) / f"{command}-{stamp}"
     path, i = base, 1
@@ -145,7 +205,25 @@ def default_path(command: str, root: Path = DEFAULT_ROOT, now: _dt.datetime | No
     return path
 
 
-def check_new(path: Path) -> None:
+def _reserve(path: Path) -> Path:
+    """Create ``path`` (or ``path-2``, ``path-3``... if taken) with an atomic mkdir; return it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    base = path
+    stem = base.name
+    i = 1
+    if stem.rsplit("-", 1)[-1].isdigit() and stem.count("-") >= 3:  # already bumped: continue
+        stem, n = stem.rsplit("-", 1)
+        i = int(n)
+    while True:
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            i += 1
+            path = base.with_name(f"{stem}-{i}")
+
+
+def check_new(path: Path, ignore: Iterable[str] = ()) -> None:
     """Fail now, naming ``path``, unless a new run can be written there.
 
     It can if ``path`` is an empty directory we may write to, or does not exist
@@ -156,7 +234,10 @@ def check_new(path: Path) -> None:
     if path.exists():
         if not path.is_dir():
             raise StratagemError(f"run directory {path} is an existing file, not a directory")
-        entries = sorted(p.name for p in path.iterdir())
+        check_unlocked(path)  # from here on a lock file is stale or ours: not content
+        skip = {LOCK, *ignore}
+        entries = sorted(p.name for p in path.iterdir() if p.name not in skip
+                         and not (p.name.startswith(".lock.") and p.name.endswith(".tmp")))
         if entries:
             shown = ", ".join(entries[:4]) + (", ..." if len(entries) > 4 else "")
             hint = (f"; continue it with --resume {path}" if (path / CONFIG).exists()
@@ -194,7 +275,7 @@ def prepare(out: str | os.PathLike | None, command: str) -> RunDir:
     """A new run directory at ``out`` (or the default), checked but not yet created."""
     path = Path(out) if out is not None else default_path(command)
     check_new(path)
-    return RunDir(path, command)
+    return RunDir(path, command, default_name=out is None)
 
 
 def open_for_resume(path: str | os.PathLike, command: str, need_checkpoint: bool = True) -> RunDir:
@@ -218,7 +299,172 @@ def open_for_resume(path: str | os.PathLike, command: str, need_checkpoint: bool
         )
     if not _writable(path):
         raise StratagemError(f"--resume {path}: the directory is not writable")
+    check_unlocked(path, f"--resume {path}: ")
     return run
+
+
+# --- the lock ----------------------------------------------------------------------------
+
+
+def lock_owner(path: str | os.PathLike) -> dict[str, Any] | None:
+    """Who holds ``path``'s lock, if a live process other than this one does (else None).
+
+    The dict has ``pid``, ``host``, ``command``, ``started`` (what the owner wrote).
+    """
+    lock_path = Path(path) / LOCK
+    if _held_here(lock_path):
+        return None
+    try:
+        fd = os.open(lock_path, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return _read_owner(fd)
+        fcntl.flock(fd, fcntl.LOCK_UN)  # nobody holds it: stale
+        return None
+    finally:
+        os.close(fd)
+
+
+def check_unlocked(path: str | os.PathLike, where: str = "") -> None:
+    """``RunLockedError`` naming the owner if another live process holds ``path``'s lock."""
+    owner = lock_owner(path)
+    if owner is not None:
+        raise _locked_error(Path(path), owner, where)
+
+
+def _locked_error(path: Path, owner: dict[str, Any], where: str = "") -> RunLockedError:
+    who = f"pid {owner.get('pid', '?')}"
+    if owner.get("host"):
+        who += f" on {owner['host']}"
+    what = f"'stratagem {owner['command']}'" if owner.get("command") else "a stratagem process"
+    since = f", started {owner['started']}" if owner.get("started") else ""
+    return RunLockedError(
+        f"{where}run directory {path} is in use by {what} ({who}{since}); only one process may "
+        f"write a run directory at a time: wait for that run to finish or stop it, or choose "
+        f"another --out (a lock left by a process that died is taken over automatically)",
+        owner)
+
+
+def _read_owner(fd: int) -> dict[str, Any]:
+    try:
+        data = os.pread(fd, 4096, 0)
+        owner = json.loads(data.decode("utf-8"))
+        return owner if isinstance(owner, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+_HELD: weakref.WeakValueDictionary[str, _Lock] = weakref.WeakValueDictionary()
+
+
+def _key(lock_path: Path) -> str:
+    return os.path.realpath(lock_path)
+
+
+def _held_here(lock_path: Path) -> bool:
+    lock = _HELD.get(_key(lock_path))
+    return lock is not None and lock.valid()
+
+
+class _Lock:
+    """This process's hold on one run directory's lock file (shared by its RunDirs)."""
+
+    def __init__(self, path: Path, fd: int, ino: tuple[int, int]):
+        self.path, self.fd, self.ino = path, fd, ino
+        self._finalizer = weakref.finalize(self, _unlock, path, fd, ino)
+
+    @classmethod
+    def acquire(cls, directory: Path, command: str) -> _Lock:
+        lock_path = Path(directory) / LOCK
+        held = _HELD.get(_key(lock_path))
+        if held is not None and held.valid():
+            return held  # the same process again (an in-process resume)
+        owner = {"pid": os.getpid(), "host": socket.gethostname(), "command": command,
+                 "started": _dt.datetime.now(_dt.UTC).astimezone().isoformat(timespec="seconds")}
+        try:
+            fd, tmp = tempfile.mkstemp(dir=directory, prefix=".lock.", suffix=".tmp")
+        except OSError as exc:
+            raise StratagemError(f"cannot lock run directory {directory}: "
+                                 f"{exc.strerror or exc}") from None
+        try:
+            os.write(fd, (json.dumps(owner) + "\n").encode("utf-8"))
+            os.fsync(fd)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # private file: always succeeds
+            for _ in range(100):
+                try:
+                    os.link(tmp, lock_path)  # atomic: fails if a lock exists
+                    break
+                except FileExistsError:
+                    if cls._take_over_stale(lock_path, tmp, directory):
+                        break
+            else:  # pragma: no cover - a lock appearing and vanishing 100 times
+                raise StratagemError(f"cannot lock run directory {directory}: it keeps changing")
+        except BaseException:
+            os.close(fd)
+            raise
+        finally:
+            with _suppress():
+                os.unlink(tmp)
+        st = os.fstat(fd)
+        lock = cls(lock_path, fd, (st.st_dev, st.st_ino))
+        _HELD[_key(lock_path)] = lock
+        return lock
+
+    @staticmethod
+    def _take_over_stale(lock_path: Path, tmp: str, directory: Path) -> bool:
+        """If the existing lock is stale, replace it by ours (True); if live, raise."""
+        try:
+            fd = os.open(lock_path, os.O_RDONLY)
+        except FileNotFoundError:
+            return False  # released meanwhile: try the link again
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise _locked_error(directory, _read_owner(fd)) from None
+            st = os.fstat(fd)
+            try:
+                now = os.stat(lock_path)
+            except FileNotFoundError:
+                return False
+            if (now.st_dev, now.st_ino) != (st.st_dev, st.st_ino):
+                return False  # someone replaced it meanwhile: look again
+            os.replace(tmp, lock_path)  # still holding the stale one: nobody else can do this
+            return True
+        finally:
+            os.close(fd)
+
+    def valid(self) -> bool:
+        return self._finalizer.alive
+
+    def drop(self) -> None:
+        """Remove the lock now (otherwise it goes when no RunDir refers to it, or at exit)."""
+        self._finalizer()
+
+
+def _unlock(lock_path: Path, fd: int, ino: tuple[int, int]) -> None:
+    """Remove the lock file if it is still ours, then let go of the flock."""
+    try:
+        st = os.stat(lock_path)
+        if (st.st_dev, st.st_ino) == ino:
+            os.unlink(lock_path)
+    except OSError:
+        pass
+    finally:
+        with _suppress():
+            os.close(fd)
+
+
+class _suppress:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        return exc_type is not None and issubclass(exc_type, OSError)
 
 
 def read_toml(path: Path) -> dict[str, Any]:

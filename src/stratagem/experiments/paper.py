@@ -31,6 +31,7 @@ import numpy as np
 
 from stratagem import bounds
 from stratagem.adversary import SwitchingPrior
+from stratagem.atomic import atomic_write_text
 from stratagem.controller import Controller
 from stratagem.controller_io import load_controller, save_controller
 from stratagem.domains.ctf import CTFConfig, make_domain
@@ -118,7 +119,7 @@ def _done(d: Path) -> bool:
 
 def _finish(d: Path, result: TrainResult) -> None:
     save_controller(d / "controller.json", result.controller)
-    (d / "result.json").write_text(json.dumps({"value": result.value, "stderr": result.stderr,
+    atomic_write_text(d / "result.json", json.dumps({"value": result.value, "stderr": result.stderr,
                                                "seconds": result.seconds}))
 
 
@@ -270,8 +271,8 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
                              {f"E(u{i + 1})": d for i, d in enumerate(training_domains)},
                              config.eval_episodes, seed=config.seed, backend=backend)
     for stem, m in (("table2", table2), ("table3", table3), ("table3_training", train3)):
-        (run_dir / f"{stem}.md").write_text(m.to_markdown())
-        (run_dir / f"{stem}.csv").write_text(m.to_csv())
+        atomic_write_text(run_dir / f"{stem}.md", m.to_markdown())
+        atomic_write_text(run_dir / f"{stem}.csv", m.to_csv())
 
     # 4. figures
     figures(run_dir)
@@ -308,7 +309,7 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
         gap <= theory["theorem1_gap_eps0"])
     seconds = time.perf_counter() - t0
     report = _write_report(run_dir, config, table2, table3, theory, checks, replay, seconds, quick)
-    (run_dir / "result.json").write_text(json.dumps(
+    atomic_write_text(run_dir / "result.json", json.dumps(
         {"checks": checks, "theory": theory, "seconds": seconds, "report": str(report)}, indent=1))
     return ReproduceResult(run_dir, report, checks, seconds)
 
@@ -433,5 +434,5 @@ def _write_report(run_dir, config, table2, table3, theory, checks, replay, secon
               "(`fusion.n_nodes` is unused: a fused controller has the stratagems' nodes.)", "",
               "```json", json.dumps(config.to_dict(), indent=1), "```", ""]
     path = run_dir / "report.md"
-    path.write_text("\n".join(lines))
+    atomic_write_text(path, "\n".join(lines))
     return path

@@ -15,6 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from PIL import Image
 
+from stratagem.atomic import atomic_path, save_figure
 from stratagem.domains.base import Domain
 from stratagem.domains.ctf.domain import CTFSnapshot, decode_snapshot
 from stratagem.engine.simulate import Trace
@@ -130,7 +131,7 @@ def render_still(domain: Domain, trace: Trace, path: str | Path, title: str | No
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=dpi)
+    save_figure(fig, path, dpi=dpi)
     return path
 
 
@@ -198,6 +199,7 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
         canvas.draw()
         frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
     path = Path(path)
-    frames[0].save(path, save_all=True, append_images=frames[1:],
-                   duration=int(round(1000.0 / fps)), loop=0, optimize=False)
+    with atomic_path(path) as tmp:  # the old GIF survives a full disk
+        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:],
+                       duration=int(round(1000.0 / fps)), loop=0, optimize=False)
     return path
