@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stratagem import limits
 from stratagem.errors import ConfigError
 
 
@@ -60,6 +61,10 @@ class SwitchingPrior:
         """u(1..m), i.i.d."""
         if m < 1:
             raise ConfigError(f"need at least one set of switching weights, got m = {m}")
+        limits.check("MAX_WEIGHTS", m, "switching weights to draw:",
+                     f"each becomes an opponent simulated every iteration, "
+                     f"about {m * self.n_opponents * self.n_tactics ** 2 * 8 / 2**20:.0f} MiB "
+                     f"of weights before any opponent is built")
         return [self.draw(rng) for _ in range(m)]
 
     def mean_stay_probability(self) -> float:

@@ -16,9 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stratagem import limits
 from stratagem.controller import Controller
 from stratagem.domains.base import Domain
 from stratagem.engine import simulate
+from stratagem.errors import ConfigError
 
 EVAL_ITERATION = 2**31 - 2  # evaluation stream, distinct from training and final re-scoring
 
@@ -81,10 +83,30 @@ class Matrix:
         return buf.getvalue()
 
 
+def check_matrix_size(n_rows: int, n_cols: int, episodes: int) -> None:
+    """Refuse a matrix too large to keep (its per-episode returns) or to compute, before any work.
+
+    Columns are limited like switching-weight draws (``MAX_WEIGHTS``), and the
+    cells' per-episode returns (8 bytes each) must fit ``MAX_SIMULATIONS``.
+    """
+    from stratagem.engine.simulate import MAX_SIMULATIONS
+
+    limits.check("MAX_WEIGHTS", n_cols, "opponents (matrix columns):",
+                 f"{n_rows} x {n_cols} cells of {episodes} episodes each")
+    total = n_rows * n_cols * episodes
+    if total > MAX_SIMULATIONS:
+        raise ConfigError(
+            f"{n_rows} controllers x {n_cols} opponents x {episodes} episodes = {total} "
+            f"simulations, more than MAX_SIMULATIONS = {MAX_SIMULATIONS} "
+            f"({total * 8 / 2**30:.1f} GiB of per-episode returns); use fewer opponents or "
+            f"episodes")
+
+
 def evaluate_matrix(controllers: Mapping[str, Controller], opponents: Mapping[str, Domain],
                     episodes: int = 1000, seed: int = 0, backend=None) -> Matrix:
     """Simulate every controller against every opponent."""
     rows, cols = list(controllers), list(opponents)
+    check_matrix_size(len(rows), len(cols), episodes)
     mean = np.zeros((len(rows), len(cols)))
     stderr = np.zeros_like(mean)
     returns = np.zeros((len(rows), len(cols), episodes))

@@ -25,7 +25,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from stratagem import gdice
+from stratagem import gdice, limits
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.domains.base import Domain
 from stratagem.engine import simulate
@@ -125,6 +125,8 @@ def fuse(
     """Learn the inter-controller transitions of the unified controllers against ``domains``."""
     if not domains:
         raise ValidationError("fusion needs at least one training domain (switching weights)")
+    limits.check("MAX_WEIGHTS", len(domains), "training opponents (switching weights):",
+                 "each is simulated every iteration")
     ref = domains[0]
     for c in stratagems:
         if c.n_agents != ref.n_agents:

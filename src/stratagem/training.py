@@ -30,6 +30,7 @@ from stratagem.checkpoint import load_state, save_state
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.domains.base import Domain
 from stratagem.engine import FINAL_ITERATION, simulate
+from stratagem.engine.simulate import interrupt_check
 from stratagem.errors import StratagemError
 
 
@@ -58,10 +59,18 @@ def mc_scorer(domain: Domain, config: gdice.GDiceConfig, backend=None) -> gdice.
     return score
 
 
+STOP_GRACE_S = 1.0  # a Ctrl-C lets the iteration finish (and checkpoint) for this long
+
+
 @contextmanager
 def _sigint_flag():
-    """Turn the first Ctrl-C into a flag checked between iterations."""
-    flag = {"stop": False}
+    """Turn the first Ctrl-C into a flag checked between iterations.
+
+    An iteration still running ``STOP_GRACE_S`` after the Ctrl-C (a long one) is
+    abandoned between two simulation chunks (``KeyboardInterrupt``): the run
+    then resumes from the previous iteration's checkpoint.
+    """
+    flag = {"stop": False, "when": 0.0}
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return
@@ -70,10 +79,16 @@ def _sigint_flag():
         if flag["stop"]:  # a second Ctrl-C stops at once
             raise KeyboardInterrupt
         flag["stop"] = True
+        flag["when"] = time.monotonic()
+
+    def between_chunks():
+        if flag["stop"] and time.monotonic() - flag["when"] > STOP_GRACE_S:
+            raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGINT, handler)
     try:
-        yield flag
+        with interrupt_check(between_chunks):
+            yield flag
     finally:
         signal.signal(signal.SIGINT, old)
 

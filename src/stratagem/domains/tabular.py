@@ -118,7 +118,10 @@ class TabularModel:
         return replace(self, discount=float(discount))
 
     def to_domain(self, horizon: int, discount: float | None = None) -> Domain:
-        """The simulator view of this model, for the engine."""
+        """The simulator view of this model, for the engine (horizon checked, ``stratagem.limits``)."""
+        from stratagem import limits
+
+        limits.check_horizon(horizon)
         gamma = self.discount if discount is None else float(discount)
         mult = np.ones(self.n_agents, dtype=np.int64)
         for k in range(self.n_agents - 2, -1, -1):

@@ -4,14 +4,23 @@
 parallel over the N x E (sample, episode) pairs, on the chosen backend.
 ``simulate_stochastic`` runs a controller distribution as a stochastic policy;
 ``trace`` records one episode step by step for replays and tests.
+
+Sizes are checked before any work (``stratagem.limits``): the horizon, the
+worst-case steps of the call, seeds and episode indices. A long local call is
+run in chunks of samples (each chunk keeps its samples' global stream indices,
+so the numbers are those of one call) so that Ctrl-C is seen between chunks,
+within about a second; ``interrupt_check`` lets a caller stop between chunks too.
 """
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
+from stratagem import limits
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.domains.base import Domain
 from stratagem.engine.kernel import kernels_for
@@ -19,6 +28,8 @@ from stratagem.errors import ValidationError
 
 FINAL_ITERATION = 2**31 - 1  # stream index of fresh re-evaluations, never used by training
 MAX_SIMULATIONS = 2**28  # (sample, episode) pairs of one call: 16 bytes of results each
+CHUNK_STEPS = 2 * 10**7  # worst-case primitive steps per kernel call (well under a second)
+_INTERRUPT_CHECKS: list[Callable[[], None]] = []  # called between chunks (may raise)
 
 
 @dataclass
@@ -64,13 +75,52 @@ def _check_batch(domain: Domain, batch: SampleBatch) -> None:
         raise ValidationError(f"controller node indices outside [0, {q})")
 
 
-def _check_size(n: int, n_episodes: int) -> None:
-    """Refuse a call whose results alone would not fit in memory (before allocating them)."""
+def _check_size(n: int, n_episodes: int, domain: Domain | None = None, seed: int = 0) -> None:
+    """Refuse a call whose results alone would not fit in memory (before allocating them),
+    or whose horizon, worst-case work or seed is beyond the limits (``stratagem.limits``)."""
     if n * n_episodes > MAX_SIMULATIONS:
         raise ValidationError(
             f"{n} controllers x {n_episodes} episodes = {n * n_episodes} simulations in one "
             f"call, more than MAX_SIMULATIONS = {MAX_SIMULATIONS} (stratagem.engine.simulate); "
             f"use fewer samples or episodes")
+    limits.check_stream_index(seed, "seed")
+    if domain is not None:
+        limits.check_horizon(domain.horizon, f"horizon of {domain.name!r}")
+        limits.check_steps(n * n_episodes, int(domain.horizon))
+
+
+@contextlib.contextmanager
+def interrupt_check(fn: Callable[[], None]) -> Iterator[None]:
+    """While active, ``fn()`` runs between the chunks of every local ``simulate`` (it may raise,
+    e.g. ``KeyboardInterrupt``, to stop a long call; the chunks done are discarded)."""
+    _INTERRUPT_CHECKS.append(fn)
+    try:
+        yield
+    finally:
+        _INTERRUPT_CHECKS.remove(fn)
+
+
+def _kernel_call(fn, *args):
+    """``fn(*args)``; a Ctrl-C that numba reports as a ``SystemError`` becomes ``KeyboardInterrupt``.
+
+    A SIGINT arriving while a compiled kernel calls back into Python (numba
+    unpickles constants on entry) surfaces as "returned a result with an
+    exception set", the ``KeyboardInterrupt`` buried in its causes.
+    """
+    try:
+        return fn(*args)
+    except SystemError as exc:
+        cause = exc
+        while cause is not None:
+            if isinstance(cause, KeyboardInterrupt):
+                raise KeyboardInterrupt from None
+            cause = cause.__cause__ or cause.__context__
+        raise
+
+
+def _chunk_samples(n: int, n_episodes: int, horizon: int) -> int:
+    """Samples per kernel call: at most ``CHUNK_STEPS`` worst-case steps (at least one sample)."""
+    return max(1, min(n, CHUNK_STEPS // max(1, n_episodes * max(1, horizon))))
 
 
 def simulate(
@@ -93,25 +143,45 @@ def simulate(
     _check_batch(domain, batch)
     if n_episodes < 1:
         raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
-    _check_size(len(batch), n_episodes)
+    _check_size(len(batch), n_episodes, domain, seed)
     if backend is not None:
         return backend.simulate(domain, batch, n_episodes, seed, iteration, crn)
     return simulate_local(domain, batch, n_episodes, seed, iteration, crn, offset=0)
 
 
 def simulate_local(domain, batch, n_episodes, seed, iteration, crn, offset=0) -> SimResult:
-    """Run the kernel in this process (numba threads). ``offset``: global index of batch[0]."""
+    """Run the kernel in this process (numba threads). ``offset``: global index of batch[0].
+
+    A batch whose worst case exceeds ``CHUNK_STEPS`` steps runs in chunks of
+    samples, each with its global offset, so the results are those of one call.
+    """
     kern = kernels_for(domain.module)
     n = len(batch)
-    r, ln = kern.evaluate(
-        domain.params,
-        np.ascontiguousarray(batch.action, dtype=np.int64),
-        np.ascontiguousarray(batch.next, dtype=np.int64),
-        np.ascontiguousarray(batch.start, dtype=np.int64),
-        int(n_episodes), int(domain.horizon), float(domain.discount),
-        int(seed), int(iteration), bool(crn), int(offset),
-    )
-    return SimResult(r.reshape(n, n_episodes), ln.reshape(n, n_episodes))
+    action = np.ascontiguousarray(batch.action, dtype=np.int64)
+    nxt = np.ascontiguousarray(batch.next, dtype=np.int64)
+    start = np.ascontiguousarray(batch.start, dtype=np.int64)
+    step = _chunk_samples(n, int(n_episodes), int(domain.horizon))
+    if step >= n:
+        r, ln = _kernel_call(
+            kern.evaluate, domain.params, action, nxt, start,
+            int(n_episodes), int(domain.horizon), float(domain.discount),
+            int(seed), int(iteration), bool(crn), int(offset),
+        )
+        return SimResult(r.reshape(n, n_episodes), ln.reshape(n, n_episodes))
+    returns = np.empty((n, n_episodes), dtype=np.float64)
+    lengths = np.empty((n, n_episodes), dtype=np.int64)
+    for lo in range(0, n, step):
+        hi = min(n, lo + step)
+        r, ln = _kernel_call(
+            kern.evaluate, domain.params, action[lo:hi], nxt[lo:hi], start[lo:hi],
+            int(n_episodes), int(domain.horizon), float(domain.discount),
+            int(seed), int(iteration), bool(crn), int(offset) + lo,
+        )
+        returns[lo:hi] = r.reshape(hi - lo, n_episodes)
+        lengths[lo:hi] = ln.reshape(hi - lo, n_episodes)
+        for check in tuple(_INTERRUPT_CHECKS):
+            check()
+    return SimResult(returns, lengths)
 
 
 def simulate_stochastic(
@@ -122,11 +192,11 @@ def simulate_stochastic(
         raise ValidationError(
             f"controller has {dist.n_agents} agents, domain {domain.name!r} has {domain.n_agents}"
         )
-    _check_size(1, n_episodes)
+    _check_size(1, n_episodes, domain, seed)
     kern = kernels_for(domain.module)
     a_cdf, n_cdf, s_cdf = dist.cdfs()
-    r, ln = kern.evaluate_stochastic(
-        domain.params, a_cdf, n_cdf, s_cdf, int(n_episodes), int(domain.horizon),
+    r, ln = _kernel_call(
+        kern.evaluate_stochastic, domain.params, a_cdf, n_cdf, s_cdf, int(n_episodes), int(domain.horizon),
         float(domain.discount), int(seed), int(iteration),
     )
     return SimResult(r[None], ln[None])
@@ -155,9 +225,12 @@ def trace(
 ) -> Trace:
     """Record one episode; it is episode ``episode`` of sample 0 of ``simulate`` with that seed."""
     _check_batch(domain, controller.batch())
+    limits.check_stream_index(seed, "seed")
+    limits.check_stream_index(episode, "episode index")
+    limits.check_horizon(domain.horizon, f"horizon of {domain.name!r}")
     kern = kernels_for(domain.module)
-    snaps, acts, nodes, starts, dones, obs, rewards, t = kern.trace(
-        domain.params,
+    snaps, acts, nodes, starts, dones, obs, rewards, t = _kernel_call(
+        kern.trace, domain.params,
         np.ascontiguousarray(controller.action, dtype=np.int64),
         np.ascontiguousarray(controller.next, dtype=np.int64),
         np.ascontiguousarray(controller.start, dtype=np.int64),
