@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from conftest import load_problem
-from stratagem import limits
 from stratagem.adversary import SwitchingPrior
 from stratagem.controller import ControllerDistribution
 from stratagem.engine import simulate, simulate_stochastic, trace
@@ -107,9 +106,9 @@ def test_a_domain_built_around_the_check_is_still_refused_by_the_engine():
 
     model = load_problem("dectiger")
     domain = replace(model.to_domain(10), horizon=10**9)
-    with pytest.raises(ConfigError, match="horizon of 'dectiger' 1000000000 is more than"):
+    with pytest.raises(ConfigError, match="dectiger: horizon 1000000000 is more than"):
         simulate(domain, _batch(model, 1), 1)
-    with pytest.raises(ConfigError, match="horizon of 'dectiger'"):
+    with pytest.raises(ConfigError, match="dectiger: horizon 1000000000"):
         trace(domain, _controller(model), seed=0)
 
 

@@ -220,6 +220,93 @@ def _resume_other_run(tmp: Path):
 
 U_OK = np.full((3, 4, 4), 0.25)
 
+def _load_meta(tmp: Path, **meta):
+    return _load_doc(tmp, lambda d: d.update(meta=meta))
+
+
+def _matches(tmp: Path, edit):
+    from stratagem.controller_io import check_matches
+
+    c = _load_doc(tmp, edit)
+    return check_matches(c, load_dpomdp(DATA_DIR / "dectiger.dpomdp"), str(tmp / "c.json"))
+
+
+def _dectiger_controller():
+    from stratagem.controller import Controller
+
+    return Controller(np.zeros((2, 1), dtype=np.int64), np.zeros((2, 1, 2), dtype=np.int64),
+                      np.zeros(2, dtype=np.int64))
+
+
+def _huge_steps():
+    from stratagem.engine import simulate
+
+    os.environ["STRATAGEM_MAX_HORIZON"] = "2000000000"
+    try:
+        domain = load_dpomdp(DATA_DIR / "dectiger.dpomdp").to_domain(10**9)
+        simulate(domain, _dectiger_controller(), 1000)
+    finally:
+        del os.environ["STRATAGEM_MAX_HORIZON"]
+
+
+def _prior():
+    from stratagem.adversary import SwitchingPrior
+
+    return SwitchingPrior(2, 4)
+
+
+def _fuse_many():
+    from stratagem.fusion import fuse
+
+    d = load_dpomdp(DATA_DIR / "dectiger.dpomdp").to_domain(10)
+    fuse([_dectiger_controller()], [d] * 10_001, gdice.GDiceConfig(n_nodes=1))
+
+
+def _trace_episode(episode: int):
+    from stratagem.engine import trace
+
+    trace(load_dpomdp(DATA_DIR / "dectiger.dpomdp").to_domain(10), _dectiger_controller(),
+          episode=episode)
+
+
+def _env_limit(name: str, value: str):
+    from stratagem import limits
+
+    os.environ[name] = value
+    try:
+        limits.limit(name.removeprefix("STRATAGEM_"))
+    finally:
+        del os.environ[name]
+
+
+def _second_writer(tmp: Path):
+    import subprocess
+    import sys
+
+    from stratagem import rundir
+
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from stratagem import rundir; "
+         "r = rundir.RunDir(rundir.Path(sys.argv[1]), 'solve').ensure(); print('ok', flush=True);"
+         " sys.stdin.readline()", str(tmp / "run")],
+        env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "ok"
+        rundir.RunDir(tmp / "run", "solve").ensure()
+    finally:
+        holder.communicate("\n", timeout=60)
+
+
+def _write_through_link(tmp: Path):
+    from stratagem.atomic import atomic_write_text
+
+    (tmp / "target").write_text("keep")
+    (tmp / "out.gif").symlink_to(tmp / "target")
+    atomic_write_text(tmp / "out.gif", "x")
+
+
 CASES = {
     # .dpomdp files
     "dpomdp-not-a-number": lambda tmp: parse_dpomdp(_dectiger("T: * : * : * : banana"),
@@ -285,6 +372,30 @@ CASES = {
     "controller-masked-mass": lambda tmp: _load_text(tmp, json.dumps(
         _edit(_stochastic_doc(), lambda d: _node(d).update(mask_action=[True, False, True])))),
     "controller-missing-file": lambda tmp: load_controller(tmp / "none.json"),
+    "controller-meta-discount-range": lambda tmp: _load_meta(tmp, discount=1.5),
+    "controller-meta-discount-negative": lambda tmp: _load_meta(tmp, discount=-0.3),
+    "controller-meta-discount-string": lambda tmp: _load_meta(tmp, discount="0.9"),
+    "controller-meta-horizon-negative": lambda tmp: _load_meta(tmp, horizon=-5),
+    "controller-meta-horizon-zero": lambda tmp: _load_meta(tmp, horizon=0),
+    "controller-meta-horizon-string": lambda tmp: _load_meta(tmp, horizon="100"),
+    "controller-meta-horizon-huge": lambda tmp: _load_meta(tmp, horizon=10**9),
+    "controller-other-problem": lambda tmp: _matches(tmp, lambda d: d.update(domain="recycling")),
+    "controller-other-names": lambda tmp: _matches(tmp, lambda d: [
+        a.update(actions=["a0", "a1", "a2"]) for a in d["agents"]]),
+    # sizes, run directories, output files
+    "limit-horizon": lambda tmp: dpomdp.load_dpomdp(DATA_DIR / "dectiger.dpomdp").to_domain(10**9),
+    "limit-steps": lambda tmp: _huge_steps(),
+    "limit-weights-samples": lambda tmp: _prior().draw_many(100_000, np.random.default_rng(0)),
+    "limit-unseen": lambda tmp: _prior().draw_many(10_000_000, np.random.default_rng(0)),
+    "limit-matrix": lambda tmp: __import__("stratagem.evaluation").evaluation.check_matrix_size(
+        1000, 5000, 1000),
+    "limit-fusion-opponents": lambda tmp: _fuse_many(),
+    "limit-episode-index": lambda tmp: _trace_episode(10**20),
+    "limit-env-not-a-number": lambda tmp: _env_limit("STRATAGEM_MAX_HORIZON", "lots"),
+    "run-locked": lambda tmp: _second_writer(tmp),
+    "output-symlink": lambda tmp: _write_through_link(tmp),
+    "output-not-utf8": lambda tmp: __import__("stratagem.atomic").atomic.atomic_write_text(
+        Path(os.fsdecode(bytes(tmp) + b"/no-such-\xff/out.png")), "x"),
     # checkpoints
     "checkpoint-missing": lambda tmp: load_state(tmp),
     "checkpoint-torn": lambda tmp: (_checkpoint(tmp), (tmp / "state.npz").write_bytes(

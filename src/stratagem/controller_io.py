@@ -100,10 +100,22 @@ def save_controller(path: str | os.PathLike, controller: Controller | Controller
 
     Names come from the controller, else from ``domain`` (anything with
     ``agent_names``, ``action_names``, ``obs_names`` and ``name``, e.g. a
-    ``Domain``), else they are made up (``agent0``, ``a0``, ``o0``...).
+    ``Domain``), else they are made up (``agent0``, ``a0``, ``o0``...). The
+    domain's ``horizon`` and ``discount`` go into ``meta`` unless it has them
+    (``train`` records them too), so ``stratagem evaluate`` uses the same ones.
     """
     text = dumps(controller_to_dict(controller, domain))
     atomic_write_text(Path(path), text)
+
+
+def _known_meta(controller, domain) -> dict:
+    """``meta`` plus the horizon and discount of ``domain`` where meta lacks them."""
+    meta = dict(getattr(controller, "meta", {}) or {})
+    for key in ("horizon", "discount"):
+        value = getattr(domain, key, None) if domain is not None else None
+        if key not in meta and isinstance(value, int | float) and not isinstance(value, bool):
+            meta[key] = int(value) if key == "horizon" else float(value)
+    return meta
 
 
 def controller_to_dict(controller: Controller | ControllerDistribution,
@@ -119,7 +131,7 @@ def controller_to_dict(controller: Controller | ControllerDistribution,
     strat_names = tuple(getattr(controller, "stratagem_names", ()) or ())
     if owner is not None and not strat_names:
         strat_names = tuple(f"stratagem{i}" for i in range(int(np.max(owner)) + 1))
-    meta = dict(getattr(controller, "meta", {}) or {})
+    meta = _known_meta(controller, domain)
     domain_name = meta.pop("domain", None)
     if domain_name is None and domain is not None:
         domain_name = getattr(domain, "name", None)
@@ -359,6 +371,7 @@ def controller_from_dict(d: Any, where: str = "controller") -> Controller | Stoc
     meta = d.get("meta", {})
     if not isinstance(meta, dict):
         r.fail("meta", f" is {_type(meta)}, expected an object")
+    _check_meta(r, meta)
     r.list(d["agents"], "agents", min_len=1, what="one block per agent")
     n_nodes = None
     parsed = []
@@ -405,6 +418,89 @@ def controller_from_dict(d: Any, where: str = "controller") -> Controller | Stoc
     if kind == "deterministic":
         return _deterministic(r, parsed, n_nodes, width_o, names)
     return _stochastic(r, parsed, n_nodes, width_a, width_o, names)
+
+
+# The meta fields the commands read back, and what each must be (issue 12: a bad
+# one used to be replaced silently by a default).
+_META_INT = {"horizon": "primitive steps per episode", "team_size": "robots per team",
+             "final_episodes": "episodes of the reported value"}
+_META_STR = ("problem", "name", "opponent")
+
+
+def _check_meta(r: _Reader, meta: dict) -> None:
+    """The known ``meta`` fields have the right type and range; others are free."""
+    for key, what in _META_INT.items():
+        if key not in meta:
+            continue
+        v = meta[key]
+        if isinstance(v, bool) or not isinstance(v, int):
+            r.fail(f"meta.{key}", f" = {_show(v)} is {_type(v)}, expected a positive integer "
+                                  f"({what})")
+        if v < 1:
+            r.fail(f"meta.{key}", f" = {v} is not a positive integer ({what})")
+    if "horizon" in meta:
+        from stratagem import limits
+
+        cap = limits.limit("MAX_HORIZON")
+        if meta["horizon"] > cap:
+            r.fail("meta.horizon", f" = {meta['horizon']} is more than the limit {cap}; "
+                                   f"{limits.how_to_raise('MAX_HORIZON')}, or override it "
+                                   f"with --horizon")
+    if "discount" in meta:
+        v = meta["discount"]
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            r.fail("meta.discount", f" = {_show(v)} is {_type(v)}, expected a number in [0, 1]")
+        if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+            r.fail("meta.discount", f" = {_show(v)} is outside [0, 1]")
+    for key in _META_STR:
+        if key in meta and not isinstance(meta[key], str):
+            r.fail(f"meta.{key}", f" = {_show(meta[key])} is {_type(meta[key])}, expected a "
+                                  f"string")
+
+
+def check_matches(controller: Any, model: Any, where: str = "controller",
+                  by_index: bool = False) -> list[str]:
+    """Refuse a controller made for another problem, unless ``by_index``; return notes.
+
+    ``model`` is anything with ``name``, ``agent_names``, ``action_names`` and
+    ``obs_names`` (a ``TabularModel`` or a ``Domain``). A controller whose
+    action or observation names, or whose recorded problem (``meta.problem`` /
+    ``domain``), differ from the model's is a ``ValidationError`` naming the
+    first difference, since the same sizes do not make it the same problem;
+    with ``by_index=True`` it is evaluated index by index and each difference
+    becomes a note (a line to show the user). Sizes are not checked here.
+    """
+    notes: list[str] = []
+    meta = dict(getattr(controller, "meta", {}) or {})
+    model_name = getattr(model, "name", None)
+    recorded = meta.get("domain") or meta.get("problem")
+    if isinstance(recorded, str) and model_name and not _same_problem(recorded, model_name):
+        notes.append(f"{where}: the controller was made for {recorded!r}, not {model_name!r}")
+    actions = tuple(getattr(controller, "action_names", ()) or ())
+    observations = tuple(getattr(controller, "obs_names", ()) or ())
+    m_agents = tuple(getattr(model, "agent_names", ()) or ())
+    for k in range(min(len(actions), len(getattr(model, "action_names", ())))):
+        agent = m_agents[k] if k < len(m_agents) else f"agent {k}"
+        if tuple(actions[k]) != tuple(model.action_names[k]):
+            notes.append(f"{where}: agent {k} ({agent}) has the actions "
+                         f"{', '.join(actions[k])} in the controller, "
+                         f"{', '.join(model.action_names[k])} in {model_name}")
+        if k < len(observations) and tuple(observations[k]) != tuple(model.obs_names[k]):
+            notes.append(f"{where}: agent {k} ({agent}) has the observations "
+                         f"{', '.join(observations[k])} in the controller, "
+                         f"{', '.join(model.obs_names[k])} in {model_name}")
+    if notes and not by_index:
+        raise ValidationError(f"{notes[0]}; it was made for another problem (pass --by-index "
+                              f"to evaluate it index by index anyway)")
+    return [n + "; evaluating by index" for n in notes]
+
+
+def _same_problem(recorded: str, name: str) -> bool:
+    """A recorded problem (a name or a path) names the model ``name``."""
+    stem = Path(recorded).name
+    for suffix in (".dpomdp", ".toml"):
+        stem = stem.removesuffix(suffix)
+    return stem.lower() == name.lower() or recorded.lower() == name.lower()
 
 
 def _deterministic(r: _Reader, parsed, n_nodes: int, width_o: int, names: dict) -> Controller:

@@ -85,7 +85,7 @@ def _check_size(n: int, n_episodes: int, domain: Domain | None = None, seed: int
             f"use fewer samples or episodes")
     limits.check_stream_index(seed, "seed")
     if domain is not None:
-        limits.check_horizon(domain.horizon, f"horizon of {domain.name!r}")
+        limits.check_horizon(domain.horizon, f"{domain.name}: horizon")
         limits.check_steps(n * n_episodes, int(domain.horizon))
 
 
@@ -227,7 +227,7 @@ def trace(
     _check_batch(domain, controller.batch())
     limits.check_stream_index(seed, "seed")
     limits.check_stream_index(episode, "episode index")
-    limits.check_horizon(domain.horizon, f"horizon of {domain.name!r}")
+    limits.check_horizon(domain.horizon, f"{domain.name}: horizon")
     kern = kernels_for(domain.module)
     snaps, acts, nodes, starts, dones, obs, rewards, t = _kernel_call(
         kern.trace, domain.params,
