@@ -47,6 +47,12 @@ Choices the format leaves open:
   entries are a ``ParseError`` naming the file, the 1-based line and what was
   expected. Rows that do not sum to one, and a discount outside [0, 1], are
   left to ``TabularModel.validate`` (a ``ValidationError``).
+* Legal but probably a mistake, so a warning (``warnings.warn``, naming the file
+  and line): a model with no ``R:`` line (every reward 0, every controller worth
+  0); an entry whose exact fields repeat an earlier line with a different value
+  (the later one wins, as the format says, but it looks like a typo); and, when
+  loaded with ``validate=False``, rows that sum to nearly but not quite one
+  (0.99, 1.01: ``TabularModel.row_warnings``).
 """
 
 from __future__ import annotations
@@ -122,7 +128,11 @@ def parse_dpomdp(
     if name is None:
         name = Path(path).stem if path != "<string>" else "dpomdp"
     model = _Reader(text, path, strict=validate).read(name)
-    return model.validate() if validate else model
+    if validate:
+        return model.validate()
+    for message in model.row_warnings():
+        warnings.warn(message, stacklevel=2)
+    return model
 
 
 def load_dpomdp(path: str | Path, validate: bool = True) -> TabularModel:
@@ -251,6 +261,8 @@ class _Reader:
         self.header: dict[str, int] = {}  # key -> line it was declared on
         self.skipped: list[tuple[int, str]] = []  # (line, reason) of skipped entries
         self.cache: dict[tuple[str, str], object] = {}  # (axis kind, field text) -> selector
+        self.entries: dict[tuple, tuple[int, object]] = {}  # exact fields -> (line, value)
+        self.repeats: list[tuple[int, int, str]] = []  # (line, earlier line, entry quoted)
         self.stmts = self._statements(text)
 
     def fail(self, message: str, line: int | None) -> ParseError:
@@ -304,6 +316,20 @@ class _Reader:
                 self._entry(key, line, rest, data)
             except _Bad as err:
                 raise self.fail(str(err), err.line or line) from None
+        if self.repeats:
+            line, first, head = self.repeats[0]
+            more = f" ({len(self.repeats)} such lines)" if len(self.repeats) > 1 else ""
+            warnings.warn(
+                f"{self.path}:{line}: {head} repeats line {first} with a different value; the "
+                f"later line wins, but this looks like a typo{more}",
+                stacklevel=3,
+            )
+        if not self.r_entries:
+            warnings.warn(
+                f"{self.path}:{self.last_line}: the model has no 'R:' line, so every reward is 0 "
+                f"and every controller is worth 0 (add 'R:' entries)",
+                stacklevel=3,
+            )
         if self.skipped:
             line, why = self.skipped[0]
             warnings.warn(
@@ -523,6 +549,11 @@ class _Reader:
         if out_of_range:
             self._out_of_range(out_of_range, head, line)
             return
+        exact = (key, tuple(f.strip() for f in index_fields))
+        earlier = self.entries.get(exact)
+        if earlier is not None and not np.array_equal(earlier[1], value):
+            self.repeats.append((line, earlier[0], str(head)))
+        self.entries[exact] = (line, value)
         if key != "R":
             _assign(self.views[key], sels, value)
             return

@@ -111,6 +111,29 @@ class TabularModel:
                 f"(load with --no-validate to use it anyway)"
             )
 
+    def row_warnings(self, atol: float = 1e-3, near: float = 0.05) -> list[str]:
+        """Rows that sum to nearly one, off by more than ``atol`` (0.99, 1.01): likely typos.
+
+        ``validate`` refuses them; a model loaded without validation gets these
+        as warnings instead (one message per table, naming the first such row).
+        """
+        where = self.source or self.name
+        out = []
+        tables = [("start distribution b0", self.b0[None, :], None, "")]
+        tables += [(f"T for joint action {self._ja_name(a)}", self.T[:, a, :], self.state_names,
+                    "from state") for a in range(self.T.shape[1])]
+        tables += [(f"O for joint action {self._ja_name(a)}", self.O[a], self.state_names,
+                    "in end state") for a in range(self.O.shape[0])]
+        for what, rows, names, kind in tables:
+            off = np.abs(rows.sum(axis=-1) - 1.0)
+            bad = np.flatnonzero((off > atol) & (off <= near))
+            if bad.size:
+                i = int(bad[0])
+                row = f" {kind} {names[i]}" if names is not None else ""
+                out.append(f"{where}: {what}{row} sums to {rows[i].sum():.6g}, close to but not "
+                           f"1: a typo?")
+        return out
+
     def with_discount(self, discount: float) -> TabularModel:
         """The same model with another discount factor."""
         from dataclasses import replace
