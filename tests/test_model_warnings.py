@@ -49,4 +49,5 @@ def test_a_row_summing_to_nearly_one_is_warned_about_without_validation():
     with pytest.warns(UserWarning, match=r"m.dpomdp: T for joint action \(listen, listen\) from "
                                          r"state s0 sums to 0.99, close to but not 1: a typo\?"):
         parse_dpomdp(text, "m.dpomdp", validate=False)
-    _quiet(HEADER + BODY + REWARD + "T: listen listen : s0 :\n0.5 0.3\n", validate=False)  # far off: not a typo
+    far_off = HEADER + BODY + REWARD + "T: listen listen : s0 :\n0.5 0.3\n"
+    _quiet(far_off, validate=False)  # far from one: not a typo (the CLI's own note covers it)
