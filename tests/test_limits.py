@@ -191,3 +191,28 @@ def test_ctrl_c_stops_a_long_simulation_between_chunks():
         p.communicate()
         pytest.fail("Ctrl-C did not stop the simulation")
     assert p.returncode == 130 and out.strip() == "stopped", (out, err)
+
+
+def test_ctrl_c_stops_a_long_gdice_iteration_with_exit_130(tmp_path):
+    """One Ctrl-C in an iteration that would take minutes: exit 130 soon, resumable."""
+    out = tmp_path / "run"
+    base = [sys.executable, "-m", "stratagem", "solve", "dectiger", "--nodes", "2",
+            "--elites", "2", "--episodes", "1000", "--horizon", "1000", "--out", str(out)]
+    first = subprocess.run([*base[:-2], "--samples", "4", "--iterations", "1", "--horizon",
+                            "10", "--out", str(tmp_path / "warm"), "--quiet"], env=ENV,
+                           capture_output=True, text=True, timeout=300)  # compile the kernel
+    assert first.returncode == 0, first.stderr
+    p = subprocess.Popen([*base, "--samples", "4000", "--iterations", "3"], env=ENV, text=True,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    for line in p.stdout:  # the header line comes just before G-DICE starts
+        if "run directory" in line:
+            break
+    p.send_signal(signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=120)  # the iteration alone: 4e9 steps, many minutes
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.communicate()
+        pytest.fail("one Ctrl-C did not stop a long G-DICE iteration")
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err, err

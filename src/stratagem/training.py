@@ -31,7 +31,7 @@ from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.domains.base import Domain
 from stratagem.engine import FINAL_ITERATION, simulate
 from stratagem.engine.simulate import interrupt_check
-from stratagem.errors import StratagemError
+from stratagem.errors import StratagemError, UserEnvironmentError
 
 
 class Interrupted(StratagemError):
@@ -109,8 +109,11 @@ def run_gdice(
     metrics = None
     if run_dir is not None:
         run_dir = Path(run_dir)
-        metrics = open(run_dir / "metrics.jsonl", "a")
-        _truncate_metrics(run_dir / "metrics.jsonl", state.iteration)
+        try:
+            metrics = open(run_dir / "metrics.jsonl", "a")
+            _truncate_metrics(run_dir / "metrics.jsonl", state.iteration)
+        except OSError as exc:
+            raise UserEnvironmentError(run_dir / "metrics.jsonl", exc.strerror or str(exc)) from None
     bar = _Progress(label, config.iterations, state.iteration, enabled=progress)
     try:
         with _sigint_flag() as flag, bar:
@@ -121,8 +124,12 @@ def run_gdice(
                 state = gdice.tell(state, config, batch, values, seconds=time.perf_counter() - t0)
                 row = state.history[-1]
                 if metrics is not None:
-                    metrics.write(json.dumps(row) + "\n")
-                    metrics.flush()
+                    try:
+                        metrics.write(json.dumps(row) + "\n")
+                        metrics.flush()
+                    except OSError as exc:  # a full disk: the environment, not a bug
+                        raise UserEnvironmentError(run_dir / "metrics.jsonl",
+                                                   exc.strerror or str(exc)) from None
                 bar.update(row)
                 if on_iteration is not None:
                     on_iteration(state)
