@@ -28,10 +28,11 @@ import numpy as np
 from stratagem import gdice
 from stratagem.checkpoint import load_state, save_state
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
-from stratagem.domains.base import Domain
 from stratagem.engine import FINAL_ITERATION, simulate
+from stratagem.engine.domain import Domain
 from stratagem.engine.rng import Stream
-from stratagem.errors import StratagemError
+from stratagem.engine.simulate import interrupt_check
+from stratagem.errors import StratagemError, UserEnvironmentError
 
 
 class Interrupted(StratagemError):
@@ -59,10 +60,18 @@ def mc_scorer(domain: Domain, config: gdice.GDiceConfig, backend=None) -> gdice.
     return score
 
 
+STOP_GRACE_S = 1.0  # a Ctrl-C lets the iteration finish (and checkpoint) for this long
+
+
 @contextmanager
 def _sigint_flag():
-    """Turn the first Ctrl-C into a flag checked between iterations."""
-    flag = {"stop": False}
+    """Turn the first Ctrl-C into a flag checked between iterations.
+
+    An iteration still running ``STOP_GRACE_S`` after the Ctrl-C (a long one) is
+    abandoned between two simulation chunks (``KeyboardInterrupt``): the run
+    then resumes from the previous iteration's checkpoint.
+    """
+    flag = {"stop": False, "when": 0.0}
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return
@@ -71,10 +80,16 @@ def _sigint_flag():
         if flag["stop"]:  # a second Ctrl-C stops at once
             raise KeyboardInterrupt
         flag["stop"] = True
+        flag["when"] = time.monotonic()
+
+    def between_chunks():
+        if flag["stop"] and time.monotonic() - flag["when"] > STOP_GRACE_S:
+            raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGINT, handler)
     try:
-        yield flag
+        with interrupt_check(between_chunks):
+            yield flag
     finally:
         signal.signal(signal.SIGINT, old)
 
@@ -95,8 +110,11 @@ def run_gdice(
     metrics = None
     if run_dir is not None:
         run_dir = Path(run_dir)
-        metrics = open(run_dir / "metrics.jsonl", "a")
-        _truncate_metrics(run_dir / "metrics.jsonl", state.iteration)
+        try:
+            metrics = open(run_dir / "metrics.jsonl", "a")
+            _truncate_metrics(run_dir / "metrics.jsonl", state.iteration)
+        except OSError as exc:
+            raise UserEnvironmentError(run_dir / "metrics.jsonl", exc.strerror or str(exc)) from None
     bar = _Progress(label, config.iterations, state.iteration, enabled=progress)
     try:
         with _sigint_flag() as flag, bar:
@@ -107,8 +125,12 @@ def run_gdice(
                 state = gdice.tell(state, config, batch, values, seconds=time.perf_counter() - t0)
                 row = state.history[-1]
                 if metrics is not None:
-                    metrics.write(json.dumps(row) + "\n")
-                    metrics.flush()
+                    try:
+                        metrics.write(json.dumps(row) + "\n")
+                        metrics.flush()
+                    except OSError as exc:  # a full disk: the environment, not a bug
+                        raise UserEnvironmentError(run_dir / "metrics.jsonl",
+                                                   exc.strerror or str(exc)) from None
                 bar.update(row)
                 if on_iteration is not None:
                     on_iteration(state)
@@ -281,7 +303,8 @@ def train(
         action, nxt, start,
         agent_names=domain.agent_names, action_names=domain.action_names,
         obs_names=domain.obs_names,
-        meta={"domain": domain.name, "value_mc": float(returns.mean()),
+        meta={"domain": domain.name, "horizon": int(domain.horizon),
+              "discount": float(domain.discount), "value_mc": float(returns.mean()),
               "stderr_mc": float(returns.std(ddof=1) / np.sqrt(returns.size)),
               "final_episodes": int(returns.size), "selected": chosen,
               "gdice": config.to_dict()},
