@@ -9,13 +9,25 @@ over all S x Q^n pairs; the controller's value is sum_s b0(s) V(s, q0). With a
 finite ``horizon`` the same operator is applied ``horizon`` times instead (the
 exact expectation of what the simulator estimates, any discount including 1).
 This is the independent check of the simulator, and a noise-free G-DICE scorer.
+
+``exact_value`` (scipy, one controller) is the reference. ``exact_values`` and
+``exact_scorer`` compute the same numbers for a whole batch in one numba call,
+in parallel over the samples: per joint node q and end state s' the sum over
+joint observations is taken first, ``U(q, s') = sum_o O(o | a(q), s') V(s',
+next(q, o))``, then ``V(s, q) = R(s, a(q)) + gamma sum_s' T(s' | s, a(q)) U(q, s')``,
+which costs Q^n S (JO + S) per step of the horizon instead of Q^n S^2 JO. The
+infinite-horizon value is a dense LU solve of ``(I - gamma P) V = R`` where the
+chain is small, and value iteration to a proven 1e-12 relative bound otherwise.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from numba import njit, prange
 
 from stratagem.controller import Controller, SampleBatch
 from stratagem.domains.tabular import TabularModel
@@ -23,6 +35,10 @@ from stratagem.errors import ValidationError
 
 MAX_PAIRS = 2_000_000  # state x joint-node pairs beyond which we refuse (memory)
 MAX_ENTRIES = 50_000_000  # (s, q, s', o) transition entries beyond which we refuse
+MAX_JOINT_NEXT = 2**24  # (joint node, joint observation) entries of one sample's batched table
+DENSE_MAX = 1024  # largest (state, joint node) chain the batched scorer solves by dense LU
+VI_TOL = 1e-12  # relative error bound at which infinite-horizon value iteration stops
+VI_MAX_SWEEPS = 10_000_000  # value-iteration sweeps beyond which the batched scorer gives up
 
 
 def _chain(model: TabularModel, action: np.ndarray, nxt: np.ndarray):
@@ -91,11 +107,266 @@ def exact_value(
     return float(model.b0 @ v.reshape(model.n_states, qj)[:, q0])
 
 
+
+
+# --- the batched scorer (numba, parallel over samples) --------------------------------
+
+
+def check_exact_size(model: TabularModel, n_nodes: int, horizon: int | None = None) -> None:
+    """Raise ``ValidationError`` unless the batched exact scorer can take ``n_nodes`` per agent."""
+    n = model.n_agents
+    qj = n_nodes**n
+    jo = math.prod(model.n_obs)
+    pairs = model.n_states * qj
+    if pairs > MAX_PAIRS:
+        raise ValidationError(
+            f"exact evaluation of {n_nodes}-node controllers for {n} agents on {model.name} "
+            f"needs {pairs} (state, joint node) pairs ({model.n_states} states x "
+            f"{n_nodes}^{n} joint nodes); the limit is MAX_PAIRS = {MAX_PAIRS}: use Monte "
+            f"Carlo (--score mc) or fewer nodes")
+    if qj * jo > MAX_JOINT_NEXT:
+        raise ValidationError(
+            f"exact evaluation of {n_nodes}-node controllers for {n} agents on {model.name} "
+            f"needs a next-joint-node table of {qj * jo} entries ({n_nodes}^{n} joint nodes x "
+            f"{jo} joint observations); the limit is MAX_JOINT_NEXT = {MAX_JOINT_NEXT}: use "
+            f"Monte Carlo (--score mc) or fewer nodes")
+
+
+class _Tables:
+    """The model's arrays in the layout the batched kernel reads."""
+
+    def __init__(self, model: TabularModel):
+        self.T = np.ascontiguousarray(model.T, dtype=np.float64)  # (S, JA, S)
+        self.Ot = np.ascontiguousarray(np.transpose(model.O, (0, 2, 1)), dtype=np.float64)  # (JA, JO, S)
+        self.R = np.ascontiguousarray(model.R, dtype=np.float64)  # (S, JA)
+        self.b0 = np.ascontiguousarray(model.b0, dtype=np.float64)  # (S,)
+        self.split = np.ascontiguousarray(model.split_joint_obs(), dtype=np.int64)  # (JO, n)
+        n = model.n_agents
+        mult = np.ones(n, dtype=np.int64)
+        for k in range(n - 2, -1, -1):
+            mult[k] = mult[k + 1] * model.n_actions[k + 1]
+        self.mult = mult  # (n,) joint action = sum_k action_k * mult[k]
+
+
+def exact_values(
+    model: TabularModel,
+    batch: SampleBatch,
+    discount: float | None = None,
+    horizon: int | None = None,
+    tables: _Tables | None = None,
+) -> np.ndarray:
+    """(N,) exact values of every joint controller of ``batch``, in one parallel numba call.
+
+    The same numbers as ``exact_value`` of each sample (to rounding, ~1e-12 relative).
+    """
+    gamma = model.discount if discount is None else float(discount)
+    if horizon is None and gamma >= 1.0:
+        raise ValidationError(
+            "the infinite-horizon value needs a discount below 1; give a horizon instead")
+    if horizon is not None and int(horizon) < 0:
+        raise ValidationError(f"horizon must be at least 0, got {horizon}")
+    action = np.ascontiguousarray(batch.action, dtype=np.int64)
+    nxt = np.ascontiguousarray(batch.next, dtype=np.int64)
+    start = np.ascontiguousarray(batch.start, dtype=np.int64)
+    if action.ndim != 3 or action.shape[1] != model.n_agents:
+        raise ValidationError(f"batch has tables of shape {action.shape}; expected "
+                              f"(samples, {model.n_agents} agents, nodes)")
+    n_nodes = action.shape[2]
+    if nxt.shape[:3] != action.shape or start.shape != action.shape[:2]:
+        raise ValidationError("controller tables disagree in shape (action, next, start)")
+    if nxt.shape[3] < max(model.n_obs):
+        raise ValidationError(f"controllers handle {nxt.shape[3]} observations, {model.name} "
+                              f"has up to {max(model.n_obs)}")
+    if action.size and (action.min() < 0 or np.any(action >= np.asarray(model.n_actions)[None, :, None])):
+        raise ValidationError(f"controller actions outside the agents' ranges {model.n_actions}")
+    if nxt.size and (nxt.min() < 0 or nxt.max() >= n_nodes or start.min() < 0
+                     or start.max() >= n_nodes):
+        raise ValidationError(f"controller node indices outside [0, {n_nodes})")
+    check_exact_size(model, n_nodes, horizon)
+    t = tables or _Tables(model)
+    if horizon is None:
+        dense = _dense_is_cheaper(model, n_nodes, gamma)
+        sweeps = VI_MAX_SWEEPS
+    else:
+        dense = False
+        sweeps = int(horizon)
+    values, converged = _batch_values(t.T, t.Ot, t.R, t.b0, t.split, t.mult, action, nxt, start,
+                                      gamma, sweeps, horizon is None, dense, VI_TOL)
+    if not converged.all():  # pragma: no cover - needs a discount within ~1e-6 of 1
+        raise ValidationError(
+            f"the infinite-horizon value iteration did not converge in {VI_MAX_SWEEPS} sweeps "
+            f"(discount {gamma}); give a horizon instead")
+    return values
+
+
+def _dense_is_cheaper(model: TabularModel, n_nodes: int, gamma: float) -> bool:
+    """Whether a dense LU solve beats value iteration (estimated flops) for the infinite horizon."""
+    s_count = model.n_states
+    qj = n_nodes**model.n_agents
+    n = s_count * qj
+    if n > DENSE_MAX:
+        return False
+    if gamma <= 0.0:
+        return False
+    sweeps = math.log(VI_TOL * (1.0 - gamma)) / math.log(gamma)
+    vi = sweeps * qj * s_count * (math.prod(model.n_obs) + s_count)
+    return n**3 / 3 <= vi
+
+
 def exact_scorer(model: TabularModel, discount: float | None = None, horizon: int | None = None):
-    """A G-DICE scorer: the exact value of every sample of a batch."""
+    """A G-DICE scorer: the exact value of every sample of a batch (one numba call)."""
+    tables = _Tables(model)
 
     def score(batch: SampleBatch, iteration: int) -> np.ndarray:
-        return np.array([exact_value(model, batch.take(i), discount, horizon)
-                         for i in range(len(batch))])
+        return exact_values(model, batch, discount, horizon, tables)
 
     return score
+
+
+@njit(cache=True)
+def _joint_tables(T, Ot, split, mult, action, nxt, start, i):
+    """Joint action (QJ,), next joint node (QJ, JO) and start joint node of sample i."""
+    n_agents = action.shape[1]
+    n_nodes = action.shape[2]
+    qj = n_nodes**n_agents
+    jo_count = split.shape[0]
+    ja = np.zeros(qj, dtype=np.int64)
+    qn = np.zeros((qj, jo_count), dtype=np.int64)
+    node = np.zeros(n_agents, dtype=np.int64)
+    for q in range(qj):
+        rest = q
+        for k in range(n_agents - 1, -1, -1):  # last agent fastest, as np.ravel_multi_index
+            node[k] = rest % n_nodes
+            rest //= n_nodes
+        a = 0
+        for k in range(n_agents):
+            a += action[i, k, node[k]] * mult[k]
+        ja[q] = a
+        for o in range(jo_count):
+            q2 = 0
+            for k in range(n_agents):
+                q2 = q2 * n_nodes + nxt[i, k, node[k], split[o, k]]
+            qn[q, o] = q2
+    q0 = 0
+    for k in range(n_agents):
+        q0 = q0 * n_nodes + start[i, k]
+    return ja, qn, q0
+
+
+@njit(cache=True, inline="always")
+def _sweep(T, Ot, R, ja, qn, v, u, out, gamma):
+    """out = R + gamma P v for one sample (v, out: (QJ, S); u: (S,) scratch)."""
+    qj = qn.shape[0]
+    jo_count = qn.shape[1]
+    s_count = T.shape[0]
+    for q in range(qj):
+        a = ja[q]
+        for s2 in range(s_count):
+            u[s2] = 0.0
+        for o in range(jo_count):
+            q2 = qn[q, o]
+            for s2 in range(s_count):
+                u[s2] += Ot[a, o, s2] * v[q2, s2]
+        for s in range(s_count):
+            acc = 0.0
+            for s2 in range(s_count):
+                acc += T[s, a, s2] * u[s2]
+            out[q, s] = R[s, a] + gamma * acc
+
+
+@njit(cache=True)
+def _dense_solve(T, Ot, R, ja, qn, gamma):
+    """V (QJ, S) from (I - gamma P) V = R by LU with partial pivoting."""
+    qj = qn.shape[0]
+    jo_count = qn.shape[1]
+    s_count = T.shape[0]
+    n = qj * s_count
+    m = np.zeros((n, n))
+    b = np.empty(n)
+    for q in range(qj):
+        a = ja[q]
+        for s in range(s_count):
+            row = q * s_count + s
+            m[row, row] += 1.0
+            b[row] = R[s, a]
+            for s2 in range(s_count):
+                t = T[s, a, s2]
+                if t == 0.0:
+                    continue
+                for o in range(jo_count):
+                    w = t * Ot[a, o, s2]
+                    if w != 0.0:
+                        m[row, qn[q, o] * s_count + s2] -= gamma * w
+    for c in range(n):
+        p = c
+        best = abs(m[c, c])
+        for r in range(c + 1, n):
+            if abs(m[r, c]) > best:
+                best = abs(m[r, c])
+                p = r
+        if p != c:
+            for j in range(n):
+                tmp = m[c, j]
+                m[c, j] = m[p, j]
+                m[p, j] = tmp
+            tmp = b[c]
+            b[c] = b[p]
+            b[p] = tmp
+        piv = m[c, c]
+        for r in range(c + 1, n):
+            f = m[r, c] / piv
+            if f != 0.0:
+                for j in range(c, n):
+                    m[r, j] -= f * m[c, j]
+                b[r] -= f * b[c]
+    x = np.empty(n)
+    for r in range(n - 1, -1, -1):
+        acc = b[r]
+        for j in range(r + 1, n):
+            acc -= m[r, j] * x[j]
+        x[r] = acc / m[r, r]
+    return x.reshape((qj, s_count))
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def _batch_values(T, Ot, R, b0, split, mult, action, nxt, start, gamma, sweeps, infinite, dense,
+                  tol):
+    """Exact value of each sample: ``sweeps`` steps of the horizon, or the infinite-horizon fixed
+    point (dense LU, or value iteration until gamma/(1-gamma) |dV| <= tol max(1, |V|))."""
+    n_samples = action.shape[0]
+    s_count = T.shape[0]
+    values = np.empty(n_samples)
+    converged = np.ones(n_samples, dtype=np.bool_)
+    for i in prange(n_samples):
+        ja, qn, q0 = _joint_tables(T, Ot, split, mult, action, nxt, start, i)
+        qj = qn.shape[0]
+        if infinite and dense:
+            v = _dense_solve(T, Ot, R, ja, qn, gamma)
+        else:
+            v = np.zeros((qj, s_count))
+            w = np.empty((qj, s_count))
+            u = np.empty(s_count)
+            bound = gamma / (1.0 - gamma) if infinite else 0.0
+            ok = not infinite
+            for _ in range(sweeps):
+                _sweep(T, Ot, R, ja, qn, v, u, w, gamma)
+                v, w = w, v
+                if infinite:
+                    delta = 0.0
+                    size = 1.0
+                    for q in range(qj):
+                        for s in range(s_count):
+                            d = abs(v[q, s] - w[q, s])
+                            if d > delta:
+                                delta = d
+                            if abs(v[q, s]) > size:
+                                size = abs(v[q, s])
+                    if bound * delta <= tol * size:
+                        ok = True
+                        break
+            converged[i] = ok
+        acc = 0.0
+        for s in range(s_count):
+            acc += b0[s] * v[q0, s]
+        values[i] = acc
+    return values, converged
