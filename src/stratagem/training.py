@@ -1,10 +1,15 @@
 """Driving G-DICE: the run loop (progress, metrics, checkpoints, Ctrl-C) and ``train``.
 
 ``run_gdice`` drives ``gdice.ask`` / ``gdice.tell`` with any scorer. It appends
-one JSON line per iteration to ``metrics.jsonl``, checkpoints every
-``checkpoint_every`` iterations and at exit (atomically, see
-``stratagem.checkpoint``), and on Ctrl-C (SIGINT) finishes the current
-iteration, checkpoints and raises ``Interrupted``. Because sampling and
+one JSON line per iteration to ``metrics.jsonl``, checkpoints (atomically, see
+``stratagem.checkpoint``) once ``checkpoint_seconds`` of wall time have passed
+since the last one (10 s by default), every ``checkpoint_every`` iterations if
+that is given, and always at the end; on Ctrl-C (SIGINT) it finishes the
+current iteration, checkpoints and raises ``Interrupted``. Metric lines are
+buffered and written just before each checkpoint (and at any exit), so the
+metrics file never runs behind the checkpoint: lines past it, left by a crash,
+are dropped on resume. Writing both every iteration cost about 4 ms, 40% of a
+small iteration. Because sampling and
 simulation streams are indexed by (seed, iteration), a resumed run gives the
 same result as an uninterrupted one.
 
@@ -32,6 +37,7 @@ from stratagem.domains.base import Domain
 from stratagem.engine import FINAL_ITERATION, simulate
 from stratagem.errors import StratagemError
 
+CHECKPOINT_SECONDS = 10.0  # default wall time between checkpoints of run_gdice and train
 
 class Interrupted(StratagemError):
     """The run was stopped by Ctrl-C after a checkpoint; it can be resumed."""
@@ -84,19 +90,28 @@ def run_gdice(
     config: gdice.GDiceConfig,
     *,
     run_dir: Path | None = None,
-    checkpoint_every: int = 1,
+    checkpoint_every: int | None = None,
+    checkpoint_seconds: float | None = CHECKPOINT_SECONDS,
     progress: bool = True,
     label: str = "G-DICE",
     extra: dict | None = None,
     on_iteration: Callable[[gdice.GDiceState], None] | None = None,
 ) -> gdice.GDiceState:
-    """Iterate until ``config.iterations`` are done; returns the final state."""
+    """Iterate until ``config.iterations`` are done; returns the final state.
+
+    A checkpoint is written when ``checkpoint_seconds`` have passed since the last
+    one, or the iteration count is a multiple of ``checkpoint_every``, whichever
+    comes first (``None`` turns either rule off), and always at the end or on Ctrl-C.
+    """
+    _check_checkpoint_policy(checkpoint_every, checkpoint_seconds)
     metrics = None
+    pending: list[str] = []  # metric lines not yet written
     if run_dir is not None:
         run_dir = Path(run_dir)
         metrics = open(run_dir / "metrics.jsonl", "a")
         _truncate_metrics(run_dir / "metrics.jsonl", state.iteration)
     bar = _Progress(label, config.iterations, state.iteration, enabled=progress)
+    last_save = time.monotonic()
     try:
         with _sigint_flag() as flag, bar:
             while state.iteration < config.iterations:
@@ -106,16 +121,19 @@ def run_gdice(
                 state = gdice.tell(state, config, batch, values, seconds=time.perf_counter() - t0)
                 row = state.history[-1]
                 if metrics is not None:
-                    metrics.write(json.dumps(row) + "\n")
-                    metrics.flush()
+                    pending.append(json.dumps(row) + "\n")
                 bar.update(row)
                 if on_iteration is not None:
                     on_iteration(state)
                 last = state.iteration >= config.iterations
                 stop = flag["stop"]  # read once: a Ctrl-C from here on waits for the next round
-                if run_dir is not None and (last or stop
-                                            or state.iteration % checkpoint_every == 0):
+                due = ((checkpoint_every is not None and state.iteration % checkpoint_every == 0)
+                       or (checkpoint_seconds is not None
+                           and time.monotonic() - last_save >= checkpoint_seconds))
+                if run_dir is not None and (last or stop or due):
+                    _write_lines(metrics, pending)  # metrics first: never behind the checkpoint
                     save_state(run_dir, state, extra)
+                    last_save = time.monotonic()
                 if stop and not last:
                     where = f" --resume {run_dir}" if run_dir is not None else ""
                     raise Interrupted(
@@ -126,8 +144,29 @@ def run_gdice(
                     )
     finally:
         if metrics is not None:
+            _write_lines(metrics, pending)  # lines past the checkpoint go on a resume
             metrics.close()
     return state
+
+
+def _check_checkpoint_policy(every: int | None, seconds: float | None) -> None:
+    """Refuse a checkpoint interval that is not a positive count or a non-negative time."""
+    if every is not None and (isinstance(every, bool) or not isinstance(every, int | np.integer)
+                              or every < 1):
+        raise StratagemError(f"checkpoint_every must be a positive integer or None, got {every!r}")
+    if seconds is not None and (isinstance(seconds, bool)
+                                or not isinstance(seconds, int | float | np.integer | np.floating)
+                                or not seconds >= 0 or seconds == float("inf")):
+        raise StratagemError(
+            f"checkpoint_seconds must be a finite number of seconds >= 0 or None, got {seconds!r}")
+
+
+def _write_lines(f, pending: list[str]) -> None:
+    """Append the buffered metric lines to ``f`` in one write and flush it."""
+    if pending:
+        f.write("".join(pending))
+        f.flush()
+        pending.clear()
 
 
 def _truncate_metrics(path: Path, iteration: int) -> None:
@@ -238,7 +277,8 @@ def train(
     prior: ControllerDistribution | None = None,
     run_dir: Path | None = None,
     resume: bool = False,
-    checkpoint_every: int = 1,
+    checkpoint_every: int | None = None,
+    checkpoint_seconds: float | None = CHECKPOINT_SECONDS,
     progress: bool = False,
     backend=None,
     label: str | None = None,
@@ -266,7 +306,7 @@ def train(
                            domain.action_mask(), domain.obs_counts(), prior=prior)
     t0 = time.perf_counter()
     state = run_gdice(scorer, state, config, run_dir=run_dir, checkpoint_every=checkpoint_every,
-                      progress=progress, label=label or f"G-DICE {domain.name}")
+                      checkpoint_seconds=checkpoint_seconds, progress=progress, label=label or f"G-DICE {domain.name}")
     seconds = time.perf_counter() - t0
     domains = final_domains or [domain]
     best, chosen = _select(state, domains, config, backend)

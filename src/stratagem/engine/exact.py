@@ -140,6 +140,7 @@ class _Tables:
         self.Ot = np.ascontiguousarray(np.transpose(model.O, (0, 2, 1)), dtype=np.float64)  # (JA, JO, S)
         self.R = np.ascontiguousarray(model.R, dtype=np.float64)  # (S, JA)
         self.b0 = np.ascontiguousarray(model.b0, dtype=np.float64)  # (S,)
+        self.Ot_nz = np.ascontiguousarray(self.Ot.max(axis=2) > 0)  # (JA, JO) can o occur
         self.split = np.ascontiguousarray(model.split_joint_obs(), dtype=np.int64)  # (JO, n)
         n = model.n_agents
         mult = np.ones(n, dtype=np.int64)
@@ -185,13 +186,14 @@ def exact_values(
     check_exact_size(model, n_nodes, horizon)
     t = tables or _Tables(model)
     if horizon is None:
-        dense = _dense_is_cheaper(model, n_nodes, gamma)
+        dense_max = _dense_limit(model, n_nodes, gamma)
         sweeps = VI_MAX_SWEEPS
     else:
-        dense = False
+        dense_max = 0
         sweeps = int(horizon)
-    values, converged = _batch_values(t.T, t.Ot, t.R, t.b0, t.split, t.mult, action, nxt, start,
-                                      gamma, sweeps, horizon is None, dense, VI_TOL)
+    values, converged = _batch_values(t.T, t.Ot, t.Ot_nz, t.R, t.b0, t.split, t.mult, action,
+                                      nxt, start, gamma, sweeps, horizon is None, dense_max,
+                                      VI_TOL)
     if not converged.all():  # pragma: no cover - needs a discount within ~1e-6 of 1
         raise ValidationError(
             f"the infinite-horizon value iteration did not converge in {VI_MAX_SWEEPS} sweeps "
@@ -199,18 +201,18 @@ def exact_values(
     return values
 
 
-def _dense_is_cheaper(model: TabularModel, n_nodes: int, gamma: float) -> bool:
-    """Whether a dense LU solve beats value iteration (estimated flops) for the infinite horizon."""
-    s_count = model.n_states
-    qj = n_nodes**model.n_agents
-    n = s_count * qj
-    if n > DENSE_MAX:
-        return False
+def _dense_limit(model: TabularModel, n_nodes: int, gamma: float) -> int:
+    """Chains of up to this many (state, reached joint node) pairs are solved by dense LU.
+
+    LU costs n^3 / 3; value iteration to ``VI_TOL`` about log(VI_TOL (1 - gamma)) /
+    log(gamma) sweeps of n (JO + S) each, so LU wins while n^2 stays below about
+    3 sweeps (JO + S); never past ``DENSE_MAX`` (its n^2 matrix is per thread).
+    """
     if gamma <= 0.0:
-        return False
+        return 0
     sweeps = math.log(VI_TOL * (1.0 - gamma)) / math.log(gamma)
-    vi = sweeps * qj * s_count * (math.prod(model.n_obs) + s_count)
-    return n**3 / 3 <= vi
+    n = math.sqrt(3.0 * sweeps * (math.prod(model.n_obs) + model.n_states))
+    return int(min(DENSE_MAX, n))
 
 
 def exact_scorer(model: TabularModel, discount: float | None = None, horizon: int | None = None):
@@ -224,16 +226,35 @@ def exact_scorer(model: TabularModel, discount: float | None = None, horizon: in
 
 
 @njit(cache=True)
-def _joint_tables(T, Ot, split, mult, action, nxt, start, i):
-    """Joint action (QJ,), next joint node (QJ, JO) and start joint node of sample i."""
+def _reachable_chain(Ot_nz, split, mult, action, nxt, start, i):
+    """The joint nodes of sample i reachable from its start node, found breadth first.
+
+    Returns ja (m,) the joint action of each reached node (the start node first), and
+    the chain's edges in CSR form: edges of node r are ptr[r]..ptr[r+1]-1, each a joint
+    observation ``obs[e]`` (one that can occur under ja[r]) and the reached index
+    ``dest[e]`` of the next joint node. Unreached joint nodes never affect the value.
+    """
     n_agents = action.shape[1]
     n_nodes = action.shape[2]
     qj = n_nodes**n_agents
     jo_count = split.shape[0]
-    ja = np.zeros(qj, dtype=np.int64)
-    qn = np.zeros((qj, jo_count), dtype=np.int64)
+    index = np.full(qj, -1, dtype=np.int64)
+    order = np.empty(min(qj, 1 << 20), dtype=np.int64)
     node = np.zeros(n_agents, dtype=np.int64)
-    for q in range(qj):
+    q0 = 0
+    for k in range(n_agents):
+        q0 = q0 * n_nodes + start[i, k]
+    index[q0] = 0
+    order[0] = q0
+    m = 1
+    ja = np.empty(order.shape[0], dtype=np.int64)
+    ptr = np.zeros(order.shape[0] + 1, dtype=np.int64)
+    obs = np.empty(16, dtype=np.int64)
+    dest = np.empty(16, dtype=np.int64)
+    n_edges = 0
+    head = 0
+    while head < m:
+        q = order[head]
         rest = q
         for k in range(n_agents - 1, -1, -1):  # last agent fastest, as np.ravel_multi_index
             node[k] = rest % n_nodes
@@ -241,62 +262,84 @@ def _joint_tables(T, Ot, split, mult, action, nxt, start, i):
         a = 0
         for k in range(n_agents):
             a += action[i, k, node[k]] * mult[k]
-        ja[q] = a
+        ja[head] = a
         for o in range(jo_count):
+            if not Ot_nz[a, o]:
+                continue
             q2 = 0
             for k in range(n_agents):
                 q2 = q2 * n_nodes + nxt[i, k, node[k], split[o, k]]
-            qn[q, o] = q2
-    q0 = 0
-    for k in range(n_agents):
-        q0 = q0 * n_nodes + start[i, k]
-    return ja, qn, q0
+            if index[q2] < 0:
+                if m == order.shape[0]:  # grow the queue (only past 2**20 joint nodes)
+                    bigger = np.empty(min(qj, 2 * m), dtype=np.int64)
+                    bigger[:m] = order
+                    order = bigger
+                    ja2 = np.empty(bigger.shape[0], dtype=np.int64)
+                    ja2[:m] = ja[:m]
+                    ja = ja2
+                    ptr2 = np.zeros(bigger.shape[0] + 1, dtype=np.int64)
+                    ptr2[:m + 1] = ptr[:m + 1]
+                    ptr = ptr2
+                index[q2] = m
+                order[m] = q2
+                m += 1
+            if n_edges == obs.shape[0]:
+                obs2 = np.empty(2 * n_edges, dtype=np.int64)
+                dest2 = np.empty(2 * n_edges, dtype=np.int64)
+                obs2[:n_edges] = obs
+                dest2[:n_edges] = dest
+                obs = obs2
+                dest = dest2
+            obs[n_edges] = o
+            dest[n_edges] = index[q2]
+            n_edges += 1
+        head += 1
+        ptr[head] = n_edges
+    return ja[:m], ptr[:m + 1], obs[:n_edges], dest[:n_edges]
 
 
 @njit(cache=True, inline="always")
-def _sweep(T, Ot, R, ja, qn, v, u, out, gamma):
-    """out = R + gamma P v for one sample (v, out: (QJ, S); u: (S,) scratch)."""
-    qj = qn.shape[0]
-    jo_count = qn.shape[1]
+def _sweep(T, Ot, R, ja, ptr, obs, dest, v, u, out, gamma):
+    """out = R + gamma P v over the reached chain (v, out: (m, S); u: (S,) scratch)."""
     s_count = T.shape[0]
-    for q in range(qj):
-        a = ja[q]
+    for r in range(ja.shape[0]):
+        a = ja[r]
         for s2 in range(s_count):
             u[s2] = 0.0
-        for o in range(jo_count):
-            q2 = qn[q, o]
+        for e in range(ptr[r], ptr[r + 1]):
+            o = obs[e]
+            r2 = dest[e]
             for s2 in range(s_count):
-                u[s2] += Ot[a, o, s2] * v[q2, s2]
+                u[s2] += Ot[a, o, s2] * v[r2, s2]
         for s in range(s_count):
             acc = 0.0
             for s2 in range(s_count):
                 acc += T[s, a, s2] * u[s2]
-            out[q, s] = R[s, a] + gamma * acc
+            out[r, s] = R[s, a] + gamma * acc
 
 
 @njit(cache=True)
-def _dense_solve(T, Ot, R, ja, qn, gamma):
-    """V (QJ, S) from (I - gamma P) V = R by LU with partial pivoting."""
-    qj = qn.shape[0]
-    jo_count = qn.shape[1]
+def _dense_solve(T, Ot, R, ja, ptr, obs, dest, gamma):
+    """V (m, S) from (I - gamma P) V = R by LU with partial pivoting."""
+    m_count = ja.shape[0]
     s_count = T.shape[0]
-    n = qj * s_count
+    n = m_count * s_count
     m = np.zeros((n, n))
     b = np.empty(n)
-    for q in range(qj):
-        a = ja[q]
+    for r in range(m_count):
+        a = ja[r]
         for s in range(s_count):
-            row = q * s_count + s
+            row = r * s_count + s
             m[row, row] += 1.0
             b[row] = R[s, a]
             for s2 in range(s_count):
                 t = T[s, a, s2]
                 if t == 0.0:
                     continue
-                for o in range(jo_count):
-                    w = t * Ot[a, o, s2]
+                for e in range(ptr[r], ptr[r + 1]):
+                    w = t * Ot[a, obs[e], s2]
                     if w != 0.0:
-                        m[row, qn[q, o] * s_count + s2] -= gamma * w
+                        m[row, dest[e] * s_count + s2] -= gamma * w
     for c in range(n):
         p = c
         best = abs(m[c, c])
@@ -325,48 +368,49 @@ def _dense_solve(T, Ot, R, ja, qn, gamma):
         for j in range(r + 1, n):
             acc -= m[r, j] * x[j]
         x[r] = acc / m[r, r]
-    return x.reshape((qj, s_count))
+    return x.reshape((m_count, s_count))
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def _batch_values(T, Ot, R, b0, split, mult, action, nxt, start, gamma, sweeps, infinite, dense,
-                  tol):
+def _batch_values(T, Ot, Ot_nz, R, b0, split, mult, action, nxt, start, gamma, sweeps, infinite,
+                  dense_max, tol):
     """Exact value of each sample: ``sweeps`` steps of the horizon, or the infinite-horizon fixed
-    point (dense LU, or value iteration until gamma/(1-gamma) |dV| <= tol max(1, |V|))."""
+    point (dense LU up to ``dense_max`` pairs, else value iteration until
+    gamma/(1-gamma) |dV| <= tol max(1, |V|), at most ``sweeps`` sweeps)."""
     n_samples = action.shape[0]
     s_count = T.shape[0]
     values = np.empty(n_samples)
     converged = np.ones(n_samples, dtype=np.bool_)
     for i in prange(n_samples):
-        ja, qn, q0 = _joint_tables(T, Ot, split, mult, action, nxt, start, i)
-        qj = qn.shape[0]
-        if infinite and dense:
-            v = _dense_solve(T, Ot, R, ja, qn, gamma)
+        ja, ptr, obs, dest = _reachable_chain(Ot_nz, split, mult, action, nxt, start, i)
+        m = ja.shape[0]
+        if infinite and m * s_count <= dense_max:
+            v = _dense_solve(T, Ot, R, ja, ptr, obs, dest, gamma)
         else:
-            v = np.zeros((qj, s_count))
-            w = np.empty((qj, s_count))
+            v = np.zeros((m, s_count))
+            w = np.empty((m, s_count))
             u = np.empty(s_count)
             bound = gamma / (1.0 - gamma) if infinite else 0.0
             ok = not infinite
             for _ in range(sweeps):
-                _sweep(T, Ot, R, ja, qn, v, u, w, gamma)
+                _sweep(T, Ot, R, ja, ptr, obs, dest, v, u, w, gamma)
                 v, w = w, v
                 if infinite:
                     delta = 0.0
                     size = 1.0
-                    for q in range(qj):
+                    for r in range(m):
                         for s in range(s_count):
-                            d = abs(v[q, s] - w[q, s])
+                            d = abs(v[r, s] - w[r, s])
                             if d > delta:
                                 delta = d
-                            if abs(v[q, s]) > size:
-                                size = abs(v[q, s])
+                            if abs(v[r, s]) > size:
+                                size = abs(v[r, s])
                     if bound * delta <= tol * size:
                         ok = True
                         break
             converged[i] = ok
         acc = 0.0
         for s in range(s_count):
-            acc += b0[s] * v[q0, s]
+            acc += b0[s] * v[0, s]
         values[i] = acc
     return values, converged
