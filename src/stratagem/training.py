@@ -306,7 +306,8 @@ def train(
                            domain.action_mask(), domain.obs_counts(), prior=prior)
     t0 = time.perf_counter()
     state = run_gdice(scorer, state, config, run_dir=run_dir, checkpoint_every=checkpoint_every,
-                      checkpoint_seconds=checkpoint_seconds, progress=progress, label=label or f"G-DICE {domain.name}")
+                      checkpoint_seconds=checkpoint_seconds, progress=progress,
+                      label=label or f"G-DICE {domain.name}")
     seconds = time.perf_counter() - t0
     domains = final_domains or [domain]
     best, chosen = _select(state, domains, config, backend)
