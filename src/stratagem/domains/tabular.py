@@ -170,10 +170,11 @@ def step(params, state, actions, started, obs, done, rng):
     ja = 0
     for k in range(actions.shape[0]):
         ja += actions[k] * mult[k]
-    s = state[0]
+    ja = np.uintp(ja)  # unsigned indices: numba adds no negative-index wrap-around
+    s = np.uintp(state[0])
     reward = rewards[s, ja]
-    s_next = categorical_cdf(rng, t_cdf[s, ja])
-    jo = categorical_cdf(rng, o_cdf[ja, s_next])
+    s_next = np.uintp(categorical_cdf(rng, t_cdf[s, ja]))
+    jo = np.uintp(categorical_cdf(rng, o_cdf[ja, s_next]))
     for k in range(actions.shape[0]):
         obs[k] = split[jo, k]
         done[k] = True

@@ -19,6 +19,14 @@ loop that takes the policy as a function argument makes numba refuse to cache
 the kernels ("uses dynamic globals", probed with numba 0.68), and a loop with
 flags for each case puts branches in the hot path. Change all three together.
 
+Table indices read from arrays (nodes, observations) are cast to ``np.uintp``
+before indexing: numba then skips the negative-index wrap-around it adds for
+signed integers, which sits on the step loop's chain of dependent loads (every
+index is in range: ``simulate`` checks the tables). Measured with 1 thread, CPU
+time, 100 random 3-node controllers x 200 episodes x 100 steps: Dec-Tiger 31 ->
+33 M steps/s, recycling 47 -> 56 M, broadcast channel 51 -> 60 M (with the same
+cast in ``domains.tabular.step``); the same numbers for the same seed.
+
 ``error_model="numpy"`` drops numba's Python-style zero-division checks from the
 hot loop (measured on Dec-Tiger: 13 -> 22 M steps/s on one thread); a domain's
 ``step`` compiled with ``inline="always"`` gains again (22 -> 25 M, 43 -> 58 M on
@@ -52,6 +60,7 @@ def evaluate(params, action, nxt, start, n_episodes, horizon, discount, seed, it
     for j in prange(total):
         i = j // n_episodes
         e = j - i * n_episodes
+        ui = np.uintp(i)  # unsigned indices: no negative-index wrap-around in the step loop
         rng = np.empty(1, dtype=np.uint64)
         rng[0] = stream_key(seed, iteration, 0 if crn else offset + i, e)
         state = make_state(params)
@@ -76,8 +85,9 @@ def evaluate(params, action, nxt, start, n_episodes, horizon, discount, seed, it
                 break
             for k in range(n_agents):
                 if done[k]:
-                    node[k] = nxt[i, k, node[k], obs[k]]
-                    act[k] = action[i, k, node[k]]
+                    nk = nxt[ui, k, np.uintp(node[k]), np.uintp(obs[k])]
+                    node[k] = nk
+                    act[k] = action[ui, k, np.uintp(nk)]
                     started[k] = True
                 else:
                     started[k] = False
@@ -125,8 +135,9 @@ def evaluate_stochastic(params, action_cdf, next_cdf, start_cdf, n_episodes, hor
                 break
             for k in range(n_agents):
                 if done[k]:
-                    node[k] = categorical_cdf(rng, next_cdf[k, node[k], obs[k]])
-                    act[k] = categorical_cdf(rng, action_cdf[k, node[k]])
+                    nk = categorical_cdf(rng, next_cdf[k, np.uintp(node[k]), np.uintp(obs[k])])
+                    node[k] = nk
+                    act[k] = categorical_cdf(rng, action_cdf[k, np.uintp(nk)])
                     started[k] = True
                 else:
                     started[k] = False
@@ -179,8 +190,9 @@ def trace(params, action, nxt, start, horizon, discount, seed, iteration, episod
             break
         for k in range(n_agents):
             if done[k]:
-                node[k] = nxt[k, node[k], obs[k]]
-                act[k] = action[k, node[k]]
+                nk = nxt[k, np.uintp(node[k]), np.uintp(obs[k])]
+                node[k] = nk
+                act[k] = action[k, np.uintp(nk)]
                 started[k] = True
             else:
                 started[k] = False
