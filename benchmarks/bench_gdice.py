@@ -7,9 +7,11 @@ scorer this runs ``ITERATIONS`` iterations of ``training.run_gdice`` into a
 temporary run directory (metrics and checkpoints as a real run writes them, with
 the default checkpoint policy) after one warm-up iteration, and prints
 
-- seconds per iteration (median and mean over the iterations),
+- seconds per iteration (median over the iterations, and the run's mean including
+  the checkpoint always written at its end),
 - the share of the iteration spent outside the scorer (sampling, the update,
-  metrics, checkpoints), the "overhead",
+  metrics, checkpoints), the "overhead": the median over iterations, and over the
+  whole run including its final checkpoint ("all"),
 - for Monte Carlo, primitive steps simulated per second of scoring,
 - the old exact scorer for comparison (scipy, one controller at a time, as it was
   before issue 14),
@@ -67,21 +69,25 @@ def old_exact_scorer(model, discount, horizon):
 
 
 class Timed:
-    """A scorer wrapper that adds up the seconds spent inside the scorer."""
+    """A scorer wrapper that records the seconds spent inside the scorer, per call."""
 
     def __init__(self, scorer):
-        self.scorer, self.seconds, self.calls = scorer, 0.0, 0
+        self.scorer, self.seconds = scorer, []
 
     def __call__(self, batch, iteration):
         t0 = time.perf_counter()
         out = self.scorer(batch, iteration)
-        self.seconds += time.perf_counter() - t0
-        self.calls += 1
+        self.seconds.append(time.perf_counter() - t0)
         return out
 
 
 def time_run(scorer, domain, iterations: int, seed: int = 0) -> dict:
-    """Run ``iterations`` G-DICE iterations (after one untimed warm-up); the figures."""
+    """Run ``iterations`` G-DICE iterations (after one untimed warm-up); the figures.
+
+    An iteration's time runs from the end of the previous one (``on_iteration``) to
+    its own end, so it holds sampling, scoring, the update, metrics and any
+    checkpoint written in between; its overhead is that time less the scorer's.
+    """
     config = gdice.GDiceConfig(n_nodes=N_NODES, n_samples=N_SAMPLES, n_episodes=N_EPISODES,
                                iterations=iterations + 1, seed=seed)
     state = gdice.init(config, domain.n_agents, domain.n_actions, domain.n_obs,
@@ -91,19 +97,22 @@ def time_run(scorer, domain, iterations: int, seed: int = 0) -> dict:
         state = run_gdice(scorer, state, warm, run_dir=Path(tmp), progress=False)
         timed = Timed(scorer)
         per_iteration = []
-        t_start = time.perf_counter()
+        marks = [time.perf_counter()]
+        t_start = marks[0]
 
-        def tick(_state, marks=[t_start]):  # noqa: B006 - the running mark
+        def tick(_state):
             now = time.perf_counter()
             per_iteration.append(now - marks[0])
             marks[0] = now
 
         state = run_gdice(timed, state, config, run_dir=Path(tmp), progress=False,
                           on_iteration=tick)
-        total = time.perf_counter() - t_start
+        total = time.perf_counter() - t_start  # with the final checkpoint
+    overheads = [1.0 - sc / it for sc, it in zip(timed.seconds, per_iteration, strict=True)]
     return {"median": statistics.median(per_iteration), "mean": total / iterations,
-            "score": timed.seconds / iterations, "overhead": 1.0 - timed.seconds / total,
-            "best": state.best_value}
+            "score": statistics.median(timed.seconds),
+            "overhead": statistics.median(overheads),
+            "overhead_all": 1.0 - sum(timed.seconds) / total, "best": state.best_value}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,8 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"port: {PORT_SECONDS} s per iteration is the figure RECORDED in issue 14 for the "
           f"public Python G-DICE port (numpy, 2 processes), not a run made here\n")
     missed = []
-    header = (f"{'problem':18s} {'scorer':14s} {'s/iter (med)':>12s} {'s/iter (mean)':>13s} "
-              f"{'overhead':>9s} {'steps/s':>10s} {'x port':>8s}")
+    header = (f"{'problem':18s} {'scorer':14s} {'s/iter (med)':>12s} {'(mean, all)':>13s} "
+              f"{'overhead (med)':>14s} {'(all)':>7s} {'steps/s':>10s} {'x port':>8s}")
     print(header)
     for name in PROBLEMS:
         model = load_dpomdp(problem_path(name))
@@ -146,8 +155,8 @@ def main(argv: list[str] | None = None) -> int:
             steps = (f"{N_SAMPLES * N_EPISODES * HORIZON / r['score'] / 1e6:8.1f} M"
                      if label == "monte carlo" else f"{'-':>10s}")
             print(f"{name:18s} {label:14s} {r['median'] * 1e3:9.2f} ms {r['mean'] * 1e3:10.2f} ms "
-                  f"{r['overhead'] * 100:8.1f}% {steps} {PORT_SECONDS / r['median']:7.0f}x",
-                  flush=True)
+                  f"{r['overhead'] * 100:13.1f}% {r['overhead_all'] * 100:6.1f}% {steps} "
+                  f"{PORT_SECONDS / r['median']:7.0f}x", flush=True)
         mc, ex, old = figures["monte carlo"], figures["exact"], figures["exact (old)"]
         speedup = mc["median"] / ex["median"]
         print(f"{'':18s} exact vs monte carlo {speedup:.1f}x (target >= {TARGET_EXACT_SPEEDUP:.0f}x"

@@ -158,3 +158,22 @@ def test_bad_batches_and_settings_are_clear_errors():
     with pytest.raises(ValidationError, match="agents"):
         exact_values(model, SampleBatch(batch.action[:, :1], batch.next[:, :1],
                                         batch.start[:, :1]), 0.9, 5)
+
+
+def test_repeated_controllers_are_valued_once_with_the_same_numbers(monkeypatch):
+    model = load_problem("recycling")
+    base = batch_for(model, 3, 5, seed=9)
+    pick = np.array([0, 1, 0, 2, 2, 2, 3, 4, 0, 1, 4, 3])
+    batch = SampleBatch(base.action[pick], base.next[pick], base.start[pick])
+    seen = []
+    real = exact._batch_values
+
+    def spy(*args):
+        seen.append(len(args[7]))  # the action tables handed to the kernel
+        return real(*args)
+
+    monkeypatch.setattr(exact, "_batch_values", spy)
+    got = exact_values(model, batch, 0.9, 25)
+    assert seen == [5]
+    assert np.array_equal(got, exact_values(model, base, 0.9, 25)[pick])
+    assert_close(got, reference(model, batch, 0.9, 25))

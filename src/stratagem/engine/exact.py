@@ -39,6 +39,7 @@ MAX_JOINT_NEXT = 2**24  # (joint node, joint observation) entries of one sample'
 DENSE_MAX = 1024  # largest (state, joint node) chain the batched scorer solves by dense LU
 VI_TOL = 1e-12  # relative error bound at which infinite-horizon value iteration stops
 VI_MAX_SWEEPS = 10_000_000  # value-iteration sweeps beyond which the batched scorer gives up
+DEDUP_MIN = 8  # batches of at least this many samples are valued once per distinct controller
 
 
 def _chain(model: TabularModel, action: np.ndarray, nxt: np.ndarray):
@@ -185,6 +186,20 @@ def exact_values(
         raise ValidationError(f"controller node indices outside [0, {n_nodes})")
     check_exact_size(model, n_nodes, horizon)
     t = tables or _Tables(model)
+    if len(action) >= DEDUP_MIN:
+        # G-DICE draws the same controller many times once its distribution narrows:
+        # value each distinct one once (the kernel's numbers per controller are the same)
+        n = len(action)
+        rows = np.ascontiguousarray(np.concatenate(
+            [action.reshape(n, -1), nxt.reshape(n, -1), start], axis=1))
+        keys = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        if first.size < n:
+            action, nxt, start = action[first], nxt[first], start[first]
+        else:
+            inverse = None
+    else:
+        inverse = None
     if horizon is None:
         dense_max = _dense_limit(model, n_nodes, gamma)
         sweeps = VI_MAX_SWEEPS
@@ -198,7 +213,7 @@ def exact_values(
         raise ValidationError(
             f"the infinite-horizon value iteration did not converge in {VI_MAX_SWEEPS} sweeps "
             f"(discount {gamma}); give a horizon instead")
-    return values
+    return values if inverse is None else values[inverse.ravel()]
 
 
 def _dense_limit(model: TabularModel, n_nodes: int, gamma: float) -> int:
