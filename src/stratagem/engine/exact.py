@@ -15,9 +15,14 @@ This is the independent check of the simulator, and a noise-free G-DICE scorer.
 in parallel over the samples: per joint node q and end state s' the sum over
 joint observations is taken first, ``U(q, s') = sum_o O(o | a(q), s') V(s',
 next(q, o))``, then ``V(s, q) = R(s, a(q)) + gamma sum_s' T(s' | s, a(q)) U(q, s')``,
-which costs Q^n S (JO + S) per step of the horizon instead of Q^n S^2 JO. The
-infinite-horizon value is a dense LU solve of ``(I - gamma P) V = R`` where the
-chain is small, and value iteration to a proven 1e-12 relative bound otherwise.
+which costs Q^n S (JO + S) per step of the horizon instead of Q^n S^2 JO, and
+only over the joint nodes reachable from the start node through observations
+that can occur. The infinite-horizon value is a dense LU solve of
+``(I - gamma P) V = R`` where the chain is small, and value iteration to a proven
+1e-12 relative bound otherwise. A controller drawn several times in one batch is
+valued once. Limits: ``MAX_PAIRS`` (state, joint node) pairs and
+``MAX_JOINT_NEXT`` (joint node, joint observation) entries per controller, any
+number of agents within them; past them ``check_exact_size`` says so.
 """
 
 from __future__ import annotations
