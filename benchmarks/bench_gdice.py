@@ -13,6 +13,9 @@ the default checkpoint policy) after one warm-up iteration, and prints
   metrics, checkpoints), the "overhead": the median over iterations, and over the
   whole run including its final checkpoint ("all"),
 - for Monte Carlo, primitive steps simulated per second of scoring,
+- CPU seconds per iteration (all threads of the process, so with 2 threads it
+  includes the time OpenMP workers spin while waiting); with ``--threads 1`` it is
+  the figure least disturbed by other processes on a shared machine,
 - the old exact scorer for comparison (scipy, one controller at a time, as it was
   before issue 14),
 - the ratio against the port's 1.34 s per iteration: a figure RECORDED in issue 14
@@ -99,6 +102,7 @@ def time_run(scorer, domain, iterations: int, seed: int = 0) -> dict:
         per_iteration = []
         marks = [time.perf_counter()]
         t_start = marks[0]
+        cpu_start = time.process_time()
 
         def tick(_state):
             now = time.perf_counter()
@@ -108,11 +112,13 @@ def time_run(scorer, domain, iterations: int, seed: int = 0) -> dict:
         state = run_gdice(timed, state, config, run_dir=Path(tmp), progress=False,
                           on_iteration=tick)
         total = time.perf_counter() - t_start  # with the final checkpoint
+        cpu = time.process_time() - cpu_start
     overheads = [1.0 - sc / it for sc, it in zip(timed.seconds, per_iteration, strict=True)]
     return {"median": statistics.median(per_iteration), "mean": total / iterations,
             "score": statistics.median(timed.seconds),
             "overhead": statistics.median(overheads),
-            "overhead_all": 1.0 - sum(timed.seconds) / total, "best": state.best_value}
+            "overhead_all": 1.0 - sum(timed.seconds) / total, "best": state.best_value,
+            "cpu": cpu / iterations}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
           f"public Python G-DICE port (numpy, 2 processes), not a run made here\n")
     missed = []
     header = (f"{'problem':18s} {'scorer':14s} {'s/iter (med)':>12s} {'(mean, all)':>13s} "
-              f"{'overhead (med)':>14s} {'(all)':>7s} {'steps/s':>10s} {'x port':>8s}")
+              f"{'overhead (med)':>14s} {'(all)':>7s} {'steps/s':>10s} {'x port':>8s} "
+              f"{'CPU s/iter':>11s}")
     print(header)
     for name in PROBLEMS:
         model = load_dpomdp(problem_path(name))
@@ -156,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
                      if label == "monte carlo" else f"{'-':>10s}")
             print(f"{name:18s} {label:14s} {r['median'] * 1e3:9.2f} ms {r['mean'] * 1e3:10.2f} ms "
                   f"{r['overhead'] * 100:13.1f}% {r['overhead_all'] * 100:6.1f}% {steps} "
-                  f"{PORT_SECONDS / r['median']:7.0f}x", flush=True)
+                  f"{PORT_SECONDS / r['median']:7.0f}x {r['cpu'] * 1e3:8.2f} ms", flush=True)
         mc, ex, old = figures["monte carlo"], figures["exact"], figures["exact (old)"]
         speedup = mc["median"] / ex["median"]
         print(f"{'':18s} exact vs monte carlo {speedup:.1f}x (target >= {TARGET_EXACT_SPEEDUP:.0f}x"

@@ -319,23 +319,30 @@ def _reachable_chain(Ot_nz, split, mult, action, nxt, start, i):
 
 
 @njit(cache=True, inline="always")
-def _sweep(T, Ot, R, ja, ptr, obs, dest, v, u, out, gamma):
-    """out = R + gamma P v over the reached chain (v, out: (m, S); u: (S,) scratch)."""
+def _sweep(T, Ot, R, ja, ptr, obs, dest, v, src, u, gamma):
+    """v[1 - src] = R + gamma P v[src] over the reached chain (v: (2, m, S); u: (S,) scratch).
+
+    One buffer and a parity, not two arrays swapped: swapping array variables costs
+    numba reference-count updates every sweep. Sums run in registers (accumulating
+    in u[s2] made the sweep wait on store-to-load forwarding) and indices are
+    unsigned (no negative-index wrap-around code).
+    """
     s_count = T.shape[0]
+    dst = 1 - src
     for r in range(ja.shape[0]):
-        a = ja[r]
+        a = np.uintp(ja[r])
+        lo = ptr[r]
+        hi = ptr[r + 1]
         for s2 in range(s_count):
-            u[s2] = 0.0
-        for e in range(ptr[r], ptr[r + 1]):
-            o = obs[e]
-            r2 = dest[e]
-            for s2 in range(s_count):
-                u[s2] += Ot[a, o, s2] * v[r2, s2]
+            acc = 0.0
+            for e in range(lo, hi):
+                acc += Ot[a, np.uintp(obs[e]), s2] * v[src, np.uintp(dest[e]), s2]
+            u[s2] = acc
         for s in range(s_count):
             acc = 0.0
             for s2 in range(s_count):
                 acc += T[s, a, s2] * u[s2]
-            out[r, s] = R[s, a] + gamma * acc
+            v[dst, r, s] = R[s, a] + gamma * acc
 
 
 @njit(cache=True)
@@ -407,28 +414,29 @@ def _batch_values(T, Ot, Ot_nz, R, b0, split, mult, action, nxt, start, gamma, s
         if infinite and m * s_count <= dense_max:
             v = _dense_solve(T, Ot, R, ja, ptr, obs, dest, gamma)
         else:
-            v = np.zeros((m, s_count))
-            w = np.empty((m, s_count))
+            buf = np.zeros((2, m, s_count))
             u = np.empty(s_count)
             bound = gamma / (1.0 - gamma) if infinite else 0.0
             ok = not infinite
+            src = 0
             for _ in range(sweeps):
-                _sweep(T, Ot, R, ja, ptr, obs, dest, v, u, w, gamma)
-                v, w = w, v
+                _sweep(T, Ot, R, ja, ptr, obs, dest, buf, src, u, gamma)
+                src = 1 - src
                 if infinite:
                     delta = 0.0
                     size = 1.0
                     for r in range(m):
                         for s in range(s_count):
-                            d = abs(v[r, s] - w[r, s])
+                            d = abs(buf[src, r, s] - buf[1 - src, r, s])
                             if d > delta:
                                 delta = d
-                            if abs(v[r, s]) > size:
-                                size = abs(v[r, s])
+                            if abs(buf[src, r, s]) > size:
+                                size = abs(buf[src, r, s])
                     if bound * delta <= tol * size:
                         ok = True
                         break
             converged[i] = ok
+            v = buf[src]
         acc = 0.0
         for s in range(s_count):
             acc += b0[s] * v[0, s]
