@@ -347,7 +347,8 @@ def test_sigint_stops_cleanly_and_resumes(tmp_path):
     run = tmp_path / "long"
     argv = [sys.executable, "-m", "stratagem", "solve", "dectiger", "--nodes", "2",
             "--iterations", "100000", "--samples", "10", "--elites", "2", "--episodes", "10",
-            "--final-episodes", "50", "--out", str(run), "--quiet"]
+            "--final-episodes", "50", "--out", str(run), "--quiet",
+            "--checkpoint-every", "1"]  # metrics lines appear at checkpoints: watch each one
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=_env())
     try:

@@ -91,7 +91,8 @@ def reference(tmp_path_factory) -> tuple[Path, dict]:
 def start_and_stop(run: Path, sig: int) -> subprocess.CompletedProcess:
     """Start the run in a subprocess, send ``sig`` once it has done STOP_AFTER iterations."""
     argv = [sys.executable, "-m", "stratagem", "solve", *SETTINGS, "--iterations",
-            str(ITERATIONS), "--threads", "1", "--out", str(run), "--quiet"]
+            str(ITERATIONS), "--threads", "1", "--out", str(run), "--quiet",
+            "--checkpoint-every", "1"]  # metrics lines appear at checkpoints: watch each one
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=_env())
     try:

@@ -34,6 +34,8 @@ from stratagem.controller import ControllerDistribution
 from stratagem.errors import StratagemError, ValidationError
 from stratagem.gdice import GDiceState
 
+CHECKPOINT_SECONDS = 10.0  # default wall time between checkpoints of run_gdice and train
+
 FORMAT = "stratagem.checkpoint/1"
 _TABLES = ("p_action", "p_next", "p_start", "mask_action", "mask_next", "mask_start")
 _BEST = ("best_action", "best_next", "best_start")

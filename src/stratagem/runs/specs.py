@@ -24,6 +24,7 @@ from dataclasses import MISSING, Field, dataclass, field, fields
 from functools import cache
 from typing import Any
 
+from stratagem.checkpoint import CHECKPOINT_SECONDS
 from stratagem.gdice import GDiceConfig
 
 DEFAULT_HORIZON = 100  # primitive steps per episode for tabular problems
@@ -155,7 +156,10 @@ class Session(Simulation):
                              stored=False)
 
 
-_CHECKPOINT_DOC = "checkpoint every K iterations (always at the end and on Ctrl-C)"
+_CHECKPOINT_DOC = ("also checkpoint every K iterations (default: by time only, see "
+                   "--checkpoint-seconds; always at the end and on Ctrl-C)")
+_CHECKPOINT_SECONDS_DOC = ("checkpoint (and write the buffered metrics lines) when S seconds have "
+                           "passed since the last checkpoint; 0: every iteration")
 _CTF = "capture the flag"
 _CONFIG_DOC = ("domain config file ([ctf] fields, own tactics and team tactics, [switching]; see "
                "docs/cli.md), or a shipped one by name: ctf-default, ctf-custom-tactic "
@@ -178,8 +182,10 @@ class Game:
 class Checkpointed(Session):
     """A run that checkpoints its G-DICE state (and so can be resumed after Ctrl-C)."""
 
-    checkpoint_every: int = opt(1, _CHECKPOINT_DOC, parse="positive_int", metavar="K",
-                                group="run directory")
+    checkpoint_every: int | None = opt(None, _CHECKPOINT_DOC, parse="positive_int", metavar="K",
+                                       group="run directory")
+    checkpoint_seconds: float = opt(CHECKPOINT_SECONDS, _CHECKPOINT_SECONDS_DOC,
+                                    parse="nonneg_float", metavar="S", group="run directory")
     gdice: GDiceConfig | None = opt(None, "the G-DICE settings as one GDiceConfig (Python API; "
                                     "the command line sets its fields one by one)", cli=False,
                                     stored=False)
@@ -208,7 +214,7 @@ class SolveSpec(Checkpointed):
 
     SECTION = "solve"
     GDICE = _GDICE_ALL
-    FREE = ("iterations", "checkpoint_every")  # may differ on resume: same trajectory
+    FREE = ("iterations", "checkpoint_every", "checkpoint_seconds")  # may differ on resume: same trajectory
 
     problem: str | None = opt(None, "a .dpomdp file, or the name of a built-in problem (see "
                               "'stratagem problems')", metavar="FILE", positional=True,
@@ -252,7 +258,7 @@ class TrainSpec(Game, Checkpointed):
 
     SECTION = "train"
     GDICE = _GDICE_ALL
-    FREE = ("iterations", "checkpoint_every", "compare", "name")
+    FREE = ("iterations", "checkpoint_every", "checkpoint_seconds", "compare", "name")
 
     domain: str = opt("ctf", "the game: ctf, capture the flag (the only one; for a tabular "
                       ".dpomdp problem use 'stratagem solve')", metavar="DOMAIN", stored=False)
@@ -271,7 +277,7 @@ class FuseSpec(Prior, Game, Checkpointed):
 
     SECTION = "fuse"
     GDICE = tuple(k for k in _GDICE_ALL if k != "n_nodes")  # the stratagems set the nodes
-    FREE = ("iterations", "checkpoint_every", "compare", "name")
+    FREE = ("iterations", "checkpoint_every", "checkpoint_seconds", "compare", "name")
 
     name: str | None = opt(None, "the fused controller's name (default C(w) for known, "
                            "C(w-hat) for sampled)", metavar="NAME")

@@ -172,7 +172,8 @@ def solve(given: Mapping[str, Any] | SolveSpec, say: Callable[[str], None] | Non
 
         return training.train(domain, config, scorer=scorer, run_dir=run.path,
                               resume=run.resumed,
-                              checkpoint_every=int(settings["checkpoint_every"]),
+                              checkpoint_every=settings.get("checkpoint_every"),
+                              checkpoint_seconds=float(settings["checkpoint_seconds"]),
                               progress=progress, label=f"G-DICE {model.name}", backend=backend)
 
     header = (f"{model.name}: {model.n_agents} agents, {model.n_states} states; horizon "

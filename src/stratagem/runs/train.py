@@ -65,7 +65,8 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
         from stratagem import training
 
         result = training.train(domain, config, run_dir=run.path, resume=run.resumed,
-                                checkpoint_every=int(settings["checkpoint_every"]),
+                                checkpoint_every=settings.get("checkpoint_every"),
+                              checkpoint_seconds=float(settings["checkpoint_seconds"]),
                                 progress=progress, backend=backend,
                                 label=f"G-DICE {name} vs {opponent}")
         compare = (ctf.baselines(domain, config, result.value, result.stderr, backend)
