@@ -81,6 +81,7 @@ class RayBackend:
         self._cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self.chunks = chunks or self._cpus
         self._task = ray.remote(max_retries=max_retries, retry_exceptions=False)(_chunk_task)
+        self._max_retries = max_retries
 
     def simulate(self, domain: Domain, batch: SampleBatch, n_episodes: int, seed: int,
                  iteration: int, crn: bool) -> SimResult:
@@ -97,6 +98,11 @@ class RayBackend:
         parts = ray.get(refs)
         return SimResult(np.concatenate([p[0] for p in parts]),
                          np.concatenate([p[1] for p in parts]))
+
+    def run_tasks(self, fn, args: list[tuple]) -> list:
+        """``fn(*a)`` for every ``a`` of ``args`` as Ray tasks (retried like chunks), in order."""
+        task = self._ray.remote(max_retries=self._max_retries, retry_exceptions=False)(fn)
+        return self._ray.get([task.remote(*a) for a in args])
 
     def shutdown(self) -> None:
         """Stop the local Ray runtime started by this backend."""

@@ -14,6 +14,7 @@ import numpy as np
 
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.domains.base import Domain
+from stratagem.domains.python import PythonDomain
 from stratagem.engine.kernel import kernels_for
 from stratagem.errors import ValidationError
 
@@ -94,6 +95,9 @@ def simulate(
     if n_episodes < 1:
         raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
     _check_size(len(batch), n_episodes)
+    if isinstance(domain, PythonDomain):  # a Python simulator: worker processes or Ray tasks
+        from stratagem.engine import pool
+        return pool.simulate(domain, batch, n_episodes, seed, iteration, crn, backend)
     if backend is not None:
         return backend.simulate(domain, batch, n_episodes, seed, iteration, crn)
     return simulate_local(domain, batch, n_episodes, seed, iteration, crn, offset=0)
@@ -115,7 +119,8 @@ def simulate_local(domain, batch, n_episodes, seed, iteration, crn, offset=0) ->
 
 
 def simulate_stochastic(
-    domain: Domain, dist: ControllerDistribution, n_episodes: int, seed: int = 0, iteration: int = 0
+    domain: Domain, dist: ControllerDistribution, n_episodes: int, seed: int = 0, iteration: int = 0,
+    backend=None,
 ) -> SimResult:
     """Run a controller distribution as a stochastic policy for ``n_episodes`` episodes."""
     if dist.n_agents != domain.n_agents:
@@ -123,6 +128,9 @@ def simulate_stochastic(
             f"controller has {dist.n_agents} agents, domain {domain.name!r} has {domain.n_agents}"
         )
     _check_size(1, n_episodes)
+    if isinstance(domain, PythonDomain):  # ``backend`` matters only here (numba: local threads)
+        from stratagem.engine import pool
+        return pool.simulate_stochastic(domain, dist, n_episodes, seed, iteration, backend)
     kern = kernels_for(domain.module)
     a_cdf, n_cdf, s_cdf = dist.cdfs()
     r, ln = kern.evaluate_stochastic(
@@ -155,6 +163,9 @@ def trace(
 ) -> Trace:
     """Record one episode; it is episode ``episode`` of sample 0 of ``simulate`` with that seed."""
     _check_batch(domain, controller.batch())
+    if isinstance(domain, PythonDomain):
+        raise ValidationError(f"trace records numba domains; {domain.name!r} is a python domain "
+                              "(stratagem.engine.pool.episode_return replays one of its episodes)")
     kern = kernels_for(domain.module)
     snaps, acts, nodes, starts, dones, obs, rewards, t = kern.trace(
         domain.params,

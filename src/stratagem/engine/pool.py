@@ -1,0 +1,462 @@
+"""Episodes of Python domains, in worker processes or as Ray tasks (DESIGN.md §5, §10).
+
+``stratagem.engine.simulate`` hands a ``PythonDomain`` here. The N x E
+(sample, episode) pairs of a call are split into chunks of consecutive pairs;
+each chunk runs in a worker process of a ``PythonPool`` (or in this process,
+with one worker), or as a Ray task with a ``RayBackend``. Episode e of sample i
+resets the simulator with the seed ``stream_key(seed, iteration, i, e)``
+(``i`` is 0 with common random numbers) -- the stream of the numba engine --
+and writes its own slot of the result, so a seed gives the same numbers for 1,
+2 or N workers and on Ray.
+
+The event loop is the engine's (``kernel_template``) at the level of
+simulator calls: every agent whose macro-action ended reads its
+macro-observation, moves to its controller's next node and starts that node's
+macro-action; the return is ``sum_t discount**t * r_t`` over primitive steps.
+A stochastic controller draws its start node, each node's macro-action and
+each next node from ``random.Random`` seeded by the episode's key.
+
+Every call of the simulator is checked (``stratagem.domains.python``); an
+episode that runs past the domain's ``time_limit`` is stopped by a timer in the
+process running it and, as a backstop, the parent gives a chunk
+``time_limit x episodes + CHUNK_SLACK_S`` seconds before it ends the workers.
+Either way the run stops with a ``PythonDomainError`` naming the episode; a
+G-DICE run checkpointed up to the last whole iteration resumes from there.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import pickle
+import random
+import signal
+import threading
+import time
+from bisect import bisect_right
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import TimeoutError as FutureTimeout
+from concurrent.futures.process import BrokenProcessPool
+from multiprocessing import get_context
+
+import numpy as np
+
+from stratagem.controller import Controller, ControllerDistribution, SampleBatch
+from stratagem.domains.python import PythonDomain, PythonDomainError, check_transition, domain_key, env_for
+from stratagem.engine.simulate import SimResult, simulate_local
+from stratagem.errors import ConfigError
+
+WORKERS_ENV = "STRATAGEM_WORKERS"  # default worker count of Python-domain episodes (1: this process)
+CHUNKS_PER_WORKER = 4  # chunks per worker and call, for load balance
+CHUNK_SLACK_S = 60.0  # parent-side grace on top of time_limit x episodes per chunk
+
+_MASK = (1 << 64) - 1
+_GOLDEN = 0x9E3779B97F4A7C15
+
+
+def _mix64(z: int) -> int:
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
+    return z ^ (z >> 31)
+
+
+def episode_seed(seed: int, iteration: int, sample: int, episode: int) -> int:
+    """``stratagem.engine.rng.stream_key`` in plain Python: the seed handed to ``reset``."""
+    h = _mix64((seed + _GOLDEN) & _MASK)
+    h = _mix64(h ^ ((iteration + _GOLDEN) & _MASK))
+    h = _mix64(h ^ ((sample + _GOLDEN * 3) & _MASK))
+    return _mix64(h ^ ((episode + _GOLDEN * 5) & _MASK))
+
+
+# --- policies: what an agent does at the start and after each macro-observation ----------
+
+
+class _Tables:
+    """Deterministic joint controller i of a batch."""
+
+    def __init__(self, action, nxt, start):
+        self.action, self.next, self.start = action.tolist(), nxt.tolist(), start.tolist()
+
+    def begin(self, key: int) -> tuple[list[int], list[int]]:
+        nodes = list(self.start)
+        return nodes, [self.action[k][q] for k, q in enumerate(nodes)]
+
+    def advance(self, k: int, node: int, o: int) -> tuple[int, int]:
+        q = self.next[k][node][o]
+        return q, self.action[k][q]
+
+
+class _Stochastic:
+    """A controller distribution used as a policy (cumulative rows, drawn by bisection)."""
+
+    def __init__(self, a_cdf, n_cdf, s_cdf):
+        self.a_cdf, self.n_cdf, self.s_cdf = a_cdf.tolist(), n_cdf.tolist(), s_cdf.tolist()
+        self._u = random.random
+
+    def begin(self, key: int) -> tuple[list[int], list[int]]:
+        self._u = random.Random(key ^ 0x5DEECE66D).random
+        nodes = [self._draw(row) for row in self.s_cdf]
+        return nodes, [self._draw(self.a_cdf[k][q]) for k, q in enumerate(nodes)]
+
+    def advance(self, k: int, node: int, o: int) -> tuple[int, int]:
+        q = self._draw(self.n_cdf[k][node][o])
+        return q, self._draw(self.a_cdf[k][q])
+
+    def _draw(self, cdf: list[float]) -> int:
+        return min(bisect_right(cdf, self._u() * cdf[-1]), len(cdf) - 1)
+
+
+# --- one episode ---------------------------------------------------------------------
+
+
+class _Timeout(BaseException):
+    """Raised by the episode timer (a BaseException, so a simulator's ``except Exception`` lets it by)."""
+
+
+class _Deadline:
+    """A timer that interrupts an episode after ``limit`` seconds (main thread only)."""
+
+    def __init__(self, limit: float | None):
+        self.limit = limit
+        self.armed = limit is not None and threading.current_thread() is threading.main_thread()
+        self.start = 0.0
+
+    def __enter__(self):
+        self.start = time.monotonic()
+        if self.armed:
+            self._old = signal.signal(signal.SIGALRM, _alarm)
+            signal.setitimer(signal.ITIMER_REAL, self.limit)
+        return self
+
+    def __exit__(self, *exc):
+        if self.armed:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self._old)
+        return False
+
+    def expired(self) -> bool:
+        return self.limit is not None and time.monotonic() - self.start > self.limit
+
+
+def _alarm(signum, frame):
+    raise _Timeout()
+
+
+def run_episode(env, domain: PythonDomain, policy, key: int, where: str) -> tuple[float, int]:
+    """One episode of ``policy`` on the simulator ``env``: (discounted return, primitive steps)."""
+    names, horizon, gamma = domain.agent_names, domain.horizon, domain.discount
+    calls = 0
+    deciding: list[str] = list(names)
+    with _Deadline(domain.time_limit) as clock:
+        try:
+            try:
+                env.reset(key)
+            except Exception as err:
+                raise PythonDomainError(f"{where}: reset raised {type(err).__name__}: {err}") from err
+            nodes, act = policy.begin(key)
+            t, total, weight = 0, 0.0, 1.0
+            while t < horizon:
+                here = f"{where}, step {calls}"
+                actions = {a: act[names.index(a)] for a in deciding}
+                try:
+                    out = env.step(actions)
+                except PythonDomainError:
+                    raise
+                except Exception as err:
+                    raise PythonDomainError(f"{here} (agents deciding: {deciding}): step raised "
+                                            f"{type(err).__name__}: {err}") from err
+                obs, reward, done, steps = check_transition(domain, out, here)
+                calls += 1
+                total += weight * reward
+                weight *= gamma**steps
+                t += steps
+                if clock.expired():
+                    raise _Timeout()
+                if done:
+                    break
+                deciding = [names[k] for k in sorted(obs)]
+                for k, o in obs.items():
+                    nodes[k], act[k] = policy.advance(k, nodes[k], o)
+        except _Timeout:
+            raise PythonDomainError(
+                f"{where}: the episode ran past the time limit of {domain.time_limit:g} s, in step "
+                f"{calls} (agents deciding: {deciding}); a hung simulator? raise time_limit in "
+                "python_domain(...) if episodes are just long") from None
+    return total, min(t, horizon)
+
+
+# --- chunks: what a worker process or a Ray task runs ----------------------------------
+
+_DOMAINS: dict[str, PythonDomain] = {}  # pickled-domain key -> domain, in a worker
+
+
+def _dumps(domain: PythonDomain) -> bytes:
+    try:
+        import cloudpickle
+    except ImportError:  # pragma: no cover - cloudpickle comes with gymnasium and ray
+        cloudpickle = pickle
+    try:
+        return cloudpickle.dumps(domain)
+    except Exception as err:
+        raise ConfigError(f"python domain {domain.name!r} cannot be sent to worker processes: "
+                          f"pickling it failed ({type(err).__name__}: {err}); build it from "
+                          "module-level functions and classes, or run with one worker") from err
+
+
+def _unpickled(blob: bytes, key: str) -> PythonDomain:
+    domain = _DOMAINS.get(key)
+    if domain is None:
+        domain = pickle.loads(blob)
+        _DOMAINS.clear()  # keep one: a worker serves one domain at a time
+        _DOMAINS[key] = domain
+    return domain
+
+
+def run_chunk(domain, key: str, kind: str, tables: tuple, lo: int, hi: int, n_episodes: int,
+              seed: int, iteration: int, crn: bool, offset: int) -> tuple[np.ndarray, np.ndarray]:
+    """Episodes ``lo..hi-1`` (flat index ``i * n_episodes + e``) of a call.
+
+    ``domain`` is the domain or its pickle; ``kind`` is ``"batch"`` (tables:
+    action, next, start of the N samples) or ``"stochastic"`` (tables: the three
+    cumulative distributions).
+    """
+    if isinstance(domain, bytes):
+        domain = _unpickled(domain, key)
+    env = env_for(domain, key)
+    returns = np.empty(hi - lo, dtype=np.float64)
+    lengths = np.empty(hi - lo, dtype=np.int64)
+    policies: dict[int, object] = {}
+    for j in range(lo, hi):
+        i, e = divmod(j, n_episodes)
+        if kind == "batch":
+            if i not in policies:
+                policies = {i: _Tables(tables[0][i], tables[1][i], tables[2][i])}
+            policy = policies[i]
+        else:
+            policy = policies.setdefault(0, _Stochastic(*tables))
+        sample = 0 if crn else offset + i
+        where = (f"python domain {domain.name!r}, episode {e} of sample {offset + i} (seed {seed}, "
+                 f"iteration {iteration})")
+        returns[j - lo], lengths[j - lo] = run_episode(
+            env, domain, policy, episode_seed(seed, iteration, sample, e), where)
+    return returns, lengths
+
+
+# --- the pool -------------------------------------------------------------------------
+
+
+class PythonPool:
+    """Worker processes for Python-domain episodes; also a backend for numba domains.
+
+    ``workers=1`` runs episodes in this process. A numba domain handed to this
+    backend runs on the local numba threads, as without a backend.
+    """
+
+    name = "pool"
+
+    def __init__(self, workers: int | None = None, progress: bool = False,
+                 chunks_per_worker: int = CHUNKS_PER_WORKER):
+        workers = default_workers() if workers is None else workers
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+        self.workers = workers
+        self.progress = bool(progress)
+        self.chunks_per_worker = int(chunks_per_worker)
+        self._executor: ProcessPoolExecutor | None = None
+
+    def simulate(self, domain, batch: SampleBatch, n_episodes: int, seed: int, iteration: int,
+                 crn: bool) -> SimResult:
+        """The backend interface: Python domains here, numba domains on local threads."""
+        if not isinstance(domain, PythonDomain):
+            return simulate_local(domain, batch, n_episodes, seed, iteration, crn)
+        return simulate(domain, batch, n_episodes, seed, iteration, crn, backend=self)
+
+    def run(self, domain: PythonDomain, kind: str, tables: tuple, total: int, n_episodes: int,
+            seed: int, iteration: int, crn: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Flat (returns, lengths) of ``total`` episodes, chunked over the workers."""
+        n_chunks = 1 if self.workers == 1 and not self.progress else \
+            min(total, self.workers * self.chunks_per_worker)
+        bounds = np.linspace(0, total, n_chunks + 1).astype(int).tolist()
+        pieces = [(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True) if hi > lo]
+        returns = np.empty(total, dtype=np.float64)
+        lengths = np.empty(total, dtype=np.int64)
+        with _Bar(self.progress, f"episodes of {domain.name}", total) as bar:
+            if self.workers == 1:
+                key = f"local-{id(domain.factory)}"
+                for lo, hi in pieces:
+                    returns[lo:hi], lengths[lo:hi] = run_chunk(
+                        domain, key, kind, tables, lo, hi, n_episodes, seed, iteration, crn, 0)
+                    bar.advance(hi - lo)
+                return returns, lengths
+            blob = _dumps(domain)
+            key = domain_key(blob)
+            executor = self._pool()
+            futures = {executor.submit(run_chunk, blob, key, kind, tables, lo, hi, n_episodes,
+                                       seed, iteration, crn, 0): (lo, hi) for lo, hi in pieces}
+            limit = None
+            if domain.time_limit is not None:
+                longest = max(hi - lo for lo, hi in pieces)
+                limit = domain.time_limit * longest * len(pieces) / self.workers + CHUNK_SLACK_S
+            try:
+                for fut in as_completed(futures, timeout=limit):
+                    lo, hi = futures[fut]
+                    returns[lo:hi], lengths[lo:hi] = fut.result()
+                    bar.advance(hi - lo)
+            except FutureTimeout:
+                self._kill()
+                raise PythonDomainError(
+                    f"python domain {domain.name!r}: worker processes stopped answering for "
+                    f"{limit:.0f} s (past the per-episode time limit of {domain.time_limit:g} s "
+                    "times the episodes of a chunk); they were ended") from None
+            except BrokenProcessPool as err:
+                self._kill()
+                raise PythonDomainError(
+                    f"python domain {domain.name!r}: a worker process died while running episodes "
+                    f"(crashed simulator or out of memory): {err}") from None
+            except BaseException:
+                for fut in futures:
+                    fut.cancel()
+                raise
+        return returns, lengths
+
+    def _pool(self) -> ProcessPoolExecutor:
+        if self._executor is None:
+            self._executor = ProcessPoolExecutor(max_workers=self.workers,
+                                                 mp_context=get_context("spawn"))
+        return self._executor
+
+    def _kill(self) -> None:
+        executor, self._executor = self._executor, None
+        if executor is None:
+            return
+        for proc in list(getattr(executor, "_processes", {}).values()):
+            proc.terminate()
+        executor.shutdown(wait=False, cancel_futures=True)
+
+    def close(self) -> None:
+        """Stop the worker processes (a later call starts new ones)."""
+        executor, self._executor = self._executor, None
+        if executor is not None:
+            executor.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> PythonPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def default_workers() -> int:
+    """Worker count from ``STRATAGEM_WORKERS`` (default 1: episodes run in this process)."""
+    raw = os.environ.get(WORKERS_ENV, "1")
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ConfigError(f"{WORKERS_ENV}={raw!r}: expected a positive integer")
+    return n
+
+
+_DEFAULT: dict[int, PythonPool] = {}
+
+
+def default_pool() -> PythonPool:
+    """The shared pool of ``default_workers()`` workers (closed at exit)."""
+    n = default_workers()
+    if n not in _DEFAULT:
+        _DEFAULT[n] = PythonPool(n)
+    return _DEFAULT[n]
+
+
+@atexit.register
+def _close_default() -> None:
+    for pool in _DEFAULT.values():
+        pool.close()
+
+
+class _Bar:
+    """A rich progress bar over episodes, as the training loop's; silent when disabled."""
+
+    def __init__(self, enabled: bool, label: str, total: int):
+        self.enabled, self.label, self.total = enabled, label, total
+        self._progress = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self._progress = Progress(TextColumn("{task.description}"), BarColumn(),
+                                      MofNCompleteColumn(), TimeElapsedColumn(),
+                                      console=Console(stderr=True))
+            self._progress.__enter__()
+            self._task = self._progress.add_task(self.label, total=self.total)
+        return self
+
+    def advance(self, n: int) -> None:
+        if self._progress is not None:
+            self._progress.update(self._task, advance=n)
+
+    def __exit__(self, *exc):
+        if self._progress is not None:
+            self._progress.__exit__(*exc)
+        return False
+
+
+# --- the engine's entry points for Python domains -------------------------------------
+
+
+def _runner(backend):
+    """(run function) for the backend: a PythonPool, a RayBackend or the default pool."""
+    if backend is None:
+        return default_pool().run
+    if isinstance(backend, PythonPool):
+        return backend.run
+    if getattr(backend, "name", None) == "ray":
+        return lambda *args: _run_ray(backend, *args)
+    if getattr(backend, "name", None) == "local":
+        return default_pool().run
+    raise ConfigError(f"backend {getattr(backend, 'name', backend)!r} cannot run a python domain "
+                      "(use a PythonPool, the Ray backend or none)")
+
+
+def _run_ray(backend, domain, kind, tables, total, n_episodes, seed, iteration, crn):
+    blob = _dumps(domain)
+    key = domain_key(blob)
+    n_chunks = min(total, backend.chunks)
+    bounds = np.linspace(0, total, n_chunks + 1).astype(int).tolist()
+    args = [(blob, key, kind, tables, lo, hi, n_episodes, seed, iteration, crn, 0)
+            for lo, hi in zip(bounds[:-1], bounds[1:], strict=True) if hi > lo]
+    parts = backend.run_tasks(run_chunk, args)
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+def simulate(domain: PythonDomain, batch: SampleBatch, n_episodes: int, seed: int = 0,
+             iteration: int = 0, crn: bool = False, backend=None) -> SimResult:
+    """``stratagem.engine.simulate`` for a Python domain (checked by the caller)."""
+    n = len(batch)
+    tables = (np.asarray(batch.action, dtype=np.int64), np.asarray(batch.next, dtype=np.int64),
+              np.asarray(batch.start, dtype=np.int64))
+    r, ln = _runner(backend)(domain, "batch", tables, n * n_episodes, n_episodes, int(seed),
+                             int(iteration), bool(crn))
+    return SimResult(r.reshape(n, n_episodes), ln.reshape(n, n_episodes))
+
+
+def simulate_stochastic(domain: PythonDomain, dist: ControllerDistribution, n_episodes: int,
+                        seed: int = 0, iteration: int = 0, backend=None) -> SimResult:
+    """``stratagem.engine.simulate_stochastic`` for a Python domain."""
+    tables = dist.cdfs()
+    r, ln = _runner(backend)(domain, "stochastic", tables, n_episodes, n_episodes, int(seed),
+                             int(iteration), True)
+    return SimResult(r[None], ln[None])
+
+
+def episode_return(domain: PythonDomain, controller: Controller, seed: int = 0, episode: int = 0,
+                   iteration: int = 0) -> tuple[float, int]:
+    """Episode ``episode`` of sample 0 of ``simulate``, run here (for checks and replays)."""
+    key = f"local-{id(domain.factory)}"
+    r, ln = run_chunk(domain, key, "batch", tuple(t[None] for t in (controller.action,
+                      controller.next, controller.start)), episode, episode + 1, episode + 1,
+                      seed, iteration, False, 0)
+    return float(r[0]), int(ln[0])
