@@ -219,8 +219,7 @@ def test_pettingzoo_adapter_runs_a_python_domain_and_replays_the_engine():
 
 def test_load_domain_spec_finds_factories_and_explains_mistakes(tmp_path):
     spec = tmp_path / "my_sim.py"
-    spec.write_text("import sys\nsys.path.insert(0, %r)\n" % str(__import__("pathlib").Path(__file__).parent)
-                    + "from test_python_domain import relay_domain\n"
+    spec.write_text("from test_python_domain import relay_domain\n"
                       "def make(time_limit=10.0):\n    return relay_domain(time_limit=time_limit)\n"
                       "def bad():\n    return 3\nNOT_CALLABLE = 1\n")
     d = load_domain_spec(f"{spec}:make", time_limit=3.0)
