@@ -248,3 +248,22 @@ def test_bad_settings_are_refused():
         from stratagem.engine import trace
         trace(relay_domain(), Controller(np.zeros((2, 1), int), np.zeros((2, 1, 3), int),
                                          np.zeros(2, int)))
+
+
+@pytest.mark.slow  # starting Ray takes ~20 s here
+def test_ray_tasks_give_the_numbers_of_local_workers():
+    pytest.importorskip("ray", reason="the Ray extra is not installed (pip install 'stratagem[ray]')")
+    from stratagem.engine.backends import RayBackend
+
+    domain = relay_domain()
+    batch = random_batch(domain, n=3)
+    backend = RayBackend(num_cpus=2, chunks=3)
+    try:
+        remote = simulate(domain, batch, 10, seed=5, iteration=1, backend=backend)
+        with pytest.raises(PythonDomainError, match="step raised ValueError: boom"):
+            simulate(relay_domain("raise"), batch, 2, seed=5, backend=backend)
+    finally:
+        backend.shutdown()
+    local = simulate(domain, batch, 10, seed=5, iteration=1)
+    np.testing.assert_array_equal(remote.returns, local.returns)
+    np.testing.assert_array_equal(remote.lengths, local.lengths)

@@ -18,6 +18,7 @@ a local runtime is started (``num_cpus`` CPUs, no dashboard, loopback only).
 from __future__ import annotations
 
 import os
+import sys
 
 import numpy as np
 
@@ -76,6 +77,10 @@ class RayBackend:
                 env = {"env_vars": {k: v for k, v in os.environ.items()
                                     if k in (KILL_ONCE_ENV, "STRATAGEM_KERNEL_DIR",
                                              "NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}}
+                # this process's import path, so tasks find modules put on sys.path at run
+                # time (a python domain's file loaded by --domain FILE.py:FACTORY, tests)
+                env["env_vars"]["PYTHONPATH"] = os.pathsep.join(
+                    p for p in sys.path if p and os.path.isdir(p))
                 ray.init(num_cpus=num_cpus or os.cpu_count(), runtime_env=env,
                          _node_ip_address="127.0.0.1", **kwargs)
         self._cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
