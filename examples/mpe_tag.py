@@ -204,7 +204,8 @@ def scripted_pursuit():
 
 
 def study(n_nodes=3, iterations=8, n_samples=20, n_elites=4, n_episodes=8, final_episodes=40,
-          fusion_iterations=4, n_weights=3, episodes=100, seed=0, backend=None, progress=False):
+          fusion_iterations=4, n_weights=3, episodes=100, seed=0, backend=None, progress=False,
+          max_cycles=40):
     """Train a stratagem per tactic, fuse them both ways, and evaluate everything.
 
     Returns (matrix, controllers). Rows: random (one random controller per
@@ -223,23 +224,24 @@ def study(n_nodes=3, iterations=8, n_samples=20, n_elites=4, n_episodes=8, final
                                final_episodes=final_episodes, seed=seed)
     stratagems = {}
     for t in TACTICS:
-        stratagems[f"C_{t}"] = train(make_domain(t), config, backend=backend, progress=progress,
+        stratagems[f"C_{t}"] = train(make_domain(t, max_cycles=max_cycles), config, backend=backend, progress=progress,
                                      label=f"stratagem vs {t}").controller
     prior = SwitchingPrior(n_opponents=1, n_tactics=len(TACTICS), stay=8.0)
     rng = np.random.default_rng(seed)
     u_one = prior.draw(rng)[0]
     fconfig = gdice.GDiceConfig(**{**config.to_dict(), "iterations": fusion_iterations})
-    good_for_one = fuse(list(stratagems.values()), [make_domain(weights=u_one)], fconfig,
+    good_for_one = fuse(list(stratagems.values()), [make_domain(weights=u_one, max_cycles=max_cycles)], fconfig,
                         names=list(stratagems), backend=backend, progress=progress,
                         label="fusion C(w)").controller
     training_u = [u[0] for u in prior.draw_many(n_weights, rng)]
-    good_for_all = fuse(list(stratagems.values()), [make_domain(weights=u) for u in training_u],
+    good_for_all = fuse(list(stratagems.values()),
+                        [make_domain(weights=u, max_cycles=max_cycles) for u in training_u],
                         fconfig, names=list(stratagems), backend=backend, progress=progress,
                         label="fusion C(w-hat)").controller
     controllers = {"scripted chase": scripted_pursuit(), **stratagems, "C(w)": good_for_one,
                    "C(w-hat)": good_for_all}
-    opponents = {t: make_domain(t) for t in TACTICS}
-    opponents["E(u)"] = make_domain(weights=u_one)
+    opponents = {t: make_domain(t, max_cycles=max_cycles) for t in TACTICS}
+    opponents["E(u)"] = make_domain(weights=u_one, max_cycles=max_cycles)
     matrix = evaluate_matrix(controllers, opponents, episodes=episodes, seed=seed, backend=backend)
     return matrix, controllers
 
