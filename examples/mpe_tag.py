@@ -224,13 +224,15 @@ def study(n_nodes=3, iterations=8, n_samples=20, n_elites=4, n_episodes=8, final
                                final_episodes=final_episodes, seed=seed)
     stratagems = {}
     for t in TACTICS:
-        stratagems[f"C_{t}"] = train(make_domain(t, max_cycles=max_cycles), config, backend=backend, progress=progress,
+        stratagems[f"C_{t}"] = train(make_domain(t, max_cycles=max_cycles), config,
+                                     backend=backend, progress=progress,
                                      label=f"stratagem vs {t}").controller
     prior = SwitchingPrior(n_opponents=1, n_tactics=len(TACTICS), stay=8.0)
     rng = np.random.default_rng(seed)
     u_one = prior.draw(rng)[0]
     fconfig = gdice.GDiceConfig(**{**config.to_dict(), "iterations": fusion_iterations})
-    good_for_one = fuse(list(stratagems.values()), [make_domain(weights=u_one, max_cycles=max_cycles)], fconfig,
+    good_for_one = fuse(list(stratagems.values()),
+                        [make_domain(weights=u_one, max_cycles=max_cycles)], fconfig,
                         names=list(stratagems), backend=backend, progress=progress,
                         label="fusion C(w)").controller
     training_u = [u[0] for u in prior.draw_many(n_weights, rng)]
