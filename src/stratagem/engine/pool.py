@@ -322,7 +322,8 @@ class PythonPool:
     def _pool(self) -> ProcessPoolExecutor:
         if self._executor is None:
             self._executor = ProcessPoolExecutor(max_workers=self.workers,
-                                                 mp_context=get_context("spawn"))
+                                                 mp_context=get_context("spawn"),
+                                                 initializer=_worker_init)
         return self._executor
 
     def _kill(self) -> None:
@@ -344,6 +345,11 @@ class PythonPool:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _worker_init() -> None:
+    """Workers leave Ctrl-C to the parent (the training loop finishes its iteration)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def default_workers() -> int:
