@@ -267,3 +267,14 @@ def test_ray_tasks_give_the_numbers_of_local_workers():
     local = simulate(domain, batch, 10, seed=5, iteration=1)
     np.testing.assert_array_equal(remote.returns, local.returns)
     np.testing.assert_array_equal(remote.lengths, local.lengths)
+
+
+def test_make_backend_builds_a_pool_that_also_runs_numba_domains():
+    from stratagem.engine.backends import make_backend
+
+    pool = make_backend("pool", workers=1)
+    assert isinstance(pool, PythonPool) and pool.workers == 1
+    domain = load_problem("dectiger", 0.9).to_domain(horizon=5)
+    batch = random_batch(domain, n=2)
+    np.testing.assert_array_equal(simulate(domain, batch, 10, seed=1, backend=pool).returns,
+                                  simulate(domain, batch, 10, seed=1).returns)

@@ -115,9 +115,13 @@ class RayBackend:
 
 
 def make_backend(name: str = "local", address: str | None = None, **kwargs):
-    """``local`` or ``ray``; anything else is a ``ConfigError``."""
+    """``local``, ``ray`` or ``pool`` (worker processes for python domains, ``workers=N``)."""
     if name in (None, "local"):
         return None  # simulate() runs locally when no backend is given
     if name == "ray":
         return RayBackend(address=address, **kwargs)
-    raise ConfigError(f"unknown backend {name!r}: expected 'local' or 'ray'")
+    if name == "pool":
+        from stratagem.engine.pool import PythonPool
+
+        return PythonPool(**kwargs)
+    raise ConfigError(f"unknown backend {name!r}: expected 'local', 'ray' or 'pool'")
