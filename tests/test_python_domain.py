@@ -13,7 +13,7 @@ from stratagem import gdice
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.domains.python import PythonDomain, PythonDomainError, load_domain_spec, python_domain
 from stratagem.domains.python_tabular import tabular_python_domain
-from stratagem.engine import simulate, simulate_stochastic
+from stratagem.engine import simulate, simulate_stochastic, trace
 from stratagem.engine.pool import PythonPool, episode_return, episode_seed
 from stratagem.engine.rng import stream_key
 from stratagem.errors import ConfigError, StratagemError
@@ -244,10 +244,22 @@ def test_bad_settings_are_refused():
         python_domain("x", Relay, NAMES, (("m",),) * 2, (("o",),) * 2, horizon=0)
     with pytest.raises(ConfigError, match="workers"):
         PythonPool(0)
-    with pytest.raises(StratagemError, match="python domain"):
-        from stratagem.engine import trace
-        trace(relay_domain(), Controller(np.zeros((2, 1), int), np.zeros((2, 1, 3), int),
-                                         np.zeros(2, int)))
+    with pytest.raises(StratagemError, match="python domain 'relay'.*agent 'b'"):
+        trace(relay_domain("badobs"), Controller(np.zeros((2, 1), int), np.zeros((2, 1, 3), int),
+                                                 np.zeros(2, int)))
+
+
+def test_trace_records_a_python_domain_episode_step_by_step():
+    domain = relay_domain()
+    c = Controller(*random_batch(domain, n=1, seed=2).take(0))
+    res = simulate(domain, c, 3, seed=4)
+    for e in range(3):
+        tr = trace(domain, c, seed=4, episode=e)
+        assert len(tr.rewards) == res.lengths[0, e]
+        assert np.sum(tr.rewards * GAMMA ** np.arange(len(tr.rewards))) == pytest.approx(
+            res.returns[0, e], rel=1e-12)
+        assert tr.started[0].all() and np.array_equal(tr.started[1:], tr.done[:-1])
+        assert np.all(tr.actions == np.take_along_axis(c.action, tr.nodes.T, axis=1).T)
 
 
 @pytest.mark.slow  # starting Ray takes ~20 s here

@@ -466,3 +466,43 @@ def episode_return(domain: PythonDomain, controller: Controller, seed: int = 0, 
                       controller.next, controller.start)), episode, episode + 1, episode + 1,
                       seed, iteration, False, 0)
     return float(r[0]), int(ln[0])
+
+
+def trace(domain: PythonDomain, controller: Controller, seed: int = 0, episode: int = 0,
+          iteration: int = 0):
+    """``stratagem.engine.trace`` for a Python domain: one episode, primitive step by step.
+
+    Run here through the primitive-step functions of ``stratagem.domains.python``
+    (a simulator call of s steps shows as s rows, its reward on the first), so it
+    is episode ``episode`` of sample 0 of ``simulate`` with that seed.
+    """
+    from stratagem.domains import python as steps_of
+    from stratagem.engine.rng import new_stream
+    from stratagem.engine.simulate import Trace
+
+    n, horizon, params = domain.n_agents, domain.horizon, domain.params
+    snaps = np.zeros((horizon + 1, domain.snapshot_size))
+    acts, nodes_t, obss = (np.zeros((horizon, n), dtype=np.int64) for _ in range(3))
+    starts, dones = (np.zeros((horizon, n), dtype=np.bool_) for _ in range(2))
+    rewards = np.zeros(horizon)
+    state = steps_of.make_state(params)
+    steps_of.reset(params, state, new_stream(seed, iteration, 0, episode))
+    node = controller.start.astype(np.int64).copy()
+    act = controller.action[np.arange(n), node].astype(np.int64)
+    started = np.ones(n, dtype=np.bool_)
+    obs, done = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.bool_)
+    t = 0
+    while t < horizon:
+        steps_of.snapshot(params, state, snaps[t])
+        reward, terminal = steps_of.step(params, state, act, started, obs, done, None)
+        acts[t], nodes_t[t], starts[t], dones[t], obss[t], rewards[t] = act, node, started, done, obs, reward
+        t += 1
+        if terminal:
+            break
+        for k in range(n):
+            started[k] = bool(done[k])
+            if done[k]:
+                node[k] = controller.next[k, node[k], obs[k]]
+                act[k] = controller.action[k, node[k]]
+    steps_of.snapshot(params, state, snaps[t])
+    return Trace(snaps[: t + 1], acts[:t], nodes_t[:t], starts[:t], dones[:t], obss[:t], rewards[:t])

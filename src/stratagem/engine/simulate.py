@@ -164,8 +164,8 @@ def trace(
     """Record one episode; it is episode ``episode`` of sample 0 of ``simulate`` with that seed."""
     _check_batch(domain, controller.batch())
     if isinstance(domain, PythonDomain):
-        raise ValidationError(f"trace records numba domains; {domain.name!r} is a python domain "
-                              "(stratagem.engine.pool.episode_return replays one of its episodes)")
+        from stratagem.engine import pool
+        return pool.trace(domain, controller, seed, episode, iteration)
     kern = kernels_for(domain.module)
     snaps, acts, nodes, starts, dones, obs, rewards, t = kern.trace(
         domain.params,
