@@ -221,7 +221,7 @@ def study(n_nodes=3, iterations=8, n_samples=20, n_elites=4, n_episodes=8, final
 
     config = gdice.GDiceConfig(n_nodes=n_nodes, iterations=iterations, n_samples=n_samples,
                                n_elites=n_elites, n_episodes=n_episodes,
-                               final_episodes=final_episodes, seed=seed)
+                               final_episodes=final_episodes, seed=seed, crn=True)
     stratagems = {}
     for t in TACTICS:
         stratagems[f"C_{t}"] = train(make_domain(t, max_cycles=max_cycles), config,

@@ -88,8 +88,8 @@ def test_the_whole_study_runs_stratagems_both_fusions_and_the_matrix():
 @pytest.mark.parametrize("tactic", mpe_tag.TACTICS)
 def test_a_stratagem_beats_random_controllers_and_scripted_pursuit_by_5_standard_errors(tactic):
     domain = mpe_tag.make_domain(tactic)
-    config = gdice.GDiceConfig(n_nodes=2, iterations=8, n_samples=16, n_elites=4, n_episodes=8,
-                               final_episodes=40, seed=2)
+    config = gdice.GDiceConfig(n_nodes=2, iterations=10, n_samples=20, n_elites=4, n_episodes=10,
+                               final_episodes=40, seed=2, crn=True)
     stratagem = train(domain, config).controller
     episodes = 300
     m = evaluate_matrix({"stratagem": stratagem, "chase": mpe_tag.scripted_pursuit()},

@@ -80,7 +80,8 @@ class RayBackend:
                 # this process's import path, so tasks find modules put on sys.path at run
                 # time (a python domain's file loaded by --domain FILE.py:FACTORY, tests)
                 env["env_vars"]["PYTHONPATH"] = os.pathsep.join(
-                    p for p in sys.path if p and os.path.isdir(p))
+                    p for p in sys.path if p and os.path.isdir(p)
+                    and not p.startswith((sys.prefix, sys.base_prefix)))
                 ray.init(num_cpus=num_cpus or os.cpu_count(), runtime_env=env,
                          _node_ip_address="127.0.0.1", **kwargs)
         self._cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
