@@ -110,7 +110,7 @@ def test_the_same_seed_gives_the_same_numbers_for_one_and_two_workers():
     domain = relay_domain()
     batch = random_batch(domain, n=3)
     one = simulate(domain, batch, 12, seed=5, iteration=2)
-    with PythonPool(2) as pool:
+    with PythonPool(2, progress=True) as pool:
         two = simulate(domain, batch, 12, seed=5, iteration=2, backend=pool)
         crn2 = simulate(domain, batch, 12, seed=5, crn=True, backend=pool)
         dist = ControllerDistribution.uniform(2, 3, 3, 3, domain.action_mask(), domain.obs_counts())
@@ -279,6 +279,14 @@ def test_ray_tasks_give_the_numbers_of_local_workers():
     local = simulate(domain, batch, 10, seed=5, iteration=1)
     np.testing.assert_array_equal(remote.returns, local.returns)
     np.testing.assert_array_equal(remote.lengths, local.lengths)
+
+
+def test_a_pool_progress_bar_gives_way_to_the_training_bar(tmp_path):
+    config = gdice.GDiceConfig(n_nodes=2, iterations=2, n_samples=4, n_elites=2, n_episodes=2,
+                               final_episodes=4, seed=1)
+    with PythonPool(1, progress=True) as pool:
+        result = train(relay_domain(), config, backend=pool, progress=True)
+    assert result.state.iteration == 2
 
 
 def test_make_backend_builds_a_pool_that_also_runs_numba_domains():

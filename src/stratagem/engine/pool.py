@@ -391,13 +391,18 @@ class _Bar:
     def __enter__(self):
         if self.enabled:
             from rich.console import Console
+            from rich.errors import LiveError
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-            self._progress = Progress(TextColumn("{task.description}"), BarColumn(),
-                                      MofNCompleteColumn(), TimeElapsedColumn(),
-                                      console=Console(stderr=True))
-            self._progress.__enter__()
-            self._task = self._progress.add_task(self.label, total=self.total)
+            progress = Progress(TextColumn("{task.description}"), BarColumn(),
+                                MofNCompleteColumn(), TimeElapsedColumn(),
+                                console=Console(stderr=True), transient=True)
+            try:
+                progress.__enter__()
+            except LiveError:  # another bar is live (G-DICE's): it shows the progress
+                return self
+            self._progress = progress
+            self._task = progress.add_task(self.label, total=self.total)
         return self
 
     def advance(self, n: int) -> None:
