@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import random
 import time
 
@@ -51,6 +52,8 @@ class Relay:
             raise ValueError("boom")
         if self.calls == 3 and self.fault == "hang":
             time.sleep(30)
+        if self.calls == 3 and self.fault == "exit":
+            os._exit(3)  # a simulator that takes its process down
         for name, m in actions.items():
             self.left[name], self.act[name] = m + 1, m
         reward, weight, steps = 0.0, 1.0, 0
@@ -188,6 +191,16 @@ def test_a_hung_simulator_is_stopped_by_the_time_limit_here_and_in_a_worker():
     with PythonPool(2) as pool, pytest.raises(PythonDomainError, match="time limit of 0.5 s"):
         simulate(domain, random_batch(domain, n=2), 2, seed=2, backend=pool)
     assert time.monotonic() - t0 < 25  # not the 30 s of the hang
+
+
+def test_a_worker_process_that_dies_gets_a_clear_error_and_the_pool_recovers():
+    with PythonPool(2) as pool:
+        with pytest.raises(PythonDomainError, match="a worker process died"):
+            simulate(relay_domain("exit"), random_batch(relay_domain(), n=2), 2, backend=pool)
+        domain = relay_domain()
+        batch = random_batch(domain, n=5)
+        np.testing.assert_array_equal(simulate(domain, batch, 3, seed=1, backend=pool).returns,
+                                      simulate(domain, batch, 3, seed=1).returns)
 
 
 def test_pettingzoo_adapter_runs_a_python_domain_and_replays_the_engine():

@@ -242,6 +242,18 @@ def run_chunk(domain, key: str, kind: str, tables: tuple, lo: int, hi: int, n_ep
     return returns, lengths
 
 
+def _piece(kind: str, tables: tuple, lo: int, hi: int, n_episodes: int) -> tuple:
+    """(tables, lo, hi) of one chunk: only its samples' tables, indices relative to them.
+
+    ``run_chunk`` then gets ``offset = lo // n_episodes``, the global index of its first sample.
+    """
+    if kind != "batch":
+        return tables, lo, hi
+    first, last = lo // n_episodes, (hi - 1) // n_episodes + 1
+    shift = first * n_episodes
+    return tuple(t[first:last] for t in tables), lo - shift, hi - shift
+
+
 # --- the pool -------------------------------------------------------------------------
 
 
@@ -291,8 +303,10 @@ class PythonPool:
             blob = _dumps(domain)
             key = domain_key(blob)
             executor = self._pool()
-            futures = {executor.submit(run_chunk, blob, key, kind, tables, lo, hi, n_episodes,
-                                       seed, iteration, crn, 0): (lo, hi) for lo, hi in pieces}
+            futures = {executor.submit(run_chunk, blob, key, kind,
+                                       *_piece(kind, tables, lo, hi, n_episodes), n_episodes,
+                                       seed, iteration, crn, lo // n_episodes if kind == "batch" else 0):
+                       (lo, hi) for lo, hi in pieces}
             limit = None
             if domain.time_limit is not None:
                 longest = max(hi - lo for lo, hi in pieces)
@@ -437,7 +451,8 @@ def _run_ray(backend, domain, kind, tables, total, n_episodes, seed, iteration, 
     key = domain_key(blob)
     n_chunks = min(total, backend.chunks)
     bounds = np.linspace(0, total, n_chunks + 1).astype(int).tolist()
-    args = [(blob, key, kind, tables, lo, hi, n_episodes, seed, iteration, crn, 0)
+    args = [(blob, key, kind, *_piece(kind, tables, lo, hi, n_episodes), n_episodes, seed,
+             iteration, crn, lo // n_episodes if kind == "batch" else 0)
             for lo, hi in zip(bounds[:-1], bounds[1:], strict=True) if hi > lo]
     parts = backend.run_tasks(run_chunk, args)
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
