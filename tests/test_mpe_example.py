@@ -88,7 +88,9 @@ def test_the_whole_study_runs_stratagems_both_fusions_and_the_matrix():
 @pytest.mark.parametrize("tactic", mpe_tag.TACTICS)
 def test_a_stratagem_beats_random_controllers_and_scripted_pursuit_by_5_standard_errors(tactic):
     domain = mpe_tag.make_domain(tactic)
-    config = gdice.GDiceConfig(n_nodes=2, iterations=10, n_samples=20, n_elites=4, n_episodes=10,
+    # measured (300 episodes a cell, s.e. of the difference): z vs chase / vs random controllers
+    # flee 9.9 / 13.7 and circle 12.9 / 10.9 at 10 x 20 x 10; hide 6.1 / 7.7 at this budget
+    config = gdice.GDiceConfig(n_nodes=2, iterations=12, n_samples=24, n_elites=4, n_episodes=12,
                                final_episodes=40, seed=2, crn=True)
     stratagem = train(domain, config).controller
     episodes = 300
