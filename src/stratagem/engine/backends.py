@@ -18,6 +18,7 @@ a local runtime is started (``num_cpus`` CPUs, no dashboard, loopback only).
 from __future__ import annotations
 
 import os
+import sys
 
 import numpy as np
 
@@ -77,11 +78,17 @@ class RayBackend:
                 env = {"env_vars": {k: v for k, v in os.environ.items()
                                     if k in (KILL_ONCE_ENV, "STRATAGEM_KERNEL_DIR",
                                              "NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}}
+                # this process's import path, so tasks find modules put on sys.path at run
+                # time (a python domain's file loaded by --domain FILE.py:FACTORY, tests)
+                env["env_vars"]["PYTHONPATH"] = os.pathsep.join(
+                    p for p in sys.path if p and os.path.isdir(p)
+                    and not p.startswith((sys.prefix, sys.base_prefix)))
                 ray.init(num_cpus=num_cpus or os.cpu_count(), runtime_env=env,
                          **ray_local_init_options(), **kwargs)
         self._cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self.chunks = chunks or self._cpus
         self._task = ray.remote(max_retries=max_retries, retry_exceptions=False)(_chunk_task)
+        self._max_retries = max_retries
 
     def simulate(self, domain: Domain, batch: SampleBatch, n_episodes: int, seed: int,
                  iteration: int, crn: bool) -> SimResult:
@@ -99,13 +106,19 @@ class RayBackend:
         return SimResult(np.concatenate([p[0] for p in parts]),
                          np.concatenate([p[1] for p in parts]))
 
+    def run_tasks(self, fn, args: list[tuple]) -> list:
+        """``fn(*a)`` for every ``a`` of ``args`` as Ray tasks (retried like chunks), in order."""
+        task = self._ray.remote(max_retries=self._max_retries, retry_exceptions=False)(fn)
+        return self._ray.get([task.remote(*a) for a in args])
+
     def shutdown(self) -> None:
         """Stop the local Ray runtime started by this backend."""
         self._ray.shutdown()
 
 
 def make_backend(name: str = "local", address: str | None = None, **kwargs):
-    """``local`` or ``ray``; anything else is a ``ConfigError``."""
+    """``local`` or ``ray`` (``stratagem.runs.session`` adds ``pool``, the worker processes of
+    Python domains, which live above the engine in ``stratagem.domains.python_pool``)."""
     if name in (None, "local"):
         return None  # simulate() runs locally when no backend is given
     if name == "ray":

@@ -57,6 +57,16 @@ class Domain:
     info: Any = field(default_factory=dict, compare=False)  # domain extras (ctf: a CTFInfo)
 
     @property
+    def runner(self) -> Any:
+        """What runs this domain's episodes instead of the numba kernels (None: the kernels).
+
+        A domain that is not four jitted functions (``stratagem.domains.python``)
+        returns an object with ``simulate``, ``simulate_stochastic`` and ``trace``
+        taking the engine's arguments; the engine hands those calls to it.
+        """
+        return None
+
+    @property
     def n_agents(self) -> int:
         """Number of agents in our team."""
         return len(self.agent_names)

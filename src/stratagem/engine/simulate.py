@@ -145,6 +145,8 @@ def simulate(
     if n_episodes < 1:
         raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
     _check_size(len(batch), n_episodes, domain, seed)
+    if domain.runner is not None:  # a Python simulator: worker processes or Ray tasks
+        return domain.runner.simulate(domain, batch, n_episodes, seed, iteration, crn, backend)
     if backend is not None:
         return backend.simulate(domain, batch, n_episodes, seed, iteration, crn)
     return simulate_local(domain, batch, n_episodes, seed, iteration, crn, offset=0)
@@ -186,7 +188,8 @@ def simulate_local(domain, batch, n_episodes, seed, iteration, crn, offset=0) ->
 
 
 def simulate_stochastic(
-    domain: Domain, dist: ControllerDistribution, n_episodes: int, seed: int = 0, iteration: int = 0
+    domain: Domain, dist: ControllerDistribution, n_episodes: int, seed: int = 0, iteration: int = 0,
+    backend=None,
 ) -> SimResult:
     """Run a controller distribution as a stochastic policy for ``n_episodes`` episodes."""
     if dist.n_agents != domain.n_agents:
@@ -194,6 +197,8 @@ def simulate_stochastic(
             f"controller has {dist.n_agents} agents, domain {domain.name!r} has {domain.n_agents}"
         )
     _check_size(1, n_episodes, domain, seed)
+    if domain.runner is not None:  # ``backend`` matters only here (numba: local threads)
+        return domain.runner.simulate_stochastic(domain, dist, n_episodes, seed, iteration, backend)
     kern = kernels_for(domain.module)
     a_cdf, n_cdf, s_cdf = dist.cdfs()
     r, ln = _kernel_call(
@@ -229,6 +234,8 @@ def trace(
     limits.check_stream_index(seed, "seed")
     limits.check_stream_index(episode, "episode index")
     limits.check_horizon(domain.horizon, f"{domain.name}: horizon")
+    if domain.runner is not None:
+        return domain.runner.trace(domain, controller, seed, episode, iteration)
     kern = kernels_for(domain.module)
     snaps, acts, nodes, starts, dones, obs, rewards, t = _kernel_call(
         kern.trace, domain.params,
