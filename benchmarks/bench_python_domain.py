@@ -49,7 +49,7 @@ def bench_mpe() -> None:
 
     from stratagem.controller import ControllerDistribution
     from stratagem.engine import simulate
-    from stratagem.engine.pool import PythonPool
+    from stratagem.domains.python_pool import PythonPool
 
     domain = mpe_tag.make_domain("flee")
     dist = ControllerDistribution.uniform(domain.n_agents, 3, domain.n_actions, domain.n_obs,

@@ -267,7 +267,7 @@ def main(argv=None) -> int:
     parser.add_argument("--iterations", type=int, default=8)
     parser.add_argument("--episodes", type=int, default=100, help="episodes per matrix cell")
     args = parser.parse_args(argv)
-    from stratagem.engine.pool import PythonPool
+    from stratagem.domains.python_pool import PythonPool
 
     with PythonPool(args.workers) as pool:
         matrix, _ = study(iterations=args.iterations, episodes=args.episodes, backend=pool,

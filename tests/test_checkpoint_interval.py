@@ -132,7 +132,9 @@ def test_a_crash_between_checkpoints_resumes_to_the_uninterrupted_run(setup, clo
         training.run_gdice(ticking(scorer, clock, crash_at=5), fresh(), config,
                            run_dir=run_dir, progress=False)
     state, _ = load_state(run_dir)
-    assert state.iteration == 3  # the last checkpoint; iteration 4's metric line was kept
+    # a scorer that raises (a Python domain's error, a lost cluster) checkpoints the last
+    # completed iteration on its way out, so nothing done is lost
+    assert state.iteration == 4
     assert [r["iteration"] for r in rows(run_dir)] == [1, 2, 3, 4]
     done = training.run_gdice(ticking(scorer, clock), state, config, run_dir=run_dir,
                               progress=False)

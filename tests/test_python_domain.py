@@ -13,9 +13,9 @@ from conftest import load_problem
 from stratagem import gdice
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.domains.python import PythonDomain, PythonDomainError, load_domain_spec, python_domain
+from stratagem.domains.python_pool import PythonPool, episode_return, episode_seed
 from stratagem.domains.python_tabular import tabular_python_domain
 from stratagem.engine import simulate, simulate_stochastic, trace
-from stratagem.engine.pool import PythonPool, episode_return, episode_seed
 from stratagem.engine.rng import stream_key
 from stratagem.errors import ConfigError, StratagemError
 from stratagem.executor import TeamExecutor
@@ -303,9 +303,9 @@ def test_a_pool_progress_bar_gives_way_to_the_training_bar(tmp_path):
 
 
 def test_make_backend_builds_a_pool_that_also_runs_numba_domains():
-    from stratagem.engine.backends import make_backend
+    from stratagem.domains.python_pool import PythonPool as make_pool
 
-    pool = make_backend("pool", workers=1)
+    pool = make_pool(workers=1)
     assert isinstance(pool, PythonPool) and pool.workers == 1
     domain = load_problem("dectiger", 0.9).to_domain(horizon=5)
     batch = random_batch(domain, n=2)

@@ -130,6 +130,7 @@ def run_gdice(
             raise UserEnvironmentError(run_dir / "metrics.jsonl", exc.strerror or str(exc)) from None
     bar = _Progress(label, config.iterations, state.iteration, enabled=progress)
     last_save = time.monotonic()
+    saved = state.iteration  # the iteration of the last checkpoint on disk
     try:
         with _sigint_flag() as flag, bar:
             while state.iteration < config.iterations:
@@ -151,7 +152,7 @@ def run_gdice(
                 if run_dir is not None and (last or stop or due):
                     _write_lines(metrics, pending)  # metrics first: never behind the checkpoint
                     save_state(run_dir, state, extra)
-                    last_save = time.monotonic()
+                    last_save, saved = time.monotonic(), state.iteration
                 if stop and not last:
                     where = f" --resume {run_dir}" if run_dir is not None else ""
                     raise Interrupted(
@@ -160,6 +161,13 @@ def run_gdice(
                         if run_dir is not None else
                         f"interrupted after iteration {state.iteration}/{config.iterations}"
                     )
+    except Exception:
+        # A simulator that raised (a Python domain, a lost cluster): keep the iterations done
+        # so far, so that the run can be resumed from the last completed one.
+        if run_dir is not None and state.iteration > saved:
+            _write_lines(metrics, pending)
+            save_state(run_dir, state, extra)
+        raise
     finally:
         if metrics is not None:
             _write_lines(metrics, pending)  # lines past the checkpoint go on a resume

@@ -38,7 +38,7 @@ Wrap it with ``python_domain(...)``: the result is a ``Domain`` (a subclass),
 so G-DICE, polish, fusion, the evaluation matrix, the executor and the
 PettingZoo adapter take it unchanged; ``stratagem.engine.simulate`` runs its
 episodes in a pool of worker processes or as Ray tasks
-(``stratagem.engine.pool``). Every step's output is checked: a simulator that
+(``stratagem.domains.python_pool``). Every step's output is checked: a simulator that
 raises, returns malformed output or runs past ``time_limit`` seconds in one
 episode stops the run with a ``PythonDomainError`` naming the domain, the
 episode, the step and the agent. ``stratagem.integrations.macro_pettingzoo``
@@ -102,6 +102,13 @@ class PythonDomain(Domain):
     ``params = (factory, time_limit, name, agent_names, obs_names)``: the last
     three let the primitive-step functions of this module check the output.
     """
+
+    @property
+    def runner(self):
+        """The engine hands this domain's episodes to ``stratagem.domains.python_pool``."""
+        from stratagem.domains import python_pool
+
+        return python_pool
 
     @property
     def factory(self) -> Callable[[], PythonEnv]:

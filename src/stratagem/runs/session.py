@@ -168,7 +168,12 @@ def open_backend(sim: Simulation) -> Iterator[Any]:
     from stratagem.engine.backends import make_backend
 
     try:
-        backend = make_backend(sim.backend, sim.address)
+        if sim.backend == "pool":  # worker processes for Python domains (numba: local threads)
+            from stratagem.domains.python_pool import PythonPool
+
+            backend = PythonPool(workers=sim.workers)
+        else:
+            backend = make_backend(sim.backend, sim.address)
     except StratagemError:
         raise
     except Exception as exc:  # noqa: BLE001 - Ray's own errors (no cluster, bad address)

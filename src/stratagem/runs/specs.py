@@ -136,8 +136,12 @@ class Simulation(Threads):
 
     backend: str | None = opt(
         None, "where simulations run: local = numba threads in this process (default), ray = "
-        "Ray tasks (pip install 'stratagem[ray]'); the same seed gives the same numbers on both",
-        choices=("local", "ray"), group="simulation backend", stored=False)
+        "Ray tasks (pip install 'stratagem[ray]'), pool = worker processes for a Python domain "
+        "(--workers); the same seed gives the same numbers on all of them",
+        choices=("local", "ray", "pool"), group="simulation backend", stored=False)
+    workers: int | None = opt(
+        None, "with --backend pool: worker processes (default: $STRATAGEM_WORKERS, else 1)",
+        parse="positive_int", metavar="N", group="simulation backend", stored=False)
     address: str | None = opt(
         None, "with --backend ray: the cluster to join ('auto' on a cluster node, or "
         "'ray://HOST:10001'); default: start a local Ray runtime for this command and stop it "
