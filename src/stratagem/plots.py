@@ -9,6 +9,7 @@ and return the path. Learning curves read G-DICE's per-iteration metrics
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -29,18 +30,46 @@ def _save(fig: Figure, path: Path) -> None:
     save_figure(fig, path, dpi=120)
 
 
-def read_metrics(path: Path) -> list[dict]:
-    """The rows of a ``metrics.jsonl`` file (torn last lines are skipped)."""
+MAX_PLOT_VALUE = 1e300  # larger values overflow when averaged over runs (issue 12)
+
+
+def read_metrics(path: Path, numbers: Sequence[str] = ("elite_mean",)) -> list[dict]:
+    """The rows of a ``metrics.jsonl`` file (lines that are not JSON, such as the torn last
+    line of a killed run, are skipped).
+
+    Every row must be an object whose ``numbers`` fields (the ones drawn) are finite
+    numbers no larger than ``MAX_PLOT_VALUE`` in magnitude; anything else (``"high"``,
+    NaN, ``1e308``) is a ``StratagemError`` naming the file and line (issue 12).
+    """
     rows = []
     try:
-        text = Path(path).read_text()
+        text = Path(path).read_bytes().decode("utf-8")
     except OSError as exc:
         raise StratagemError(f"{path}: cannot read metrics ({exc.strerror})") from None
-    for line in text.splitlines():
+    except UnicodeDecodeError as exc:
+        raise StratagemError(f"{path}: byte {exc.start} is not UTF-8 text; a metrics.jsonl "
+                             f"file holds one JSON object per line") from None
+    for lineno, line in enumerate(text.splitlines(), 1):
         try:
-            rows.append(json.loads(line))
+            row = json.loads(line)
         except ValueError:
             continue
+        where = f"{path}:{lineno}"
+        if not isinstance(row, dict):
+            raise StratagemError(f"{where}: expected a JSON object (one G-DICE iteration), got "
+                                 f"{type(row).__name__}")
+        for key in numbers:
+            if key not in row:
+                raise StratagemError(f"{where}: the row has no {key!r}")
+            v = row[key]
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise StratagemError(f"{where}: {key} = {json.dumps(v)[:40]} is not a number")
+            if not math.isfinite(v):
+                raise StratagemError(f"{where}: {key} = {v} is not a finite number")
+            if abs(v) > MAX_PLOT_VALUE:
+                raise StratagemError(f"{where}: {key} = {v:g} is too large to plot (at most "
+                                     f"{MAX_PLOT_VALUE:g} in magnitude)")
+        rows.append(row)
     return rows
 
 

@@ -30,6 +30,7 @@ Rules every command follows:
 from __future__ import annotations
 
 import argparse
+import errno
 import functools
 import importlib
 import os
@@ -42,7 +43,7 @@ from dataclasses import dataclass
 from stratagem import __version__
 from stratagem.cli import options, output
 from stratagem.cli.output import PROG, one_line
-from stratagem.errors import StratagemError
+from stratagem.errors import StratagemError, show_path
 from stratagem.runs.session import RunInterrupted, UsageError
 from stratagem.runs.specs import DEFAULT_HORIZON  # noqa: F401 - tests and docs read it here
 
@@ -50,6 +51,12 @@ EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+
+# OSErrors that are the user's environment (a full disk, no permission, a read-only
+# mount, a quota, a file too large, an operation the file system refuses): exit 2
+ENVIRONMENT_ERRNOS = frozenset(
+    getattr(errno, name) for name in ("ENOSPC", "EACCES", "EROFS", "EDQUOT", "EFBIG", "EPERM")
+    if hasattr(errno, name))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -115,6 +122,8 @@ def _run(module, args: argparse.Namespace) -> int:
     where, name = module.FLOW.split(":")
     flow = getattr(importlib.import_module(where), name)
     given = options.given(args, module.SPEC) if module.SPEC is not None else {}
+    if module.SPEC is not None:
+        options.check_utf8(given, module.SPEC)
     if getattr(module, "PROGRESS", False):
         quiet = args.quiet or args.json
         out = flow(given, say=None if quiet else output.say, progress=not quiet)
@@ -154,12 +163,27 @@ def _command_of(argv: Sequence[str]) -> str | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``stratagem`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    debug = bool(os.environ.get("STRATAGEM_DEBUG"))
-    with warnings.catch_warnings():
-        warnings.showwarning = _show_warning
-        return _main(argv, debug)
+    """Run ``stratagem`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
+
+    Ctrl-C at any point (also while the command's modules are imported or the
+    options parsed) is exit code 130 without a traceback.
+    """
+    try:
+        argv = list(sys.argv[1:] if argv is None else argv)
+        debug = bool(os.environ.get("STRATAGEM_DEBUG"))
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return _main(argv, debug)
+    except KeyboardInterrupt:
+        return _interrupted()
+
+
+def _interrupted() -> int:
+    try:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+    except (KeyboardInterrupt, OSError, ValueError):
+        pass
+    return EXIT_INTERRUPTED
 
 
 def _main(argv: list[str], debug: bool) -> int:
@@ -180,22 +204,62 @@ def _main(argv: list[str], debug: bool) -> int:
             print(f"{PROG}: resume with: {exc.resume}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted()
     except StratagemError as exc:
-        if debug:
-            traceback.print_exc()
-        print(f"{PROG}: error: {one_line(exc)}", file=sys.stderr)
-        return EXIT_USAGE
+        return _usage(exc, debug)
     except OSError as exc:
-        if exc.filename is None:
+        if exc.filename is None and exc.errno not in ENVIRONMENT_ERRNOS:
             return _internal(exc)
-        if debug:
-            traceback.print_exc()
-        print(f"{PROG}: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return _usage(environment_message(exc), debug)
+    except UnicodeError as exc:  # a name or a text that is not UTF-8: the user's, not a bug
+        return _usage(unicode_message(exc), debug)
     except Exception as exc:  # a bug: say so, with the traceback
         return _internal(exc)
+
+
+def _usage(exc: BaseException | str, debug: bool) -> int:
+    """Exit code 2: one line on stderr (the traceback too with ``--debug``)."""
+    if debug:
+        traceback.print_exc()
+    print(f"{PROG}: error: {one_line(_printable(exc))}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _printable(value) -> str:
+    """``value`` as text stderr can take: undecodable bytes of names shown as ``\\xNN``."""
+    text = str(value)
+    try:
+        return show_path(text)
+    except UnicodeError:
+        return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def environment_message(exc: OSError) -> str:
+    """``cannot write PATH: REASON`` for an OSError of the environment (no space, no
+    permission, ...); the path is left out when the error names none."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    code = errno.errorcode.get(exc.errno) if exc.errno is not None else None
+    if code:
+        reason = f"{reason} ({code})"
+    if exc.filename is None:
+        return f"the environment refused: {reason}"
+    where = _printable(os.fsdecode(exc.filename) if isinstance(exc.filename, bytes)
+                       else exc.filename)
+    if exc.filename2 is not None:
+        where += f" -> {_printable(exc.filename2)}"
+    return f"{where}: {reason}"
+
+
+def unicode_message(exc: UnicodeError) -> str:
+    """A name or text that is not UTF-8 (a file name with a stray byte, a non-UTF-8 file)."""
+    obj = getattr(exc, "object", None)
+    shown = ""
+    if isinstance(obj, str):
+        shown = f" in {_printable(obj)[:200]!r}"
+    elif isinstance(obj, bytes | bytearray):
+        shown = f" in {bytes(obj[:200])!r}"
+    reason = getattr(exc, "reason", None) or str(exc)
+    return (f"a name or a text is not UTF-8{shown}: {reason}; use UTF-8 file names and files")
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

@@ -147,6 +147,35 @@ def given(args: argparse.Namespace, cls: type) -> dict[str, Any]:
     return {k: getattr(args, k) for k in names if hasattr(args, k)}
 
 
+def check_utf8(given: dict[str, Any], cls: type) -> None:
+    """Every name given is UTF-8 text (issue 12): a file name with a stray byte (``\\xff``)
+    cannot be stored in config.toml or result.json, nor printed; refuse it before any work."""
+    from stratagem.errors import show_path
+    from stratagem.runs.session import UsageError
+
+    by_name = {f.name: f for f in fields(cls)}
+    for key, value in given.items():
+        values = value if isinstance(value, list | tuple) else [value]
+        for v in values:
+            if not isinstance(v, str):
+                continue
+            try:
+                v.encode("utf-8")
+            except UnicodeEncodeError:
+                f = by_name.get(key)
+                label = (f.metadata.get("metavar") or key.upper()) if (
+                    f is not None and f.metadata.get("positional")) else (
+                    option_label(f) if f is not None else f"--{key.replace('_', '-')}")
+                try:
+                    shown = show_path(v)
+                except UnicodeError:
+                    shown = v.encode("utf-8", "backslashreplace").decode("utf-8")
+                raise UsageError(f"argument {label}: '{shown}' is not UTF-8 text (a byte the "
+                                 f"file system name holds cannot be decoded); stratagem stores "
+                                 f"the names it is given in UTF-8 files (config.toml, "
+                                 f"result.json): use a UTF-8 name") from None
+
+
 def add_output_options(p: argparse.ArgumentParser, quiet: bool = True) -> None:
     """``--json`` (one JSON object on stdout, nothing else) and ``--quiet``."""
     p.add_argument("--json", action="store_true",

@@ -8,6 +8,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError
 from stratagem.runs import ctf, rundir, session
 from stratagem.runs.specs import DEFAULT_WEIGHTS_SAMPLES, FuseSpec
@@ -56,6 +57,10 @@ def _settings(given: Mapping[str, Any]):
         if mode == "known" and given.get("weights_samples") is not None:
             raise session.UsageError("--weights-samples is for --opponent-switching sampled; "
                                      "known trains against one u")
+        if given.get("weights_samples") is not None:  # before any file is read
+            limits.check("MAX_WEIGHTS", given["weights_samples"], "--weights-samples",
+                         "switching weights to draw, each an opponent simulated every "
+                         "iteration")
         settings, run, _ = session.open_run(FuseSpec, "fuse", typed)
         settings.setdefault("weights_samples", DEFAULT_WEIGHTS_SAMPLES)
         if settings["weights_samples"] is None:

@@ -56,7 +56,12 @@ def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
     given = as_given(given)
     sim = session.sim_options(given)
     s = defaults(MatrixSpec) | session.given_only(given)
+    from stratagem import limits
     from stratagem.runs import rundir
+
+    if s.get("unseen"):  # before any file is read
+        limits.check("MAX_WEIGHTS", s["unseen"], "--unseen",
+                     "switching weights to draw, each a column of opponents")
 
     run = rundir.prepare(s.get("out"), "evaluate-matrix")
     controllers = ctf.load_controllers(s["controllers"])

@@ -68,6 +68,8 @@ def plot(given: Mapping[str, Any] | PlotSpec) -> dict[str, Any]:
         raise StratagemError(f"{run}: no such run directory")
     if not run.is_dir():
         raise StratagemError(f"{run}: not a directory; give a run directory")
+    if (run / rundir.METRICS).is_file():  # a bad value is refused before --out is made
+        plots.read_metrics(run / rundir.METRICS)
     out = Path(s["out"]) if s.get("out") else run
     if s.get("out") and not out.is_dir():
         rundir.check_new(out)  # a path we can create

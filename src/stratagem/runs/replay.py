@@ -37,6 +37,10 @@ def render(given: Mapping[str, Any] | RenderSpec) -> dict[str, Any]:
     from stratagem.engine.rng import Stream
 
     s = defaults(RenderSpec) | session.given_only(as_given(given))
+    from stratagem import limits
+
+    limits.check_stream_index(s["episode"], "--episode")  # before anything is loaded
+    limits.check_stream_index(s["seed"], "--seed")
     out_path = Path(s["out"])
     check_out_file(out_path, (".gif", ".png"))
     threads = session.set_threads(s.get("threads"))

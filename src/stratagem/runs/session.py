@@ -54,6 +54,11 @@ def open_run(cls: type, command: str, given: Mapping[str, Any], *, need_checkpoi
              required: Sequence[str] = ()) -> tuple[dict[str, Any], rundir.RunDir, dict]:
     """Settings, run directory (checked, not created) and stored config of a new or resumed run.
 
+    A resumed run's directory is locked here, before its config.toml and checkpoint
+    are read, and stays locked until the returned ``RunDir`` is released (``with run:``,
+    or when the flow returns and drops it); a new run's is created and locked by
+    ``RunDir.ensure`` just before the work, so that a refused command leaves nothing.
+
     ``given`` holds the spec's settings (None: not given) and ``out`` / ``resume``.
     A new run: the spec's defaults under the given settings. ``resume``: the stored
     settings, which the given ones must not contradict (but for ``cls.FREE``); every
@@ -68,6 +73,7 @@ def open_run(cls: type, command: str, given: Mapping[str, Any], *, need_checkpoi
         raise UsageError(f"--out {out} and --resume {resume} name different "
                          f"directories; a resumed run stays in its own directory")
     run = rundir.open_for_resume(resume, command, need_checkpoint=need_checkpoint)
+    run.ensure()  # the lock, held for the whole run: a second resumer is refused (exit 2)
     doc = run.read_config()
     stored = {}
     for key, (section, name, _) in fields.items():

@@ -240,6 +240,8 @@ class EvaluateSpec(Simulation):
                               metavar="H")
     discount: float | None = opt(None, "discount factor in [0, 1] (default: the controller "
                                  "file's, else the model's)", parse="discount", metavar="G")
+    by_index: bool = opt(False, "evaluate a controller made for another problem (other names "
+                                "or meta.problem) index by index, with a note per difference")
     episodes: int = opt(DEFAULT_EVAL_EPISODES, "simulated episodes", parse="positive_int",
                         metavar="N")
     seed: int = opt(0, "random seed (the stream of a solve run's final re-scoring, so the same "

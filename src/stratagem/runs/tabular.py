@@ -10,6 +10,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError
 from stratagem.runs import rundir, session
 from stratagem.runs.specs import DEFAULT_HORIZON, EvaluateSpec, SolveSpec, defaults
@@ -105,6 +106,7 @@ def _solve_settings(given: Mapping[str, Any]) -> tuple[dict[str, Any], rundir.Ru
                                      "(see 'stratagem solve --help')")
         settings, run, _ = session.open_run(SolveSpec, "solve", given)
         session.gdice_config(settings)  # every option checked before anything else happens
+        limits.check_horizon(settings["horizon"], "--horizon")
         return settings, run
     rest = {k: v for k, v in given.items() if k != "problem"}
     settings, run, _ = session.open_run(SolveSpec, "solve", rest,
@@ -117,6 +119,7 @@ def _solve_settings(given: Mapping[str, Any]) -> tuple[dict[str, Any], rundir.Ru
             raise ConfigError(f"--resume {run.path}: FILE {given['problem']} is not the run's "
                               f"problem {settings.get('problem')} ({settings.get('problem_path')})")
     session.gdice_config(settings)
+    limits.check_horizon(settings["horizon"], "--horizon")
     return settings, run
 
 
@@ -248,25 +251,45 @@ def check_fits(model, controller, where: str) -> None:
             raise ValidationError(
                 f"{where}: agent {k} ({agent}) has {c_obs} observations in the controller, "
                 f"{n_obs} in the model {model.name} ({', '.join(model.obs_names[k])})")
-        if names and (tuple(names[k]) != tuple(model.action_names[k])
-                      or tuple(obs_names[k]) != tuple(model.obs_names[k])):
-            session.note(f"agent {k} ({agent}): the controller's action or observation names "
-                         f"differ from the model's; evaluating by index")
 
 
-def _meta_number(meta: dict, key: str, kind: type):
-    value = meta.get(key)
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return None
-    if kind is int and (value != int(value) or value < 1):
-        return None
-    return kind(value)
+def horizon_discount(s: Mapping[str, Any], meta: Mapping[str, Any], model,
+                     where: str) -> tuple[int, float]:
+    """The horizon and discount of an evaluation: the options, else the controller file's
+    ``meta`` (checked when it was loaded), else 100 and the model's; a note says which."""
+    used, defaulted = [], []
+    horizon = s.get("horizon")
+    if horizon is None:
+        if meta.get("horizon") is not None:
+            horizon = int(meta["horizon"])
+            used.append(f"horizon {horizon}")
+        else:
+            horizon = DEFAULT_HORIZON
+            defaulted.append(f"horizon {horizon}")
+    discount = s.get("discount")
+    if discount is None:
+        if meta.get("discount") is not None:
+            discount = float(meta["discount"])
+            used.append(f"discount {discount:g}")
+        else:
+            discount = float(model.discount)
+            defaulted.append(f"the model's discount {discount:g}")
+    if used:
+        session.note(f"{where}: using the controller file's {' and '.join(used)} (meta; "
+                     f"--horizon / --discount override)")
+    if defaulted:
+        session.note(f"{where}: the controller file records no "
+                     f"{' or '.join(x.split()[-2] for x in defaulted)}; using "
+                     f"{' and '.join(defaulted)} (--horizon / --discount set them)")
+    limits.check_horizon(horizon, "--horizon" if s.get("horizon") is not None else
+                         f"{where}: meta.horizon")
+    return int(horizon), float(discount)
 
 
 def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
     """Score a saved controller on a model: Monte Carlo mean ± SE, and exact where tabular."""
     from stratagem.controller import Controller
-    from stratagem.controller_io import load_controller
+    from stratagem.controller_io import check_matches, load_controller
     from stratagem.engine import simulate, simulate_stochastic
     from stratagem.engine.rng import Stream
 
@@ -274,19 +297,18 @@ def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
     given = as_given(given)
     sim = session.sim_options(given)
     s = defaults(EvaluateSpec) | session.given_only(given)
+    if s["horizon"] is not None:  # before anything is loaded
+        limits.check_horizon(s["horizon"], "--horizon")
     threads = session.set_threads(sim.threads)
     model, path = load_model(s["problem"], validate=s["validate"] is not False)
     if s["validate"] is False:
         warn_if_invalid(model)
     controller = load_controller(s["controller"])
     check_fits(model, controller, s["controller"])
+    for line in check_matches(controller, model, s["controller"], by_index=bool(s["by_index"])):
+        session.note(line)
     meta = dict(getattr(controller, "meta", {}) or {})
-    horizon = s["horizon"] or _meta_number(meta, "horizon", int) or DEFAULT_HORIZON
-    discount = s["discount"]
-    if discount is None:
-        stored = _meta_number(meta, "discount", float)
-        discount = stored if stored is not None and 0.0 <= stored <= 1.0 else model.discount
-    discount = float(discount)
+    horizon, discount = horizon_discount(s, meta, model, s["controller"])
     domain = model.to_domain(horizon, discount)
     if isinstance(controller, Controller):
         with session.open_backend(sim) as backend:
