@@ -79,14 +79,38 @@ FILES = {
 
 
 def _fill(tmp: Path) -> dict[str, str]:
-    for name, text in FILES.items():
+    for name, text in {**FILES, **_cli_files()}.items():
+        (tmp / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp / name).write_text(text)
     readonly = tmp / "readonly"
     readonly.mkdir()
     readonly.chmod(0o500)
     if os.access(readonly, os.W_OK):  # root writes anywhere: use a directory it cannot
         readonly = Path("/proc/self")
-    return {"tmp": str(tmp), "readonly": str(readonly)}
+    return {"tmp": str(tmp), "readonly": str(readonly), "notutf8": os.fsdecode(b"\xff")}
+
+
+def _metrics(value: str) -> str:
+    """A metrics.jsonl whose second row's elite_mean is ``value`` (JSON text)."""
+    rows = [json.dumps({"iteration": i, "elite_mean": -40.0 + i}) for i in (1, 2, 3)]
+    rows[1] = rows[1].replace("-38.0", value)
+    return "\n".join(rows) + "\n"
+
+
+def _cli_files() -> dict[str, str]:
+    """Controller and run files of the command-line rows (made from the helpers below)."""
+    tiger = _controller_doc()
+    names = load_dpomdp(DATA_DIR / "dectiger.dpomdp")
+    for k, agent in enumerate(tiger["agents"]):
+        agent.update(actions=list(names.action_names[k]), observations=list(names.obs_names[k]))
+    other = json.loads(json.dumps(tiger))
+    other["domain"] = "recycling"
+    huge = json.loads(json.dumps(tiger))
+    huge["meta"] = {"horizon": 10**9}
+    return {"huge-horizon.json": dumps(huge), "other-problem.json": dumps(other),
+            "metrics-word/metrics.jsonl": _metrics('"high"'),
+            "metrics-huge/metrics.jsonl": _metrics("1e308"),
+            "metrics-nan/metrics.jsonl": _metrics("NaN")}
 
 
 # --- the cases of rows that are not command lines -----------------------------------------

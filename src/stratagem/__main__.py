@@ -14,12 +14,26 @@ def run() -> int:
         from stratagem.cli import main
 
         return main()
-    except KeyboardInterrupt:
+    except BaseException as exc:  # noqa: BLE001 - sorted out just below
+        if not interrupted(exc):
+            raise
         try:
             sys.stderr.write("stratagem: interrupted\n")
         except (KeyboardInterrupt, OSError, ValueError):
             pass
         return 130
+
+
+def interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is Ctrl-C, or an error raised because of it: numpy, for one, turns
+    a KeyboardInterrupt during its import into an ImportError."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def entry() -> None:
@@ -28,6 +42,10 @@ def entry() -> None:
         code = run()
     except KeyboardInterrupt:
         code = 130
+    # CPython (3.11, 3.12) remembers a KeyboardInterrupt raised inside code run by exec()
+    # of a string (dataclasses makes its methods so) even when it was caught, and then
+    # exits by SIGINT instead of with our code; running exec() once more clears the mark.
+    exec("pass")  # noqa: S102 - a constant
     sys.exit(code)
 
 

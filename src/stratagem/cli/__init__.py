@@ -214,6 +214,10 @@ def _main(argv: list[str], debug: bool) -> int:
     except UnicodeError as exc:  # a name or a text that is not UTF-8: the user's, not a bug
         return _usage(unicode_message(exc), debug)
     except Exception as exc:  # a bug: say so, with the traceback
+        from stratagem.__main__ import interrupted
+
+        if interrupted(exc):  # e.g. numpy's ImportError for Ctrl-C while it is imported
+            return _interrupted()
         return _internal(exc)
 
 
@@ -255,7 +259,7 @@ def unicode_message(exc: UnicodeError) -> str:
     obj = getattr(exc, "object", None)
     shown = ""
     if isinstance(obj, str):
-        shown = f" in {_printable(obj)[:200]!r}"
+        shown = f" in '{_printable(obj)[:200]}'"
     elif isinstance(obj, bytes | bytearray):
         shown = f" in {bytes(obj[:200])!r}"
     reason = getattr(exc, "reason", None) or str(exc)

@@ -98,6 +98,11 @@ def check_fits_domain(domain, controller, where: str) -> None:
             raise ValidationError(f"{where}: agent {k} ({agent}) handles {n_obs} macro-"
                                   f"observations in the controller, the game {domain.name} "
                                   f"emits {len(want_o)}")
+        if have_o and have_o != want_o:  # the same count is not the same observations
+            i = next(i for i, (a, b) in enumerate(zip(have_o, want_o, strict=True)) if a != b)
+            raise ValidationError(f"{where}: agent {k} ({agent}): macro-observation {i} is "
+                                  f"{have_o[i]!r} in the controller, {want_o[i]!r} in the game "
+                                  f"{domain.name} (a controller for another game?)")
 
 
 def load_controllers(paths: Sequence[str]) -> list[tuple[str, Any]]:
