@@ -97,6 +97,29 @@ def test_every_resumable_command_refuses_a_second_resumer(command, tmp_path, cap
     assert {p.name: p.read_bytes() for p in d.iterdir()} == before
 
 
+def test_a_resumed_run_is_locked_before_its_files_are_read(tmp_path, capsys):
+    """``open_run`` takes the lock of a resumed run at once (not just before the work), so a
+    second resumer cannot read the same checkpoint in between."""
+    from stratagem.runs import session
+    from stratagem.runs.specs import SolveSpec
+
+    d = tmp_path / "run"
+    code, _, err = run_cli(capsys, "solve", "dectiger", "--nodes", "1", "--iterations", "1",
+                           "--samples", "4", "--elites", "2", "--episodes", "4", "--out", d,
+                           "--quiet")
+    assert code == 0, err
+    _, run, _ = session.open_run(SolveSpec, "solve", {"resume": str(d)},
+                                 required=("problem",))
+    with run:
+        assert run.locked
+        assert json.loads((d / rundir.LOCK).read_text())["pid"] == os.getpid()
+        probe = subprocess.run([sys.executable, "-c", "import sys; from stratagem.runs import "
+                                "rundir; print(rundir.lock_owner(sys.argv[1])['pid'])", str(d)],
+                               env=_env(), capture_output=True, text=True, timeout=60)
+        assert probe.stdout.strip() == str(os.getpid()), probe.stderr
+    assert not (d / rundir.LOCK).exists()
+
+
 def _solve(*args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "stratagem", "solve", *args, "--quiet"],
                             env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -263,14 +286,9 @@ def test_evaluate_gives_the_api_number_of_a_controller_saved_from_python(tmp_pat
 
 
 def test_evaluate_says_when_the_file_records_no_horizon(tmp_path, capsys):
-    from stratagem.controller import Controller
-    from stratagem.controller_io import save_controller
-
-    c = Controller(np.zeros((2, 1), dtype=np.int64), np.zeros((2, 1, 2), dtype=np.int64),
-                   np.zeros(2, dtype=np.int64))
-    save_controller(tmp_path / "bare.json", c)
-    code, out, err = run_cli(capsys, "evaluate", "dectiger", tmp_path / "bare.json",
-                             "--episodes", "10", "--json")
+    path = _tiger_file(tmp_path)
+    assert "meta" not in json.loads(path.read_text())
+    code, out, err = run_cli(capsys, "evaluate", "dectiger", path, "--episodes", "10", "--json")
     assert code == 0, err
     assert json.loads(out)["horizon"] == 100
     assert "records no horizon or discount; using horizon 100 and the model's discount 1" in err
@@ -318,7 +336,7 @@ def _ctf_file(tmp_path: Path, edit=None) -> Path:
 
     d = ctf.make_domain(opponent="E1")
     c = Controller(np.zeros((d.n_agents, 1), dtype=np.int64),
-                   np.zeros((d.n_agents, 1, max(d.n_obs)), dtype=np.int64),
+                   np.zeros((d.n_agents, 1, d.n_obs), dtype=np.int64),
                    np.zeros(d.n_agents, dtype=np.int64), agent_names=tuple(d.agent_names),
                    action_names=tuple(d.action_names), obs_names=tuple(d.obs_names))
     doc = controller_to_dict(c)
