@@ -363,3 +363,21 @@ def test_ctf_commands_refuse_a_controller_of_other_observations(command, tmp_pat
     assert_usage_error(code, err, f"{path}: agent 0 (blue1): macro-observation 0 is "
                                   f"'something-else' in the controller")
     assert not (tmp_path / "x.png").exists() and not (tmp_path / "m").exists()
+
+
+def test_render_refuses_an_out_that_is_a_symbolic_link_before_any_work(tmp_path, capsys,
+                                                                       monkeypatch):
+    """Was: the link's target was overwritten."""
+    import stratagem.engine
+
+    def trap(*a, **k):  # pragma: no cover - reaching it is the failure
+        raise AssertionError("the episode was simulated before --out was checked")
+
+    monkeypatch.setattr(stratagem.engine, "trace", trap)
+    target = tmp_path / "precious.gif"
+    target.write_bytes(b"keep")
+    (tmp_path / "out.gif").symlink_to(target)
+    code, _, err = run_cli(capsys, "render", _ctf_file(tmp_path), "--opponent", "E1", "--out",
+                           tmp_path / "out.gif")
+    assert_usage_error(code, err, f"cannot write {tmp_path / 'out.gif'}: it is a symbolic link")
+    assert target.read_bytes() == b"keep"

@@ -18,9 +18,12 @@ its flow in ``stratagem.runs`` and prints (``stratagem.cli.output``):
 Rules every command follows:
 
 - Exit codes: 0 ok; 2 bad input or usage (any ``StratagemError``, an argparse
-  error, an option out of range), printed as one line ``stratagem: error: ...``
-  on stderr without a traceback; 1 an internal error (a bug: a short message and
-  the traceback); 130 interrupted (Ctrl-C), with the command that resumes.
+  error, an option out of range) and the environment's refusals (an ``OSError``
+  of ``ENVIRONMENT_ERRNOS`` or naming a file, a ``UnicodeError``), printed as one
+  line ``stratagem: error: ...`` on stderr without a traceback; 1 an internal
+  error (a bug: a short message and the traceback); 130 interrupted (Ctrl-C, at
+  any moment, imports included), with the command that resumes.
+- A run directory is locked by the one process that writes it (``runs.rundir``).
 - Every option is checked before any work starts, and so is the output path.
 - ``--json`` prints exactly one JSON object on stdout and nothing else there.
 - ``--resume DIR`` continues a run with the settings stored in ``DIR/config.toml``;

@@ -21,6 +21,9 @@ def check_out_file(path: Path, suffixes: Sequence[str]) -> None:
                                  f"{' or '.join(suffixes)}")
     if path.is_dir():
         raise StratagemError(f"--out {path} is a directory; give a file name")
+    from stratagem.atomic import check_target
+
+    check_target(path)  # a symbolic link is refused now, not after the episode is drawn
     parent = path.parent
     while not parent.exists() and parent.parent != parent:
         parent = parent.parent
