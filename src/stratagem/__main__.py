@@ -1,8 +1,53 @@
-"""``python -m stratagem``: the same as the ``stratagem`` console script."""
+"""``python -m stratagem``: the same as the ``stratagem`` console script.
+
+The command's modules (numpy, numba, ...) take a good part of a second to
+import; Ctrl-C during that time is exit code 130 without a traceback, like
+Ctrl-C at any later point (issue 12). So the import happens inside ``run``.
+"""
 
 import sys
 
-from stratagem.cli import main
+
+def run() -> int:
+    """Import the command line and run it; Ctrl-C while importing is exit code 130."""
+    try:
+        from stratagem.cli import main
+
+        return main()
+    except BaseException as exc:  # noqa: BLE001 - sorted out just below
+        if not interrupted(exc):
+            raise
+        try:
+            sys.stderr.write("stratagem: interrupted\n")
+        except (KeyboardInterrupt, OSError, ValueError):
+            pass
+        return 130
+
+
+def interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is Ctrl-C, or an error raised because of it: numpy, for one, turns
+    a KeyboardInterrupt during its import into an ImportError."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def entry() -> None:
+    """The console script: ``run`` and exit with its code (Ctrl-C on the way out too)."""
+    try:
+        code = run()
+    except KeyboardInterrupt:
+        code = 130
+    # CPython (3.11, 3.12) remembers a KeyboardInterrupt raised inside code run by exec()
+    # of a string (dataclasses makes its methods so) even when it was caught, and then
+    # exits by SIGINT instead of with our code; running exec() once more clears the mark.
+    exec("pass")  # noqa: S102 - a constant
+    sys.exit(code)
+
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

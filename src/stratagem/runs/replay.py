@@ -21,6 +21,9 @@ def check_out_file(path: Path, suffixes: Sequence[str]) -> None:
                                  f"{' or '.join(suffixes)}")
     if path.is_dir():
         raise StratagemError(f"--out {path} is a directory; give a file name")
+    from stratagem.atomic import check_target
+
+    check_target(path)  # a symbolic link is refused now, not after the episode is drawn
     parent = path.parent
     while not parent.exists() and parent.parent != parent:
         parent = parent.parent
@@ -37,6 +40,10 @@ def render(given: Mapping[str, Any] | RenderSpec) -> dict[str, Any]:
     from stratagem.engine.rng import Stream
 
     s = defaults(RenderSpec) | session.given_only(as_given(given))
+    from stratagem import limits
+
+    limits.check_stream_index(s["episode"], "--episode")  # before anything is loaded
+    limits.check_stream_index(s["seed"], "--seed")
     out_path = Path(s["out"])
     check_out_file(out_path, (".gif", ".png"))
     threads = session.set_threads(s.get("threads"))
