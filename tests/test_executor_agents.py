@@ -143,6 +143,29 @@ def test_each_agent_of_a_team_draws_from_its_own_seed():
     assert [again.current_actions] + [again.act([o, o]) for o in obs] == got  # reproducible
 
 
+def test_each_agent_follows_its_own_stochastic_tables():
+    """Agent k of a team draws exactly as a one-agent controller made of k's tables."""
+    d = random_policy(3, 3, 3, 2, seed=8)
+    names = dict(action_names=(("a", "b", "c"),), obs_names=(("lo", "hi"),))
+    team = StochasticController(d.p_action, d.p_next, d.p_start, d.mask_action, d.mask_next,
+                                d.mask_start, agent_names=("R1", "R2", "R3"),
+                                action_names=names["action_names"] * 3,
+                                obs_names=names["obs_names"] * 3)
+    obs = ["hi", "lo", "lo", "hi", "hi", "lo", "hi"] * 6
+    for k in range(3):
+        own = StochasticController(*(t[k:k + 1] for t in (d.p_action, d.p_next, d.p_start,
+                                                           d.mask_action, d.mask_next, d.mask_start)),
+                                   agent_names=("solo",), **names)
+        for seed in (1, 2):
+            assert run(AgentExecutor(team, k, seed=seed), obs) == run(AgentExecutor(own, 0, seed=seed),
+                                                                      obs), (k, seed)
+            nodes_team, nodes_own = AgentExecutor(team, k, seed=seed), AgentExecutor(own, 0, seed=seed)
+            for o in obs:
+                nodes_team.act(o)
+                nodes_own.act(o)
+                assert nodes_team.current_node == nodes_own.current_node
+
+
 def test_unseeded_team_agents_are_independent_too():
     c = two_agent_stochastic()
     team = TeamExecutor(c)

@@ -167,6 +167,22 @@ def test_stochastic_policy_episodes_replay_from_their_streams(name):
         assert result.returns[0, e] == pytest.approx(want, rel=1e-12, abs=1e-12), e
 
 
+def test_a_chunk_of_a_batch_keeps_its_samples_streams():
+    """A backend that splits a batch passes the chunk's offset: sample i keeps stream i."""
+    from stratagem.engine.simulate import simulate_local
+
+    model = load_problem("dectiger", 0.9)
+    domain = model.to_domain(horizon=9)
+    batch = ControllerDistribution.uniform(2, 2, 3, 2).sample(5, np.random.default_rng(2))
+    full = simulate(domain, batch, 6, seed=3, iteration=1)
+    for lo, hi in [(0, 2), (2, 5), (4, 5)]:
+        part = simulate_local(domain, batch.slice(lo, hi), 6, 3, 1, False, offset=lo)
+        assert np.array_equal(part.returns, full.returns[lo:hi]), (lo, hi)
+    crn = simulate_local(domain, batch.slice(2, 5), 6, 3, 1, True, offset=2)
+    assert np.array_equal(crn.returns, simulate(domain, batch, 6, seed=3, iteration=1,
+                                                crn=True).returns[2:5])
+
+
 # --- G-DICE's sampling stream and the Monte Carlo scorer's ------------------------------
 
 def test_ask_draws_from_seed_and_iteration():
@@ -244,9 +260,10 @@ def test_train_keeps_the_better_candidate_and_measures_it_afresh():
 
 
 def test_train_averages_selection_and_value_over_the_final_domains():
-    model = load_problem("recycling", 0.9)
-    domains = [model.to_domain(horizon=6), model.to_domain(horizon=14)]
-    for seed in (0, 3):
+    # with seed 4 the second domain reverses the choice the first alone would make
+    model = load_problem("dectiger", 0.9)
+    domains = [model.to_domain(horizon=3), model.to_domain(horizon=25)]
+    for seed in (0, 4):
         config = gdice.GDiceConfig(n_nodes=2, iterations=2, n_samples=6, n_elites=2,
                                    final_episodes=40, seed=seed)
         check_train(domains, config)
