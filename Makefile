@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 DEMO_DIR ?= runs/demo
 
-.PHONY: help install demo test test-fast test-slow fuzz bench lint clean distclean
+.PHONY: help install demo test test-fast test-slow fuzz mutate mutate-score bench lint clean distclean
 
 help:
 	@echo "make install    create $(VENV) and install stratagem with all extras (editable)"
@@ -17,6 +17,8 @@ help:
 	@echo "make test-fast  the fast tests only (~1 min)"
 	@echo "make fuzz       the long hypothesis fuzz runs (~3 min)"
 	@echo "make test-slow  only the slow tests"
+	@echo "make mutate     mutation testing of the core modules, one module at a time (~15 min on 2 cores)"
+	@echo "                (MUTATE_MODULES=\"bounds executor\" for some of them; docs/testing.md)"
 	@echo "make bench      the benchmarks (benchmarks/run_all.py)"
 	@echo "make lint       ruff"
 	@echo "make clean      remove caches and build output (keeps $(VENV) and runs/)"
@@ -53,6 +55,25 @@ test-slow: install
 fuzz: install
 	$(BIN)/python -m pytest -q -m fuzz
 
+# Mutation testing (docs/testing.md): mutmut, configured in pyproject.toml [tool.mutmut],
+# mutates one module at a time and runs only the selected fast tests that reach each
+# mutated function. Not part of `make test`. MUTATE_JOBS caps the worker processes.
+# Runs with the sources mutmut copies into mutants/ (PYTHONPATH must not point elsewhere).
+MUTATE_MODULES ?= bounds adversary executor evaluation
+MUTATE_JOBS ?= 2
+
+mutate: install
+	@mkdir -p mutants
+	@for m in $(MUTATE_MODULES); do \
+		echo "== mutmut: stratagem.$$m (log: mutants/mutmut-$$m.log)"; \
+		env -u PYTHONPATH $(BIN)/mutmut run --max-children $(MUTATE_JOBS) "stratagem.$$m.*" \
+			> mutants/mutmut-$$m.log 2>&1 || { tail -20 mutants/mutmut-$$m.log; exit 1; }; \
+		$(BIN)/python tools/mutation_score.py --survivors stratagem.$$m; \
+	done
+
+mutate-score:
+	$(BIN)/python tools/mutation_score.py --survivors
+
 bench: install
 	$(BIN)/python benchmarks/run_all.py
 
@@ -60,7 +81,7 @@ lint: install
 	$(BIN)/ruff check .
 
 clean:
-	rm -rf build dist .pytest_cache .ruff_cache .hypothesis src/*.egg-info
+	rm -rf build dist .pytest_cache .ruff_cache .hypothesis mutants src/*.egg-info
 	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -print -exec rm -rf {} +
 	find . -path ./$(VENV) -prune -o \( -name '*.nbi' -o -name '*.nbc' \) -print -exec rm -f {} +
 

@@ -32,6 +32,7 @@ def test_prior_parameters_by_hand():
     assert p.mean_stay_probability() == pytest.approx(3.5 / 4.5)
     assert SwitchingPrior(1, 4, 1.0, 8.0).mean_stay_probability() == pytest.approx(0.75)  # docstring
     assert SwitchingPrior(1, 4, 2.0, 0.0).mean_stay_probability() == pytest.approx(0.25)
+    assert SwitchingPrior(2, 1, 0.3, 5.0).mean_stay_probability() == 1.0  # one tactic: always kept
 
 
 @pytest.mark.parametrize("n_opponents, n_tactics, concentration, stay",
@@ -67,10 +68,13 @@ def test_draw_uses_the_given_generator_only():
     assert not np.array_equal(one, prior.draw(np.random.default_rng(5)))
     many = prior.draw_many(3, np.random.default_rng(4))
     assert np.array_equal(many[0], one) and not np.array_equal(many[1], one)
+    single = prior.draw_many(1, np.random.default_rng(4))
+    assert len(single) == 1 and np.array_equal(single[0], one)
 
 
 @pytest.mark.parametrize("changes, match", [
-    ({"n_opponents": 0}, "at least one opponent"), ({"n_tactics": 0}, "at least one opponent"),
+    ({"n_opponents": 0}, "^switching prior needs at least one opponent and one tactic$"),
+    ({"n_tactics": 0}, "^switching prior needs at least one opponent and one tactic$"),
     ({"concentration": 0.0}, "concentration must be > 0, got 0.0"),
     ({"stay": -1.0}, "stay must be >= 0, got -1.0"),
 ])

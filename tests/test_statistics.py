@@ -181,6 +181,11 @@ def test_min_weights_for_gap_is_the_first_m_that_reaches_the_gap():
     assert bounds.min_weights_for_gap(0.9, 0.0, 0.5, limit=hi) == need
     with pytest.raises(ConfigError, match="no m below"):
         bounds.min_weights_for_gap(0.9, 0.0, 0.5, limit=hi // 2)
+    # "at most gap": a gap met exactly by some m gives that m, also when it is the limit
+    for m in (1, 6, 37, 8):
+        exact = bounds.theorem1_gap(0.5, m, 0.1)
+        assert bounds.min_weights_for_gap(exact, 0.5, 0.1) == m
+    assert bounds.min_weights_for_gap(bounds.theorem1_gap(0.5, 8, 0.1), 0.5, 0.1, limit=8) == 8
     for bad in (0.0, -0.1):
         with pytest.raises(ConfigError, match="gap must be positive"):
             bounds.min_weights_for_gap(bad, 0.0, 0.1)
