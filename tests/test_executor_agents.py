@@ -20,6 +20,7 @@ from stratagem.controller import Controller, ControllerDistribution
 from stratagem.controller_io import StochasticController
 from stratagem.engine import simulate_stochastic
 from stratagem.engine.exact import exact_value
+from stratagem.errors import ValidationError
 from stratagem.executor import AgentExecutor, TeamExecutor, agent_seed
 
 
@@ -196,3 +197,143 @@ def test_deterministic_team_agents_follow_their_own_tables_and_observations(name
             team.act([model.obs_names[k][o] if o is not None and k == 0 else o
                       for k, o in enumerate(sent)])  # names for one agent, indices for the other
             nodes = [nodes[k] if sent[k] is None else int(n[k, nodes[k], sent[k]]) for k in range(2)]
+
+
+# --- controllers built in Python: default names, and tables an executor refuses --------------
+
+def plain_distribution(q=3, a=4, o=2) -> ControllerDistribution:
+    """A bare ControllerDistribution (no names at all), two agents, q != a != o."""
+    return random_policy(2, q, a, o, seed=12, sparse=False)
+
+
+def test_executors_of_bare_controllers_make_up_names():
+    d = plain_distribution()
+    r = AgentExecutor(d, 1, seed=3)
+    assert r.agent == 1 and r.agent_name == "agent1" and r.stochastic
+    assert r.action_names == ("a0", "a1", "a2", "a3") and r.observation_names == ("o0", "o1")
+    assert r.current_stratagem is None and r.current_action in r.action_names
+    c = Controller(np.array([[0, 2], [1, 1]]), np.zeros((2, 2, 3), dtype=np.int64),
+                   np.array([1, 0]))
+    r0, r1 = AgentExecutor(c, 0), AgentExecutor(c, "agent1")
+    assert r0.action_names == ("a0", "a1", "a2") and r1.action_names == ("a0", "a1")
+    assert r0.observation_names == ("o0", "o1", "o2") and r0.current_action == "a2"
+    assert r1.agent == 1 and r1.agent_name == "agent1" and not r1.stochastic
+
+
+def test_padded_observations_beyond_an_agents_names_are_not_followed():
+    nxt = np.array([[[1, 0, 99], [0, 1, 99]]])  # column 2 is padding for an agent with 2 names
+    c = Controller(np.array([[0, 1]]), nxt, np.array([0]), agent_names=("solo",),
+                   action_names=(("x", "y"),), obs_names=(("lo", "hi"),))
+    r = AgentExecutor(c, "solo")
+    assert r.act("lo") == "y" and r.act(1) == "y"
+    with pytest.raises(ValidationError, match=r"observation index 2 is not in \[0, 2\)"):
+        r.act(2)
+
+
+def test_unnormalised_rows_draw_with_their_proportions():
+    d = plain_distribution()
+    scaled = ControllerDistribution(d.p_action * 3.0, d.p_next * 0.5, d.p_start * 2.0,
+                                    d.mask_action, d.mask_next, d.mask_start)
+    obs = [0, 1, 1, 0] * 10
+    assert run(AgentExecutor(scaled, 0, seed=9), obs) == run(AgentExecutor(d, 0, seed=9), obs)
+    n, hits = 4000, 0
+    r = AgentExecutor(scaled, 1, seed=1)
+    for _ in range(n):
+        r.reset()
+        hits += r.current_node == 0
+    p = d.p_start[1, 0]
+    assert abs(hits / n - p) < 4 * np.sqrt(p * (1 - p) / n)
+
+
+def test_from_file_passes_the_seed(tmp_path):
+    from stratagem.controller_io import save_controller
+
+    path = tmp_path / "policy.json"
+    save_controller(path, two_agent_stochastic())
+    obs = ["hi", "lo"] * 10
+    assert run(AgentExecutor.from_file(path, "R2", seed=4), obs) == run(
+        AgentExecutor(two_agent_stochastic(), 1, seed=4), obs)
+    team = TeamExecutor.from_file(path, seed=4)
+    assert [a.seed for a in team.agents] == [agent_seed(4, 0), agent_seed(4, 1)]
+
+
+def bad_stochastic(change):
+    d = plain_distribution()
+    tables = {"p_action": d.p_action.copy(), "p_next": d.p_next.copy(), "p_start": d.p_start.copy()}
+    tables["p_action"][1, :, 3] = 0.0  # agent R2 has three actions
+    tables["p_action"][1] /= tables["p_action"][1].sum(-1, keepdims=True)
+    change(tables)
+    return StochasticController(tables["p_action"], tables["p_next"], tables["p_start"],
+                                d.mask_action, d.mask_next, d.mask_start, agent_names=("R1", "R2"),
+                                action_names=(("a", "b", "c", "d"), ("a", "b", "c")),
+                                obs_names=(("lo", "hi"),) * 2)
+
+
+def _set(name, index, value):
+    def change(tables):
+        tables[name][index] = value
+    return change
+
+
+@pytest.mark.parametrize("change, message", [
+    (_set("p_start", (1, 0), -0.1), "^agent 'R2': p_start holds negative or non-finite entries$"),
+    (_set("p_action", (1, 2, 1), np.nan), "^agent 'R2': p_action holds negative or non-finite entries$"),
+    (_set("p_next", (1, 0, 1, 2), np.inf), "^agent 'R2': p_next holds negative or non-finite entries$"),
+    (_set("p_start", (1, slice(None)), 0.0), "^agent 'R2': a row of p_start has no probability mass$"),
+    (_set("p_action", (1, 1, slice(None)), 0.0), "^agent 'R2': a row of p_action has no probability mass$"),
+    (_set("p_next", (1, 2, 0, slice(None)), 0.0), "^agent 'R2': a row of p_next has no probability mass$"),
+    (_set("p_action", (1, 0, 3), 0.2), "^agent 'R2': p_action puts mass on actions beyond its 3 names$"),
+])
+def test_stochastic_tables_an_executor_cannot_follow_are_refused(change, message):
+    c = bad_stochastic(change)
+    AgentExecutor(c, 0)  # agent R1's tables are fine
+    with pytest.raises(ValidationError, match=message):
+        AgentExecutor(c, "R2")
+
+
+def test_mass_only_on_named_actions_and_tiny_rows_are_fine():
+    c = bad_stochastic(_set("p_action", (1, 0, 3), 0.0))
+    AgentExecutor(c, 1)
+    c = bad_stochastic(_set("p_start", (1, slice(None)), 1e-300))
+    assert AgentExecutor(c, 1, seed=0).current_node in (0, 1, 2)
+
+
+def det(action, nxt, start):
+    return Controller(np.array(action), np.array(nxt), np.array(start), agent_names=("R1", "R2"),
+                      action_names=(("a", "b", "c"), ("a", "b")), obs_names=(("lo", "hi"),) * 2)
+
+
+GOOD = dict(action=[[0, 2], [1, 0]], nxt=[[[0, 1], [1, 0]], [[1, 1], [0, 0]]], start=[1, 1])
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("action", [[0, 2], [1, 2]], r"^agent 'R2': macro-action indices must lie in \[0, 2\)$"),
+    ("action", [[0, 2], [-1, 0]], r"^agent 'R2': macro-action indices must lie in \[0, 2\)$"),
+    ("start", [1, 2], r"^agent 'R2': start node 2 is not in \[0, 2\)$"),
+    ("start", [1, -1], r"^agent 'R2': start node -1 is not in \[0, 2\)$"),
+    ("nxt", [[[0, 1], [1, 0]], [[1, 2], [0, 0]]], r"^agent 'R2': next-node entries must lie in \[0, 2\)$"),
+    ("nxt", [[[0, 1], [1, 0]], [[1, 1], [-1, 0]]], r"^agent 'R2': next-node entries must lie in \[0, 2\)$"),
+])
+def test_deterministic_tables_an_executor_cannot_follow_are_refused(field, value, message):
+    c = det(**{**GOOD, field: value})
+    AgentExecutor(c, "R1")
+    with pytest.raises(ValidationError, match=message):
+        AgentExecutor(c, "R2")
+    assert AgentExecutor(det(**GOOD), "R2").current_action == "a"  # the edges are fine
+
+
+@pytest.mark.parametrize("agent, message", [
+    (True, "^an agent is a name or an index, got bool$"),
+    (1.0, "^an agent is a name or an index, got float$"),
+    (2, r"^agent index 2 is not in \[0, 2\)$"),
+    ("R3", r"^no agent named 'R3' in the controller \(agents: \['R1', 'R2'\]\)$"),
+])
+def test_bad_agents_are_refused(agent, message):
+    with pytest.raises(ValidationError, match=message):
+        AgentExecutor(det(**GOOD), agent)
+
+
+def test_only_controllers_are_executed():
+    with pytest.raises(ValidationError,
+                       match="^expected a Controller or a ControllerDistribution, got dict$"):
+        AgentExecutor({"action": [[0]]}, 0)

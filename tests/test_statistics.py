@@ -94,11 +94,13 @@ def test_z_score_and_best_row_by_hand():
 
 def test_markdown_and_csv_print_every_cell_with_its_error():
     m = hand_matrix()
+    assert m.to_markdown().splitlines()[2].startswith("| A | **3.50 ± ")  # two digits by default
     text = m.to_markdown(digits=3)
     rows, cols, mean, err = parse_markdown_table(text)
     assert rows == ["A", "B", "C"] and cols == ["X", "Y"]
     assert mean == pytest.approx(m.mean, abs=5e-4) and err == pytest.approx(m.stderr, abs=5e-4)
     lines = text.splitlines()
+    assert lines[0] == "| | X | Y |" and lines[1] == "|---|---|---|"
     assert "**3.500 ± " in lines[2] and "**3.000 ± " not in lines[2]  # A is best in X
     assert "**3.750 ± " in lines[3] and lines[3].count("**") == 2  # B in Y
     assert "**" not in lines[4]
@@ -109,6 +111,17 @@ def test_markdown_and_csv_print_every_cell_with_its_error():
     assert csv[0] == "controller,opponent,mean,stderr,episodes"
     assert csv[1:3] == [f"A,X,3.500000,{m.stderr[0, 0]:.6f},4", f"A,Y,3.000000,{m.stderr[0, 1]:.6f},4"]
     assert csv[6] == f"C,Y,-1.000000,{m.stderr[2, 1]:.6f},4" and len(csv) == 7
+
+
+def test_bold_marks_each_columns_best_in_a_wide_matrix():
+    m = Matrix(["XA", "BX"], ["p", "q", "r"], np.array([[1.0, 5.0, 2.0], [4.0, 0.0, 3.0]]),
+               np.full((2, 3), 0.5), 10)
+    lines = m.to_markdown(digits=1).splitlines()
+    assert lines[2] == "| XA | 1.0 ± 0.5 | **5.0 ± 0.5** | 2.0 ± 0.5 |"
+    assert lines[3] == "| BX | **4.0 ± 0.5** | 0.0 ± 0.5 | **3.0 ± 0.5** |"
+    rows, cols, mean, err = parse_markdown_table(m.to_markdown())
+    assert rows == ["XA", "BX"] and cols == ["p", "q", "r"]
+    assert mean == pytest.approx(m.mean) and err == pytest.approx(m.stderr)
 
 
 def test_sim_result_mean_and_standard_error_by_hand():
