@@ -73,8 +73,12 @@ def test_paired_difference_edge_cases():
                  np.array([[[2.0]], [[5.0]]]))
     mean, se = one.paired_difference(0, 1)
     assert mean == pytest.approx([-3.0]) and se == pytest.approx([0.0])
+    two = Matrix(["A", "B"], ["X"], np.zeros((2, 1)), np.zeros((2, 1)), 2,
+                 np.array([[[2.0, 6.0]], [[1.0, 1.0]]]))
+    mean, se = two.paired_difference(0, 1)  # differences 1 and 5: sd 2 sqrt(2), se 2
+    assert mean == pytest.approx([3.0]) and se == pytest.approx([2.0])
     bare = Matrix(["A"], ["X"], np.zeros((1, 1)), np.zeros((1, 1)), 3)
-    with pytest.raises(ValueError, match="per-episode returns"):
+    with pytest.raises(ValueError, match="^this matrix holds no per-episode returns$"):
         bare.paired_difference(0, 0)
 
 
@@ -150,6 +154,8 @@ def test_evaluate_matrix_recomputes_from_the_evaluation_stream():
         # not the training stream of the same seed
         train_stream = simulate(d, ctrls["c0"], 40, seed=5, iteration=0).returns[0]
         assert not np.array_equal(m.returns[0, j], train_stream)
+    default = evaluate_matrix({"c0": ctrls["c0"]}, {"short": short})
+    assert default.episodes == 1000 and default.returns.shape == (1, 1, 1000)
     # the same controller twice: identical episodes (common random numbers), difference 0
     twin = evaluate_matrix({"a": ctrls["c1"], "b": ctrls["c1"]}, {"long": long}, episodes=30, seed=2)
     mean, se = twin.paired_difference(0, 1)
