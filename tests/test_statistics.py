@@ -156,10 +156,36 @@ def test_evaluate_matrix_recomputes_from_the_evaluation_stream():
         assert not np.array_equal(m.returns[0, j], train_stream)
     default = evaluate_matrix({"c0": ctrls["c0"]}, {"short": short})
     assert default.episodes == 1000 and default.returns.shape == (1, 1, 1000)
+    ref = simulate(short, ctrls["c0"], 1000, seed=0, iteration=EVAL_ITERATION, crn=True)
+    assert np.array_equal(default.returns[0, 0], ref.returns[0])  # seed 0 by default
     # the same controller twice: identical episodes (common random numbers), difference 0
     twin = evaluate_matrix({"a": ctrls["c1"], "b": ctrls["c1"]}, {"long": long}, episodes=30, seed=2)
     mean, se = twin.paired_difference(0, 1)
     assert mean == pytest.approx([0.0]) and se == pytest.approx([0.0])
+
+
+class CountingBackend:
+    """A backend that runs locally and counts the calls it gets."""
+
+    def __init__(self):
+        self.calls = []
+
+    def simulate(self, domain, batch, n_episodes, seed, iteration, crn):
+        from stratagem.engine import simulate_local
+
+        self.calls.append((n_episodes, seed, iteration, crn))
+        return simulate_local(domain, batch, n_episodes, seed, iteration, crn)
+
+
+def test_evaluate_matrix_runs_every_cell_on_the_given_backend():
+    model = load_problem("recycling", 0.9)
+    d = model.to_domain(horizon=5)
+    c = Controller(*ControllerDistribution.uniform(2, 2, 3, 2).sample(2, np.random.default_rng(1))
+                   .take(0))
+    backend = CountingBackend()
+    m = evaluate_matrix({"a": c, "b": c}, {"x": d, "y": d}, episodes=7, seed=3, backend=backend)
+    assert backend.calls == [(7, 3, EVAL_ITERATION, True)] * 4
+    assert np.array_equal(m.returns[0, 0], simulate(d, c, 7, seed=3, iteration=EVAL_ITERATION).returns[0])
 
 
 # --- bounds.py: every term against numbers worked by hand (other m, delta, kl than test_bounds) --
