@@ -566,7 +566,7 @@ def checkpoint_files(tmp_path_factory) -> dict[str, bytes]:
     config = GDiceConfig(n_nodes=2, n_samples=6, n_elites=2)
     state = gdice.init(config, 2, 3, 2)
     for i in range(3):
-        state = gdice.tell(state, config, gdice.ask(state, config), np.arange(6.0) * (i + 1))
+        state, _ = gdice.tell(state, config, gdice.ask(state, config), np.arange(6.0) * (i + 1))
     save_state(d, state, {"note": "fuzz"})
     return {name: (d / name).read_bytes() for name in ("state.npz", "state.json")}
 

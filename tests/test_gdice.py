@@ -55,11 +55,12 @@ def count_scorer(batch: SampleBatch, iteration: int) -> np.ndarray:
 
 
 def test_update_moves_towards_the_best_samples_not_the_worst():
-    config = gdice.GDiceConfig(n_nodes=4, iterations=20, n_samples=30, n_elites=4, alpha=0.3)
+    config = gdice.GDiceConfig(n_nodes=4, iterations=20, n_samples=30, n_elites=4, alpha=0.3,
+                               restart=False)
     state = gdice.init(config, n_agents=2, n_actions=3, n_obs=2)
     for _ in range(config.iterations):
         batch = gdice.ask(state, config)
-        state = gdice.tell(state, config, batch, count_scorer(batch, state.iteration))
+        state, _ = gdice.tell(state, config, batch, count_scorer(batch, state.iteration))
     # a reversed sort would drive P(action 0) of agent 0 towards zero
     assert state.dist.p_action[0, :, 0].min() > 0.9
     assert state.best_value == 4.0
@@ -72,7 +73,7 @@ def test_one_tell_with_alpha_one_equals_the_elite_frequencies():
     state = gdice.init(config, n_agents=1, n_actions=3, n_obs=2)
     batch = gdice.ask(state, config)
     values = np.array([0.0, 5.0, 1.0, 7.0, 2.0, 3.0])
-    new = gdice.tell(state, config, batch, values)
+    new, _ = gdice.tell(state, config, batch, values)
     elites = [3, 1]
     expected = np.zeros((1, 2, 3))
     for i in elites:
@@ -88,29 +89,29 @@ def test_level_set_rule_skips_updates_below_the_threshold():
     config = gdice.GDiceConfig(n_nodes=2, n_samples=5, n_elites=2, alpha=0.5)
     state = gdice.init(config, n_agents=1, n_actions=2, n_obs=2)
     batch = gdice.ask(state, config)
-    state = gdice.tell(state, config, batch, np.array([10.0, 9.0, 1.0, 1.0, 1.0]))
+    state, _ = gdice.tell(state, config, batch, np.array([10.0, 9.0, 1.0, 1.0, 1.0]))
     assert state.threshold == 9.0
     before = state.dist.p_action.copy()
     batch = gdice.ask(state, config)
-    state = gdice.tell(state, config, batch, np.array([9.5, 1.0, 1.0, 1.0, 1.0]))
+    state, row = gdice.tell(state, config, batch, np.array([9.5, 1.0, 1.0, 1.0, 1.0]))
     # only the 9.5 sample clears the threshold: update from it alone
-    assert state.history[-1]["n_elites_kept"] == 1
+    assert row["n_elites_kept"] == 1
     assert state.threshold == 9.5
     batch = gdice.ask(state, config)
     kept = state.dist.p_action.copy()
-    state = gdice.tell(state, config, batch, np.zeros(5))
-    assert state.history[-1]["n_elites_kept"] == 0
+    state, row = gdice.tell(state, config, batch, np.zeros(5))
+    assert row["n_elites_kept"] == 0
     np.testing.assert_array_equal(state.dist.p_action, kept)
     assert not np.array_equal(before, kept)
 
 
 def test_entropy_floor_keeps_rows_away_from_collapse():
     config = gdice.GDiceConfig(n_nodes=2, iterations=30, n_samples=10, n_elites=2, alpha=0.9,
-                               entropy_floor=0.1)
+                               entropy_floor=0.1, restart=False)
     state = gdice.init(config, n_agents=1, n_actions=4, n_obs=2)
     for _ in range(config.iterations):
         batch = gdice.ask(state, config)
-        state = gdice.tell(state, config, batch, count_scorer(batch, 0))
+        state, _ = gdice.tell(state, config, batch, count_scorer(batch, 0))
     assert state.dist.p_action.min() >= 0.1 / 4 - 1e-12
 
 
@@ -123,7 +124,7 @@ def test_masks_are_respected_by_samples_and_updates():
         assert not np.any(batch.action[:, 0, :] == 1)
         assert not np.any(batch.next[:, 0, :, 1] != 0)  # padded observation
         assert np.all(batch.start == 0)
-        state = gdice.tell(state, config, batch, count_scorer(batch, 0))
+        state, _ = gdice.tell(state, config, batch, count_scorer(batch, 0))
     assert np.all(state.dist.p_action[0, :, 1] == 0)
 
 
@@ -161,7 +162,7 @@ def test_rows_stay_probability_vectors():
     rng = np.random.default_rng(0)
     for _ in range(40):
         batch = gdice.ask(state, config)
-        state = gdice.tell(state, config, batch, rng.normal(size=8))
+        state, _ = gdice.tell(state, config, batch, rng.normal(size=8))
         for p in (state.dist.p_action, state.dist.p_next, state.dist.p_start):
             assert np.all(p >= 0)
             np.testing.assert_allclose(p.sum(-1), 1.0, atol=1e-12)

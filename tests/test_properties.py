@@ -88,13 +88,12 @@ def test_rows_stay_probability_vectors_after_any_updates(setup, data):
                      max_size=config.n_samples)),  # ties
             label="scores"))
         old = state
-        state = gdice.tell(state, config, batch, values)
+        state, row = gdice.tell(state, config, batch, values)
         assert_probability_rows(state.dist)
         assert state.iteration == old.iteration + 1
-        assert state.threshold >= old.threshold  # the level set only moves up
+        assert row["restarted"] or state.threshold >= old.threshold  # the level set only rises
         seen = max(seen, float(values.max()))
         assert state.best_value == seen and math.isfinite(state.best_value)
-        row = state.history[-1]
         assert all(math.isfinite(v) for v in row.values()), row
 
 

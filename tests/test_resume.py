@@ -209,7 +209,7 @@ def test_a_corrupt_checkpoint_is_one_clear_error(damage, reference, tmp_path, ca
     else:  # another run's checkpoint: 2 nodes where the run has 3
         config = gdice.GDiceConfig(n_nodes=2, n_samples=4, n_elites=2)
         state = gdice.init(config, 2, 3, 2)
-        save_state(run, gdice.tell(state, config, gdice.ask(state, config), np.arange(4.0)))
+        save_state(run, gdice.tell(state, config, gdice.ask(state, config), np.arange(4.0))[0])
     before = {p.name: p.read_bytes() for p in run.iterdir()}
     code = cli.main(["solve", "--resume", str(run), "--json"])
     out, err = capsys.readouterr()

@@ -131,7 +131,7 @@ def _node(doc, agent=0, node=0):
 def _checkpoint(tmp: Path, edit=None):
     config = gdice.GDiceConfig(n_nodes=2, n_samples=6, n_elites=2)
     state = gdice.init(config, 2, 3, 2)
-    state = gdice.tell(state, config, gdice.ask(state, config), np.arange(6.0))
+    state, _ = gdice.tell(state, config, gdice.ask(state, config), np.arange(6.0))
     save_state(tmp, state)
     if edit is not None:
         arrays = dict(np.load(tmp / "state.npz"))

@@ -53,6 +53,8 @@ def save_state(directory: Path, state: GDiceState, extra: dict | None = None) ->
         "threshold": _num(state.threshold),
         "best_value": _num(state.best_value),
         "history": state.history,
+        "last_improvement": state.last_improvement,
+        "restarts": state.restarts,
         "extra": extra or {},
     }
     text = json.dumps(meta)
@@ -105,11 +107,17 @@ def load_state(directory: Path) -> tuple[GDiceState, dict]:
         raise ValidationError(f"{where}: history is not a list of objects")
     if not isinstance(extra, dict):
         raise ValidationError(f"{where}: extra is not an object")
+    counters = {}
+    for name in ("last_improvement", "restarts"):  # absent in older checkpoints: 0
+        value = meta.get(name, 0)
+        if type(value) is not int or value < 0:
+            raise ValidationError(f"{where}: {name} = {value!r}, expected a count >= 0")
+        counters[name] = value
     dist = _distribution(arrays, npz_path)
     best = _best(arrays, dist, iteration, npz_path)
     state = GDiceState(dist=dist, iteration=iteration, threshold=threshold,
                        best_action=best[0], best_next=best[1], best_start=best[2],
-                       best_value=best_value, history=list(history))
+                       best_value=best_value, history=list(history), **counters)
     return state, extra
 
 

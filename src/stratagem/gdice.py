@@ -17,6 +17,18 @@ Per iteration (DESIGN.md §4):
    the uniform distribution over its allowed entries (entropy injection).
 4. The best sample ever seen is kept; ``run`` re-scores it with fresh episodes
    at the end.
+5. Collapse (not in the paper; ``restart`` turns it off): when the
+   distribution's entropy, as a share of the uniform distribution's, falls
+   below ``collapse_entropy`` and the best-ever value has not improved for
+   ``stall_iterations`` iterations, G-DICE has stopped searching. It then
+   restarts from a widened distribution around the best-ever controller:
+   ``(1 - restart_width) * onehot(best) + restart_width * uniform`` for every
+   row, with the level-set threshold reset, so the next iterations search the
+   neighbourhood of the best-ever instead of resampling one controller.
+
+``tell`` returns the next state and one row of metrics; the run loop
+(``training.run_gdice``) keeps the history (``GDiceState.history``, which the
+checkpoint stores).
 
 All optimiser state is one plain dataclass (``GDiceState``): arrays and numbers
 that serialise to JSON / ``.npz`` without pickling. Randomness for sampling is
@@ -54,6 +66,10 @@ class GDiceConfig:
     entropy_floor: float = 0.0  # mix this share of uniform into every row after an update
     crn: bool = False  # common random numbers: the same episode streams for every sample
     learn_start: bool = False  # learn the start node (fusion) instead of fixing node 0
+    restart: bool = True  # restart around the best-ever on collapse (False: the paper's G-DICE)
+    collapse_entropy: float = 0.05  # collapse: entropy below this share of the uniform's ...
+    stall_iterations: int = 5  # ... and no new best-ever for this many iterations
+    restart_width: float = 0.5  # share of uniform mixed into the best-ever on a restart
 
     def validate(self) -> GDiceConfig:
         """Raise ``ConfigError`` naming the first field out of range."""
@@ -75,11 +91,18 @@ class GDiceConfig:
             )
         if not (_is_real(self.alpha) and 0.0 < self.alpha <= 1.0):
             raise ConfigError(f"alpha must lie in (0, 1], got {self.alpha!r}")
+        if not _is_int(self.stall_iterations) or self.stall_iterations < 1:
+            raise ConfigError(f"stall_iterations must be a positive integer, "
+                              f"got {self.stall_iterations!r}")
+        for name in ("collapse_entropy", "restart_width"):
+            value = getattr(self, name)
+            if not (_is_real(value) and 0.0 < value <= 1.0):
+                raise ConfigError(f"{name} must lie in (0, 1], got {value!r}")
         if not (_is_real(self.entropy_floor) and 0.0 <= self.entropy_floor < 1.0):
             raise ConfigError(f"entropy_floor must lie in [0, 1), got {self.entropy_floor!r}")
         if not _is_int(self.seed) or self.seed < 0:
             raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")
-        for name in ("crn", "learn_start"):
+        for name in ("crn", "learn_start", "restart"):
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         return self
@@ -111,7 +134,9 @@ class GDiceState:
     best_next: np.ndarray | None = None  # (agents, nodes, obs)
     best_start: np.ndarray | None = None  # (agents,)
     best_value: float = -math.inf  # its training score
-    history: list[dict] = field(default_factory=list)  # per-iteration metrics
+    history: list[dict] = field(default_factory=list)  # per-iteration metrics (the run loop's)
+    last_improvement: int = 0  # iteration at which best_value last rose (or the last restart)
+    restarts: int = 0  # collapse restarts so far
 
 
 def check_table_size(config: GDiceConfig, n_agents: int, n_actions: int, n_obs: int) -> None:
@@ -154,8 +179,8 @@ def ask(state: GDiceState, config: GDiceConfig) -> SampleBatch:
 def tell(
     state: GDiceState, config: GDiceConfig, batch: SampleBatch, values: np.ndarray,
     seconds: float = 0.0,
-) -> GDiceState:
-    """Update the distribution from scored samples; returns the next state."""
+) -> tuple[GDiceState, dict]:
+    """Update the distribution from scored samples; returns the next state and its metrics."""
     values = np.asarray(values, dtype=np.float64)
     if values.shape != (len(batch),):
         raise ConfigError(f"expected {len(batch)} values, got shape {values.shape}")
@@ -169,12 +194,19 @@ def tell(
         dist = _update(dist, batch, elites, config)
         threshold = float(values[elites[-1]])
     best_i = int(order[0])
-    new = replace(state, dist=dist, threshold=threshold, iteration=state.iteration + 1,
-                  history=list(state.history))
+    new = replace(state, dist=dist, threshold=threshold, iteration=state.iteration + 1)
     if values[best_i] > state.best_value:
         new.best_action, new.best_next, new.best_start = (t.copy() for t in batch.take(best_i))
         new.best_value = float(values[best_i])
-    new.history.append({
+        new.last_improvement = new.iteration
+    entropy = dist.entropy()
+    share = relative_entropy(dist)
+    restarted = False
+    if (config.restart and share < config.collapse_entropy
+            and new.iteration - new.last_improvement >= config.stall_iterations):
+        new = restart(new, config)
+        restarted = True
+    metrics = {
         "iteration": new.iteration,
         "best": float(values[best_i]),
         "best_ever": new.best_value,
@@ -182,10 +214,53 @@ def tell(
         "sample_mean": float(values.mean()),
         "threshold": threshold,
         "n_elites_kept": int(elites.size),
-        "entropy": dist.entropy(),
+        "entropy": entropy,
+        "entropy_share": share,
+        "restarted": restarted,
         "seconds": float(seconds),
-    })
-    return new
+    }
+    return new, metrics
+
+
+def _uniform_like(dist: ControllerDistribution) -> ControllerDistribution:
+    return ControllerDistribution(
+        dist.mask_action.astype(float), dist.mask_next.astype(float),
+        dist.mask_start.astype(float), dist.mask_action, dist.mask_next, dist.mask_start,
+    ).normalised()
+
+
+def relative_entropy(dist: ControllerDistribution) -> float:
+    """``dist.entropy()`` as a share of the uniform distribution's over the same masks (0..1)."""
+    top = _uniform_like(dist).entropy()
+    return 0.0 if top <= 0 else float(dist.entropy() / top)
+
+
+def restart(state: GDiceState, config: GDiceConfig) -> GDiceState:
+    """The collapse response: a widened distribution around the best-ever controller.
+
+    Every row becomes ``(1 - restart_width) * onehot(best) + restart_width * uniform``
+    over its allowed entries; the level-set threshold is reset (the samples of the
+    widened distribution are worse than the collapsed elites, and must still count).
+    """
+    if state.best_action is None:
+        return state
+    d, w = state.dist, config.restart_width
+    uni = _uniform_like(d)
+    hot = ControllerDistribution(
+        frequencies(state.best_action[None], d.p_action.shape[-1]),
+        frequencies(state.best_next[None], d.n_nodes),
+        frequencies(state.best_start[None], d.n_nodes),
+        d.mask_action, d.mask_next, d.mask_start,
+    )
+    # masked entries of the best (padding, frozen rows) carry no weight after normalising
+    widened = ControllerDistribution(
+        (1 - w) * np.where(d.mask_action, hot.p_action, 0.0) + w * uni.p_action,
+        (1 - w) * np.where(d.mask_next, hot.p_next, 0.0) + w * uni.p_next,
+        (1 - w) * np.where(d.mask_start, hot.p_start, 0.0) + w * uni.p_start,
+        d.mask_action, d.mask_next, d.mask_start,
+    ).normalised()
+    return replace(state, dist=widened, threshold=-math.inf, last_improvement=state.iteration,
+                   restarts=state.restarts + 1)
 
 
 def _update(dist: ControllerDistribution, batch: SampleBatch, elites: np.ndarray,
@@ -202,10 +277,7 @@ def _update(dist: ControllerDistribution, batch: SampleBatch, elites: np.ndarray
         dist.mask_action, dist.mask_next, dist.mask_start,
     )
     if config.entropy_floor > 0:
-        uni = ControllerDistribution(
-            dist.mask_action.astype(float), dist.mask_next.astype(float),
-            dist.mask_start.astype(float), dist.mask_action, dist.mask_next, dist.mask_start,
-        ).normalised()
+        uni = _uniform_like(dist)
         e = config.entropy_floor
         new = ControllerDistribution(
             (1 - e) * new.p_action + e * uni.p_action, (1 - e) * new.p_next + e * uni.p_next,

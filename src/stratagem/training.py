@@ -103,8 +103,9 @@ def run_gdice(
                 t0 = time.perf_counter()
                 batch = gdice.ask(state, config)
                 values = scorer(batch, state.iteration)
-                state = gdice.tell(state, config, batch, values, seconds=time.perf_counter() - t0)
-                row = state.history[-1]
+                state, row = gdice.tell(state, config, batch, values,
+                                        seconds=time.perf_counter() - t0)
+                state.history = [*state.history, row]  # the run loop keeps the history
                 if metrics is not None:
                     metrics.write(json.dumps(row) + "\n")
                     metrics.flush()
