@@ -174,3 +174,90 @@ def test_a_distribution_prior_is_used_as_given():
     config = gdice.GDiceConfig(n_nodes=2)
     state = gdice.init(config, 1, 2, 2, prior=prior)
     np.testing.assert_allclose(state.dist.p_action[0], [[0.9, 0.1], [0.2, 0.8]])
+
+
+# --- collapse detection and restart ------------------------------------------------------
+
+def collapse(config, scorer=count_scorer, iterations=None):
+    """Run G-DICE with ``scorer`` and return the states and metric rows."""
+    state = gdice.init(config, n_agents=1, n_actions=3, n_obs=2)
+    rows = []
+    for _ in range(iterations or config.iterations):
+        batch = gdice.ask(state, config)
+        state, row = gdice.tell(state, config, batch, scorer(batch, state.iteration))
+        rows.append(row)
+    return state, rows
+
+
+def test_collapse_without_improvement_restarts_around_the_best_ever():
+    config = gdice.GDiceConfig(n_nodes=3, iterations=40, n_samples=20, n_elites=3, alpha=0.9,
+                               stall_iterations=3, collapse_entropy=0.05, restart_width=0.5)
+    state, rows = collapse(config)
+    hits = [i for i, r in enumerate(rows) if r["restarted"]]
+    assert hits and state.restarts == len(hits)
+    first = hits[0]
+    # only after the entropy fell below the share and the best stalled for 3 iterations
+    assert rows[first]["entropy_share"] < 0.05
+    assert all(r["best_ever"] == rows[first]["best_ever"] for r in rows[first - 3:first + 1])
+    # the restart distribution: half the best-ever's entry plus half uniform
+    s = gdice.init(config, 1, 3, 2)
+    for _ in range(first + 1):
+        batch = gdice.ask(s, config)
+        s, _ = gdice.tell(s, config, batch, count_scorer(batch, s.iteration))
+    p = s.dist.p_action[0]
+    best = s.best_action[0]
+    np.testing.assert_allclose(p[np.arange(3), best], 0.5 + 0.5 / 3)
+    assert s.threshold == -np.inf and s.last_improvement == s.iteration
+
+
+def test_no_restart_when_disabled_or_still_improving():
+    off = gdice.GDiceConfig(n_nodes=3, iterations=40, n_samples=20, n_elites=3, alpha=0.9,
+                            stall_iterations=3, restart=False)
+    state, rows = collapse(off)
+    assert state.restarts == 0 and not any(r["restarted"] for r in rows)
+    assert rows[-1]["entropy_share"] < 0.05  # it did collapse: the paper's G-DICE stays there
+
+    def rising(batch, iteration):  # a new best every iteration: never a stall
+        return count_scorer(batch, iteration) + iteration
+
+    on = gdice.GDiceConfig(n_nodes=3, iterations=40, n_samples=20, n_elites=3, alpha=0.9,
+                           stall_iterations=3)
+    state, rows = collapse(on, rising)
+    assert state.restarts == 0
+
+
+def test_restart_escapes_a_trap_that_plain_g_dice_stays_in():
+    """Deceptive score: all zeros is a local optimum, all twos the global one."""
+
+    def trap(batch, iteration):
+        a = batch.action[:, 0, :]
+        return np.where((a == 2).all(axis=1), 10.0, (a == 0).sum(axis=1).astype(float))
+
+    found = {False: 0, True: 0}
+    for seed in range(10):
+        base = dict(n_nodes=3, iterations=60, n_samples=10, n_elites=3, alpha=0.7, seed=seed,
+                    stall_iterations=3, restart_width=0.8)
+        for restart in (False, True):
+            state, _ = collapse(gdice.GDiceConfig(**base, restart=restart), trap)
+            found[restart] += state.best_value == 10.0
+            assert (state.restarts > 0) == restart
+    assert found[True] >= 6 and found[True] > found[False] + 2, found
+
+
+def test_restart_counters_survive_a_checkpoint(tmp_path):
+    from stratagem.checkpoint import load_state, save_state
+
+    config = gdice.GDiceConfig(n_nodes=3, iterations=30, n_samples=20, n_elites=3, alpha=0.9,
+                               stall_iterations=3)
+    state, _ = collapse(config)
+    assert state.restarts > 0
+    save_state(tmp_path, state)
+    back, _ = load_state(tmp_path)
+    assert (back.restarts, back.last_improvement) == (state.restarts, state.last_improvement)
+
+
+@pytest.mark.parametrize("changes", [dict(stall_iterations=0), dict(collapse_entropy=0.0),
+                                     dict(restart_width=1.5), dict(restart=1)])
+def test_impossible_restart_settings_are_refused(changes):
+    with pytest.raises(ConfigError):
+        gdice.GDiceConfig(**changes).validate()

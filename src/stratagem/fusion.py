@@ -136,7 +136,7 @@ def fuse(
                                    "learn_start": True})
     result = train(ref, fconfig, scorer=meta_scorer(domains, fconfig, backend), prior=prior,
                    run_dir=run_dir, resume=resume, progress=progress, backend=backend,
-                   label=label, final_domains=list(domains))
+                   label=label, final_domains=list(domains), polish=None)
     c = result.controller
     c.node_owner = owner
     c.stratagem_names = tuple(names or (f"C{i + 1}" for i in range(len(stratagems))))

@@ -9,7 +9,10 @@ simulation streams are indexed by (seed, iteration), a resumed run gives the
 same result as an uninterrupted one.
 
 ``train`` is the usual entry point: G-DICE on a domain with the Monte Carlo
-scorer (or any scorer), then the best controller re-scored on fresh episodes.
+scorer (or any scorer), then (unless ``polish=None``) the chosen controller
+polished one table entry at a time (``stratagem.polish``: exact values on a
+tabular model, common random numbers and a paired test otherwise), then the
+result re-scored on fresh episodes.
 """
 
 from __future__ import annotations
@@ -20,17 +23,18 @@ import threading
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from stratagem import gdice
+from stratagem import polish as polishing
 from stratagem.checkpoint import load_state, save_state
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.domains.base import Domain
 from stratagem.engine import FINAL_ITERATION, simulate
-from stratagem.errors import StratagemError
+from stratagem.errors import StratagemError, ValidationError
 
 
 class Interrupted(StratagemError):
@@ -46,6 +50,7 @@ class TrainResult:
     stderr: float  # standard error of that mean
     state: gdice.GDiceState  # the final optimiser state
     seconds: float  # wall time of the optimisation (this process)
+    polish: dict | None = None  # value_before / value_after / evaluations ... (None: not run)
 
 
 def mc_scorer(domain: Domain, config: gdice.GDiceConfig, backend=None) -> gdice.Scorer:
@@ -244,6 +249,7 @@ def train(
     backend=None,
     label: str | None = None,
     final_domains: list[Domain] | None = None,
+    polish: polishing.PolishConfig | None = polishing.DEFAULT,
 ) -> TrainResult:
     """Optimise a joint controller for ``domain`` with G-DICE and re-score the best.
 
@@ -254,6 +260,8 @@ def train(
     mode, whichever does better on fresh episodes (``_select``); its value is
     the mean over ``config.final_episodes`` further fresh episodes (a stream
     never used in training or selection), averaged over ``final_domains`` if given.
+    Before that re-scoring, ``polish`` (``None``: off, the paper's G-DICE alone)
+    improves the chosen controller one table entry at a time (``_polish``).
     """
     config.validate()
     if scorer is None:
@@ -271,6 +279,9 @@ def train(
     seconds = time.perf_counter() - t0
     domains = final_domains or [domain]
     best, chosen = _select(state, domains, config, backend)
+    polish_info = None
+    if polish is not None:
+        best, polish_info = _polish(best, state, domains, config, polish, backend)
     returns = np.concatenate([
         simulate(d, best, config.final_episodes, seed=config.seed, iteration=FINAL_ITERATION,
                  backend=backend).returns[0]
@@ -286,5 +297,72 @@ def train(
               "final_episodes": int(returns.size), "selected": chosen,
               "gdice": config.to_dict()},
     )
+    if polish_info is not None:
+        controller.meta["polish"] = polish_info
     return TrainResult(controller, float(returns.mean()),
-                       float(returns.std(ddof=1) / np.sqrt(returns.size)), state, seconds)
+                       float(returns.std(ddof=1) / np.sqrt(returns.size)), state, seconds,
+                       polish_info)
+
+
+def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
+            config: gdice.GDiceConfig, pconfig: polishing.PolishConfig,
+            backend) -> tuple[SampleBatch, dict]:
+    """Polish ``best`` within the entries G-DICE could sample; exactly where it can.
+
+    One tabular domain whose exact evaluation fits (``engine.exact``) is scored
+    exactly at the domain's discount and horizon; anything else by simulation on
+    common random numbers with the paired test, summed over ``domains``.
+    """
+    t0 = time.perf_counter()
+    pconfig = replace(pconfig, seed=config.seed)
+    space = polishing.Space.of(state.dist)
+    start = tuple(t.copy() for t in best.take(0))
+    scorer, how = _exact_polish_scorer(domains, start), "exact"
+    if scorer is not None:
+        result = polishing.polish(start, space, pconfig, scorer=scorer)
+    else:
+        how = "paired-mc"
+        result = polishing.polish(start, space, pconfig,
+                                  returns=crn_returns(domains, config.seed, backend))
+    info = {**result.to_dict(), "scored": how, "seconds": time.perf_counter() - t0,
+            "config": pconfig.to_dict()}
+    a, n, s = result.tables
+    return SampleBatch(a[None], n[None], s[None]), info
+
+
+def _exact_polish_scorer(domains: list[Domain], start) -> gdice.Scorer | None:
+    """The exact scorer of a single tabular domain, if its exact evaluation fits."""
+    from stratagem.domains.tabular import TabularModel
+    from stratagem.engine.exact import exact_scorer, exact_value
+
+    model = domains[0].info.get("model") if len(domains) == 1 else None
+    if not isinstance(model, TabularModel):
+        return None
+    d = domains[0]
+    try:
+        exact_value(model, start, d.discount, d.horizon)  # refuses what does not fit
+    except ValidationError:
+        return None
+    return exact_scorer(model, d.discount, d.horizon)
+
+
+def crn_returns(domains: list[Domain], seed: int, backend=None) -> polishing.Returns:
+    """Per-episode returns on common random numbers, for the black-box polish.
+
+    With several domains the returns of each are concatenated (episode streams
+    seeded per domain, as ``fusion.meta_scorer`` does).
+    """
+    from stratagem.engine.simulate import MAX_SIMULATIONS
+
+    def returns(batch: SampleBatch, stream: int, n: int) -> np.ndarray:
+        chunk = max(1, MAX_SIMULATIONS // n)
+        parts = []
+        for lo in range(0, len(batch), chunk):
+            sub = batch.slice(lo, min(len(batch), lo + chunk))
+            parts.append(np.concatenate([
+                simulate(d, sub, n, seed=seed + 7919 * j, iteration=stream, crn=True,
+                         backend=backend).returns
+                for j, d in enumerate(domains)], axis=1))
+        return np.concatenate(parts, axis=0)
+
+    return returns

@@ -1,0 +1,420 @@
+"""Polish: local search on a deterministic joint controller, one table entry at a time.
+
+G-DICE (``stratagem.gdice``) returns the best controller it sampled; often a
+single table entry of it can still be changed for the better. ``polish``
+climbs from it: every step scores all controllers that differ from the
+incumbent in one entry (one agent's macro-action of one node, one agent's
+successor of one (node, observation), or a learnt start node), moves to the
+best one if it is an improvement, and stops when none is (a local optimum of
+that neighbourhood). On a plateau (no neighbour better, some exactly as good:
+typically a change to a node the controller never reaches, which only pays
+with a second change) it may take up to ``sideways`` moves in a row to a random
+equal-valued neighbour not visited before in this climb; without them
+Dec-Tiger's "always listen" is a trap no single change leaves. At a single-change
+optimum whose pairs of changes number at most ``pair_limit``, all pairs are
+scored too (two agents' changes that only pay together: coordination), and the
+climb goes on from the best pair if it improves. Which entries may
+change are read from boolean masks of
+the table shapes (``Space``): unavailable macro-actions, padded observations and
+entries frozen by fusion stay as they are.
+
+Two kinds of scorer:
+
+- ``scorer`` (deterministic, e.g. ``engine.exact.exact_scorer`` on a tabular
+  model): a change is kept when it raises the value by more than ``rel_tol``
+  relative.
+- ``returns`` (black box): ``returns(batch, stream, episodes) -> (N, episodes)``
+  per-episode returns on common random numbers (episode e of every sample sees the same
+  stream). The incumbent and its neighbours are screened on one stream; the
+  best-looking neighbour is then confirmed on a fresh stream with a one-sided
+  paired test (mean difference over its standard error above ``z``), so noise
+  and the winner's curse of the screening are not taken for progress.
+
+Random restarts (``restarts``; each starts from the best so far with ``kick``
+random entries changed, an iterated local search, or with ``kick=0`` from a
+uniform random controller of the space) and a
+budget of controller evaluations (``max_evaluations``; a black-box evaluation
+is one controller on ``episodes`` episodes) are options. The result is never
+worse than the start: the best of all climbs is returned, and the start's climb
+only ever moves up (by the scorer's measure).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from stratagem.controller import ControllerDistribution, SampleBatch
+from stratagem.errors import ConfigError
+
+Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
+Returns = Callable[[SampleBatch, int, int], np.ndarray]  # (batch, stream, episodes) -> (N, E)
+Tables = tuple[np.ndarray, np.ndarray, np.ndarray]  # action (k, q), next (k, q, o), start (k,)
+POLISH_ITERATION = 2**30  # first random stream of the black-box polish (training uses few)
+
+
+@dataclass(frozen=True)
+class PolishConfig:
+    """Settings of one polish."""
+
+    restarts: int = 4  # further climbs after the one from the start
+    kick: int = 3  # a restart changes this many random entries of the best (0: uniform random)
+    max_evaluations: int = 5000  # controller evaluations over all climbs (0: no limit)
+    seed: int = 0  # seeds the random restarts
+    rel_tol: float = 1e-9  # deterministic scorer: smallest relative gain that counts
+    episodes: int = 200  # black box: common-random-number episodes per evaluation
+    confirm_episodes: int = 1000  # black box: fresh episodes of the paired confirmation
+    z: float = 3.0  # black box: one-sided paired test threshold (mean / standard error)
+    candidates: int = 3  # black box: best-looking neighbours tried per step before stopping
+    sideways: int = 0  # moves to an equal-valued neighbour allowed in a row (plateaus)
+    pair_limit: int = 2000  # at a single-change optimum, try all pairs of changes if this few
+
+    def validate(self) -> PolishConfig:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        for name in ("restarts", "max_evaluations", "seed", "sideways", "kick", "pair_limit"):
+            value = getattr(self, name)
+            if not _is_int(value) or value < 0:
+                raise ConfigError(f"polish {name} must be a non-negative integer, got {value!r}")
+        for name in ("episodes", "confirm_episodes", "candidates"):
+            value = getattr(self, name)
+            if not _is_int(value) or value < (2 if "episodes" in name else 1):
+                raise ConfigError(f"polish {name} must be an integer >= "
+                                  f"{2 if 'episodes' in name else 1}, got {value!r}")
+        for name in ("rel_tol", "z"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and not isinstance(value, bool)
+                    and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"polish {name} must be a finite number >= 0, got {value!r}")
+        return self
+
+    def to_dict(self) -> dict:
+        """Plain dict (for TOML / JSON)."""
+        return asdict(self)
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
+DEFAULT = PolishConfig()  # what ``training.train`` polishes with unless told otherwise
+
+
+@dataclass(frozen=True)
+class Space:
+    """Which table entries may take which values (masks of the table shapes)."""
+
+    mask_action: np.ndarray  # (agents, nodes, actions) bool
+    mask_next: np.ndarray  # (agents, nodes, obs, nodes) bool
+    mask_start: np.ndarray  # (agents, nodes) bool
+
+    @classmethod
+    def of(cls, dist: ControllerDistribution) -> Space:
+        """The entries a G-DICE distribution may sample (fusion's frozen ones stay fixed)."""
+        return cls(dist.mask_action, dist.mask_next, dist.mask_start)
+
+    @classmethod
+    def uniform(cls, n_agents: int, n_nodes: int, n_actions: int, n_obs: int,
+                action_mask: np.ndarray | None = None, obs_counts: np.ndarray | None = None,
+                learn_start: bool = False) -> Space:
+        """All controllers with ``n_nodes`` nodes (start node 0 unless ``learn_start``)."""
+        return cls.of(ControllerDistribution.uniform(n_agents, n_nodes, n_actions, n_obs,
+                                                     action_mask, obs_counts, learn_start))
+
+    def check(self, tables: Tables) -> None:
+        """Raise ``ConfigError`` unless ``tables`` is a controller of this space."""
+        action, nxt, start = tables
+        k, q, _ = self.mask_action.shape
+        if action.shape != (k, q) or nxt.shape != self.mask_next.shape[:3] or start.shape != (k,):
+            raise ConfigError(f"polish: controller tables {action.shape}, {nxt.shape}, "
+                              f"{start.shape} do not fit the space ({k} agents, {q} nodes, "
+                              f"{self.mask_next.shape[2]} observations)")
+        ok = (np.take_along_axis(self.mask_action, action[..., None], -1).all()
+              and np.take_along_axis(self.mask_next, nxt[..., None], -1).all()
+              and np.take_along_axis(self.mask_start, start[..., None], -1).all())
+        if not ok:
+            raise ConfigError("polish: the start controller uses a table entry its space "
+                              "does not allow (an unavailable action or a frozen entry)")
+
+    def random(self, rng: np.random.Generator) -> Tables:
+        """A uniform random controller of this space."""
+        dist = ControllerDistribution(
+            self.mask_action.astype(float), self.mask_next.astype(float),
+            self.mask_start.astype(float), self.mask_action, self.mask_next, self.mask_start,
+        ).normalised()
+        return dist.sample(1, rng).take(0)
+
+    def pairs(self, tables: Tables, limit: int) -> SampleBatch | None:
+        """Every controller that differs from ``tables`` in two entries (None: over ``limit``)."""
+        nb = self.neighbours(tables)
+        m = len(nb)
+        if m * (m - 1) // 2 > limit or m < 2:
+            return None
+        base = [np.asarray(t) for t in tables]
+        where = []  # per single change: (which table, flat index, new value)
+        for i in range(m):
+            for t, (new, old) in enumerate(zip(nb.take(i), base, strict=True)):
+                idx = np.flatnonzero(new.ravel() != old.ravel())
+                if idx.size:
+                    where.append((t, int(idx[0]), int(new.ravel()[idx[0]])))
+        i, j = np.triu_indices(m, 1)
+        keep = np.array([where[a][:2] != where[b][:2] for a, b in zip(i, j, strict=True)], bool)
+        i, j = i[keep], j[keep]
+        out = SampleBatch(np.repeat(base[0][None], len(i), 0), np.repeat(base[1][None], len(i), 0),
+                          np.repeat(base[2][None], len(i), 0))
+        tabs = (out.action, out.next, out.start)
+        for r, (a, b) in enumerate(zip(i, j, strict=True)):
+            for t, flat, value in (where[a], where[b]):
+                tabs[t][r].flat[flat] = value
+        return out
+
+    def kicked(self, tables: Tables, n: int, rng: np.random.Generator) -> Tables:
+        """``tables`` after ``n`` random single-entry changes (each to a random neighbour)."""
+        for _ in range(n):
+            nb = self.neighbours(tables)
+            if len(nb) == 0:
+                break
+            tables = _copy(nb.take(int(rng.integers(len(nb)))))
+        return tables
+
+    def neighbours(self, tables: Tables) -> SampleBatch:
+        """Every controller that differs from ``tables`` in exactly one allowed entry."""
+        action, nxt, start = tables
+        alt_a = self.mask_action.copy()
+        np.put_along_axis(alt_a, action[..., None], False, -1)
+        alt_n = self.mask_next.copy()
+        np.put_along_axis(alt_n, nxt[..., None], False, -1)
+        alt_s = self.mask_start.copy()
+        np.put_along_axis(alt_s, start[..., None], False, -1)
+        ia, inn, ist = np.argwhere(alt_a), np.argwhere(alt_n), np.argwhere(alt_s)
+        m = len(ia) + len(inn) + len(ist)
+        out = SampleBatch(np.repeat(action[None], m, 0), np.repeat(nxt[None], m, 0),
+                          np.repeat(start[None], m, 0))
+        rows = np.arange(m)
+        r = rows[:len(ia)]
+        out.action[r, ia[:, 0], ia[:, 1]] = ia[:, 2]
+        r = rows[len(ia):len(ia) + len(inn)]
+        out.next[r, inn[:, 0], inn[:, 1], inn[:, 2]] = inn[:, 3]
+        r = rows[len(ia) + len(inn):]
+        out.start[r, ist[:, 0]] = ist[:, 1]
+        return out
+
+
+@dataclass
+class PolishResult:
+    """The outcome of ``polish``."""
+
+    tables: Tables  # the best controller found (action, next, start)
+    value: float  # its value by the scorer (black box: its mean on the last confirmation)
+    value_before: float  # the start controller's value by the same measure
+    evaluations: int  # controller evaluations spent
+    steps: int  # moves made (improving or sideways), over all climbs
+    climbs: int  # climbs run (1 + the restarts the budget allowed)
+    from_restart: bool  # whether the best came from a random restart
+
+    def to_dict(self) -> dict:
+        """The numbers (for result.json)."""
+        return {"value_before": self.value_before, "value_after": self.value,
+                "evaluations": self.evaluations, "steps": self.steps, "climbs": self.climbs,
+                "from_restart": self.from_restart}
+
+
+def _copy(tables: Tables) -> Tables:
+    return tuple(np.array(t, dtype=np.int64, copy=True) for t in tables)
+
+
+def _key(tables: Tables) -> bytes:
+    return b"".join(np.ascontiguousarray(t, dtype=np.int64).tobytes() for t in tables)
+
+
+def _one(tables: Tables) -> SampleBatch:
+    return SampleBatch(tables[0][None], tables[1][None], tables[2][None])
+
+
+def polish(
+    start: Tables,
+    space: Space,
+    config: PolishConfig | None = None,
+    *,
+    scorer: Scorer | None = None,
+    returns: Returns | None = None,
+) -> PolishResult:
+    """Hill-climb from ``start`` (then from random restarts); returns the best controller.
+
+    Give exactly one of ``scorer`` (deterministic values, e.g. exact) or
+    ``returns`` (black box: per-episode returns on common random numbers).
+    """
+    config = (config or PolishConfig()).validate()
+    if (scorer is None) == (returns is None):
+        raise ConfigError("polish needs exactly one of scorer= (deterministic) or returns= "
+                          "(black box, per-episode returns)")
+    start = _copy(start)
+    space.check(start)
+    climb = (_Exact(scorer, config, space) if scorer is not None
+             else _Paired(returns, config, space))
+    best, best_v = start, climb.value(start)
+    before = best_v
+    best, best_v = climb.run(start, best_v)
+    rng = np.random.default_rng([config.seed, 0x9011])
+    climbs, from_restart = 1, False
+    for _ in range(config.restarts):
+        if climb.exhausted():
+            break
+        t = space.kicked(best, config.kick, rng) if config.kick else space.random(rng)
+        t_v = climb.value(t)
+        t, t_v = climb.run(t, t_v)
+        climbs += 1
+        wins, t_v = climb.better(t, t_v, best, best_v)
+        if wins:
+            best, best_v, from_restart = t, t_v, True
+    return PolishResult(best, float(best_v), float(before), climb.evaluations, climb.steps,
+                        climbs, from_restart)
+
+
+class _Exact:
+    """Steepest ascent with a deterministic scorer."""
+
+    def __init__(self, scorer: Scorer, config: PolishConfig, space: Space):
+        self.scorer, self.config, self.space = scorer, config, space
+        self.evaluations = self.steps = 0
+        self.rng = np.random.default_rng([config.seed, 0x51DE])
+
+    def exhausted(self) -> bool:
+        return 0 < self.config.max_evaluations <= self.evaluations
+
+    def _score(self, batch: SampleBatch) -> np.ndarray:
+        self.evaluations += len(batch)
+        values = np.asarray(self.scorer(batch, 0), dtype=np.float64)
+        if values.shape != (len(batch),) or not np.all(np.isfinite(values)):
+            raise ConfigError("polish: the scorer must return one finite value per controller")
+        return values
+
+    def value(self, tables: Tables) -> float:
+        return float(self._score(_one(tables))[0])
+
+    def gain(self, new: float, old: float) -> bool:
+        return new > old + self.config.rel_tol * max(1.0, abs(old))
+
+    def run(self, tables: Tables, v: float) -> tuple[Tables, float]:
+        seen, side = {_key(tables)}, 0
+        while not self.exhausted():
+            nb = self.space.neighbours(tables)
+            if len(nb) == 0:
+                break
+            left = self.config.max_evaluations - self.evaluations
+            if self.config.max_evaluations and len(nb) > left:
+                nb = nb.slice(0, left)
+            values = self._score(nb)
+            j = int(np.argmax(values))
+            if not self.gain(float(values[j]), v) and self.config.pair_limit:
+                pairs = self.space.pairs(tables, self.config.pair_limit)
+                if pairs is not None and not self.exhausted():
+                    left = self.config.max_evaluations - self.evaluations
+                    if self.config.max_evaluations and len(pairs) > left:
+                        pairs = pairs.slice(0, left)
+                    p_values = self._score(pairs)
+                    if p_values[int(np.argmax(p_values))] > values[j]:
+                        nb, values, j = pairs, p_values, int(np.argmax(p_values))
+            if self.gain(float(values[j]), v):
+                side = 0
+            elif side < self.config.sideways:
+                tie = np.abs(values - v) <= self.config.rel_tol * max(1.0, abs(v))
+                ties = [i for i in np.flatnonzero(tie) if _key(nb.take(int(i))) not in seen]
+                if not ties:
+                    break
+                j, side = int(ties[int(self.rng.integers(len(ties)))]), side + 1
+            else:
+                break
+            tables = _copy(nb.take(j))
+            v = max(v, float(values[j]))  # a sideways move keeps the climb's value
+            seen.add(_key(tables))
+            self.steps += 1
+        return tables, v
+
+    def better(self, t: Tables, t_v: float, best: Tables, best_v: float) -> tuple[bool, float]:
+        """Whether a restart's climb beat the best so far, and its value."""
+        return self.gain(t_v, best_v), t_v
+
+
+class _Paired:
+    """Steepest ascent on common random numbers, each move confirmed by a paired test."""
+
+    def __init__(self, returns: Returns, config: PolishConfig, space: Space):
+        self.returns, self.config, self.space = returns, config, space
+        self.evaluations = self.steps = 0
+        self.stream = POLISH_ITERATION
+
+    def exhausted(self) -> bool:
+        return 0 < self.config.max_evaluations <= self.evaluations
+
+    def _returns(self, batch: SampleBatch, episodes: int) -> np.ndarray:
+        self.evaluations += len(batch) * max(1, episodes // self.config.episodes)
+        r = np.asarray(self.returns(batch, self.stream, episodes), dtype=np.float64)
+        self.stream += 1
+        if r.ndim != 2 or r.shape[0] != len(batch) or r.shape[1] < 2 or not np.all(
+                np.isfinite(r)):
+            raise ConfigError("polish: returns must give finite (controllers, episodes) returns")
+        return r
+
+    def value(self, tables: Tables) -> float:
+        return float(self._returns(_one(tables), self.config.episodes).mean())
+
+    def confirmed(self, cand: Tables, inc: Tables) -> tuple[bool, float, float]:
+        """Paired test on a fresh stream: (accepted, candidate mean, incumbent mean)."""
+        both = SampleBatch(np.stack([cand[0], inc[0]]), np.stack([cand[1], inc[1]]),
+                           np.stack([cand[2], inc[2]]))
+        r = self._returns(both, self.config.confirm_episodes)
+        return paired_better(r[0], r[1], self.config.z), float(r[0].mean()), float(r[1].mean())
+
+    def run(self, tables: Tables, v: float) -> tuple[Tables, float]:
+        while not self.exhausted():
+            nb = self.space.neighbours(tables)
+            if len(nb) == 0:
+                break
+            left = self.config.max_evaluations - self.evaluations - 1
+            if self.config.max_evaluations and len(nb) > left:
+                if left < 1:
+                    break
+                nb = nb.slice(0, left)
+            both = SampleBatch(np.concatenate([tables[0][None], nb.action]),
+                               np.concatenate([tables[1][None], nb.next]),
+                               np.concatenate([tables[2][None], nb.start]))
+            r = self._returns(both, self.config.episodes)
+            diff = r[1:].mean(axis=1) - r[0].mean()
+            moved = False
+            for j in np.argsort(-diff, kind="stable")[: self.config.candidates]:
+                if diff[j] <= 0 or self.exhausted():
+                    break
+                cand = _copy(nb.take(int(j)))
+                ok, cand_v, _ = self.confirmed(cand, tables)
+                if ok:
+                    tables, v, moved = cand, cand_v, True
+                    self.steps += 1
+                    break
+            if not moved:
+                break
+        return tables, v
+
+    def better(self, t: Tables, t_v: float, best: Tables, best_v: float) -> tuple[bool, float]:
+        """Whether a restart's climb beat the best so far (paired test), and its value."""
+        if t_v <= best_v:  # not even better on its own screening: no confirmation spent
+            return False, t_v
+        ok, t_mean, _ = self.confirmed(t, best)
+        return ok, t_mean
+
+
+def paired_better(candidate: np.ndarray, incumbent: np.ndarray, z: float) -> bool:
+    """One-sided paired test: is ``candidate`` better on the same episodes, by ``z`` errors?
+
+    ``candidate[e]`` and ``incumbent[e]`` are returns of episode e on the same
+    random stream (common random numbers). A difference that is zero on every
+    episode is no improvement.
+    """
+    d = np.asarray(candidate, dtype=np.float64) - np.asarray(incumbent, dtype=np.float64)
+    mean = float(d.mean())
+    if mean <= 0:
+        return False
+    se = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else math.inf
+    return se == 0.0 or mean > z * se

@@ -1,0 +1,245 @@
+"""Polish: never worse, the paired test refuses noise, and default training reaches the
+enumerated optimum over all 1- and 2-node joint controllers of the small shipped problems."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from conftest import load_problem
+from stratagem import gdice, polish, training
+from stratagem.controller import SampleBatch
+from stratagem.engine.exact import exact_scorer, exact_value
+from stratagem.errors import ConfigError
+from stratagem.upper_bound import mdp_upper_bound
+
+DISCOUNT, HORIZON = 0.9, 100  # the issue's setting
+
+
+def all_controllers(model, n_nodes: int) -> SampleBatch:
+    """Every deterministic joint controller with ``n_nodes`` nodes (start node 0)."""
+    per_agent = []
+    for k in range(model.n_agents):
+        a_n, o_n = model.n_actions[k], model.n_obs[k]
+        acts = np.array(list(itertools.product(range(a_n), repeat=n_nodes)))
+        nexts = np.array(list(itertools.product(range(n_nodes), repeat=n_nodes * o_n)))
+        nexts = nexts.reshape(-1, n_nodes, o_n)
+        o_max = max(model.n_obs)
+        if o_n < o_max:  # padded observations point at node 0
+            nexts = np.concatenate([nexts, np.zeros((len(nexts), n_nodes, o_max - o_n), int)], 2)
+        idx = np.array(list(itertools.product(range(len(acts)), range(len(nexts)))))
+        per_agent.append((acts[idx[:, 0]], nexts[idx[:, 1]]))
+    combos = np.array(list(itertools.product(*(range(len(a)) for a, _ in per_agent))))
+    action = np.stack([per_agent[k][0][combos[:, k]] for k in range(model.n_agents)], 1)
+    nxt = np.stack([per_agent[k][1][combos[:, k]] for k in range(model.n_agents)], 1)
+    return SampleBatch(action.astype(np.int64), nxt.astype(np.int64),
+                       np.zeros((len(combos), model.n_agents), np.int64))
+
+
+def batch_values(model, batch: SampleBatch, discount: float, horizon: int,
+                 chunk: int = 4096) -> np.ndarray:
+    """Finite-horizon exact values of a whole batch at once (dense; small models only)."""
+    n_agents, n_nodes = batch.action.shape[1:]
+    qj = n_nodes ** n_agents
+    nodes = np.stack(np.unravel_index(np.arange(qj), (n_nodes,) * n_agents), 1)  # (QJ, k)
+    split = model.split_joint_obs()  # (JO, k)
+    m = model.T[:, :, :, None] * model.O[None]  # (S, JA, S', JO)
+    out = []
+    for lo in range(0, len(batch), chunk):
+        a = batch.action[lo:lo + chunk]
+        nx = batch.next[lo:lo + chunk]
+        n = len(a)
+        k = np.arange(n_agents)
+        acts = a[:, k[None, :], nodes]  # (N, QJ, k)
+        ja = model.joint_action(acts)  # (N, QJ)
+        ind = nx[:, k[None, None, :], nodes[:, None, :], split[None, :, :]]  # (N, QJ, JO, k)
+        qn = np.ravel_multi_index(tuple(np.moveaxis(ind, -1, 0)), (n_nodes,) * n_agents)
+        r = model.R[:, ja].transpose(1, 2, 0)  # (N, QJ, S)
+        w = m[:, ja].transpose(1, 2, 0, 3, 4)  # (N, QJ, S, S', JO)
+        v = np.zeros((n, qj, model.n_states))  # V(n, q, s)
+        rows = np.arange(n)[:, None, None]
+        for _ in range(horizon):
+            nxt_v = v[rows, qn]  # (N, QJ, JO, S')
+            v = r + discount * np.einsum("nqsto,nqot->nqs", w, nxt_v)
+        out.append(v[:, 0, :] @ model.b0)
+    return np.concatenate(out)
+
+
+def optimum(model, n_nodes: int) -> float:
+    return float(batch_values(model, all_controllers(model, n_nodes), DISCOUNT, HORIZON).max())
+
+
+def test_the_dense_enumeration_agrees_with_the_exact_evaluator():
+    model = load_problem("recycling")
+    batch = all_controllers(model, 2)
+    pick = np.random.default_rng(0).choice(len(batch), 12, replace=False)
+    sub = SampleBatch(batch.action[pick], batch.next[pick], batch.start[pick])
+    dense = batch_values(model, sub, DISCOUNT, HORIZON)
+    ref = exact_scorer(model, DISCOUNT, HORIZON)(sub, 0)
+    np.testing.assert_allclose(dense, ref, rtol=1e-10, atol=1e-10)
+    assert len(all_controllers(model, 2)) == (3**2 * 2**4) ** 2
+
+
+# every shipped problem with <= ~21k 2-node joint controllers; 1 node: every problem
+SMALL = ["2generals", "broadcastChannel", "dectiger", "dectiger_skewed", "mabc", "prisoners",
+         "recycling"]
+LARGE_ONE_NODE = ["boxPushingUAI07", "Grid3x3corners", "GridSmall", "Mars", "relay4",
+                  "wirelessDelay", "wirelessWithOverhead"]
+FAST = {("dectiger_skewed", 2), ("broadcastChannel", 2), ("wirelessWithOverhead", 1),
+        ("dectiger", 2)}  # the issue's misses, kept in the fast suite
+CASES = [(p, q) for p in SMALL for q in (1, 2)] + [(p, 1) for p in LARGE_ONE_NODE]
+
+
+@pytest.mark.parametrize("name,n_nodes", [
+    c if c in FAST else pytest.param(*c, marks=pytest.mark.slow) for c in CASES])
+def test_default_training_reaches_the_enumerated_optimum(name, n_nodes):
+    model = load_problem(name)
+    best = optimum(model, n_nodes)
+    result = training.train(model.to_domain(HORIZON, DISCOUNT), gdice.GDiceConfig(n_nodes=n_nodes))
+    found = exact_value(model, result.controller, DISCOUNT, HORIZON)
+    assert found == pytest.approx(best, rel=1e-6, abs=1e-9), (name, n_nodes, found, best)
+    assert best <= mdp_upper_bound(model, DISCOUNT, HORIZON) + 1e-9
+    assert result.polish["value_after"] >= result.polish["value_before"]
+    assert result.polish["scored"] == "exact"
+
+
+def test_no_polish_is_g_dice_alone():
+    model = load_problem("dectiger_skewed")
+    domain = model.to_domain(HORIZON, DISCOUNT)
+    config = gdice.GDiceConfig(n_nodes=2, iterations=5, n_samples=20)
+    plain = training.train(domain, config, polish=None)
+    assert plain.polish is None and "polish" not in plain.controller.meta
+    polished = training.train(domain, config)
+    assert polished.controller.meta["polish"] == polished.polish
+    # same G-DICE run underneath: the start of the polish is G-DICE's controller
+    assert polished.polish["value_before"] == pytest.approx(
+        exact_value(model, plain.controller, DISCOUNT, HORIZON))
+
+
+def test_dectiger_three_nodes_default_beats_always_listen():
+    model = load_problem("dectiger")
+    always_listen = exact_value(model, (np.zeros((2, 3), int), np.zeros((2, 3, 2), int),
+                                        np.zeros(2, int)), DISCOUNT, HORIZON)
+    result = training.train(model.to_domain(HORIZON, DISCOUNT), gdice.GDiceConfig(n_nodes=3))
+    found = exact_value(model, result.controller, DISCOUNT, HORIZON)
+    assert found > always_listen + 1e-6, (found, always_listen)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_polish_never_returns_a_worse_controller(seed):
+    model = load_problem("recycling")
+    domain = model.to_domain(30, DISCOUNT)
+    space = polish.Space.uniform(2, 3, domain.n_actions, domain.n_obs, domain.action_mask(),
+                                 domain.obs_counts())
+    start = space.random(np.random.default_rng(seed))
+    scorer = exact_scorer(model, DISCOUNT, 30)
+    config = polish.PolishConfig(restarts=2, max_evaluations=150 + 40 * seed, seed=seed)
+    result = polish.polish(start, space, config, scorer=scorer)
+    before = exact_value(model, start, DISCOUNT, 30)
+    after = exact_value(model, result.tables, DISCOUNT, 30)
+    assert result.value_before == pytest.approx(before)
+    assert result.value == pytest.approx(after)
+    assert after >= before - 1e-12
+    assert result.evaluations <= config.max_evaluations
+
+
+def test_a_polished_controller_has_no_improving_single_change():
+    model = load_problem("dectiger_skewed")
+    space = polish.Space.uniform(2, 2, 3, 2)
+    scorer = exact_scorer(model, DISCOUNT, HORIZON)
+    result = polish.polish(space.random(np.random.default_rng(3)), space,
+                           polish.PolishConfig(restarts=0, max_evaluations=0), scorer=scorer)
+    values = scorer(space.neighbours(result.tables), 0)
+    assert values.max() <= result.value + 1e-9 * max(1.0, abs(result.value))
+
+
+def test_neighbours_change_exactly_one_allowed_entry():
+    mask = np.array([[True, False, True], [True, True, True]])
+    space = polish.Space.uniform(2, 3, 3, 2, action_mask=mask, obs_counts=np.array([1, 2]))
+    start = space.random(np.random.default_rng(0))
+    nb = space.neighbours(start)
+    # agent 0: 3 nodes x 1 other action, 3 nodes x 1 observation x 2 other nodes;
+    # agent 1: 3 x 2 + 3 x 2 x 2
+    assert len(nb) == 3 + 6 + 6 + 12
+    for i in range(len(nb)):
+        diff = sum(int((a != b).sum()) for a, b in zip(nb.take(i), start, strict=True))
+        assert diff == 1
+        space.check(nb.take(i))  # stays inside the masks
+    assert not np.any(nb.action[:, 0, :] == 1)
+
+
+# --- the black-box polish: common random numbers and the paired test ------------------
+
+def noisy_returns(signal):
+    """A synthetic black box: ``signal(batch)`` plus episode noise shared by all controllers
+    (common random numbers) plus independent noise per (controller, episode)."""
+
+    def returns(batch: SampleBatch, stream: int, episodes: int) -> np.ndarray:
+        common = np.random.default_rng([stream, 1]).normal(0, 5.0, episodes)
+        own = np.random.default_rng([stream, 2]).normal(0, 1.0, (len(batch), episodes))
+        return signal(batch)[:, None] + common[None, :] + own
+
+    return returns
+
+
+def test_the_paired_test_rejects_a_change_that_only_looks_better_by_noise():
+    space = polish.Space.uniform(1, 3, 3, 2)
+    start = space.random(np.random.default_rng(0))
+    flat = noisy_returns(lambda b: np.zeros(len(b)))  # every controller equally good
+    result = polish.polish(start, space, polish.PolishConfig(restarts=3, episodes=100,
+                                                             confirm_episodes=400),
+                           returns=flat)
+    assert result.steps == 0  # screening always shows some neighbour ahead; none confirmed
+    assert not result.from_restart
+    for a, b in zip(result.tables, start, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_black_box_polish_climbs_a_real_signal():
+    space = polish.Space.uniform(1, 3, 3, 2)
+    start = (np.array([[1, 2, 1]]), np.zeros((1, 3, 2), int), np.zeros(1, int))
+    # worth 1 per node emitting action 0: small against the noise of one episode
+    signal = noisy_returns(lambda b: (b.action[:, 0, :] == 0).sum(axis=1).astype(float))
+    result = polish.polish(start, space, polish.PolishConfig(restarts=0, episodes=100),
+                           returns=signal)
+    np.testing.assert_array_equal(result.tables[0], [[0, 0, 0]])
+
+
+def test_paired_better():
+    rng = np.random.default_rng(1)
+    common = rng.normal(0, 10, 500)
+    inc = common + rng.normal(0, 1, 500)
+    assert polish.paired_better(inc + 0.5, inc + rng.normal(0, 0.1, 500), 3.0)
+    assert not polish.paired_better(inc, inc, 3.0)  # identical episodes: no progress
+    assert not polish.paired_better(common + rng.normal(0, 1, 500), inc, 3.0)
+
+
+def test_black_box_training_polishes_with_the_paired_test():
+    model = load_problem("dectiger_skewed")
+    domain = model.to_domain(30, DISCOUNT)
+    domain = type(domain)(**{**domain.__dict__, "info": {}})  # hide the model: a black box
+    config = gdice.GDiceConfig(n_nodes=2, iterations=5, n_samples=20, n_episodes=50,
+                               final_episodes=200)
+    result = training.train(domain, config, polish=polish.PolishConfig(
+        restarts=0, episodes=100, confirm_episodes=400, max_evaluations=400))
+    assert result.polish["scored"] == "paired-mc"
+    assert result.polish["evaluations"] <= 400 + 8
+
+
+@pytest.mark.parametrize("changes", [dict(restarts=-1), dict(episodes=1), dict(z=-1.0),
+                                     dict(max_evaluations=1.5), dict(sideways=-2)])
+def test_bad_polish_configs_are_refused(changes):
+    with pytest.raises(ConfigError):
+        polish.PolishConfig(**changes).validate()
+
+
+def test_polish_needs_exactly_one_scorer_and_a_fitting_start():
+    space = polish.Space.uniform(1, 2, 2, 2)
+    start = space.random(np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="exactly one"):
+        polish.polish(start, space)
+    with pytest.raises(ConfigError, match="do not fit"):
+        polish.polish((np.zeros((1, 3), int), np.zeros((1, 3, 2), int), np.zeros(1, int)),
+                      space, scorer=lambda b, i: np.zeros(len(b)))
