@@ -60,9 +60,10 @@ POLISH_ITERATION = 2**30  # first random stream of the black-box polish (trainin
 class PolishConfig:
     """Settings of one polish."""
 
-    restarts: int = 4  # further climbs after the one from the start
-    kick: int = 3  # a restart changes this many random entries of the best (0: uniform random)
-    max_evaluations: int = 5000  # controller evaluations over all climbs (0: no limit)
+    restarts: int = 20  # further climbs after the one from the start
+    kick: int = 0  # a restart changes this many random entries of the best (0: uniform random)
+    max_evaluations: int = 20000  # controller evaluations over all climbs (0: no limit)
+    max_work: float = 5e8  # exact scoring in train: evaluations x S^2 x JO x joint nodes at most
     seed: int = 0  # seeds the random restarts
     rel_tol: float = 1e-9  # deterministic scorer: smallest relative gain that counts
     episodes: int = 200  # black box: common-random-number episodes per evaluation
@@ -83,7 +84,7 @@ class PolishConfig:
             if not _is_int(value) or value < (2 if "episodes" in name else 1):
                 raise ConfigError(f"polish {name} must be an integer >= "
                                   f"{2 if 'episodes' in name else 1}, got {value!r}")
-        for name in ("rel_tol", "z"):
+        for name in ("rel_tol", "z", "max_work"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and not isinstance(value, bool)
                     and math.isfinite(value) and value >= 0):

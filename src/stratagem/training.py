@@ -319,6 +319,11 @@ def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
     start = tuple(t.copy() for t in best.take(0))
     scorer, how = _exact_polish_scorer(domains, start), "exact"
     if scorer is not None:
+        model = domains[0].info["model"]
+        cost = model.n_states**2 * model.O.shape[-1] * state.dist.n_nodes**model.n_agents
+        cap = max(1, int(pconfig.max_work // cost))  # the work of one exact evaluation
+        if pconfig.max_evaluations == 0 or pconfig.max_evaluations > cap:
+            pconfig = replace(pconfig, max_evaluations=cap)
         result = polishing.polish(start, space, pconfig, scorer=scorer)
     else:
         how = "paired-mc"
