@@ -68,7 +68,11 @@ def batch_values(model, batch: SampleBatch, discount: float, horizon: int,
 
 
 def optimum(model, n_nodes: int) -> float:
-    return float(batch_values(model, all_controllers(model, n_nodes), DISCOUNT, HORIZON).max())
+    """The best value over every joint controller with ``n_nodes`` nodes."""
+    batch = all_controllers(model, n_nodes)
+    if model.n_states > 20:  # the dense tables would be large: one exact value at a time
+        return float(exact_scorer(model, DISCOUNT, HORIZON)(batch, 0).max())
+    return float(batch_values(model, batch, DISCOUNT, HORIZON).max())
 
 
 def test_the_dense_enumeration_agrees_with_the_exact_evaluator():

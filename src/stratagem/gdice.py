@@ -67,9 +67,9 @@ class GDiceConfig:
     crn: bool = False  # common random numbers: the same episode streams for every sample
     learn_start: bool = False  # learn the start node (fusion) instead of fixing node 0
     restart: bool = True  # restart around the best-ever on collapse (False: the paper's G-DICE)
-    collapse_entropy: float = 0.05  # collapse: entropy below this share of the uniform's ...
-    stall_iterations: int = 5  # ... and no new best-ever for this many iterations
-    restart_width: float = 0.5  # share of uniform mixed into the best-ever on a restart
+    collapse_entropy: float = 0.5  # collapse: entropy below this share of the uniform's ...
+    stall_iterations: int = 10  # ... and no new best-ever for this many iterations
+    restart_width: float = 1.0  # share of uniform mixed into the best-ever on a restart
 
     def validate(self) -> GDiceConfig:
         """Raise ``ConfigError`` naming the first field out of range."""

@@ -317,9 +317,11 @@ def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
     pconfig = replace(pconfig, seed=config.seed)
     space = polishing.Space.of(state.dist)
     start = tuple(t.copy() for t in best.take(0))
-    scorer, how = _exact_polish_scorer(domains, start), "exact"
-    if scorer is not None:
-        model = domains[0].info["model"]
+    model, how = _exact_polish_model(domains, start), "exact"
+    if model is not None:
+        from stratagem.engine.exact import exact_scorer
+
+        scorer = exact_scorer(model, domains[0].discount, domains[0].horizon)
         cost = model.n_states**2 * model.O.shape[-1] * state.dist.n_nodes**model.n_agents
         cap = max(1, int(pconfig.max_work // cost))  # the work of one exact evaluation
         if pconfig.max_evaluations == 0 or pconfig.max_evaluations > cap:
@@ -335,20 +337,22 @@ def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
     return SampleBatch(a[None], n[None], s[None]), info
 
 
-def _exact_polish_scorer(domains: list[Domain], start) -> gdice.Scorer | None:
-    """The exact scorer of a single tabular domain, if its exact evaluation fits."""
+def _exact_polish_model(domains: list[Domain], start):
+    """The tabular model of a single domain, if its exact evaluation fits (else None)."""
     from stratagem.domains.tabular import TabularModel
-    from stratagem.engine.exact import exact_scorer, exact_value
+    from stratagem.engine.exact import exact_value
 
-    model = domains[0].info.get("model") if len(domains) == 1 else None
-    if not isinstance(model, TabularModel):
+    if len(domains) != 1:
         return None
     d = domains[0]
+    model = d.info.get("model") if isinstance(d.info, dict) else None
+    if not isinstance(model, TabularModel):
+        return None
     try:
         exact_value(model, start, d.discount, d.horizon)  # refuses what does not fit
     except ValidationError:
         return None
-    return exact_scorer(model, d.discount, d.horizon)
+    return model
 
 
 def crn_returns(domains: list[Domain], seed: int, backend=None) -> polishing.Returns:
