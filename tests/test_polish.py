@@ -116,7 +116,8 @@ def test_no_polish_is_g_dice_alone():
     plain = training.train(domain, config, polish=None)
     assert plain.polish is None and "polish" not in plain.controller.meta
     polished = training.train(domain, config)
-    assert polished.controller.meta["polish"] == polished.polish
+    assert polished.controller.meta["polish"] == {
+        k: v for k, v in polished.polish.items() if k != "seconds"}
     # same G-DICE run underneath: the start of the polish is G-DICE's controller
     assert polished.polish["value_before"] == pytest.approx(
         exact_value(model, plain.controller, DISCOUNT, HORIZON))

@@ -297,8 +297,8 @@ def train(
               "final_episodes": int(returns.size), "selected": chosen,
               "gdice": config.to_dict()},
     )
-    if polish_info is not None:
-        controller.meta["polish"] = polish_info
+    if polish_info is not None:  # the controller file holds no timings: reruns match
+        controller.meta["polish"] = {k: v for k, v in polish_info.items() if k != "seconds"}
     return TrainResult(controller, float(returns.mean()),
                        float(returns.std(ddof=1) / np.sqrt(returns.size)), state, seconds,
                        polish_info)
