@@ -68,6 +68,7 @@ class PolishConfig:
     rel_tol: float = 1e-9  # deterministic scorer: smallest relative gain that counts
     episodes: int = 200  # black box: common-random-number episodes per evaluation
     confirm_episodes: int = 1000  # black box: fresh episodes of the paired confirmation
+    mc_share: float = 0.25  # black box in train: at most this share of G-DICE's simulations
     z: float = 3.0  # black box: one-sided paired test threshold (mean / standard error)
     candidates: int = 3  # black box: best-looking neighbours tried per step before stopping
     sideways: int = 0  # moves to an equal-valued neighbour allowed in a row (plateaus)
@@ -84,7 +85,7 @@ class PolishConfig:
             if not _is_int(value) or value < (2 if "episodes" in name else 1):
                 raise ConfigError(f"polish {name} must be an integer >= "
                                   f"{2 if 'episodes' in name else 1}, got {value!r}")
-        for name in ("rel_tol", "z", "max_work"):
+        for name in ("rel_tol", "z", "max_work", "mc_share"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and not isinstance(value, bool)
                     and math.isfinite(value) and value >= 0):

@@ -327,8 +327,14 @@ def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
         if pconfig.max_evaluations == 0 or pconfig.max_evaluations > cap:
             pconfig = replace(pconfig, max_evaluations=cap)
         result = polishing.polish(start, space, pconfig, scorer=scorer)
-    else:
+    else:  # black box: episodes as G-DICE's, a budget of mc_share of its simulations
         how = "paired-mc"
+        episodes = min(pconfig.episodes, config.n_episodes) if config.n_episodes > 1 else 2
+        cap = max(1, int(pconfig.mc_share * config.iterations * config.n_samples
+                         * config.n_episodes / episodes))
+        pconfig = replace(pconfig, episodes=max(2, episodes),
+                          confirm_episodes=min(pconfig.confirm_episodes, 5 * max(2, episodes)),
+                          max_evaluations=min(pconfig.max_evaluations or cap, cap))
         result = polishing.polish(start, space, pconfig,
                                   returns=crn_returns(domains, config.seed, backend))
     info = {**result.to_dict(), "scored": how, "seconds": time.perf_counter() - t0,
