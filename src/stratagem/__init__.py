@@ -51,6 +51,8 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "GDiceConfig": ("stratagem.gdice", "GDiceConfig"),
     "train": ("stratagem.training", "train"),
     "fuse": ("stratagem.fusion", "fuse"),
+    "PolishConfig": ("stratagem.polish", "PolishConfig"),
+    "mdp_upper_bound": ("stratagem.upper_bound", "mdp_upper_bound"),
     "evaluate": ("stratagem.api", "evaluate"),
     "evaluate_matrix": ("stratagem.evaluation", "evaluate_matrix"),
     "simulate": ("stratagem.engine", "simulate"),
@@ -66,7 +68,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
 __all__ = [  # a literal list, so linters and IDEs read it (tests check it matches _EXPORTS)
     "__version__",
     "load_problem", "ctf_domain", "CTFConfig",
-    "GDiceConfig", "train", "fuse",
+    "GDiceConfig", "train", "fuse", "PolishConfig", "mdp_upper_bound",
     "evaluate", "evaluate_matrix", "simulate", "trace", "render",
     "Controller", "load_controller", "save_controller", "AgentExecutor", "TeamExecutor",
 ]
@@ -97,4 +99,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs; never executed
     from stratagem.executor import AgentExecutor, TeamExecutor
     from stratagem.fusion import fuse
     from stratagem.gdice import GDiceConfig
+    from stratagem.polish import PolishConfig
     from stratagem.training import train
+    from stratagem.upper_bound import mdp_upper_bound
