@@ -11,7 +11,9 @@ Domains
     CTFConfig        every number of the capture-the-flag game (field, rules, rewards)
 Planning
     GDiceConfig      the settings of a G-DICE run
-    train            G-DICE on a domain: the best joint controller (a stratagem)
+    train            G-DICE on a domain, then polished: the best joint controller (a stratagem)
+    PolishConfig     the settings of the polish step (``stratagem.polish.polish``)
+    mdp_upper_bound  the fully observable MDP's value: no controller of a tabular model beats it
     fuse             stratagem fusion: one controller that switches between stratagems
 Evaluation
     evaluate         one controller's mean return and standard error on fresh episodes
