@@ -9,7 +9,8 @@ fits, else Monte Carlo on fresh episodes (marked ``~``). "random polish" climbs
 from uniform random controllers with as many controller evaluations as G-DICE
 and its polish used together (a G-DICE evaluation is one sample on
 ``--episodes`` episodes; an exact polish evaluation one exact value). Prints
-the machine and a Markdown table. Usage::
+the machine and a Markdown table; rows not started within ``--max-seconds`` are listed
+as not run (``run_all.py`` gives each script 600 s). Usage::
 
     .venv/bin/python benchmarks/bench_quality.py                 # small budget, 1-3 nodes
     .venv/bin/python benchmarks/bench_quality.py --nodes 1 2 3 4 5 --iterations 150 \\
@@ -65,7 +66,7 @@ def main() -> None:
     parser.add_argument("--horizon", type=int, default=100)
     parser.add_argument("--discount", type=float, default=0.9)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--max-seconds", type=float, default=480.0,
+    parser.add_argument("--max-seconds", type=float, default=400.0,
                         help="stop starting new rows after this many seconds")
     parser.add_argument("--no-restart", action="store_true", help="G-DICE without restarts")
     args = parser.parse_args()
