@@ -32,7 +32,7 @@ JSON_KEYS = ("value_mc", "stderr_mc", "value_exact", "value_exact_infinite", "co
 
 def _env() -> dict[str, str]:
     env = dict(os.environ)
-    src = str(Path(cli.__file__).resolve().parents[1])
+    src = str(Path(cli.__file__).resolve().parents[2])
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
     return env
 
@@ -239,7 +239,7 @@ def test_unwritable_out_fails_before_any_work(tmp_path, capsys, monkeypatch):
 
 def test_check_new_tries_the_directory_instead_of_trusting_its_mode_bits(tmp_path, monkeypatch):
     """``os.access`` says yes to root everywhere; check_new creates and removes a probe."""
-    from stratagem import rundir
+    from stratagem.runs import rundir
 
     monkeypatch.setattr(os, "access", lambda *a, **k: True)  # as root sees every directory
     rundir.check_new(tmp_path / "new" / "run")
@@ -347,7 +347,8 @@ def test_sigint_stops_cleanly_and_resumes(tmp_path):
     run = tmp_path / "long"
     argv = [sys.executable, "-m", "stratagem", "solve", "dectiger", "--nodes", "2",
             "--iterations", "100000", "--samples", "10", "--elites", "2", "--episodes", "10",
-            "--final-episodes", "50", "--out", str(run), "--quiet"]
+            "--final-episodes", "50", "--out", str(run), "--quiet",
+            "--checkpoint-every", "1"]  # metrics lines appear at checkpoints: watch each one
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=_env())
     try:
@@ -396,8 +397,8 @@ def test_every_stratagem_error_is_exit_2(capsys, monkeypatch):
 
 
 def test_rundir_reconcile_and_default_path(tmp_path):
-    from stratagem import rundir
     from stratagem.errors import ConfigError
+    from stratagem.runs import rundir
 
     stored = {"nodes": 3, "alpha": 0.2, "crn": False, "iterations": 10}
     merged = rundir.reconcile(stored, {"nodes": 3, "alpha": None, "iterations": 20},

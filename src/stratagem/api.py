@@ -21,13 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
+from stratagem.atomic import save_figure
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.controller_io import load_controller
-from stratagem.domains.base import Domain
 from stratagem.domains.tabular import TabularModel
 from stratagem.engine import SimResult, simulate, simulate_stochastic, trace
+from stratagem.engine.domain import Domain
+from stratagem.engine.rng import Stream
 from stratagem.errors import StratagemError, ValidationError
-from stratagem.evaluation import EVAL_ITERATION
 
 ControllerLike = Controller | ControllerDistribution | str | os.PathLike
 
@@ -74,8 +75,8 @@ def evaluate(domain: Domain, controller: ControllerLike, episodes: int = 1000, s
     """
     d, c = _domain(domain), _controller(controller)
     if isinstance(c, ControllerDistribution):
-        return simulate_stochastic(d, c, episodes, seed=seed, iteration=EVAL_ITERATION)
-    return simulate(d, c, episodes, seed=seed, iteration=EVAL_ITERATION, crn=True,
+        return simulate_stochastic(d, c, episodes, seed=seed, iteration=Stream.EVALUATE)
+    return simulate(d, c, episodes, seed=seed, iteration=Stream.EVALUATE, crn=True,
                     backend=backend)
 
 
@@ -87,8 +88,8 @@ def render(domain: Domain, controller: ControllerLike, path: str | os.PathLike, 
     ``render_still`` (field, flags, every robot's path, tags, the capture) and
     ``.gif`` ``render_gif`` (an animated replay). Any other domain gets a ``.png`` timeline of
     every agent's macro-actions and macro-observations and the team's return.
-    The episode is the one ``simulate(domain, controller, n, seed=seed)`` runs as
-    episode ``episode``.
+    The episode is the one ``evaluate(domain, controller, n, seed=seed)`` counts as
+    episode ``episode`` (the evaluation stream, ``Stream.EVALUATE``).
     """
     d, c = _domain(domain), _controller(controller)
     if not isinstance(c, Controller):
@@ -98,7 +99,7 @@ def render(domain: Domain, controller: ControllerLike, path: str | os.PathLike, 
     suffix = out.suffix.lower()
     if suffix not in (".gif", ".png"):
         raise ValidationError(f"{out}: render writes .gif or .png files, not {suffix or 'no suffix'!r}")
-    rec = trace(d, c, seed=seed, episode=episode)
+    rec = trace(d, c, seed=seed, episode=episode, iteration=Stream.EVALUATE)
     out.parent.mkdir(parents=True, exist_ok=True)
     drawer = _ctf_drawer(d, suffix)
     if drawer is not None:
@@ -147,5 +148,5 @@ def _timeline_png(domain: Domain, rec, path: Path) -> Path:
     bottom.set_xlabel("primitive step")
     bottom.set_ylabel("return")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     return path

@@ -25,10 +25,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from stratagem import gdice
+from stratagem import gdice, limits
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
-from stratagem.domains.base import Domain
 from stratagem.engine import simulate
+from stratagem.engine.domain import Domain
+from stratagem.engine.rng import FUSION_SEED_STRIDE
 from stratagem.errors import ValidationError
 from stratagem.training import TrainResult, train
 
@@ -102,7 +103,7 @@ def meta_scorer(domains: Sequence[Domain], config: gdice.GDiceConfig, backend=No
     def score(batch: SampleBatch, iteration: int) -> np.ndarray:
         total = np.zeros(len(batch))
         for j, d in enumerate(domains):
-            total += simulate(d, batch, per, seed=config.seed + 7919 * j, iteration=iteration,
+            total += simulate(d, batch, per, seed=config.seed + FUSION_SEED_STRIDE * j, iteration=iteration,
                               crn=config.crn, backend=backend).mean
         return total / len(domains)
 
@@ -125,6 +126,8 @@ def fuse(
     """Learn the inter-controller transitions of the unified controllers against ``domains``."""
     if not domains:
         raise ValidationError("fusion needs at least one training domain (switching weights)")
+    limits.check("MAX_WEIGHTS", len(domains), "training opponents (switching weights):",
+                 "each is simulated every iteration")
     ref = domains[0]
     for c in stratagems:
         if c.n_agents != ref.n_agents:

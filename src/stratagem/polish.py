@@ -48,12 +48,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from stratagem.controller import ControllerDistribution, SampleBatch
+from stratagem.engine.rng import Stream
 from stratagem.errors import ConfigError
 
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
 Returns = Callable[[SampleBatch, int, int], np.ndarray]  # (batch, stream, episodes) -> (N, E)
 Tables = tuple[np.ndarray, np.ndarray, np.ndarray]  # action (k, q), next (k, q, o), start (k,)
-POLISH_ITERATION = 2**30  # first random stream of the black-box polish (training uses few)
+POLISH_ITERATION = int(Stream.POLISH)  # first random stream of the black-box polish
 
 
 @dataclass(frozen=True)

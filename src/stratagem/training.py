@@ -1,10 +1,15 @@
 """Driving G-DICE: the run loop (progress, metrics, checkpoints, Ctrl-C) and ``train``.
 
 ``run_gdice`` drives ``gdice.ask`` / ``gdice.tell`` with any scorer. It appends
-one JSON line per iteration to ``metrics.jsonl``, checkpoints every
-``checkpoint_every`` iterations and at exit (atomically, see
-``stratagem.checkpoint``), and on Ctrl-C (SIGINT) finishes the current
-iteration, checkpoints and raises ``Interrupted``. Because sampling and
+one JSON line per iteration to ``metrics.jsonl``, checkpoints (atomically, see
+``stratagem.checkpoint``) once ``checkpoint_seconds`` of wall time have passed
+since the last one (10 s by default), every ``checkpoint_every`` iterations if
+that is given, and always at the end; on Ctrl-C (SIGINT) it finishes the
+current iteration, checkpoints and raises ``Interrupted``. Metric lines are
+buffered and written just before each checkpoint (and at any exit), so the
+metrics file never runs behind the checkpoint: lines past it, left by a crash,
+are dropped on resume. Writing both every iteration cost about 4 ms, 40% of a
+small iteration. Because sampling and
 simulation streams are indexed by (seed, iteration), a resumed run gives the
 same result as an uninterrupted one.
 
@@ -30,11 +35,13 @@ import numpy as np
 
 from stratagem import gdice
 from stratagem import polish as polishing
-from stratagem.checkpoint import load_state, save_state
+from stratagem.checkpoint import CHECKPOINT_SECONDS, load_state, save_state
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
-from stratagem.domains.base import Domain
 from stratagem.engine import FINAL_ITERATION, simulate
-from stratagem.errors import StratagemError, ValidationError
+from stratagem.engine.domain import Domain
+from stratagem.engine.rng import FUSION_SEED_STRIDE, Stream
+from stratagem.engine.simulate import interrupt_check
+from stratagem.errors import StratagemError, UserEnvironmentError, ValidationError
 
 
 class Interrupted(StratagemError):
@@ -63,10 +70,18 @@ def mc_scorer(domain: Domain, config: gdice.GDiceConfig, backend=None) -> gdice.
     return score
 
 
+STOP_GRACE_S = 1.0  # a Ctrl-C lets the iteration finish (and checkpoint) for this long
+
+
 @contextmanager
 def _sigint_flag():
-    """Turn the first Ctrl-C into a flag checked between iterations."""
-    flag = {"stop": False}
+    """Turn the first Ctrl-C into a flag checked between iterations.
+
+    An iteration still running ``STOP_GRACE_S`` after the Ctrl-C (a long one) is
+    abandoned between two simulation chunks (``KeyboardInterrupt``): the run
+    then resumes from the previous iteration's checkpoint.
+    """
+    flag = {"stop": False, "when": 0.0}
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return
@@ -75,10 +90,16 @@ def _sigint_flag():
         if flag["stop"]:  # a second Ctrl-C stops at once
             raise KeyboardInterrupt
         flag["stop"] = True
+        flag["when"] = time.monotonic()
+
+    def between_chunks():
+        if flag["stop"] and time.monotonic() - flag["when"] > STOP_GRACE_S:
+            raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGINT, handler)
     try:
-        yield flag
+        with interrupt_check(between_chunks):
+            yield flag
     finally:
         signal.signal(signal.SIGINT, old)
 
@@ -89,19 +110,31 @@ def run_gdice(
     config: gdice.GDiceConfig,
     *,
     run_dir: Path | None = None,
-    checkpoint_every: int = 1,
+    checkpoint_every: int | None = None,
+    checkpoint_seconds: float | None = CHECKPOINT_SECONDS,
     progress: bool = True,
     label: str = "G-DICE",
     extra: dict | None = None,
     on_iteration: Callable[[gdice.GDiceState], None] | None = None,
 ) -> gdice.GDiceState:
-    """Iterate until ``config.iterations`` are done; returns the final state."""
+    """Iterate until ``config.iterations`` are done; returns the final state.
+
+    A checkpoint is written when ``checkpoint_seconds`` have passed since the last
+    one, or the iteration count is a multiple of ``checkpoint_every``, whichever
+    comes first (``None`` turns either rule off), and always at the end or on Ctrl-C.
+    """
+    _check_checkpoint_policy(checkpoint_every, checkpoint_seconds)
     metrics = None
+    pending: list[str] = []  # metric lines not yet written
     if run_dir is not None:
         run_dir = Path(run_dir)
-        metrics = open(run_dir / "metrics.jsonl", "a")
-        _truncate_metrics(run_dir / "metrics.jsonl", state.iteration)
+        try:
+            metrics = open(run_dir / "metrics.jsonl", "a")
+            _truncate_metrics(run_dir / "metrics.jsonl", state.iteration)
+        except OSError as exc:
+            raise UserEnvironmentError(run_dir / "metrics.jsonl", exc.strerror or str(exc)) from None
     bar = _Progress(label, config.iterations, state.iteration, enabled=progress)
+    last_save = time.monotonic()
     try:
         with _sigint_flag() as flag, bar:
             while state.iteration < config.iterations:
@@ -112,16 +145,19 @@ def run_gdice(
                                         seconds=time.perf_counter() - t0)
                 state.history = [*state.history, row]  # the run loop keeps the history
                 if metrics is not None:
-                    metrics.write(json.dumps(row) + "\n")
-                    metrics.flush()
+                    pending.append(json.dumps(row) + "\n")
                 bar.update(row)
                 if on_iteration is not None:
                     on_iteration(state)
                 last = state.iteration >= config.iterations
                 stop = flag["stop"]  # read once: a Ctrl-C from here on waits for the next round
-                if run_dir is not None and (last or stop
-                                            or state.iteration % checkpoint_every == 0):
+                due = ((checkpoint_every is not None and state.iteration % checkpoint_every == 0)
+                       or (checkpoint_seconds is not None
+                           and time.monotonic() - last_save >= checkpoint_seconds))
+                if run_dir is not None and (last or stop or due):
+                    _write_lines(metrics, pending)  # metrics first: never behind the checkpoint
                     save_state(run_dir, state, extra)
+                    last_save = time.monotonic()
                 if stop and not last:
                     where = f" --resume {run_dir}" if run_dir is not None else ""
                     raise Interrupted(
@@ -132,8 +168,32 @@ def run_gdice(
                     )
     finally:
         if metrics is not None:
+            _write_lines(metrics, pending)  # lines past the checkpoint go on a resume
             metrics.close()
     return state
+
+
+def _check_checkpoint_policy(every: int | None, seconds: float | None) -> None:
+    """Refuse a checkpoint interval that is not a positive count or a non-negative time."""
+    if every is not None and (isinstance(every, bool) or not isinstance(every, int | np.integer)
+                              or every < 1):
+        raise StratagemError(f"checkpoint_every must be a positive integer or None, got {every!r}")
+    if seconds is not None and (isinstance(seconds, bool)
+                                or not isinstance(seconds, int | float | np.integer | np.floating)
+                                or not seconds >= 0 or seconds == float("inf")):
+        raise StratagemError(
+            f"checkpoint_seconds must be a finite number of seconds >= 0 or None, got {seconds!r}")
+
+
+def _write_lines(f, pending: list[str]) -> None:
+    """Append the buffered metric lines to ``f`` in one write and flush it."""
+    if pending:
+        try:
+            f.write("".join(pending))
+            f.flush()
+        except OSError as exc:  # a full disk: the environment, not a bug
+            raise UserEnvironmentError(Path(f.name), exc.strerror or str(exc)) from None
+        pending.clear()
 
 
 def _truncate_metrics(path: Path, iteration: int) -> None:
@@ -210,7 +270,7 @@ class _Progress:
         return False
 
 
-SELECT_ITERATION = 2**31 - 3  # stream that picks the returned controller among candidates
+SELECT_ITERATION = int(Stream.SELECT)  # stream that picks the returned controller among candidates
 
 
 def _select(state: gdice.GDiceState, domains: list[Domain], config: gdice.GDiceConfig,
@@ -244,7 +304,8 @@ def train(
     prior: ControllerDistribution | None = None,
     run_dir: Path | None = None,
     resume: bool = False,
-    checkpoint_every: int = 1,
+    checkpoint_every: int | None = None,
+    checkpoint_seconds: float | None = CHECKPOINT_SECONDS,
     progress: bool = False,
     backend=None,
     label: str | None = None,
@@ -275,7 +336,8 @@ def train(
                            domain.action_mask(), domain.obs_counts(), prior=prior)
     t0 = time.perf_counter()
     state = run_gdice(scorer, state, config, run_dir=run_dir, checkpoint_every=checkpoint_every,
-                      progress=progress, label=label or f"G-DICE {domain.name}")
+                      checkpoint_seconds=checkpoint_seconds, progress=progress,
+                      label=label or f"G-DICE {domain.name}")
     seconds = time.perf_counter() - t0
     domains = final_domains or [domain]
     best, chosen = _select(state, domains, config, backend)
@@ -292,7 +354,8 @@ def train(
         action, nxt, start,
         agent_names=domain.agent_names, action_names=domain.action_names,
         obs_names=domain.obs_names,
-        meta={"domain": domain.name, "value_mc": float(returns.mean()),
+        meta={"domain": domain.name, "horizon": int(domain.horizon),
+              "discount": float(domain.discount), "value_mc": float(returns.mean()),
               "stderr_mc": float(returns.std(ddof=1) / np.sqrt(returns.size)),
               "final_episodes": int(returns.size), "selected": chosen,
               "gdice": config.to_dict()},
@@ -375,7 +438,8 @@ def crn_returns(domains: list[Domain], seed: int, backend=None) -> polishing.Ret
         for lo in range(0, len(batch), chunk):
             sub = batch.slice(lo, min(len(batch), lo + chunk))
             parts.append(np.concatenate([
-                simulate(d, sub, n, seed=seed + 7919 * j, iteration=stream, crn=True,
+                simulate(d, sub, n, seed=seed + FUSION_SEED_STRIDE * j, iteration=stream,
+                         crn=True,
                          backend=backend).returns
                 for j, d in enumerate(domains)], axis=1))
         return np.concatenate(parts, axis=0)

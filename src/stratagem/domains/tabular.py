@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from stratagem.domains.base import Domain
+from stratagem.engine.domain import Domain
 from stratagem.engine.rng import categorical_cdf
 from stratagem.errors import ValidationError
 
@@ -111,6 +111,29 @@ class TabularModel:
                 f"(load with --no-validate to use it anyway)"
             )
 
+    def row_warnings(self, atol: float = 1e-3, near: float = 0.05) -> list[str]:
+        """Rows that sum to nearly one, off by more than ``atol`` (0.99, 1.01): likely typos.
+
+        ``validate`` refuses them; a model loaded without validation gets these
+        as warnings instead (one message per table, naming the first such row).
+        """
+        where = self.source or self.name
+        out = []
+        tables = [("start distribution b0", self.b0[None, :], None, "")]
+        tables += [(f"T for joint action {self._ja_name(a)}", self.T[:, a, :], self.state_names,
+                    "from state") for a in range(self.T.shape[1])]
+        tables += [(f"O for joint action {self._ja_name(a)}", self.O[a], self.state_names,
+                    "in end state") for a in range(self.O.shape[0])]
+        for what, rows, names, kind in tables:
+            off = np.abs(rows.sum(axis=-1) - 1.0)
+            bad = np.flatnonzero((off > atol) & (off <= near))
+            if bad.size:
+                i = int(bad[0])
+                row = f" {kind} {names[i]}" if names is not None else ""
+                out.append(f"{where}: {what}{row} sums to {rows[i].sum():.6g}, close to but not "
+                           f"1: a typo?")
+        return out
+
     def with_discount(self, discount: float) -> TabularModel:
         """The same model with another discount factor."""
         from dataclasses import replace
@@ -118,7 +141,10 @@ class TabularModel:
         return replace(self, discount=float(discount))
 
     def to_domain(self, horizon: int, discount: float | None = None) -> Domain:
-        """The simulator view of this model, for the engine."""
+        """The simulator view of this model, for the engine (horizon checked, ``stratagem.limits``)."""
+        from stratagem import limits
+
+        limits.check_horizon(horizon)
         gamma = self.discount if discount is None else float(discount)
         mult = np.ones(self.n_agents, dtype=np.int64)
         for k in range(self.n_agents - 2, -1, -1):
@@ -148,7 +174,7 @@ class TabularModel:
         )
 
 
-# --- simulator functions (the Domain interface of stratagem.domains.base) -------------
+# --- simulator functions (the Domain interface of stratagem.engine.domain) -------------
 
 
 @njit(cache=True)
@@ -170,10 +196,11 @@ def step(params, state, actions, started, obs, done, rng):
     ja = 0
     for k in range(actions.shape[0]):
         ja += actions[k] * mult[k]
-    s = state[0]
+    ja = np.uintp(ja)  # unsigned indices: numba adds no negative-index wrap-around
+    s = np.uintp(state[0])
     reward = rewards[s, ja]
-    s_next = categorical_cdf(rng, t_cdf[s, ja])
-    jo = categorical_cdf(rng, o_cdf[ja, s_next])
+    s_next = np.uintp(categorical_cdf(rng, t_cdf[s, ja]))
+    jo = np.uintp(categorical_cdf(rng, o_cdf[ja, s_next]))
     for k in range(actions.shape[0]):
         obs[k] = split[jo, k]
         done[k] = True

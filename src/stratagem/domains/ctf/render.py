@@ -15,8 +15,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from PIL import Image
 
-from stratagem.domains.base import Domain
+from stratagem.atomic import atomic_path, save_figure
 from stratagem.domains.ctf.domain import CTFSnapshot, decode_snapshot
+from stratagem.engine.domain import Domain
 from stratagem.engine.simulate import Trace
 
 TEAM_COLOURS = (("#1f4e9c", "#3a7bd5", "#79a9ec", "#0b2a5e"),  # blue robots
@@ -36,17 +37,17 @@ def _decode_all(domain: Domain, trace: Trace) -> list[CTFSnapshot]:
 
 def _draw_field(ax, domain: Domain, first: CTFSnapshot, labels: bool = True) -> None:
     """Territories, boundary, vantage points (labelled) and both flags."""
-    cfg = domain.info["config"]
+    cfg = domain.info.config
     w, h = cfg.width, cfg.half_depth
     ax.add_patch(_rect((0, -h), w, h, TERRITORY[0]))
     ax.add_patch(_rect((0, 0), w, h, TERRITORY[1]))
     ax.axhline(0.0, color=BOUNDARY, lw=2.5, zorder=1)
     for x in (cfg.left_flank_x, cfg.right_flank_x):
         ax.plot([x, x], [-h, h], color="#999999", lw=0.6, ls=":", zorder=1)
-    pts = domain.info["points"]
+    pts = domain.info.points
     ax.scatter(pts[:, 0], pts[:, 1], s=22, c="#555555", marker="s", zorder=2)
     if labels:
-        for (x, y), name in zip(pts, domain.info["point_names"], strict=True):
+        for (x, y), name in zip(pts, domain.info.point_names, strict=True):
             ax.annotate(name, (x, y), xytext=(4, -9), textcoords="offset points", fontsize=6.5,
                         color="#444444", zorder=2)
     for team, marker_colour in ((0, TEAM_COLOURS[0][0]), (1, TEAM_COLOURS[1][0])):
@@ -76,7 +77,7 @@ def _outcome(snaps: list[CTFSnapshot]) -> str:
 
 
 def _robot_labels(domain: Domain) -> tuple[str, ...]:
-    return domain.info["robots"]
+    return domain.info.robots
 
 
 def render_still(domain: Domain, trace: Trace, path: str | Path, title: str | None = None,
@@ -130,7 +131,7 @@ def render_still(domain: Domain, trace: Trace, path: str | Path, title: str | No
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=dpi)
+    save_figure(fig, path, dpi=dpi)
     return path
 
 
@@ -198,6 +199,7 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
         canvas.draw()
         frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
     path = Path(path)
-    frames[0].save(path, save_all=True, append_images=frames[1:],
-                   duration=int(round(1000.0 / fps)), loop=0, optimize=False)
+    with atomic_path(path) as tmp:  # the old GIF survives a full disk
+        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:],
+                       duration=int(round(1000.0 / fps)), loop=0, optimize=False)
     return path

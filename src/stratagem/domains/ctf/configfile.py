@@ -50,10 +50,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import tokenize
-import tomllib
-import zipfile
-import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -61,17 +57,20 @@ from typing import Any
 
 import numpy as np
 
-from stratagem.errors import ConfigError, StratagemError, ValidationError
+from stratagem.domains.ctf.weights import load_weights, weights_doc  # noqa: F401 - re-exported
+from stratagem.engine.rng import Draw
+from stratagem.errors import ConfigError, StratagemError
+from stratagem.tomlfile import Locator as _Locator
+from stratagem.tomlfile import parse_toml, toml_error  # noqa: F401 - re-exported
 
 SWITCHING = "E(u)"  # the opponent name of the config's switching opponent
 DEFAULT_STAY = 8.0  # pi(u): extra concentration on keeping the current tactic (adversary.py)
-CONFIG_DIR = Path(__file__).resolve().parent / "data" / "configs"  # shipped config files
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "data" / "configs"  # shipped config files
 _TOP = ("ctf", "tactics", "team_tactics", "switching")
 _TACTIC_KEYS = ("description", "zone", "states")
 _STATE_KEYS = ("name", "action", "on_end", "interrupts")
 _SWITCHING_KEYS = ("weights", "initial_tactic", "prior")
 _PRIOR_KEYS = ("concentration", "stay", "seed")
-_WEIGHT_KEYS = ("weights", "u", "known", "training")  # .npz array names tried in order
 
 
 @dataclass(frozen=True)
@@ -168,14 +167,14 @@ class DomainSpec:
         """
         if self.weights is not None:
             return self.weights
-        rng = np.random.default_rng([self.draw_seed(seed), 1])
+        rng = np.random.default_rng([self.draw_seed(seed), Draw.SWITCHING_WEIGHTS])
         return self.switching_prior(concentration, stay).draw(rng)
 
     def training_weights(self, m: int, seed: int = 0, concentration: float | None = None,
                          stay: float | None = None) -> np.ndarray:
         """u(1..m) drawn from pi(u) (the draws after the known u): ``(m, opponents, S, S)``."""
         prior = self.switching_prior(concentration, stay)
-        rng = np.random.default_rng([self.draw_seed(seed), 1])
+        rng = np.random.default_rng([self.draw_seed(seed), Draw.SWITCHING_WEIGHTS])
         prior.draw(rng)  # the known u
         return np.array(prior.draw_many(m, rng))
 
@@ -183,7 +182,8 @@ class DomainSpec:
                        stay: float | None = None) -> np.ndarray:
         """n weights from pi(u) on a stream training never uses, ``(seed, 2)``."""
         prior = self.switching_prior(concentration, stay)
-        return np.array(prior.draw_many(n, np.random.default_rng([self.draw_seed(seed), 2])))
+        rng = np.random.default_rng([self.draw_seed(seed), Draw.UNSEEN_WEIGHTS])
+        return np.array(prior.draw_many(n, rng))
 
     # --- changes ----------------------------------------------------------------------
 
@@ -271,28 +271,6 @@ def load_domain_config(path: str | os.PathLike) -> DomainSpec:
         raise ConfigError(f"{where}: byte {exc.start} is not UTF-8 text; a config file is "
                           f"TOML") from None
     return parse_domain_config(parse_toml(text, where), where, text)
-
-
-def parse_toml(text: str, where: str) -> dict[str, Any]:
-    """TOML text to a dict; a syntax error becomes ``FILE:LINE:COL: invalid TOML: ...``."""
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(toml_error(exc, where)) from None
-    except ValueError as exc:  # tomllib's int(), e.g. an integer of more than 4300 digits
-        raise ConfigError(f"{where}: invalid TOML: {exc}") from None
-
-
-def toml_error(exc: tomllib.TOMLDecodeError, where: str) -> str:
-    """``where:line:col: invalid TOML: message`` from a ``TOMLDecodeError``."""
-    text = str(exc)
-    m = re.match(r"(.*) \(at line (\d+), column (\d+)\)$", text)
-    if m:
-        return f"{where}:{m.group(2)}:{m.group(3)}: invalid TOML: {m.group(1)}"
-    m = re.match(r"(.*) \(at end of document\)$", text)
-    if m:
-        return f"{where}: invalid TOML at the end of the file: {m.group(1)}"
-    return f"{where}: invalid TOML: {text}"
 
 
 def parse_domain_config(doc: Mapping[str, Any], where: str, text: str | None = None) -> DomainSpec:
@@ -527,40 +505,6 @@ def _table(doc: Mapping[str, Any], key: str, at: _Locator, path: tuple[str, ...]
     return value
 
 
-class _Locator:
-    """Names ``file:line: [table] key`` in messages (the line when the file text is known)."""
-
-    def __init__(self, where: str, text: str | None):
-        self.where = where
-        self.lines = text.splitlines() if text is not None else None
-
-    def line_of(self, path: tuple[str, ...], key: str) -> int | None:
-        """The line of ``key = ...`` inside table ``path`` (or of the header ``[path.key]``)."""
-        if self.lines is None:
-            return None
-        header = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
-        key_re = re.compile(rf"^\s*(\"{re.escape(key)}\"|'{re.escape(key)}'|{re.escape(key)})"
-                            r"\s*=")
-        current: tuple[str, ...] = ()
-        for i, line in enumerate(self.lines, start=1):
-            m = header.match(line)
-            if m:
-                current = tuple(p.strip().strip("\"'") for p in m.group(1).split("."))
-                if current == path + (key,):
-                    return i
-                continue
-            if current == path and key_re.match(line):
-                return i
-        return None
-
-    def error(self, path: tuple[str, ...], key: str, message: str) -> ConfigError:
-        """A ``ConfigError`` naming the file, the line (if found) and ``[table] key``."""
-        line = self.line_of(path, key)
-        where = f"{self.where}:{line}" if line is not None else self.where
-        table = f"[{'.'.join(path)}] " if path else ""
-        return ConfigError(f"{where}: {table}{key}: {message}")
-
-
 def _tactic_doc(t) -> dict[str, Any]:
     states = []
     for st in t.states:
@@ -601,107 +545,3 @@ def _type(value: Any) -> str:
 def _show(value: Any, width: int = 50) -> str:
     text = repr(value)
     return text if len(text) <= width else text[: width - 3] + "..."
-
-
-# --- switching-weight files -------------------------------------------------------------
-
-
-def load_weights(spec: str | os.PathLike, n_opponents: int,
-                 team_tactics: Sequence[str]) -> np.ndarray:
-    """Switching weights from a ``.json`` / ``.npz`` file: ``(m, opponents, S, S)``, checked."""
-    from stratagem.domains import ctf
-
-    text = os.fspath(spec)
-    path, key = Path(text), None
-    m = re.match(r"^(.*\.(?:npz|json)):(\w+)$", text)
-    if m and not path.exists():
-        path, key = Path(m.group(1)), m.group(2)
-    where = str(path) + (f":{key}" if key else "")
-    if path.suffix not in (".npz", ".json"):
-        raise ConfigError(f"{where}: switching weights are read from .json or .npz files")
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"{where}: cannot read the weights file: {exc.strerror or exc}") from None
-    names = tuple(team_tactics)
-    if path.suffix == ".json":
-        arr = _json_weights(data, where, key, names)
-    else:
-        arr = _npz_weights(path, where, key)
-    if arr.ndim == 3:
-        arr = arr[None]
-    s = len(names)
-    if arr.ndim != 4 or arr.shape[1:] != (n_opponents, s, s):
-        raise ConfigError(
-            f"{where}: weights of shape {arr.shape}; expected one u of shape (opponents, "
-            f"tactics, tactics) = ({n_opponents}, {s}, {s}) or a stack (m, {n_opponents}, {s}, "
-            f"{s}) (team tactics in order: {', '.join(names)})")
-    out = np.empty_like(arr, dtype=np.float64)
-    for i, u in enumerate(arr):
-        label = f" (set {i + 1} of {len(arr)})" if len(arr) > 1 else ""
-        try:
-            out[i] = ctf.validate_switching(u, n_opponents, s)
-        except StratagemError as exc:
-            raise ConfigError(f"{where}{label}: {exc}") from None
-    return out
-
-
-def _json_weights(data: bytes, where: str, key: str | None, names: tuple[str, ...]) -> np.ndarray:
-    from stratagem.controller_io import parse_json
-
-    try:
-        doc = parse_json(data, where)
-    except ValidationError as exc:
-        raise ConfigError(str(exc)) from None
-    if isinstance(doc, dict):
-        if "team_tactics" in doc and not isinstance(doc["team_tactics"], list):
-            raise ConfigError(f"{where}: team_tactics must be a list of team tactic names, got "
-                              f"{_show(doc['team_tactics'])}")
-        if "team_tactics" in doc and doc["team_tactics"] != list(names):
-            raise ConfigError(f"{where}: the weights are over the team tactics "
-                              f"{doc['team_tactics']}, the game has {list(names)}")
-        field_name = key or "weights"
-        if field_name not in doc:
-            raise ConfigError(f"{where}: no {field_name!r} entry (keys: {', '.join(doc)})")
-        doc = doc[field_name]
-    try:
-        return np.asarray(doc, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: weights must be nested lists of numbers of equal "
-                          f"lengths") from None
-
-
-def _npz_weights(path: Path, where: str, key: str | None) -> np.ndarray:
-    try:
-        npz = np.load(path, allow_pickle=False)
-        if not isinstance(npz, np.lib.npyio.NpzFile):  # a .npy file: np.load gives the array
-            raise ConfigError(f"{where}: a single .npy array, not a .npz archive; save the "
-                              f"weights with np.savez(FILE, weights=u)")
-        with npz:
-            keys = list(npz.keys())
-            if key is None:
-                key = next((k for k in _WEIGHT_KEYS if k in keys), None)
-                if key is None and len(keys) == 1:
-                    key = keys[0]
-            if key is None or key not in keys:
-                raise ConfigError(f"{where}: which array? It holds {', '.join(keys) or 'none'}; "
-                                  f"name one after a colon, e.g. {path}:{keys[0] if keys else 'u'}")
-            arr = npz[key]
-    except ConfigError:
-        raise
-    except (OSError, ValueError, EOFError, KeyError, SyntaxError, tokenize.TokenError,
-            zipfile.BadZipFile, zlib.error) as exc:  # SyntaxError, TokenError: an array header
-        raise ConfigError(f"{where}: not a readable .npz file, torn or corrupt "
-                          f"({type(exc).__name__}: {exc})") from None
-    if arr.dtype.kind not in "fiu":
-        raise ConfigError(f"{where}: weights must be numbers, got dtype {arr.dtype}")
-    return arr.astype(np.float64)
-
-
-def weights_doc(weights: np.ndarray, team_tactics: Sequence[str], **extra: Any) -> str:
-    """The JSON text of a weights file (``load_weights`` reads it back)."""
-    from stratagem.controller_io import dumps
-
-    doc = {"format": "stratagem.switching/1", "team_tactics": list(team_tactics), **extra,
-           "weights": np.asarray(weights).tolist()}
-    return dumps(doc)
