@@ -64,7 +64,7 @@ class PolishConfig:
     restarts: int = 20  # further climbs after the one from the start
     kick: int = 0  # a restart changes this many random entries of the best (0: uniform random)
     max_evaluations: int = 20000  # controller evaluations over all climbs (0: no limit)
-    max_work: float = 5e8  # exact scoring in train: evaluations x S^2 x JO x joint nodes at most
+    max_work: float = 5e9  # exact scoring in train: evaluations x S^2 x JO x joint nodes at most
     seed: int = 0  # seeds the random restarts
     rel_tol: float = 1e-9  # deterministic scorer: smallest relative gain that counts
     episodes: int = 200  # black box: common-random-number episodes per evaluation
