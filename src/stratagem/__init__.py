@@ -11,7 +11,9 @@ Domains
     CTFConfig        every number of the capture-the-flag game (field, rules, rewards)
 Planning
     GDiceConfig      the settings of a G-DICE run
-    train            G-DICE on a domain: the best joint controller (a stratagem)
+    train            G-DICE on a domain, then polished: the best joint controller (a stratagem)
+    PolishConfig     the settings of the polish step (``stratagem.polish.polish``)
+    mdp_upper_bound  the fully observable MDP's value: no controller of a tabular model beats it
     fuse             stratagem fusion: one controller that switches between stratagems
 Evaluation
     evaluate         one controller's mean return and standard error on fresh episodes
@@ -60,6 +62,8 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "GDiceConfig": ("stratagem.gdice", "GDiceConfig"),
     "train": ("stratagem.training", "train"),
     "fuse": ("stratagem.fusion", "fuse"),
+    "PolishConfig": ("stratagem.polish", "PolishConfig"),
+    "mdp_upper_bound": ("stratagem.upper_bound", "mdp_upper_bound"),
     "evaluate": ("stratagem.api", "evaluate"),
     "evaluate_matrix": ("stratagem.evaluation", "evaluate_matrix"),
     "simulate": ("stratagem.engine", "simulate"),
@@ -83,7 +87,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
 __all__ = [  # a literal list, so linters and IDEs read it (tests check it matches _EXPORTS)
     "__version__",
     "load_problem", "ctf_domain", "CTFConfig",
-    "GDiceConfig", "train", "fuse",
+    "GDiceConfig", "train", "fuse", "PolishConfig", "mdp_upper_bound",
     "evaluate", "evaluate_matrix", "simulate", "trace", "render",
     "SolveSpec", "TrainSpec", "FuseSpec", "MatrixSpec",
     "run_solve", "run_train", "run_fuse", "run_matrix",
@@ -116,9 +120,11 @@ if TYPE_CHECKING:  # for type checkers and IDEs; never executed
     from stratagem.executor import AgentExecutor, TeamExecutor
     from stratagem.fusion import fuse
     from stratagem.gdice import GDiceConfig
+    from stratagem.polish import PolishConfig
     from stratagem.runs.fuse import fuse as run_fuse
     from stratagem.runs.matrix import evaluate_matrix as run_matrix
     from stratagem.runs.specs import FuseSpec, MatrixSpec, SolveSpec, TrainSpec
     from stratagem.runs.tabular import solve as run_solve
     from stratagem.runs.train import train as run_train
     from stratagem.training import train
+    from stratagem.upper_bound import mdp_upper_bound
