@@ -35,6 +35,14 @@ def pm(mean: float, se: float) -> str:
     return f"{fmt(mean)} ± {fmt(se)}"
 
 
+def print_polish(out: dict[str, Any]) -> None:
+    """What polish changed (nothing printed when it was off)."""
+    p = out.get("polish")
+    if p:
+        print(f"  polish: {fmt(p['value_before'])} -> {fmt(p['value_after'])} "
+              f"({p.get('scored', 'exact')}, {p.get('evaluations', '?')} evaluations)")
+
+
 def print_exact(out: dict[str, Any]) -> None:
     """The exact values of a tabular result (or why they were skipped)."""
     if out["value_exact"] is None:
@@ -45,6 +53,11 @@ def print_exact(out: dict[str, Any]) -> None:
     if out["value_exact_infinite"] is not None:
         print(f"  value, exact (infinite horizon, discount {out['discount']:g}): "
               f"{fmt(out['value_exact_infinite'])}")
+    if out.get("upper_bound_mdp") is not None:
+        inf = out.get("upper_bound_mdp_infinite")
+        print(f"  upper bound, fully observable MDP: {fmt(out['upper_bound_mdp'])}"
+              + (f" (infinite horizon: {fmt(inf)})" if inf is not None else "")
+              + "; no controller of any size beats it")
 
 
 def print_comparisons(name: str, rows: dict[str, dict]) -> None:
@@ -61,6 +74,7 @@ def print_optimised(out: dict[str, Any], headline: str, value: str, files: str) 
     episodes), the baselines, the run directory and the controller."""
     print(headline)
     print(f"  {value}: {pm(out['value_mc'], out['stderr_mc'])}")
+    print_polish(out)
     print_comparisons(out["name"], out["compare"])
     print_run(out, files)
 

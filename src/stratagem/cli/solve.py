@@ -20,5 +20,6 @@ def show(out: dict[str, Any]) -> None:
           f"G-DICE iterations ({out['train_seconds']:.1f} s):")
     print(f"  value, Monte Carlo ({out['final_episodes']} fresh episodes): "
           f"{output.pm(out['value_mc'], out['stderr_mc'])}")
+    output.print_polish(out)
     output.print_exact(out)
     output.print_run(out, "config.toml, metrics.jsonl, controller.json, result.json, checkpoint")

@@ -229,6 +229,14 @@ def optimise(run: rundir.RunDir, sim: Simulation, doc: dict[str, dict], section:
         return interruptible(run, lambda: work(backend)), threads
 
 
+def polish_config(settings: Mapping[str, Any]):
+    """The ``PolishConfig`` of a run (``None``: ``--no-polish``; a run stored before polish
+    existed resumes without it, as it ran)."""
+    from stratagem import polish
+
+    return polish.DEFAULT if settings.get("polish", False) else None
+
+
 def optimisation_result(run: rundir.RunDir, result, config: GDiceConfig, t_start: float,
                         threads: int, sim: Simulation) -> dict[str, Any]:
     """The fields every optimising command (solve, train, fuse) puts in result.json."""
@@ -237,6 +245,7 @@ def optimisation_result(run: rundir.RunDir, result, config: GDiceConfig, t_start
         "stderr_mc": result.stderr,
         "final_episodes": config.final_episodes,
         "best_training_score": result.state.best_value,
+        "polish": result.polish,
         "iterations": result.state.iteration,
         "seconds": time.perf_counter() - t_start,
         "train_seconds": float(sum(row.get("seconds", 0.0) for row in result.state.history)),

@@ -207,13 +207,23 @@ class Prior:
                              metavar="S")
 
 
+@dataclass(frozen=True)
+class Polished:
+    """G-DICE followed by polish (``stratagem.polish``), unless told not to."""
+
+    polish: bool = opt(True, "skip polish, the local search over single table entries of the "
+                       "best controller that runs after G-DICE by default (exact scores on "
+                       "tabular models, a paired test on black boxes): G-DICE alone, as the "
+                       "paper ran it")
+
+
 # --- the commands -----------------------------------------------------------------------
 
 _GDICE_ALL = tuple(GDICE_OPTIONS)
 
 
 @dataclass(frozen=True)
-class SolveSpec(Checkpointed):
+class SolveSpec(Polished, Checkpointed):
     """``solve``: G-DICE on a tabular Dec-POMDP."""
 
     SECTION = "solve"
@@ -259,7 +269,7 @@ class EvaluateSpec(Simulation):
 
 
 @dataclass(frozen=True)
-class TrainSpec(Game, Checkpointed):
+class TrainSpec(Polished, Game, Checkpointed):
     """``train``: G-DICE against one opponent tactic of capture the flag, a stratagem."""
 
     SECTION = "train"

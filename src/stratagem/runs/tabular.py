@@ -177,7 +177,8 @@ def solve(given: Mapping[str, Any] | SolveSpec, say: Callable[[str], None] | Non
                               resume=run.resumed,
                               checkpoint_every=settings.get("checkpoint_every"),
                               checkpoint_seconds=float(settings["checkpoint_seconds"]),
-                              progress=progress, label=f"G-DICE {model.name}", backend=backend)
+                              progress=progress, label=f"G-DICE {model.name}", backend=backend,
+                              polish=session.polish_config(settings))
 
     header = (f"{model.name}: {model.n_agents} agents, {model.n_states} states; horizon "
               f"{horizon}, discount {discount:g}; {config.n_nodes} nodes per agent")
@@ -201,10 +202,21 @@ def solve(given: Mapping[str, Any] | SolveSpec, say: Callable[[str], None] | Non
         "horizon": horizon,
         "discount": discount,
         "score": settings["score"],
+        **upper_bounds(model, discount, horizon),
         **session.optimisation_result(run, result, config, t_start, threads, sim),
     }
     run.write_result(out)
     return out
+
+
+def upper_bounds(model, discount: float, horizon: int) -> dict[str, float | None]:
+    """The value of the fully observable MDP under the model (no controller can beat it), for
+    the horizon and, when ``discount < 1``, for the infinite horizon (``upper_bound``)."""
+    from stratagem.upper_bound import mdp_upper_bound
+
+    return {"upper_bound_mdp": mdp_upper_bound(model, discount, horizon),
+            "upper_bound_mdp_infinite": (mdp_upper_bound(model, discount) if discount < 1
+                                         else None)}
 
 
 def as_given(spec: Mapping[str, Any] | Any) -> dict[str, Any]:

@@ -68,7 +68,8 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
                                 checkpoint_every=settings.get("checkpoint_every"),
                               checkpoint_seconds=float(settings["checkpoint_seconds"]),
                                 progress=progress, backend=backend,
-                                label=f"G-DICE {name} vs {opponent}")
+                                label=f"G-DICE {name} vs {opponent}",
+                                polish=session.polish_config(settings))
         compare = (ctf.baselines(domain, config, result.value, result.stderr, backend)
                    if settings["compare"] else {})
         return result, compare
