@@ -102,7 +102,8 @@ def test_reward_range_is_tight_where_it_should_be():
     tags = 1 + (100 - cfg.reentry_steps()) // (cfg.out_steps + cfg.reentry_steps())
     assert lo == -500 - 10 * 3 * tags - 300
     assert hi == 500 + 10 * 3 * tags - 3 * cfg.min_capture_steps()
-    assert cfg.min_capture_steps() == 8 and cfg.reentry_steps() == 5
+    # home (3, -5) to red's F2 (3, 1) is 6, less the capture range 0.5: 6 steps
+    assert cfg.min_capture_steps() == 6 and cfg.reentry_steps() == 6
     d = domain("E1")
     idle = simulate(d, ctf.scripted_controller(d, "idle"), 5).returns
     assert idle.min() == pytest.approx(-300.0)  # the cost part of the bound is reached
@@ -131,7 +132,7 @@ def test_the_domain_gives_a_learnable_signal():
     sweep = simulate(d, ctf.scripted_controller(d, "sweep"), 300, seed=1)
     middle = simulate(d, ctf.scripted_controller(d, "middle-flag"), 300, seed=1)
     rand = simulate(d, random_batch(d, n=50, seed=9), 60, seed=1)
-    assert sweep.mean[0] > 200
+    assert sweep.mean[0] > 50  # touring every candidate finds the flag, defenders or not
     assert middle.mean[0] < sweep.mean[0] - 200
     assert rand.mean.mean() < 0 and (rand.returns > 0).mean() < 0.5
     assert (rand.mean > 0).sum() >= 1  # but some random controllers already do well
@@ -150,7 +151,7 @@ def test_any_team_sizes(n_blue, n_red):
     assert len(snap.tactic) == n_red
     home = d.info["config"].home_positions()
     np.testing.assert_allclose(snap.pos, home)
-    assert (home[:n_blue, 1] == -4).all() and (home[n_blue:, 1] == 4).all()
+    assert (home[:n_blue, 1] == -5).all() and (home[n_blue:, 1] == 5).all()
 
 
 def test_decoded_snapshots_hold_the_state():

@@ -26,11 +26,12 @@ def domain(config: ctf.CTFConfig = QUIET, opponent: str = "E1") -> ctf.Domain:
 
 
 def frozen(config: ctf.CTFConfig = QUIET, opponent: str = "E1", flags=(0, 0)) -> Scenario:
-    """A scenario whose opponents are all frozen at home."""
+    """A scenario whose opponents are all frozen at home; ``flags`` index the back rows
+    (0 = B1), where the rule tests put them."""
     sc = Scenario(domain(config, opponent))
     for j in range(config.n_red):
         sc.freeze(config.n_blue + j)
-    sc.set_flags(blue=flags[0], red=flags[1])
+    sc.set_flags(blue=f"B{flags[0] + 1}", red=f"B{flags[1] + 1}")
     return sc
 
 
@@ -280,17 +281,21 @@ def test_bits_c_and_d_opponent_close_and_further_away():
 
 def test_bit_e_ally_in_the_vicinity_and_quiet_bits():
     sc = frozen()
-    _, res = steps_until_done(sc, "blue1", "Move(bB1)")  # allies 4 apart, nobody near
+    sc.place("blue2", 9.0, -4.0)
+    sc.place("blue3", 9.0, -1.0)  # allies far away, nobody near
+    _, res = steps_until_done(sc, "blue1", "Move(bB1)")
     assert res[-1].obs[0] == 0
     assert ctf.obs_names()[res[-1].obs[0]] == "a0b0c0d0e0f0"
     sc = frozen()
     sc.place("blue2", 2.5, -4.0)
+    sc.place("blue3", 9.0, -1.0)
     _, res = steps_until_done(sc, "blue1", "Move(bB1)")
     assert res[-1].bits(0) == dict(a=False, b=False, c=False, d=False, e=True, f=False)
 
 
 def test_bit_f_ally_executing_a_pincer():
     sc = frozen()
+    sc.place("blue1", *point("bB1"))
     sc.step({"blue2": "Pincer(rB2)", "blue1": "Move(bB1)"})
     res = sc.step({"blue1": "Move(bB1)"})  # blue1's one-step action, while blue2 pincers
     assert res.done[0] and res.bits(0)["f"]

@@ -102,7 +102,7 @@ def test_defender_tags_an_intruder_in_its_zone_and_resumes_its_patrol():
     sc = Scenario(d, seed=0)
     sc.freeze("red2")
     sc.freeze("red3")
-    sc.set_flags(red=0)
+    sc.set_flags(red="B1")
     for r in range(3):
         sc.freeze(r)
     sc.place("blue1", 2.5, 1.5)  # frozen intruder on the left flank
@@ -124,8 +124,9 @@ def test_defender_tags_an_intruder_in_its_zone_and_resumes_its_patrol():
 
 @pytest.mark.parametrize("tactic", ["AS", "AA"])
 def test_attackers_capture_an_undefended_flag(tactic):
-    d = domain(tactic)
-    away = constant_team(d, "Move(rF3)")  # our robots stand far away, in red territory
+    no_f3 = tuple(0.0 if lab == "F3" else 1.0 for lab in ctf.CTFConfig().point_labels())
+    d = ctf.make_domain(ctf.CTFConfig(flag_weights=no_f3), opponent=tactic)
+    away = constant_team(d, "Move(rF3)")  # our robots stand far away, on red's F3 (no flag)
     result = simulate(d, away, 200, seed=2)
     lost = result.returns < -d.info["config"].captured_penalty + 1e-9
     assert lost.mean() > 0.95, lost.mean()

@@ -27,6 +27,7 @@ MAX_TEAM = 8  # robots per team at most (n_blue, n_red)
 MAX_STEPS = 100_000  # longest horizon, Tag pursuit and time out of action, in primitive steps
 MAX_LENGTH = 1e6  # largest field size, speed and range, in field units
 MAX_ROW = 30  # vantage points per row at most (front_x, middle_x, back_x)
+MAX_POINTS = 62  # vantage points per territory at most (flag candidates are bits of an int64)
 MAX_REWARD = 1e9  # largest reward, penalty or cost (returns stay finite over any horizon)
 
 
@@ -40,8 +41,12 @@ class CTFConfig:
     front_depth: float = 1.0  # |y| of the front row
     middle_x: tuple[float, ...] = (2.0, 8.0)  # x of the middle-row points M1..
     middle_depth: float = 2.5  # |y| of the middle row
-    back_x: tuple[float, ...] = (1.0, 5.0, 9.0)  # x of the back-row points B1.. (flag candidates)
-    back_depth: float = 4.0  # |y| of the back row (robots start and respawn here)
+    back_x: tuple[float, ...] = (1.0, 5.0, 9.0)  # x of the back-row points B1.. (Pincer targets)
+    back_depth: float = 4.0  # |y| of the back row
+    home_depth: float = 5.0  # |y| of the home bases (robots start and respawn there)
+    home_x: tuple[float, ...] = (3.0, 5.0, 7.0)  # x of the home bases, robot i at home_x[i % n]
+    flag_weights: tuple[float, ...] = ()  # weight of each vantage point as the flag's place,
+    # in point order F1.., M1.., B1..; () draws it uniformly over all points
     left_flank_x: float = 3.0  # the left flank is x <= this
     right_flank_x: float = 7.0  # the right flank is x >= this (the centre lies between)
     sentry_loops: tuple[tuple[str, str, str], ...] = (
@@ -77,6 +82,7 @@ class CTFConfig:
     horizon: int = 100  # primitive steps per episode, <= MAX_STEPS
     discount: float = 1.0  # discount per primitive step
     dirichlet_concentration: float = 1.0  # pi(u): each switching row ~ Dirichlet(concentration)
+    reconsider_steps: int = 3  # an opponent reconsiders its team tactic at least this often
 
     def __post_init__(self) -> None:
         self.validate()
@@ -94,7 +100,7 @@ class CTFConfig:
                 raise ConfigError(f"CTFConfig.{name} must be at most MAX_LENGTH = {MAX_LENGTH:g}"
                                   f", got {getattr(self, name)}")
         for name, high in (("n_blue", MAX_TEAM), ("n_red", MAX_TEAM), ("tag_steps", MAX_STEPS),
-                           ("horizon", MAX_STEPS)):
+                           ("horizon", MAX_STEPS), ("reconsider_steps", MAX_STEPS)):
             value = getattr(self, name)
             if value < 1:
                 raise ConfigError(f"CTFConfig.{name} must be >= 1, got {value}")
@@ -120,7 +126,7 @@ class CTFConfig:
         if not self.dirichlet_concentration > 0:
             raise ConfigError("CTFConfig.dirichlet_concentration must be > 0, "
                               f"got {self.dirichlet_concentration}")
-        for name in ("front_depth", "middle_depth", "back_depth"):
+        for name in ("front_depth", "middle_depth", "back_depth", "home_depth"):
             d = getattr(self, name)
             if not 0 < d <= self.half_depth:
                 raise ConfigError(f"CTFConfig.{name} must lie in (0, half_depth], got {d}")
@@ -142,7 +148,26 @@ class CTFConfig:
                 if not 0 <= x <= self.width:
                     raise ConfigError(f"CTFConfig.{name} holds {x}, outside [0, width={self.width}]")
         if not self.back_x:
-            raise ConfigError("CTFConfig.back_x must hold at least one flag candidate")
+            raise ConfigError("CTFConfig.back_x must hold at least one point (the Pincer targets)")
+        if self.n_points > MAX_POINTS:
+            raise ConfigError(f"CTFConfig: {self.n_points} vantage points per territory, more "
+                              f"than MAX_POINTS = {MAX_POINTS} (every point is a flag candidate)")
+        if not self.home_x:
+            raise ConfigError("CTFConfig.home_x must hold at least one home base")
+        if len(self.home_x) > MAX_TEAM:
+            raise ConfigError(f"CTFConfig.home_x holds {len(self.home_x)} bases, more than "
+                              f"MAX_TEAM = {MAX_TEAM}")
+        for x in self.home_x:
+            if not 0 <= x <= self.width:
+                raise ConfigError(f"CTFConfig.home_x holds {x}, outside [0, width={self.width}]")
+        if self.flag_weights:
+            if len(self.flag_weights) != self.n_points:
+                raise ConfigError(f"CTFConfig.flag_weights must hold one weight per vantage point "
+                                  f"({self.n_points}: {', '.join(self.point_labels())}), got "
+                                  f"{len(self.flag_weights)}")
+            if any(w < 0 for w in self.flag_weights) or not sum(self.flag_weights) > 0:
+                raise ConfigError(f"CTFConfig.flag_weights must be >= 0 with a positive sum, got "
+                                  f"{self.flag_weights}")
         if len(self.sentry_loops) != len(SENTRY_NAMES):
             raise ConfigError(f"CTFConfig.sentry_loops must hold {len(SENTRY_NAMES)} loops "
                               f"({', '.join(SENTRY_NAMES)}), got {len(self.sentry_loops)}")
@@ -202,18 +227,22 @@ class CTFConfig:
         return np.ascontiguousarray(np.stack([pts, red]))
 
     def back_indices(self) -> np.ndarray:
-        """Own-relative indices of the back-row points (flag candidates)."""
+        """Own-relative indices of the back-row points (the Pincer targets)."""
         k = self.n_points
         return np.arange(k - self.n_back, k, dtype=np.int64)
 
+    def flag_distribution(self) -> np.ndarray:
+        """``(K,)`` probability of each own vantage point holding the flag (point order)."""
+        w = (np.ones(self.n_points) if not self.flag_weights
+             else np.asarray(self.flag_weights, dtype=np.float64))
+        return w / w.sum()
+
     def home_positions(self) -> np.ndarray:
-        """``(n_blue + n_red, 2)`` start (and respawn) positions, spread on each back row."""
+        """``(n_blue + n_red, 2)`` start (and respawn) positions: robot i at home_x[i % len]."""
         rows = []
         for team, n in ((0, self.n_blue), (1, self.n_red)):
-            lo, hi = min(self.back_x), max(self.back_x)
-            xs = [0.5 * (lo + hi)] if n == 1 else list(np.linspace(lo, hi, n))
-            y = -self.back_depth if team == 0 else self.back_depth
-            rows += [(x, y) for x in xs]
+            y = -self.home_depth if team == 0 else self.home_depth
+            rows += [(self.home_x[i % len(self.home_x)], y) for i in range(n)]
         return np.array(rows, dtype=np.float64)
 
     def zone(self, name: str | tuple[float, float]) -> tuple[float, float]:
@@ -234,12 +263,15 @@ class CTFConfig:
         return lo, hi
 
     def min_capture_steps(self) -> int:
-        """Fewest primitive steps from a back row to within capture range of the enemy flag."""
-        return max(1, math.ceil((2 * self.back_depth - self.capture_range) / self.speed - 1e-9))
+        """Fewest primitive steps from a home base to within capture range of an enemy flag."""
+        homes = self.home_positions()[: self.n_blue]  # the field is mirrored
+        cand = self.points()[self.n_points:][self.flag_distribution() > 0]
+        d = np.linalg.norm(homes[:, None, :] - cand[None, :, :], axis=2).min()
+        return max(1, math.ceil((d - self.capture_range) / self.speed - 1e-9))
 
     def reentry_steps(self) -> int:
-        """Fewest steps from a respawn point back into enemy territory (strictly past y = 0)."""
-        return int(math.floor(self.back_depth / self.speed + 1e-9)) + 1
+        """Fewest steps from a home base back into enemy territory (strictly past y = 0)."""
+        return int(math.floor(self.home_depth / self.speed + 1e-9)) + 1
 
     def as_dict(self) -> dict:
         """The fields as plain values (for run directories and reports)."""

@@ -95,19 +95,18 @@ def sample_switching_weights(
 
 
 def _lookouts(config: CTFConfig) -> np.ndarray:
-    """Team-relative enemy point nearest to each enemy flag candidate (off the back row)."""
-    own = config.own_points()
-    k, nb = config.n_points, config.n_back
-    out = np.zeros(nb, dtype=np.int64)
-    for b in range(nb):
-        target = own[k - nb + b]
-        d = np.linalg.norm(own[: k - nb] - target, axis=1) if k > nb else None
-        out[b] = k + (int(np.argmin(d)) if d is not None else k - nb + b)
-    return out
+    """Team-relative point an opponent goes to to look at each enemy flag candidate: the point.
+
+    Every vantage point is a flag candidate (DESIGN.md §7, version 2), so a looker
+    goes to a candidate not yet ruled out and rules out all it sees on the way.
+    """
+    k = config.n_points
+    return k + np.arange(k, dtype=np.int64)
 
 
 def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
-                 initial: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 initial: np.ndarray, start: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """The params ``(pf, pi)`` of ``sim.py``: two flat arrays, blocks located by ``pi``."""
     cfg = config
     k = cfg.n_points
@@ -123,6 +122,9 @@ def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
     rows = one.any(axis=2)
     u_det[rows] = one.argmax(axis=2)[rows]
     n_t, n_q, n_c = compiled.tac_cdf.shape
+    n_s = compiled.team_tac.shape[0]
+    flags = cfg.flag_distribution()
+    start = np.full(n_s, 1.0 / n_s) if start is None else np.asarray(start, dtype=np.float64)
     pf_head = np.zeros(sim.N_PF)
     pf_head[sim.PF_SPEED] = cfg.speed
     pf_head[sim.PF_TAG2] = cfg.tag_range**2
@@ -145,6 +147,8 @@ def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
         sim.PI_N_SAFE: safe.size, sim.PI_N_TACTICS: n_t, sim.PI_N_STATES: n_q,
         sim.PI_N_CHOICES: n_c, sim.PI_N_END: compiled.tac_end.shape[2],
         sim.PI_N_INT: compiled.tac_int.shape[2], sim.PI_N_TEAM: compiled.team_tac.shape[0],
+        sim.PI_RECONSIDER: cfg.reconsider_steps,
+        sim.PI_CAND_MASK: int(sum(1 << i for i, w in enumerate(flags) if w > 0)),
     }
     for key, value in sizes.items():
         pi_head[key] = value
@@ -154,6 +158,8 @@ def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
         sim.PO_CDF: compiled.tac_cdf,
         sim.PO_ZONE: compiled.tac_zone,
         sim.PO_UCDF: np.cumsum(u, axis=2),
+        sim.PO_FLAGCDF: np.cumsum(flags),
+        sim.PO_SCDF: np.cumsum(start),
     }
     int_blocks = {
         sim.PO_SENTRY: [[labels.index(p) for p in loop] for loop in cfg.sentry_loops],
@@ -198,12 +204,13 @@ def param_tables(domain: Domain) -> dict[str, np.ndarray]:
         "u_cdf": (pf, sim.PO_UCDF, (m, s, s)),
         "sentry": (pi, sim.PO_SENTRY, (int(pi[sim.PI_N_SENTRY]), 3)),
         "pincer": (pi, sim.PO_PINCER, (nb, 4)), "back": (pi, sim.PO_BACK, (nb,)),
-        "lookout": (pi, sim.PO_LOOKOUT, (nb,)), "safe": (pi, sim.PO_SAFE, (int(pi[sim.PI_N_SAFE]),)),
+        "lookout": (pi, sim.PO_LOOKOUT, (k,)), "safe": (pi, sim.PO_SAFE, (int(pi[sim.PI_N_SAFE]),)),
         "role": (pi, sim.PO_ROLE, (n + m,)), "tac_fixed": (pi, sim.PO_FIXED, (t, q)),
         "tac_end": (pi, sim.PO_END, (t, q, int(pi[sim.PI_N_END]), 3)),
         "tac_int": (pi, sim.PO_INT, (t, q, int(pi[sim.PI_N_INT]), 3)),
         "team_tac": (pi, sim.PO_TEAM, (s, m)), "u_det": (pi, sim.PO_UDET, (m, s)),
         "init_tac": (pi, sim.PO_INIT, (m,)),
+        "flag_cdf": (pf, sim.PO_FLAGCDF, (k,)), "start_cdf": (pf, sim.PO_SCDF, (s,)),
     }
     out = {}
     for name, (arr, key, shape) in shapes.items():
@@ -251,8 +258,22 @@ def _initial(initial_tactic, start: int, n_opponents: int, n_tactics: int) -> np
             raise ValidationError(f"initial_tactic: shape {init.shape}, expected ({n_opponents},)")
     if np.any((init < -1) | (init >= n_tactics)):
         raise ValidationError(f"initial_tactic: entries must lie in [0, {n_tactics}) or be -1 "
-                              f"(uniform per episode), got {init.tolist()}")
+                              f"(the team's shared start draw), got {init.tolist()}")
     return init
+
+
+def validate_start(start_weights, n_tactics: int) -> np.ndarray:
+    """The start distribution of E(u) as a float64 ``(S,)`` distribution (None: uniform)."""
+    if start_weights is None:
+        return np.full(n_tactics, 1.0 / n_tactics)
+    w = np.asarray(start_weights, dtype=np.float64)
+    if w.shape != (n_tactics,):
+        raise ValidationError(f"start_weights: shape {w.shape}, expected ({n_tactics},) "
+                              "(one weight per team tactic)")
+    if not np.all(np.isfinite(w)) or np.any(w < 0) or not w.sum() > 0:
+        raise ValidationError(f"start_weights must be finite, >= 0, with a positive sum, got "
+                              f"{w.tolist()}")
+    return w / w.sum()
 
 
 def make_domain(
@@ -264,6 +285,7 @@ def make_domain(
     *,
     tactics: Mapping[str, Tactic] | None = None,
     team_tactics: Mapping[str, Sequence[str]] | None = None,
+    start_weights: Sequence[float] | np.ndarray | None = None,
 ) -> Domain:
     """The capture-the-flag simulator against ``opponent``.
 
@@ -273,7 +295,9 @@ def make_domain(
     switching: u, ``(opponents, S, S)`` rows summing to one over the S team tactics;
         None gives the stationary opponent (identity u).
     initial_tactic: team tactic index each opponent starts in (an int for all, or one
-        per opponent; -1 draws it uniformly per episode); default: ``opponent``'s index.
+        per opponent); -1: every opponent marked -1 starts in the same team tactic E_s,
+        s drawn per episode from ``start_weights`` (the start distribution, part of u;
+        default uniform). Default: ``opponent``'s index.
     tactics / team_tactics: the library to draw from (default ``TACTICS`` /
         ``TEAM_TACTICS``); pass ``{**TACTICS, "X": my_tactic}`` to add your own.
     """
@@ -300,7 +324,8 @@ def make_domain(
     if isinstance(h, bool) or not isinstance(h, int | np.integer) or not 1 <= h <= MAX_STEPS:
         raise ConfigError(f"horizon must be an integer in [1, {MAX_STEPS}], got {h!r}")
     h = int(h)
-    params = build_params(cfg, compiled, u, init)
+    start_dist = validate_start(start_weights, n_s)
+    params = build_params(cfg, compiled, u, init, start_dist)
     n_robots = cfg.n_blue + cfg.n_red
     actions = macro_action_names(cfg, 0)
     info = {
@@ -308,6 +333,7 @@ def make_domain(
         "opponent": opponent,
         "switching": None if switching is None else u,
         "initial_tactic": init,
+        "start_weights": start_dist,
         "tactics": compiled.tactic_names,
         "tactic_states": compiled.state_names,
         "team_tactics": compiled.team_tactic_names,
@@ -347,6 +373,7 @@ def with_switching(domain: Domain, switching: np.ndarray | None,
         info["initial_tactic"] if initial_tactic is None else initial_tactic,
         domain.horizon, tactics=info["tactic_library"],
         team_tactics=dict(zip(info["team_tactics"], info["team_members"], strict=True)),
+        start_weights=info["start_weights"],
     )
 
 
@@ -357,7 +384,9 @@ def scripted_controller(domain: Domain, kind: str = "middle-flag") -> Controller
     """A simple deterministic team for baselines and tests.
 
     ``middle-flag``: everyone moves to the middle enemy flag candidate (1 node).
-    ``sweep``: everyone visits the enemy flag candidates, middle first (one node each).
+    ``sweep``: every robot tours all enemy vantage points (the flag candidates), the
+        front row left to right, then the deeper rows right to left, robot i starting
+        i / n of the way round (one node per point).
     ``idle``: everyone moves to the own back-row point nearest its start and stays.
     """
     cfg: CTFConfig = domain.info["config"]
@@ -369,9 +398,13 @@ def scripted_controller(domain: Domain, kind: str = "middle-flag") -> Controller
     if kind == "middle-flag":
         action = np.full((n, 1), names.index(f"Move(r{labels[k - nb + mid]})"), dtype=np.int64)
     elif kind == "sweep":
-        order = [mid] + [b for b in range(nb) if b != mid]
-        row = [names.index(f"Move(r{labels[k - nb + b]})") for b in order]
-        action = np.array([row] * n, dtype=np.int64)
+        own = cfg.own_points()
+        nf = len(cfg.front_x)
+        front = sorted(range(nf), key=lambda i: own[i, 0])
+        deep = sorted(range(nf, k), key=lambda i: (-own[i, 0], i))
+        tour = [names.index(f"Move(r{labels[i]})") for i in front + deep]
+        action = np.array([tour[(i * k) // n:] + tour[:(i * k) // n] for i in range(n)],
+                          dtype=np.int64)
     elif kind == "idle":
         homes = cfg.home_positions()[:n]
         own = cfg.own_points()[k - nb:]
@@ -398,7 +431,7 @@ class CTFSnapshot:
     """One decoded snapshot row (the state before a step; events of the step before it)."""
 
     t: int  # primitive steps taken
-    flags: np.ndarray  # (2,) int back-row index of blue's and red's flag
+    flags: np.ndarray  # (2,) int own point index (0..K-1) of blue's and red's flag
     flag_pos: np.ndarray  # (2, 2) position of blue's and red's flag
     captured: np.ndarray  # (2,) bool: blue captured red's flag / red captured blue's, last step
     tags: np.ndarray  # (2,) int tags made by blue / by red in the last step
@@ -422,8 +455,8 @@ def decode_snapshot(domain: Domain, row: np.ndarray) -> CTFSnapshot:
     per = row[sim.SNAP_HEADER:].reshape(n + m, sim.SNAP_ROBOT)
     flags = row[[sim.G_FLAG_BLUE, sim.G_FLAG_RED]].astype(np.int64)
     pts = cfg.points()
-    k, nb = cfg.n_points, cfg.n_back
-    flag_pos = np.stack([pts[k - nb + flags[0]], pts[2 * k - nb + flags[1]]])
+    k = cfg.n_points
+    flag_pos = np.stack([pts[flags[0]], pts[k + flags[1]]])
     act = per[:, 2].astype(np.int64)
     names = (domain.action_names[0], domain.info["red_action_names"])
     team = np.array([0] * n + [1] * m)

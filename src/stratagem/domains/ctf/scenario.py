@@ -113,13 +113,21 @@ class Scenario:
         self.state[0][self.robot(who), sim.I_OUT] = steps
         self._resense()
 
-    def set_flags(self, blue: int | None = None, red: int | None = None) -> None:
-        """Put blue's / red's flag on back-row point ``index`` (0 = B1)."""
+    def set_flags(self, blue: int | str | None = None, red: int | str | None = None) -> None:
+        """Put blue's / red's flag on one of its own vantage points: an index (0 = F1 ..
+        K-1, point order F1.., M1.., B1..) or a label (``"B2"``)."""
         g = self.state[2]
-        if blue is not None:
-            g[sim.G_FLAG_BLUE] = blue
-        if red is not None:
-            g[sim.G_FLAG_RED] = red
+        labels = self.domain.info["config"].point_labels()
+        for key, value in ((sim.G_FLAG_BLUE, blue), (sim.G_FLAG_RED, red)):
+            if value is None:
+                continue
+            if isinstance(value, str):
+                if value not in labels:
+                    raise ValidationError(f"flag point {value!r} is not one of {list(labels)}")
+                value = labels.index(value)
+            if not 0 <= int(value) < len(labels):
+                raise ValidationError(f"flag point index {value} outside [0, {len(labels)})")
+            g[key] = int(value)
         self._resense()
 
     def force(self, who: int | str, action: str) -> None:

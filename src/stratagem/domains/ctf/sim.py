@@ -9,9 +9,11 @@ another opponent, other switching weights or another config never recompile.
 One primitive step, in order:
 
 1. our robots whose macro-action was just chosen (``started``) begin it;
-2. each opponent at a decision point (its macro-action ended last step) may
-   switch team tactic (``u[k, s, :]``), moves its tactic's finite-state table
-   on and starts the next macro-action; then every active opponent checks its
+2. each opponent at a decision point (its macro-action ended last step, or
+   ``reconsider_steps`` steps passed since its last decision point) may switch
+   team tactic (``u[k, s, :]``); at a macro-action's end it moves its tactic's
+   finite-state table on and starts the next macro-action, inside one it keeps
+   its macro-action unless it switched; then every active opponent checks its
    state's interrupts (e.g. "intruder in my zone -> Tag");
 3. every active Tag picks its target: the nearest opposing robot inside the
    tagger's own territory, within ``far_range``, inside the tagger's zone; none
@@ -23,7 +25,8 @@ One primitive step, in order:
    tagger's territory tags it: the victim respawns at its start, is out of
    action for ``out_steps`` steps and its macro-action ends, as does the Tag;
    Tags also end after ``tag_steps`` steps;
-6. captures: a robot within ``capture_range`` of the enemy flag ends the game;
+6. captures: a robot within ``capture_range`` of the enemy flag ends the game
+   (both teams in the same step: a draw, no flag reward);
 7. sensing: condition bits for every robot (bits b-f of our macro-observations
    are OR-ed over the macro-action: the state it starts in and the state after
    each of its steps), and the opponents' flag knowledge.
@@ -103,8 +106,12 @@ PO_END = 27  # pi block (T, Q, J, 3): (condition, negate, next state) on macro e
 PO_INT = 28  # pi block (T, Q, I, 3): interrupts, checked every primitive step
 PO_TEAM = 29  # pi block (S, m): individual tactic of each opponent in team tactic s
 PO_UDET = 30  # pi block (m, S): next team tactic where a row of u is one-hot, else -1
-PO_INIT = 31  # pi block (m,): team tactic each opponent starts in (-1: uniform per episode)
-N_PI = 32
+PO_INIT = 31  # pi block (m,): team tactic each opponent starts in (-1: the shared draw)
+PI_RECONSIDER = 32  # an opponent reconsiders its team tactic at least every this many steps
+PO_FLAGCDF = 33  # pf block (K,): cumulative distribution of the flag's own point
+PO_SCDF = 34  # pf block (S,): cumulative start distribution of the team tactic (shared draw)
+PI_CAND_MASK = 35  # bit mask of the own points that may hold a flag (positive weight)
+N_PI = 36
 
 # --- state = (ist, fst, g) -----------------------------------------------------------------
 # ist (R, N_I) int64 per robot:
@@ -124,7 +131,8 @@ I_DONE = 12  # the macro-action ended this step
 I_TAGGED = 13  # tagged this step
 I_SENSE = 14  # condition bits (C_*) after the last step
 I_FROZEN = 15  # out of action during this step
-N_I = 16
+I_SINCE = 16  # opponents: primitive steps since the last reconsideration of the team tactic
+N_I = 17
 # fst (R, N_F + max(n, m)) float64 per robot:
 F_X = 0
 F_Y = 1
@@ -135,8 +143,8 @@ F_TAGY = 5
 N_F = 6  # then one column per opposing robot: squared distance to it after the last step
 # g (N_G,) int64 globals:
 G_T = 0  # primitive steps taken
-G_FLAG_BLUE = 1  # back-row index of blue's flag
-G_FLAG_RED = 2  # back-row index of red's flag
+G_FLAG_BLUE = 1  # own point index (0..K-1) of blue's flag
+G_FLAG_RED = 2  # own point index (0..K-1) of red's flag
 G_CAP_BLUE = 3  # blue captured red's flag this step
 G_CAP_RED = 4  # red captured blue's flag this step
 G_TAGS_BLUE = 5  # tags made by blue this step
@@ -149,7 +157,7 @@ SNAP_ROBOT = 10  # per robot: x, y, act, out, tagged, tag_x, tag_y, team_tactic,
 
 # --- conditions (bits of I_SENSE) a tactic can test ----------------------------------------
 C_ALWAYS = 0
-C_FLAG_KNOWN = 1  # the enemy flag's candidate is known (seen, or all others ruled out)
+C_FLAG_KNOWN = 1  # the enemy flag's point is known (seen, or all others ruled out)
 C_FLAG_SEEN = 2  # the enemy flag is in sight now
 C_ENEMY_CLOSE = 3  # an opposing robot within close_range
 C_ENEMY_NEAR = 4  # an opposing robot within far_range
@@ -164,8 +172,8 @@ C_OUT = 12  # out of action (just tagged)
 N_COND = 13
 
 # --- selectors: tactic choices resolved at run time ---------------------------------------
-SEL_LOOKOUT = 0  # Move to the lookout point of a random candidate not yet ruled out
-SEL_ATTACK = 1  # Move to the known flag if in sight, else Pincer on it (or on a random candidate)
+SEL_LOOKOUT = 0  # Move to the lookout point of the nearest candidate not yet ruled out
+SEL_ATTACK = 1  # Move to the known flag, else Pincer on a random back-row point
 SEL_RETREAT = 2  # Move to the nearest own point at least retreat_depth deep
 SEL_HOLD = 3  # Move to the nearest own vantage point (stay there)
 N_SEL = 4
@@ -281,15 +289,15 @@ def _obs_bits(bits):
 
 
 @_inline
-def _random_candidate(mask, n_back, rng):
-    """A uniformly drawn set bit of ``mask`` (any candidate if it is empty)."""
+def _random_candidate(mask, n, rng):
+    """A uniformly drawn set bit of ``mask`` among bits 0..n-1 (any one if it is empty)."""
     count = 0
-    for b in range(n_back):
+    for b in range(n):
         count += (mask >> b) & 1
     if count == 0:
-        return randint(rng, n_back)
+        return randint(rng, n)
     pick = randint(rng, count)
-    for b in range(n_back):
+    for b in range(n):
         if (mask >> b) & 1:
             if pick == 0:
                 return b
@@ -305,19 +313,25 @@ def _select(pf, pi, ist, fst, r, sel, rng):
     n_back = pi[PI_N_BACK]
     pincer0 = 2 * k + pi[PI_N_SENTRY]
     x, y = fst[r, F_X], fst[r, F_Y]
-    if sel == SEL_LOOKOUT:
+    if sel == SEL_LOOKOUT:  # the nearest candidate not yet ruled out (a random one on ties)
         b = ist[r, I_KNOWN]
         if b < 0:
-            b = _random_candidate(ist[r, I_CAND], n_back, rng)
+            cand = ist[r, I_CAND]
+            best_d2 = 1e300
+            for c in range(k):
+                if (cand >> c) & 1:
+                    d2 = _d2_to(pf, pi, team, pi[pi[PO_LOOKOUT] + c], x, y)
+                    if d2 < best_d2 - _EPS:
+                        best_d2 = d2
+                        b = c
+            if b < 0:
+                b = _random_candidate(cand, k, rng)
         return pi[pi[PO_LOOKOUT] + b]
     if sel == SEL_ATTACK:
         b = ist[r, I_KNOWN]
         if b < 0:
-            return pincer0 + _random_candidate(ist[r, I_CAND], n_back, rng)
-        p = k + pi[pi[PO_BACK] + b]
-        if _d2_to(pf, pi, team, p, x, y) <= pf[PF_SIGHT2] + _EPS:
-            return p
-        return pincer0 + b
+            return pincer0 + randint(rng, n_back)
+        return k + b
     if sel == SEL_RETREAT:
         lo, n = pi[PO_SAFE], pi[PI_N_SAFE]
     else:  # SEL_HOLD: any own vantage point
@@ -381,7 +395,6 @@ def _sense(pf, pi, ist, fst, g):
     n_back = pi[PI_N_BACK]
     pincer0 = 2 * k + pi[PI_N_SENTRY]
     close2, far2, ally2, sight2 = pf[PF_CLOSE2], pf[PF_FAR2], pf[PF_ALLY2], pf[PF_SIGHT2]
-    o_back = pi[PO_BACK]
     o_zone = pi[PO_ZONE]
     for b in range(n_blue):
         for o in range(n_blue, n_robots):
@@ -434,20 +447,20 @@ def _sense(pf, pi, ist, fst, g):
         if own_y < 0 and (bits >> C_ENEMY_CLOSE) & 1:
             bits |= 1 << C_THREATENED
         enemy_flag = g[G_FLAG_RED] if blue else g[G_FLAG_BLUE]
-        if _d2_to(pf, pi, team, k + pi[o_back + enemy_flag], x, y) <= sight2 + _EPS:
+        if _d2_to(pf, pi, team, k + enemy_flag, x, y) <= sight2 + _EPS:
             bits |= 1 << C_FLAG_SEEN
         if not blue and ist[r, I_KNOWN] < 0:  # the opponents remember what they have seen
             cand = ist[r, I_CAND]
-            for c in range(n_back):
+            for c in range(k):
                 if (cand >> c) & 1:
-                    if _d2_to(pf, pi, team, k + pi[o_back + c], x, y) <= sight2 + _EPS:
+                    if _d2_to(pf, pi, team, k + c, x, y) <= sight2 + _EPS:
                         if c == enemy_flag:
                             ist[r, I_KNOWN] = c
                         else:
                             cand &= ~(1 << c)
             ist[r, I_CAND] = cand
             if ist[r, I_KNOWN] < 0 and cand != 0 and (cand & (cand - 1)) == 0:
-                for c in range(n_back):
+                for c in range(k):
                     if (cand >> c) & 1:
                         ist[r, I_KNOWN] = c
         if ist[r, I_KNOWN] >= 0:
@@ -464,12 +477,12 @@ def reset(params, state, rng):
     ist, fst, g = state
     n_blue = pi[PI_N_BLUE]
     n_red = pi[PI_N_RED]
-    n_back = pi[PI_N_BACK]
+    k = pi[PI_K]
     ist[:, :] = 0
     fst[:, :] = 0.0
     g[:] = 0
-    g[G_FLAG_BLUE] = randint(rng, n_back)
-    g[G_FLAG_RED] = randint(rng, n_back)
+    g[G_FLAG_BLUE] = _draw_cdf(rng, pf, pi[PO_FLAGCDF], k)
+    g[G_FLAG_RED] = _draw_cdf(rng, pf, pi[PO_FLAGCDF], k)
     o_home = pi[PO_HOME]
     for r in range(n_blue + n_red):
         fst[r, F_X] = pf[o_home + 2 * r]
@@ -477,14 +490,15 @@ def reset(params, state, rng):
         ist[r, I_ACT] = -1
         ist[r, I_TGT] = -1
         ist[r, I_KNOWN] = -1
-        ist[r, I_CAND] = (1 << n_back) - 1
+        ist[r, I_CAND] = pi[PI_CAND_MASK]
         ist[r, I_TEAMTAC] = -1
         ist[r, I_TACTIC] = -1
+    shared = _draw_cdf(rng, pf, pi[PO_SCDF], pi[PI_N_TEAM])  # the team starts together in E_s
     for j in range(n_red):
         r = n_blue + j
         s = pi[pi[PO_INIT] + j]
         if s < 0:
-            s = randint(rng, pi[PI_N_TEAM])
+            s = shared
         ist[r, I_TEAMTAC] = s
         ist[r, I_TACTIC] = pi[pi[PO_TEAM] + s * n_red + j]
     _sense(pf, pi, ist, fst, g)
@@ -562,15 +576,22 @@ def step(params, state, actions, started, obs, done, rng):
             ist[r, I_FROZEN] = 0
     # 2. the opponents decide (maybe switching tactic), then check their interrupts
     n_end, n_int = pi[PI_N_END], pi[PI_N_INT]
+    reconsider = pi[PI_RECONSIDER]
     for r in range(n_blue, n_robots):
         if ist[r, I_NEEDDEC]:
             ist[r, I_NEEDDEC] = 0
+            ist[r, I_SINCE] = 0
             if not _switch(pf, pi, ist, r, r - n_blue, rng):
                 q = _next_state(pi, PO_END, n_end, ist[r, I_TACTIC], ist[r, I_FSM],
                                 ist[r, I_SENSE])
                 if q >= 0:
                     ist[r, I_FSM] = q
             _choose(pf, pi, ist, fst, r, rng)
+        elif ist[r, I_SINCE] >= reconsider and not ist[r, I_FROZEN]:
+            ist[r, I_SINCE] = 0  # a decision point inside a long macro-action
+            if _switch(pf, pi, ist, r, r - n_blue, rng):
+                _choose(pf, pi, ist, fst, r, rng)
+        ist[r, I_SINCE] += 1
         if not ist[r, I_FROZEN]:
             q = _next_state(pi, PO_INT, n_int, ist[r, I_TACTIC], ist[r, I_FSM], ist[r, I_SENSE])
             if q >= 0 and q != ist[r, I_FSM]:
@@ -643,9 +664,8 @@ def step(params, state, actions, started, obs, done, rng):
     tag_steps = pi[PI_TAG_STEPS]
     cap2 = pf[PF_CAP2] + _EPS
     k = pi[PI_K]
-    o_back = pi[PO_BACK]
-    flag_of_red = k + pi[o_back + g[G_FLAG_RED]]  # team-relative for blue
-    flag_of_blue = k + pi[o_back + g[G_FLAG_BLUE]]  # team-relative for red
+    flag_of_red = k + g[G_FLAG_RED]  # team-relative for blue
+    flag_of_blue = k + g[G_FLAG_BLUE]  # team-relative for red
     for r in range(n_robots):
         if ist[r, I_FROZEN] or ist[r, I_TAGGED]:
             continue
@@ -658,10 +678,12 @@ def step(params, state, actions, started, obs, done, rng):
         elif _d2_to(pf, pi, 1, flag_of_blue, fst[r, F_X], fst[r, F_Y]) <= cap2:
             g[G_CAP_RED] = 1
     terminal = False
-    if g[G_CAP_BLUE]:
+    if g[G_CAP_BLUE] and g[G_CAP_RED]:
+        terminal = True  # both teams capture in the same step: a draw, no flag reward
+    elif g[G_CAP_BLUE]:
         reward += pf[PF_CAPTURE_REWARD]
         terminal = True
-    if g[G_CAP_RED]:
+    elif g[G_CAP_RED]:
         reward -= pf[PF_CAPTURED_PENALTY]
         terminal = True
     reward -= pf[PF_STEP_COST] * n_blue

@@ -52,8 +52,8 @@ CONDITIONS = {
     "out_of_action": sim.C_OUT,
 }
 SELECTORS = {
-    "lookout": sim.SEL_LOOKOUT,  # Move to a point that sees a flag candidate not yet ruled out
-    "attack": sim.SEL_ATTACK,  # Move to the known flag if in sight, else Pincer on it
+    "lookout": sim.SEL_LOOKOUT,  # Move to the nearest flag candidate not yet ruled out
+    "attack": sim.SEL_ATTACK,  # Move to the known flag (unknown: Pincer on a back-row point)
     "retreat": sim.SEL_RETREAT,  # Move to the nearest own point at least retreat_depth deep
     "hold": sim.SEL_HOLD,  # Move to the nearest own vantage point
 }
