@@ -105,7 +105,7 @@ def _lookouts(config: CTFConfig) -> np.ndarray:
 
 
 def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
-                 initial: np.ndarray, start: np.ndarray | None = None
+                 initial: np.ndarray, start: np.ndarray | None = None, blind: bool = False
                  ) -> tuple[np.ndarray, np.ndarray]:
     """The params ``(pf, pi)`` of ``sim.py``: two flat arrays, blocks located by ``pi``."""
     cfg = config
@@ -149,6 +149,7 @@ def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
         sim.PI_N_INT: compiled.tac_int.shape[2], sim.PI_N_TEAM: compiled.team_tac.shape[0],
         sim.PI_RECONSIDER: cfg.reconsider_steps,
         sim.PI_CAND_MASK: int(sum(1 << i for i, w in enumerate(flags) if w > 0)),
+        sim.PI_BLIND: int(bool(blind)),
     }
     for key, value in sizes.items():
         pi_head[key] = value
@@ -286,6 +287,7 @@ def make_domain(
     tactics: Mapping[str, Tactic] | None = None,
     team_tactics: Mapping[str, Sequence[str]] | None = None,
     start_weights: Sequence[float] | np.ndarray | None = None,
+    blind: bool = False,
 ) -> Domain:
     """The capture-the-flag simulator against ``opponent``.
 
@@ -300,6 +302,8 @@ def make_domain(
         default uniform). Default: ``opponent``'s index.
     tactics / team_tactics: the library to draw from (default ``TACTICS`` /
         ``TEAM_TACTICS``); pass ``{**TACTICS, "X": my_tactic}`` to add your own.
+    blind: every macro-observation of ours is 0 (the same game with the observations
+        removed: a controller trained here ignores them; the fitness control of §7).
     """
     cfg = config if config is not None else CTFConfig()
     if not isinstance(cfg, CTFConfig):
@@ -325,7 +329,7 @@ def make_domain(
         raise ConfigError(f"horizon must be an integer in [1, {MAX_STEPS}], got {h!r}")
     h = int(h)
     start_dist = validate_start(start_weights, n_s)
-    params = build_params(cfg, compiled, u, init, start_dist)
+    params = build_params(cfg, compiled, u, init, start_dist, blind)
     n_robots = cfg.n_blue + cfg.n_red
     actions = macro_action_names(cfg, 0)
     info = {
@@ -334,6 +338,7 @@ def make_domain(
         "switching": None if switching is None else u,
         "initial_tactic": init,
         "start_weights": start_dist,
+        "blind": bool(blind),
         "tactics": compiled.tactic_names,
         "tactic_states": compiled.state_names,
         "team_tactics": compiled.team_tactic_names,
@@ -348,7 +353,8 @@ def make_domain(
         "obs_bits": OBS_BITS,
         "obs_bit_meanings": OBS_BIT_MEANINGS,
     }
-    name = f"ctf-{cfg.n_blue}v{cfg.n_red}-{opponent}" + ("" if switching is None else "-switching")
+    name = (f"ctf-{cfg.n_blue}v{cfg.n_red}-{opponent}" + ("" if switching is None else "-switching")
+            + ("-blind" if blind else ""))
     return Domain(
         name=name,
         module=MODULE,
@@ -373,7 +379,7 @@ def with_switching(domain: Domain, switching: np.ndarray | None,
         info["initial_tactic"] if initial_tactic is None else initial_tactic,
         domain.horizon, tactics=info["tactic_library"],
         team_tactics=dict(zip(info["team_tactics"], info["team_members"], strict=True)),
-        start_weights=info["start_weights"],
+        start_weights=info["start_weights"], blind=info["blind"],
     )
 
 

@@ -111,7 +111,8 @@ PI_RECONSIDER = 32  # an opponent reconsiders its team tactic at least every thi
 PO_FLAGCDF = 33  # pf block (K,): cumulative distribution of the flag's own point
 PO_SCDF = 34  # pf block (S,): cumulative start distribution of the team tactic (shared draw)
 PI_CAND_MASK = 35  # bit mask of the own points that may hold a flag (positive weight)
-N_PI = 36
+PI_BLIND = 36  # 1: every macro-observation of ours is 0 (a control: observations removed)
+N_PI = 37
 
 # --- state = (ist, fst, g) -----------------------------------------------------------------
 # ist (R, N_I) int64 per robot:
@@ -701,7 +702,7 @@ def step(params, state, actions, started, obs, done, rng):
                 if uniform(rng) < noise:
                     v ^= 1
                 o |= v << bit
-            obs[r] = o
+            obs[r] = 0 if pi[PI_BLIND] else o
     for r in range(n_blue, n_robots):
         if ist[r, I_DONE]:
             ist[r, I_NEEDDEC] = 1

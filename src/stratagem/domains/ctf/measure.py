@@ -1,0 +1,264 @@
+"""Measurements that need the opponents' hidden state: the informed reference team,
+switch timing and detection delays (DESIGN.md §7 "what makes the domain fit", §8).
+
+The engine's rollout loop (``stratagem.engine``) sees only what our robots see. The
+numbers here need what they do not: the opponents' current team tactic. So this
+module runs its own copy of that loop over the capture-the-flag simulator, with the
+same random streams (``stream_key(seed, iteration, 0, e)``, common random numbers),
+so an episode here is the same episode as in ``simulate(..., crn=True)``: for a
+plain controller its returns equal the engine's exactly (a test checks it).
+
+**Informed reference team.** It holds the nodes of all r stratagems (as a fused
+controller does, blocks in stratagem order) and always knows every opponent's
+current team tactic. The *matching* team tactic is the one most opponents play
+now (a mixed team: the plurality; a tie goes to the tactic an opponent switched to
+most recently, then to the lowest index); the matching stratagem is C_s for E_s
+(``match[s]``, default s). At each of its decision points (its macro-action
+ended, as for any controller) robot k follows its stratagem's own edge if it is in
+the matching stratagem, else it *enters the matching stratagem's start node* (its
+own start node in that stratagem). At the start it is in the start node of the
+stratagem matching the opponents' starting tactic. It is a reference, not a
+controller: no finite-state controller over our observations can read the
+opponents' tactic.
+
+**Switch timing.** Per episode: its length, the step of the first opponent switch
+(any opponent's team tactic changes; -1: none before the end) and the number of
+switches.
+
+**Detection delay.** After opponent j switches from E_s to E_s' at step t, the
+steps until each of our robots is in a node of C_s' (``owner[k, node] ==
+match[s']``): 0 if it already is; -1 (censored) if the game ends first or
+opponent j switches again first. At most ``MAX_EVENTS`` switches per episode are
+followed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from stratagem.controller import Controller
+from stratagem.domains.base import Domain
+from stratagem.domains.ctf import sim
+from stratagem.engine.rng import stream_key
+from stratagem.errors import ValidationError
+
+MAX_EVENTS = 48  # switches followed per episode for detection delays
+
+
+@njit(cache=True)
+def _matching(ist, n_blue, n_red, n_s, last_entry):
+    """The team tactic most opponents play (ties: the one entered last, then lowest)."""
+    best, best_n, best_last = 0, -1, -1
+    for s in range(n_s):
+        c = 0
+        for j in range(n_red):
+            if ist[n_blue + j, sim.I_TEAMTAC] == s:
+                c += 1
+        if c > best_n or (c == best_n and last_entry[s] > best_last):
+            best, best_n, best_last = s, c, last_entry[s]
+    return best
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def _run(params, action, nxt, start, owner, entry, match, informed, n_episodes, horizon,
+         discount, seed, iteration):
+    n_agents = action.shape[0]
+    pi = params[1]
+    n_blue = pi[sim.PI_N_BLUE]
+    n_red = pi[sim.PI_N_RED]
+    n_s = pi[sim.PI_N_TEAM]
+    returns = np.empty(n_episodes, dtype=np.float64)
+    lengths = np.empty(n_episodes, dtype=np.int64)
+    first = np.full(n_episodes, -1, dtype=np.int64)
+    n_switch = np.zeros(n_episodes, dtype=np.int64)
+    delays = np.full((n_episodes, MAX_EVENTS, n_agents), -2, dtype=np.int64)
+    ev_from = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    ev_to = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    for e in prange(n_episodes):
+        rng = np.empty(1, dtype=np.uint64)
+        rng[0] = stream_key(seed, iteration, 0, e)
+        state = sim.make_state(params)
+        sim.reset(params, state, rng)
+        ist = state[0]
+        node = np.empty(n_agents, dtype=np.int64)
+        act = np.empty(n_agents, dtype=np.int64)
+        started = np.ones(n_agents, dtype=np.bool_)
+        obs = np.zeros(n_agents, dtype=np.int64)
+        done = np.zeros(n_agents, dtype=np.bool_)
+        prev = np.empty(n_red, dtype=np.int64)
+        last_entry = np.full(n_s, -1, dtype=np.int64)
+        for j in range(n_red):
+            prev[j] = ist[n_blue + j, sim.I_TEAMTAC]
+        target = match[_matching(ist, n_blue, n_red, n_s, last_entry)]
+        for k in range(n_agents):
+            node[k] = entry[target, k] if informed else start[k]
+            act[k] = action[k, node[k]]
+        # open detection events: (event slot, opponent, target stratagem, step)
+        ev_open = np.zeros(MAX_EVENTS, dtype=np.bool_)
+        ev_opp = np.zeros(MAX_EVENTS, dtype=np.int64)
+        ev_tgt = np.zeros(MAX_EVENTS, dtype=np.int64)
+        ev_t = np.zeros(MAX_EVENTS, dtype=np.int64)
+        n_ev = 0
+        total = 0.0
+        weight = 1.0
+        t = 0
+        while t < horizon:
+            reward, terminal = sim.step(params, state, act, started, obs, done, rng)
+            total += weight * reward
+            weight *= discount
+            t += 1
+            for j in range(n_red):
+                s_now = ist[n_blue + j, sim.I_TEAMTAC]
+                if s_now != prev[j]:
+                    if first[e] < 0:
+                        first[e] = t
+                    n_switch[e] += 1
+                    last_entry[s_now] = t
+                    for v in range(n_ev):  # opponent j switched again: censor its open events
+                        if ev_open[v] and ev_opp[v] == j:
+                            ev_open[v] = False
+                            for k in range(n_agents):
+                                if delays[e, v, k] == -2:
+                                    delays[e, v, k] = -1
+                    if n_ev < MAX_EVENTS:
+                        ev_open[n_ev] = True
+                        ev_opp[n_ev] = j
+                        ev_tgt[n_ev] = match[s_now]
+                        ev_t[n_ev] = t
+                        ev_from[e, n_ev] = prev[j]
+                        ev_to[e, n_ev] = s_now
+                        for k in range(n_agents):  # already there
+                            if owner[k, node[k]] == ev_tgt[n_ev]:
+                                delays[e, n_ev, k] = 0
+                        n_ev += 1
+                    prev[j] = s_now
+            if terminal:
+                break
+            if informed:
+                target = match[_matching(ist, n_blue, n_red, n_s, last_entry)]
+            for k in range(n_agents):
+                if done[k]:
+                    if informed and owner[k, node[k]] != target:
+                        node[k] = entry[target, k]
+                    else:
+                        node[k] = nxt[k, node[k], obs[k]]
+                    act[k] = action[k, node[k]]
+                    started[k] = True
+                else:
+                    started[k] = False
+            for v in range(n_ev):
+                if ev_open[v]:
+                    still = False
+                    for k in range(n_agents):
+                        if delays[e, v, k] == -2:
+                            if owner[k, node[k]] == ev_tgt[v]:
+                                delays[e, v, k] = t - ev_t[v]
+                            else:
+                                still = True
+                    ev_open[v] = still
+        for v in range(n_ev):  # the game ended first
+            for k in range(n_agents):
+                if delays[e, v, k] == -2:
+                    delays[e, v, k] = -1
+        returns[e] = total
+        lengths[e] = t
+    return returns, lengths, first, n_switch, delays, ev_from, ev_to
+
+
+@dataclass
+class Measured:
+    """Per-episode results of ``measure``."""
+
+    returns: np.ndarray  # (E,) discounted return
+    lengths: np.ndarray  # (E,) primitive steps
+    first_switch: np.ndarray  # (E,) step of the first opponent switch, -1: none
+    n_switches: np.ndarray  # (E,) opponent switches
+    delays: np.ndarray  # (E, MAX_EVENTS, agents): steps to a C_s' node; -1 censored, -2 no event
+    switch_from: np.ndarray  # (E, MAX_EVENTS) team tactic before each followed switch (-1 none)
+    switch_to: np.ndarray  # (E, MAX_EVENTS) team tactic after it
+
+    def detected_delays(self) -> np.ndarray:
+        """Every uncensored delay (one per followed switch and robot)."""
+        d = self.delays
+        return d[d >= 0]
+
+    def censored_fraction(self) -> float:
+        """Share of (switch, robot) pairs whose robot never got there in time."""
+        d = self.delays
+        n = int((d >= -1).sum())
+        return float((d == -1).sum() / n) if n else float("nan")
+
+
+def _check(domain: Domain) -> None:
+    if domain.module != "stratagem.domains.ctf.sim":
+        raise ValidationError(f"these measurements need a capture-the-flag domain, got "
+                              f"{domain.name!r} ({domain.module})")
+
+
+def measure(domain: Domain, controller: Controller, n_episodes: int, seed: int,
+            iteration: int, match: Sequence[int] | None = None) -> Measured:
+    """Run ``controller`` against ``domain``: returns, switch timing, detection delays.
+
+    ``controller`` may be fused (its ``node_owner`` says which stratagem each node is
+    in); all nodes of a plain controller count as stratagem 0. ``match[s]``: the
+    stratagem answering team tactic s (default s)."""
+    _check(domain)
+    n_s = len(domain.info["team_tactics"])
+    m = np.arange(n_s, dtype=np.int64) if match is None else np.asarray(match, dtype=np.int64)
+    owner = (np.zeros(controller.action.shape, dtype=np.int64) if controller.node_owner is None
+             else np.asarray(controller.node_owner, dtype=np.int64))
+    entry = np.zeros((max(int(m.max()) + 1, 1), controller.n_agents), dtype=np.int64)
+    return _measure(domain, controller.action, controller.next, controller.start, owner, entry,
+                    m, False, n_episodes, seed, iteration)
+
+
+def informed_tables(stratagems: Sequence[Controller]):
+    """The union of the stratagems' nodes: action, next (own edges), owner, entry nodes."""
+    if not stratagems:
+        raise ValidationError("the informed team needs at least one stratagem")
+    ref = stratagems[0]
+    for c in stratagems:
+        if c.n_agents != ref.n_agents or c.next.shape[2] != ref.next.shape[2]:
+            raise ValidationError("stratagems disagree in agents or observations")
+    sizes = [c.n_nodes for c in stratagems]
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    action = np.concatenate([c.action for c in stratagems], axis=1).astype(np.int64)
+    nxt = np.concatenate([c.next + o for c, o in zip(stratagems, offsets, strict=True)],
+                         axis=1).astype(np.int64)
+    owner = np.concatenate([np.full((ref.n_agents, q), i, dtype=np.int64)
+                            for i, q in enumerate(sizes)], axis=1)
+    entry = np.stack([c.start + o for c, o in zip(stratagems, offsets, strict=True)]).astype(
+        np.int64)
+    return action, nxt, owner, entry
+
+
+def measure_informed(domain: Domain, stratagems: Sequence[Controller], n_episodes: int,
+                     seed: int, iteration: int, match: Sequence[int] | None = None) -> Measured:
+    """The informed reference team built from ``stratagems`` (see the module docstring)."""
+    _check(domain)
+    n_s = len(domain.info["team_tactics"])
+    m = np.arange(n_s, dtype=np.int64) if match is None else np.asarray(match, dtype=np.int64)
+    if m.shape != (n_s,) or m.min() < 0 or m.max() >= len(stratagems):
+        raise ValidationError(f"match must give a stratagem index in [0, {len(stratagems)}) "
+                              f"for each of the {n_s} team tactics, got {m.tolist()}")
+    action, nxt, owner, entry = informed_tables(stratagems)
+    return _measure(domain, action, nxt, entry[0], owner, entry, m, True, n_episodes, seed,
+                    iteration)
+
+
+def _measure(domain, action, nxt, start, owner, entry, match, informed, n_episodes, seed,
+             iteration) -> Measured:
+    if n_episodes < 1:
+        raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
+    out = _run(domain.params, np.ascontiguousarray(action, dtype=np.int64),
+               np.ascontiguousarray(nxt, dtype=np.int64),
+               np.ascontiguousarray(start, dtype=np.int64),
+               np.ascontiguousarray(owner, dtype=np.int64),
+               np.ascontiguousarray(entry, dtype=np.int64),
+               np.ascontiguousarray(match, dtype=np.int64), bool(informed), int(n_episodes),
+               int(domain.horizon), float(domain.discount), int(seed), int(iteration))
+    return Measured(*out)

@@ -1,0 +1,120 @@
+"""The informed reference team, switch timing and detection delays
+(stratagem.domains.ctf.measure), the blind control and the fitness / Theorem 1 checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stratagem.domains import ctf
+from stratagem.domains.ctf import measure as M
+from stratagem.domains.ctf import sim
+from stratagem.engine import simulate, trace
+from stratagem.experiments import paper
+
+U = np.stack([
+    np.array([[0.6, 0.4, 0, 0], [0, 0.7, 0.3, 0], [0, 0, 0.8, 0.2], [0.1, 0, 0, 0.9]]),
+    np.array([[0.9, 0, 0, 0.1], [0.5, 0.5, 0, 0], [0, 0.3, 0.7, 0], [0, 0, 0.2, 0.8]]),
+    np.array([[0.7, 0, 0.3, 0], [0, 0.6, 0, 0.4], [0.2, 0, 0.8, 0], [0, 0.1, 0, 0.9]]),
+])
+
+
+def _teams(d):
+    return [ctf.scripted_controller(d, k) for k in ("sweep", "middle-flag", "idle", "sweep")]
+
+
+def test_measure_runs_the_engines_episodes():
+    d = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
+    c = ctf.scripted_controller(d, "sweep")
+    m = M.measure(d, c, 300, seed=4, iteration=9)
+    r = simulate(d, c, 300, seed=4, iteration=9, crn=True)
+    np.testing.assert_array_equal(m.returns, r.returns[0])
+    np.testing.assert_array_equal(m.lengths, r.lengths[0])
+    # switch timing agrees with the traced episodes
+    for e in range(20):
+        tr = trace(d, c, seed=4, episode=e, iteration=9)
+        tac = np.array([ctf.decode_snapshot(d, row).team_tactic for row in tr.snapshots])
+        changed = np.flatnonzero((tac[1:] != tac[:-1]).any(axis=1))
+        assert m.first_switch[e] == (changed[0] + 1 if changed.size else -1)
+        assert m.n_switches[e] == int((tac[1:] != tac[:-1]).sum())
+
+
+@pytest.mark.parametrize("s", [0, 1, 2])
+def test_informed_team_against_a_stationary_tactic_plays_its_stratagem(s):
+    d = ctf.make_domain(None, f"E{s + 1}")
+    teams = _teams(d)
+    inf = M.measure_informed(d, teams, 200, seed=2, iteration=3)
+    alone = simulate(d, teams[s], 200, seed=2, iteration=3, crn=True).returns[0]
+    np.testing.assert_array_equal(inf.returns, alone)
+    # another matching plays another stratagem
+    other = M.measure_informed(d, teams, 200, seed=2, iteration=3, match=[2, 0, 1, 3])
+    mine = simulate(d, teams[[2, 0, 1, 3][s]], 200, seed=2, iteration=3, crn=True).returns[0]
+    np.testing.assert_array_equal(other.returns, mine)
+
+
+def test_matching_is_the_plurality_then_the_latest_entered():
+    n_blue, n_red, n_s = 3, 3, 4
+    ist = np.zeros((6, sim.N_I), dtype=np.int64)
+    last = np.full(n_s, -1, dtype=np.int64)
+    ist[3:, sim.I_TEAMTAC] = [2, 1, 2]
+    assert M._matching(ist, n_blue, n_red, n_s, last) == 2
+    ist[3:, sim.I_TEAMTAC] = [0, 1, 3]  # all different: the one entered last
+    last[:] = [-1, 5, -1, 9]
+    assert M._matching(ist, n_blue, n_red, n_s, last) == 3
+    last[:] = [-1, 12, -1, 9]
+    assert M._matching(ist, n_blue, n_red, n_s, last) == 1
+    last[:] = -1  # no switch yet: the lowest index
+    assert M._matching(ist, n_blue, n_red, n_s, last) == 0
+
+
+def test_a_plain_controller_detects_switches_to_e1_at_once_and_never_others():
+    d = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
+    m = M.measure(d, ctf.scripted_controller(d, "sweep"), 300, seed=1, iteration=2)
+    ev = m.switch_to >= 0
+    assert ev.sum() > 100
+    for e, v in zip(*np.nonzero(ev), strict=True):
+        expected = 0 if m.switch_to[e, v] == 0 else -1  # every node counts as C1
+        assert (m.delays[e, v] == expected).all(), (e, v, m.delays[e, v])
+    assert (m.delays[~ev] == -2).all()
+
+
+def test_the_informed_team_answers_a_switch_at_its_next_decision_point():
+    d = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
+    inf = M.measure_informed(d, _teams(d), 500, seed=1, iteration=2)
+    assert inf.detected_delays().size > 100
+    assert 0 < inf.censored_fraction() < 1
+
+
+def test_a_blind_domain_observes_nothing():
+    d = ctf.make_domain(None, "E1", blind=True)
+    seeing = ctf.make_domain(None, "E1")
+    team = ctf.scripted_controller(d, "sweep")
+    n_seen = 0
+    for e in range(10):
+        tr = trace(d, team, seed=0, episode=e)
+        assert (tr.obs == 0).all()
+        tr2 = trace(seeing, team, seed=0, episode=e)
+        np.testing.assert_array_equal(tr.snapshots, tr2.snapshots)  # the same game otherwise
+        n_seen += int((tr2.obs[tr2.done] != 0).sum())
+    assert n_seen > 0
+
+
+def test_fitness_thresholds_and_the_theorem_1_check_can_fail():
+    fit = {"blind_gap": 60.0, "blind_gap_se": 10.0, "switch_before_end_fraction": 0.6,
+           "informed_minus_best_stratagem": 40.0, "informed_minus_best_stratagem_se": 7.9}
+    assert all(paper.fitness_holds(fit).values())
+    for key, bad in (("blind_gap", 49.0), ("switch_before_end_fraction", 0.59),
+                     ("informed_minus_best_stratagem", 39.4)):
+        worse = {**fit, key: bad}
+        assert not all(paper.fitness_holds(worse).values()), key
+    hat = {"interval": [0.40, 0.45]}
+    assert paper.theorem1_check(hat, 0.60, gap=0.25)
+    assert not paper.theorem1_check(hat, 0.70, gap=0.25)
+
+
+def test_paired_differences_use_the_episodes_in_pairs():
+    rng = np.random.default_rng(0)
+    common = rng.normal(0, 300, 5000)
+    st = paper.paired(common + 5.0 + rng.normal(0, 1, 5000), common)
+    assert st["interval"][0] > 4.9 and st["interval"][1] < 5.1
+    assert st["se"] < 0.05
