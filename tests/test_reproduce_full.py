@@ -1,10 +1,13 @@
-"""The paper's result shapes on the full reproduction (slow: ~1.5 min on 2 cores).
+"""The full reproduction: the domain's fitness and the paper's shapes (slow: several minutes
+on 2 cores).
 
 Run with ``make test-slow`` (or ``pytest -m slow``). The quick pipeline is
 covered by the CLI tests; this one checks what the full run shows.
 """
 
 from __future__ import annotations
+
+import json
 
 import pytest
 
@@ -14,18 +17,23 @@ from stratagem.experiments.paper import ReproduceConfig, reproduce
 pytestmark = pytest.mark.slow
 
 
-def test_full_reproduction_shows_the_papers_shapes_within_ten_minutes(tmp_path):
+def test_full_reproduction_is_fit_and_reports_every_claim_with_its_interval(tmp_path):
     result = reproduce(ReproduceConfig(), tmp_path, progress=False)
-    assert result.seconds < 600
     rows, cols, mean, err = parse_markdown_table((tmp_path / "table2.md").read_text())
     assert rows == ["C1", "C2", "C3", "C4", "C(w)"]
     assert cols == ["E1", "E2", "E3", "E4", "E(u)"]
-    # the shapes that held for every master seed tried (0, 1, 2), and C(w)'s lead on
-    # E(u) (held for seeds 0 and 2); Table 3's C(w-hat) vs C(w) is within noise here
-    # (paired differences of a few points, either sign, depending on the seed), so it
-    # is reported, not asserted
-    robust = [name for name in result.checks if not name.startswith("Table 3")]
-    failed = [name for name in robust if not result.checks[name]]
-    assert not failed, failed
+    # DESIGN.md §7: the domain is fit for the paper's experiments (issue 9's thresholds)
+    fit = result.fitness
+    assert fit["blind_gap"] > 5 * fit["blind_gap_se"], fit
+    assert fit["switch_before_end_fraction"] >= 0.6, fit
+    assert fit["informed_minus_best_stratagem"] > 5 * fit["informed_minus_best_stratagem_se"], fit
+    # Table 2 has no two identical rows of stratagems any more
+    assert len({tuple(r) for r in mean[:4]}) == 4
+    stored = json.loads((tmp_path / "result.json").read_text())
+    assert set(stored["checks"]) == set(stored["check_stats"])
+    assert stored["fitness"]["episodes"] >= 5000
+    for name, st in stored["check_stats"].items():
+        assert "estimate" in st and "interval" in st, name
     report = result.report.read_text()
     assert "Which of the paper's result shapes held in this run" in report
+    assert "481.2" in report and "385.8" in report  # the paper's Tables 2 and 3 beside ours

@@ -61,7 +61,7 @@ TACTIC_NAMES = ("E1", "E2", "E3", "E4")
 
 @dataclass(frozen=True)
 class ReproduceConfig:
-    """Settings of the paper's experiments (defaults: the full run, < 10 min on 2 cores)."""
+    """Settings of the paper's experiments (defaults: the full run, < 10 min on 2 free cores)."""
 
     team_size: int = 3  # robots per team (3v3 as in the paper)
     horizon: int = 100  # primitive steps per episode
@@ -70,7 +70,7 @@ class ReproduceConfig:
         n_nodes=4, iterations=60, n_samples=60, n_elites=6, alpha=0.2, n_episodes=60,
         final_episodes=500))  # G-DICE for each stratagem
     fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
-        iterations=100, n_samples=100, n_elites=10, alpha=0.2, n_episodes=200,
+        iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=160,
         final_episodes=500))  # G-DICE for fusion (n_nodes is set by the stratagems)
     switch_prior: float = 0.1  # prior mass on inter-controller transitions
     n_training_weights: int = 32  # m: u(1..m) drawn from pi(u) for C(w-hat) (Theorem 1's

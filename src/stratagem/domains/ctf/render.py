@@ -68,6 +68,8 @@ def _rect(xy, w, h, colour):
 
 
 def _outcome(snaps: list[CTFSnapshot]) -> str:
+    if any(s.captured[0] and s.captured[1] for s in snaps):
+        return "draw: both flags captured in the same step"
     if any(s.captured[0] for s in snaps):
         return "blue captured the red flag"
     if any(s.captured[1] for s in snaps):
@@ -160,6 +162,7 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
     header = fig.text(0.02, 0.965, "", fontsize=9, va="top", family="monospace")
     frames = []
     horizon = domain.horizon
+    team_names = domain.info["team_tactics"]
     for t, s in enumerate(snaps):
         lo = max(0, t - trail)
         placed: list[tuple[float, float]] = []
@@ -170,7 +173,8 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
             x, y = s.pos[r]
             label = f"{names[r]}: {s.action_name[r] or '-'}"
             if r >= n_blue:
-                label += f" [{s.tactic[r - n_blue]}]"
+                j = r - n_blue
+                label += f" [{team_names[s.team_tactic[j]]}:{s.tactic[j]}]"
             if s.out[r] > 0:
                 label += f" (out {s.out[r]})"
             lx, ly = x + 0.18, y + 0.18
@@ -188,12 +192,19 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
         caps = [s.flag_pos[1 - team] for team in (0, 1) if s.captured[team]]
         cap_mark.set_offsets(np.array(caps) if caps else np.empty((0, 2)))
         event = ""
-        if s.captured[0]:
+        switched = [f"red{j + 1} {team_names[snaps[t - 1].team_tactic[j]]}->"
+                    f"{team_names[s.team_tactic[j]]}" for j in range(len(s.team_tactic))
+                    if t and s.team_tactic[j] != snaps[t - 1].team_tactic[j]]
+        if s.captured[0] and s.captured[1]:
+            event = "  DRAW (both capture)"
+        elif s.captured[0]:
             event = "  BLUE CAPTURES THE FLAG"
         elif s.captured[1]:
             event = "  RED CAPTURES THE FLAG"
         elif s.tags.any():
             event = f"  tag! (blue {s.tags[0]}, red {s.tags[1]})"
+        if switched:
+            event += "  switch: " + ", ".join(switched)
         header.set_text(f"{domain.name}   step {t:3d}/{horizon}   score {score[t]:7.1f}{event}")
         canvas.draw()
         frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
