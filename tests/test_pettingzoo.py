@@ -93,8 +93,10 @@ def test_reset_is_neutral_and_everyone_decides(ctf_domain):
     assert env.state().shape == (ctf_domain.snapshot_size,)
 
 
-def test_busy_agents_actions_are_ignored(ctf_domain):
+def test_busy_agents_actions_are_ignored():
     """Two runs that differ only in what busy agents are told behave identically."""
+    # flags on F1 only, off every route of the plan: nobody captures, the game runs on
+    ctf_domain = ctf.make_domain(ctf.CTFConfig(flag_weights=(1.0,) + (0.0,) * 9), opponent="E1")
     names = ctf_domain.action_names[0]
     plan = [names.index(n) for n in ("Move(rB2)", "Sentry(front)", "Move(bF3)", "Tag")]
     tag = names.index("Tag")
