@@ -160,6 +160,10 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
     tag_marks = ax.scatter([], [], marker="x", s=140, c="black", lw=2.5, zorder=8)
     cap_mark = ax.scatter([], [], marker="*", s=600, c="gold", edgecolors="black", zorder=5)
     header = fig.text(0.02, 0.965, "", fontsize=9, va="top", family="monospace")
+    switch_line = fig.text(0.02, 0.935, "", fontsize=8, va="top", family="monospace")
+    fig.text(0.02, 0.905, "legend: label = robot: macro-action; red [E_s:tactic] = its team "
+             "tactic and role; grey = out of action; x = tag; * = capture; header names "
+             "each opponent switch", fontsize=6.5, va="top", wrap=True)
     frames = []
     horizon = domain.horizon
     team_names = domain.info["team_tactics"]
@@ -203,8 +207,7 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
             event = "  RED CAPTURES THE FLAG"
         elif s.tags.any():
             event = f"  tag! (blue {s.tags[0]}, red {s.tags[1]})"
-        if switched:
-            event += "  switch: " + ", ".join(switched)
+        switch_line.set_text("switch: " + ", ".join(switched) if switched else "")
         header.set_text(f"{domain.name}   step {t:3d}/{horizon}   score {score[t]:7.1f}{event}")
         canvas.draw()
         frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
