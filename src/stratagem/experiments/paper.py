@@ -326,8 +326,11 @@ def _bootstrap_ratio(num: np.ndarray, den: np.ndarray, seed: int, n_boot: int = 
 
 def _delay_summary(measured) -> dict:
     d = measured.detected_delays()
+    later = d[d > 0]  # the robot was not in C_s' already when the opponent switched
     return {"median": float(np.median(d)) if d.size else None,
             "mean": float(d.mean()) if d.size else None,
+            "median_when_not_already": float(np.median(later)) if later.size else None,
+            "already_fraction": float((d == 0).mean()) if d.size else None,
             "detected": int(d.size), "censored_fraction": measured.censored_fraction()}
 
 
@@ -495,7 +498,10 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
                              {f"E(u{i + 1})": d for i, d in enumerate(training_domains)},
                              max(1, config.eval_episodes // 5), seed=config.seed,
                              backend=backend)
-    for stem, m in (("table2", table2), ("table3", table3), ("table3_training", train3)):
+    table3_paper = Matrix(table3.rows[:2], table3.cols, table3.mean[:2], table3.stderr[:2],
+                          table3.episodes, table3.returns[:2])  # the paper's two rows
+    for stem, m in (("table2", table2), ("table3", table3_paper), ("table3_all", table3),
+                    ("table3_training", train3)):
         (run_dir / f"{stem}.md").write_text(m.to_markdown())
         (run_dir / f"{stem}.csv").write_text(m.to_csv())
 
@@ -507,7 +513,7 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
     figures(run_dir)
     plots.heatmap(table2.rows, table2.cols, table2.mean, table2.stderr,
                   run_dir / "table2_heatmap.png", title="Table 2")
-    plots.heatmap(table3.rows, table3.cols, table3.mean, table3.stderr,
+    plots.heatmap(table3_paper.rows, table3_paper.cols, table3_paper.mean, table3_paper.stderr,
                   run_dir / "table3_heatmap.png", title="Table 3")
     _detection_figure(delays, run_dir / "detection.png")
     replay = _replay(fused["C(w-hat)"], known_domain, run_dir, config)
@@ -705,6 +711,10 @@ def _num(x) -> str:
     return "-" if x is None else f"{x:.1f}"
 
 
+def _num2(x) -> str:
+    return "-" if x is None else f"{x:.2f}"
+
+
 def _write_report(run_dir, config, table2, table3, theory, check_stats, replay, seconds, quick,
                   fit):
     held = sum(bool(v["held"]) for v in check_stats.values())
@@ -769,11 +779,12 @@ def _write_report(run_dir, config, table2, table3, theory, check_stats, replay, 
         "",
         "### Detection: steps from an opponent's switch to E_s' until our robot is in C_s'",
         "",
-        "| team | median | mean | (switch, robot) pairs answered | never answered |",
-        "|---|---|---|---|---|",
-        *[f"| {k} | {v['median']} | "
-          f"{_num(v['mean'])}"
-          f" | {v['detected']} | {v['censored_fraction']:.2f} |" for k, v in det.items()],
+        "| team | median | mean | median when not already in C_s' | (switch, robot) pairs "
+        "answered | of them already in C_s' | never answered |",
+        "|---|---|---|---|---|---|---|",
+        *[f"| {k} | {v['median']} | {_num(v['mean'])} | {_num(v['median_when_not_already'])}"
+          f" | {v['detected']} | {_num2(v['already_fraction'])} | "
+          f"{v['censored_fraction']:.2f} |" for k, v in det.items()],
         "",
         "![detection](detection.png)",
         "",

@@ -162,7 +162,7 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
     header = fig.text(0.02, 0.965, "", fontsize=9, va="top", family="monospace")
     switch_line = fig.text(0.02, 0.935, "", fontsize=8, va="top", family="monospace")
     fig.text(0.02, 0.905, "legend: label = robot: macro-action; red [E_s:tactic] = its team "
-             "tactic and role; grey = out of action; x = tag; * = capture; header names "
+             "tactic and role; grey = out of action; x = tag; * = capture; the switch line names "
              "each opponent switch", fontsize=6.5, va="top", wrap=True)
     frames = []
     horizon = domain.horizon
