@@ -366,6 +366,12 @@ class ReproduceSpec(Session):
 
     quick: bool = opt(False, "small budgets that show the whole pipeline in under 2 minutes "
                       "(the paper's result shapes are then not expected to hold)")
+    seed: int = opt(0, "master seed: the switching weights, the G-DICE training seeds and the "
+                    "evaluation streams all derive from it", parse="seed", metavar="S")
+    seeds: int = opt(1, "run master seeds S .. S+N-1, each in its own seedS/ sub-directory, and "
+                     "summarise them (summary.md, summary.json: per check the seeds where it "
+                     "held, per fitness number its value in each seed)", parse="positive_int",
+                     metavar="N")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,8 @@ class CTFInfo:
     opponent: str  # the opponent's name: a team tactic, a tactic, or E(u)
     switching: np.ndarray | None  # (opponents, S, S) switching weights u; None: stationary
     initial_tactic: np.ndarray  # (opponents,) team tactic index each opponent starts in (-1 any)
+    start_weights: np.ndarray  # (S,) start distribution of the team tactic E_s (part of u)
+    blind: bool  # our robots' observations removed (the blind control of reproduce's fitness)
     tactics: tuple[str, ...]  # the individual tactics compiled, in table order
     tactic_states: tuple[tuple[str, ...], ...]  # per tactic: its state names
     team_tactics: tuple[str, ...]  # the S team tactics, in order
