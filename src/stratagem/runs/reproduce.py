@@ -55,7 +55,8 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
     threads = session.set_threads(sim.threads)
     with session.open_backend(sim) as backend:
         run.ensure()
-        run.write_config({"reproduce": {"quick": quick, "seeds": n_seeds, "threads": threads,
+        run.write_config({"reproduce": {"quick": quick, "seed": config.seed, "seeds": n_seeds,
+                                        "threads": threads,
                                         "backend": sim.backend or "local"},
                           "experiment": config.to_dict()})
         if say is not None:
