@@ -23,13 +23,26 @@ import numpy as np
 from stratagem.errors import ValidationError
 
 
-@dataclass
-class Controller:
-    """A deterministic joint finite-state controller (one FSC per agent)."""
+class _AgentsNodes:
+    """``n_agents`` and ``n_nodes``: the first two axes of the table named ``_LEAD``."""
 
-    action: np.ndarray  # (agents, nodes) int64
-    next: np.ndarray  # (agents, nodes, obs) int64
-    start: np.ndarray  # (agents,) int64
+    _LEAD = "action"
+
+    @property
+    def n_agents(self) -> int:
+        """Number of agents."""
+        return int(getattr(self, self._LEAD).shape[0])
+
+    @property
+    def n_nodes(self) -> int:
+        """Nodes per agent."""
+        return int(getattr(self, self._LEAD).shape[1])
+
+
+@dataclass(kw_only=True)
+class Labels:
+    """The names and records a controller file gives a controller (keyword-only fields)."""
+
     agent_names: tuple[str, ...] = ()
     action_names: tuple[tuple[str, ...], ...] = ()  # per agent
     obs_names: tuple[tuple[str, ...], ...] = ()  # per agent
@@ -37,15 +50,14 @@ class Controller:
     stratagem_names: tuple[str, ...] = ()  # names of the fused stratagems
     meta: dict = field(default_factory=dict)  # domain, value, provenance
 
-    @property
-    def n_agents(self) -> int:
-        """Number of agents."""
-        return int(self.action.shape[0])
 
-    @property
-    def n_nodes(self) -> int:
-        """Nodes per agent."""
-        return int(self.action.shape[1])
+@dataclass
+class Controller(_AgentsNodes, Labels):
+    """A deterministic joint finite-state controller (one FSC per agent)."""
+
+    action: np.ndarray  # (agents, nodes) int64
+    next: np.ndarray  # (agents, nodes, obs) int64
+    start: np.ndarray  # (agents,) int64
 
     @property
     def n_obs(self) -> int:
@@ -94,8 +106,10 @@ class SampleBatch:
 
 
 @dataclass
-class ControllerDistribution:
+class ControllerDistribution(_AgentsNodes):
     """Per-agent categorical distributions over FSC tables; also a stochastic policy."""
+
+    _LEAD = "p_action"
 
     p_action: np.ndarray  # (agents, nodes, actions) float64
     p_next: np.ndarray  # (agents, nodes, obs, nodes) float64
@@ -149,16 +163,6 @@ class ControllerDistribution:
             norm(self.p_action, self.mask_action), norm(self.p_next, self.mask_next),
             norm(self.p_start, self.mask_start), self.mask_action, self.mask_next, self.mask_start,
         )
-
-    @property
-    def n_agents(self) -> int:
-        """Number of agents."""
-        return int(self.p_action.shape[0])
-
-    @property
-    def n_nodes(self) -> int:
-        """Nodes per agent."""
-        return int(self.p_action.shape[1])
 
     def sample(self, n: int, rng: np.random.Generator) -> SampleBatch:
         """Draw n deterministic joint controllers (independently per table row)."""

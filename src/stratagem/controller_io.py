@@ -50,14 +50,14 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from stratagem.atomic import atomic_write_text
-from stratagem.controller import Controller, ControllerDistribution
+from stratagem.controller import Controller, ControllerDistribution, Labels
 from stratagem.errors import ValidationError
 
 FORMAT_NAME = "stratagem.controller"
@@ -80,15 +80,8 @@ _NODE_OPTIONAL = {"deterministic": ("stratagem",),
 
 
 @dataclass
-class StochasticController(ControllerDistribution):
+class StochasticController(ControllerDistribution, Labels):
     """A controller distribution used as a policy, with the names a file gives it."""
-
-    agent_names: tuple[str, ...] = ()
-    action_names: tuple[tuple[str, ...], ...] = ()  # per agent
-    obs_names: tuple[tuple[str, ...], ...] = ()  # per agent
-    node_owner: np.ndarray | None = None  # (agents, nodes) int64 stratagem index (fused)
-    stratagem_names: tuple[str, ...] = ()  # names of the fused stratagems
-    meta: dict = field(default_factory=dict)  # domain, value, provenance
 
 
 # --- writing ----------------------------------------------------------------------------
