@@ -72,7 +72,7 @@ MAX_NAMES = 2**16  # most agents, states, or actions / observations of one agent
 MAX_JOINT = 2**16  # most joint actions, and most joint observations
 R_CHUNK_ENTRIES = 2**22  # size of the R(s, a, s', o) slab rebuilt at a time for the reduction
 
-DATA_DIR = Path(__file__).resolve().parents[1] / "data" / "dpomdp"  # the shipped problems
+DATA_DIR = Path(__file__).resolve().parents[2] / "data" / "dpomdp"  # the shipped problems
 SUFFIX = ".dpomdp"
 
 HEADER_KEYS = ("agents", "discount", "values", "states", "start", "actions", "observations")
