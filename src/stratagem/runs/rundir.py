@@ -73,6 +73,14 @@ LOCK = ".lock"  # the owner's pid, host, command and start time (JSON), flock-ed
 DEFAULT_ROOT = Path("runs")  # relative to the current directory
 
 
+def _member(name: str) -> property:
+    """A ``RunDir`` property: the path of the file ``name`` inside the run directory."""
+    def path(self) -> Path:
+        return self.file(name)
+
+    return property(path, doc=f"``{name}``.")
+
+
 @dataclass
 class RunDir:
     """One command's run directory (created by ``prepare`` or ``open_for_resume``)."""
@@ -110,25 +118,10 @@ class RunDir:
         """The path of ``name`` inside the run directory."""
         return self.path / name
 
-    @property
-    def config_path(self) -> Path:
-        """``config.toml``."""
-        return self.file(CONFIG)
-
-    @property
-    def result_path(self) -> Path:
-        """``result.json``."""
-        return self.file(RESULT)
-
-    @property
-    def metrics_path(self) -> Path:
-        """``metrics.jsonl``."""
-        return self.file(METRICS)
-
-    @property
-    def controller_path(self) -> Path:
-        """``controller.json``."""
-        return self.file(CONTROLLER)
+    config_path = _member(CONFIG)
+    result_path = _member(RESULT)
+    metrics_path = _member(METRICS)
+    controller_path = _member(CONTROLLER)
 
     def has_checkpoint(self) -> bool:
         """Whether a checkpoint is present: ``state.npz`` (``load_state`` checks the rest)."""

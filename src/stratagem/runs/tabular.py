@@ -258,23 +258,19 @@ def horizon_discount(s: Mapping[str, Any], meta: Mapping[str, Any], model,
                      where: str) -> tuple[int, float]:
     """The horizon and discount of an evaluation: the options, else the controller file's
     ``meta`` (checked when it was loaded), else 100 and the model's; a note says which."""
-    used, defaulted = [], []
-    horizon = s.get("horizon")
-    if horizon is None:
-        if meta.get("horizon") is not None:
-            horizon = int(meta["horizon"])
-            used.append(f"horizon {horizon}")
-        else:
-            horizon = DEFAULT_HORIZON
-            defaulted.append(f"horizon {horizon}")
-    discount = s.get("discount")
-    if discount is None:
-        if meta.get("discount") is not None:
-            discount = float(meta["discount"])
-            used.append(f"discount {discount:g}")
-        else:
-            discount = float(model.discount)
-            defaulted.append(f"the model's discount {discount:g}")
+    used, defaulted, picked = [], [], {}
+    for key, cast, fallback, shown, shown_default in (
+            ("horizon", int, DEFAULT_HORIZON, "horizon {}", "horizon {}"),
+            ("discount", float, model.discount, "discount {:g}", "the model's discount {:g}")):
+        value = s.get(key)
+        if value is None and meta.get(key) is not None:
+            value = cast(meta[key])
+            used.append(shown.format(value))
+        elif value is None:
+            value = cast(fallback)
+            defaulted.append(shown_default.format(value))
+        picked[key] = value
+    horizon, discount = picked["horizon"], picked["discount"]
     if used:
         session.note(f"{where}: using the controller file's {' and '.join(used)} (meta; "
                      f"--horizon / --discount override)")
