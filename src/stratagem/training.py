@@ -14,7 +14,10 @@ simulation streams are indexed by (seed, iteration), a resumed run gives the
 same result as an uninterrupted one.
 
 ``train`` is the usual entry point: G-DICE on a domain with the Monte Carlo
-scorer (or any scorer), then the best controller re-scored on fresh episodes.
+scorer (or any scorer), then (unless ``polish=None``) the chosen controller
+polished one table entry at a time (``stratagem.polish``: exact values on a
+tabular model, common random numbers and a paired test otherwise), then the
+result re-scored on fresh episodes.
 """
 
 from __future__ import annotations
@@ -25,19 +28,20 @@ import threading
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from stratagem import gdice
+from stratagem import polish as polishing
 from stratagem.checkpoint import CHECKPOINT_SECONDS, load_state, save_state
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.engine import FINAL_ITERATION, simulate
 from stratagem.engine.domain import Domain
-from stratagem.engine.rng import Stream
+from stratagem.engine.rng import FUSION_SEED_STRIDE, Stream
 from stratagem.engine.simulate import interrupt_check
-from stratagem.errors import StratagemError, UserEnvironmentError
+from stratagem.errors import StratagemError, UserEnvironmentError, ValidationError
 
 
 class Interrupted(StratagemError):
@@ -53,6 +57,7 @@ class TrainResult:
     stderr: float  # standard error of that mean
     state: gdice.GDiceState  # the final optimiser state
     seconds: float  # wall time of the optimisation (this process)
+    polish: dict | None = None  # value_before / value_after / evaluations ... (None: not run)
 
 
 def mc_scorer(domain: Domain, config: gdice.GDiceConfig, backend=None) -> gdice.Scorer:
@@ -137,8 +142,9 @@ def run_gdice(
                 t0 = time.perf_counter()
                 batch = gdice.ask(state, config)
                 values = scorer(batch, state.iteration)
-                state = gdice.tell(state, config, batch, values, seconds=time.perf_counter() - t0)
-                row = state.history[-1]
+                state, row = gdice.tell(state, config, batch, values,
+                                        seconds=time.perf_counter() - t0)
+                state.history = [*state.history, row]  # the run loop keeps the history
                 if metrics is not None:
                     pending.append(json.dumps(row) + "\n")
                 bar.update(row)
@@ -312,6 +318,7 @@ def train(
     backend=None,
     label: str | None = None,
     final_domains: list[Domain] | None = None,
+    polish: polishing.PolishConfig | None = polishing.DEFAULT,
 ) -> TrainResult:
     """Optimise a joint controller for ``domain`` with G-DICE and re-score the best.
 
@@ -322,6 +329,8 @@ def train(
     mode, whichever does better on fresh episodes (``_select``); its value is
     the mean over ``config.final_episodes`` further fresh episodes (a stream
     never used in training or selection), averaged over ``final_domains`` if given.
+    Before that re-scoring, ``polish`` (``None``: off, the paper's G-DICE alone)
+    improves the chosen controller one table entry at a time (``_polish``).
     """
     config.validate()
     if scorer is None:
@@ -340,6 +349,9 @@ def train(
     seconds = time.perf_counter() - t0
     domains = final_domains or [domain]
     best, chosen = _select(state, domains, config, backend)
+    polish_info = None
+    if polish is not None:
+        best, polish_info = _polish(best, state, domains, config, polish, backend)
     returns = np.concatenate([
         simulate(d, best, config.final_episodes, seed=config.seed, iteration=FINAL_ITERATION,
                  backend=backend).returns[0]
@@ -356,5 +368,88 @@ def train(
               "final_episodes": int(returns.size), "selected": chosen,
               "gdice": config.to_dict()},
     )
+    if polish_info is not None:  # the controller file holds no timings: reruns match
+        controller.meta["polish"] = {k: v for k, v in polish_info.items() if k != "seconds"}
     return TrainResult(controller, float(returns.mean()),
-                       float(returns.std(ddof=1) / np.sqrt(returns.size)), state, seconds)
+                       float(returns.std(ddof=1) / np.sqrt(returns.size)), state, seconds,
+                       polish_info)
+
+
+def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
+            config: gdice.GDiceConfig, pconfig: polishing.PolishConfig,
+            backend) -> tuple[SampleBatch, dict]:
+    """Polish ``best`` within the entries G-DICE could sample; exactly where it can.
+
+    One tabular domain whose exact evaluation fits (``engine.exact``) is scored
+    exactly at the domain's discount and horizon; anything else by simulation on
+    common random numbers with the paired test, summed over ``domains``.
+    """
+    t0 = time.perf_counter()
+    pconfig = replace(pconfig, seed=config.seed)
+    space = polishing.Space.of(state.dist)
+    start = tuple(t.copy() for t in best.take(0))
+    model, how = _exact_polish_model(domains, start), "exact"
+    if model is not None:
+        from stratagem.engine.exact import exact_scorer
+
+        scorer = exact_scorer(model, domains[0].discount, domains[0].horizon)
+        cost = model.n_states**2 * model.O.shape[-1] * state.dist.n_nodes**model.n_agents
+        cap = max(1, int(pconfig.max_work // cost))  # the work of one exact evaluation
+        if pconfig.max_evaluations == 0 or pconfig.max_evaluations > cap:
+            pconfig = replace(pconfig, max_evaluations=cap)
+        result = polishing.polish(start, space, pconfig, scorer=scorer)
+    else:  # black box: episodes as G-DICE's, a budget of mc_share of its simulations
+        how = "paired-mc"
+        episodes = min(pconfig.episodes, config.n_episodes) if config.n_episodes > 1 else 2
+        cap = max(1, int(pconfig.mc_share * config.iterations * config.n_samples
+                         * config.n_episodes / episodes))
+        pconfig = replace(pconfig, episodes=max(2, episodes),
+                          confirm_episodes=min(pconfig.confirm_episodes, 5 * max(2, episodes)),
+                          max_evaluations=min(pconfig.max_evaluations or cap, cap))
+        result = polishing.polish(start, space, pconfig,
+                                  returns=crn_returns(domains, config.seed, backend))
+    info = {**result.to_dict(), "scored": how, "seconds": time.perf_counter() - t0,
+            "config": pconfig.to_dict()}
+    a, n, s = result.tables
+    return SampleBatch(a[None], n[None], s[None]), info
+
+
+def _exact_polish_model(domains: list[Domain], start):
+    """The tabular model of a single domain, if its exact evaluation fits (else None)."""
+    from stratagem.domains.tabular import TabularModel
+    from stratagem.engine.exact import exact_value
+
+    if len(domains) != 1:
+        return None
+    d = domains[0]
+    model = d.info.get("model") if isinstance(d.info, dict) else None
+    if not isinstance(model, TabularModel):
+        return None
+    try:
+        exact_value(model, start, d.discount, d.horizon)  # refuses what does not fit
+    except ValidationError:
+        return None
+    return model
+
+
+def crn_returns(domains: list[Domain], seed: int, backend=None) -> polishing.Returns:
+    """Per-episode returns on common random numbers, for the black-box polish.
+
+    With several domains the returns of each are concatenated (episode streams
+    seeded per domain, as ``fusion.meta_scorer`` does).
+    """
+    from stratagem.engine.simulate import MAX_SIMULATIONS
+
+    def returns(batch: SampleBatch, stream: int, n: int) -> np.ndarray:
+        chunk = max(1, MAX_SIMULATIONS // n)
+        parts = []
+        for lo in range(0, len(batch), chunk):
+            sub = batch.slice(lo, min(len(batch), lo + chunk))
+            parts.append(np.concatenate([
+                simulate(d, sub, n, seed=seed + FUSION_SEED_STRIDE * j, iteration=stream,
+                         crn=True,
+                         backend=backend).returns
+                for j, d in enumerate(domains)], axis=1))
+        return np.concatenate(parts, axis=0)
+
+    return returns

@@ -44,22 +44,32 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
             raise ConfigError(f"--resume {run.path}: --quick contradicts the run's stored "
                               f"config.toml (a full run); leave it out")
         config = _stored_config(doc.get("experiment", {}), f"{run.config_path} [experiment]")
+        n_seeds = int(doc.get("reproduce", {}).get("seeds", 1))
     else:
+        from dataclasses import replace
+
         quick = bool(settings["quick"])
         config = paper.ReproduceConfig.quick() if quick else paper.ReproduceConfig()
+        config = replace(config, seed=int(settings["seed"]))
+        n_seeds = int(settings["seeds"])
     threads = session.set_threads(sim.threads)
     with session.open_backend(sim) as backend:
         run.ensure()
-        run.write_config({"reproduce": {"quick": quick, "threads": threads,
+        run.write_config({"reproduce": {"quick": quick, "seeds": n_seeds, "threads": threads,
                                         "backend": sim.backend or "local"},
                           "experiment": config.to_dict()})
         if say is not None:
+            many = f"master seeds {config.seed}..{config.seed + n_seeds - 1}, " if n_seeds > 1 else ""
             say(f"{'resuming ' if run.resumed else ''}reproduce{' --quick' if quick else ''}: "
-                f"4 stratagems x {config.seeds} seeds, fusion known / sampled x "
-                f"{config.seeds} seeds, Tables 2-3; run directory {run.path}")
+                f"{many}4 stratagems x {config.seeds} seeds, fusion known / sampled x "
+                f"{config.seeds} seeds, Tables 2-3, fitness; run directory {run.path}")
         try:
-            result = paper.reproduce(config, run.path, progress=progress, quick=quick,
-                                     backend=backend)
+            if n_seeds > 1:
+                summary = paper.reproduce_seeds(config, run.path, n_seeds, progress=progress,
+                                                quick=quick, backend=backend)
+            else:
+                result = paper.reproduce(config, run.path, progress=progress, quick=quick,
+                                         backend=backend)
         except (StratagemError, KeyboardInterrupt) as exc:
             from stratagem.training import Interrupted
 
@@ -68,6 +78,8 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
                                              "reproduction is saved in the run directory",
                                              session.resume_command(run)) from None
             raise
+    if n_seeds > 1:
+        return _write_summary(run, quick, summary, n_seeds, t_start, threads, sim)
     stored = {}
     try:
         stored = json.loads(run.result_path.read_text())
@@ -82,6 +94,9 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
         "held": int(sum(result.checks.values())),
         "total": len(result.checks),
         "theory": stored.get("theory"),
+        "seed": config.seed,
+        "check_stats": stored.get("check_stats"),
+        "fitness": stored.get("fitness"),
         "seconds": time.perf_counter() - t_start,
         "experiment_seconds": result.seconds,
         "threads": threads,
@@ -96,4 +111,25 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
     return out
 
 
-
+def _write_summary(run, quick: bool, summary: dict, n_seeds: int, t_start: float, threads: int,
+                   sim) -> dict[str, Any]:
+    """result.json of a ``--seeds N`` run: the summary across master seeds."""
+    held = summary["checks_held"]
+    out = {
+        "command": "reproduce",
+        "quick": quick,
+        "seeds": summary["seeds"],
+        "report": str(run.file("summary.md")),
+        "checks_held": held,
+        "summary": summary,
+        "seconds": time.perf_counter() - t_start,
+        "threads": threads,
+        "backend": sim.backend or "local",
+        "resumed": run.resumed,
+        "run_dir": str(run.path),
+        "seed_dirs": [str(run.file(f"seed{s}")) for s in summary["seeds"]],
+        "result_path": str(run.result_path),
+    }
+    out["n_seeds"] = n_seeds
+    run.write_result(out)
+    return out
