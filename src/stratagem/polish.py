@@ -50,6 +50,7 @@ import numpy as np
 from stratagem.controller import ControllerDistribution, SampleBatch
 from stratagem.engine.rng import Stream
 from stratagem.errors import ConfigError
+from stratagem.gdice import _is_int
 
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
 Returns = Callable[[SampleBatch, int, int], np.ndarray]  # (batch, stream, episodes) -> (N, E)
@@ -96,10 +97,6 @@ class PolishConfig:
     def to_dict(self) -> dict:
         """Plain dict (for TOML / JSON)."""
         return asdict(self)
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
 
 
 DEFAULT = PolishConfig()  # what ``training.train`` polishes with unless told otherwise

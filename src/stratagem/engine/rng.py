@@ -41,6 +41,7 @@ class Draw(IntEnum):
     SWITCHING_WEIGHTS = 1  # u of E(u) (the first draw) and u(1..m) of C(w-hat) (the next m)
     UNSEEN_WEIGHTS = 2  # unseen switching weights: Table 3, evaluate-matrix --unseen
     RANDOM_BASELINES = 3  # the random controllers a trained stratagem is compared with
+    BOOTSTRAP = 17  # resampling of paired episodes for a ratio's interval (reproduce's fitness)
 
 
 FUSION_SEED_STRIDE = 7919  # fusion's scorer simulates training weights j on seed + stride * j

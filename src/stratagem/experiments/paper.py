@@ -52,6 +52,7 @@ from stratagem.atomic import atomic_write_text
 from stratagem.controller import Controller
 from stratagem.controller_io import load_controller, save_controller
 from stratagem.domains.ctf import CTFConfig, make_domain, with_switching
+from stratagem.engine.rng import Draw
 from stratagem.evaluation import EVAL_ITERATION, Matrix, evaluate_matrix
 from stratagem.fusion import fuse, stratagem_of
 from stratagem.gdice import GDiceConfig
@@ -116,10 +117,11 @@ class ReproduceResult:
 
 def _u_weights(config: ReproduceConfig) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
     prior = SwitchingPrior(config.team_size, len(TACTIC_NAMES), config.concentration, config.stay)
-    rng = np.random.default_rng([config.seed, 1])
+    rng = np.random.default_rng([config.seed, Draw.SWITCHING_WEIGHTS])
     known = prior.draw(rng)
     training = prior.draw_many(config.n_training_weights, rng)
-    unseen = prior.draw_many(config.n_unseen_weights, np.random.default_rng([config.seed, 2]))
+    unseen = prior.draw_many(config.n_unseen_weights,
+                             np.random.default_rng([config.seed, Draw.UNSEEN_WEIGHTS]))
     return known, training, unseen
 
 
@@ -314,7 +316,7 @@ def _rises_and_levels(curves: list[list[float]]) -> bool:
 
 def _bootstrap_ratio(num: np.ndarray, den: np.ndarray, seed: int, n_boot: int = 2000):
     """95% percentile interval of mean(num) / mean(den), episodes resampled in pairs."""
-    rng = np.random.default_rng([seed, 17])
+    rng = np.random.default_rng([seed, Draw.BOOTSTRAP])
     n = num.size
     idx = rng.integers(0, n, size=(n_boot, n))
     ratio = num[idx].mean(axis=1) / np.where(np.abs(den[idx].mean(axis=1)) < 1e-12, np.nan,

@@ -1,6 +1,6 @@
 """The capture-the-flag black-box simulator: the numba functions of the Domain interface.
 
-This module is what ``Domain.module`` names (``stratagem.domains.base``): the
+This module is what ``Domain.module`` names (``stratagem.engine.domain``): the
 engine's one rollout loop calls ``make_state``, ``reset``, ``step`` and
 ``snapshot`` below. The rules are DESIGN.md §7 (paper Section VI-A); every
 number lives in ``params`` (built by ``stratagem.domains.ctf.make_domain``), so
@@ -56,6 +56,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from stratagem.compat import njit_no_nrt
 from stratagem.engine.rng import randint, uniform
 
 # --- params = (pf, pi): two flat arrays ----------------------------------------------------
@@ -191,8 +192,8 @@ N_OBS_BITS = 6
 _EPS = 1e-9
 
 # See the module docstring (Speed) for why the simulator is compiled without NRT.
-_jit = njit(cache=True, _nrt=False)
-_inline = njit(cache=True, _nrt=False, inline="always")
+_jit = njit_no_nrt(cache=True)  # numba's private _nrt=False, kept in stratagem.compat
+_inline = njit_no_nrt(cache=True, inline="always")
 
 
 @njit(cache=True)
