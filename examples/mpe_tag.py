@@ -6,9 +6,10 @@ The worked example of ``docs/domains.md`` ("Python domains"), run by
     python examples/mpe_tag.py              # a small budget, a few minutes on 2 cores
     python examples/mpe_tag.py --workers 2  # episodes in 2 worker processes
 
-or through the command line (once ``train --domain`` is wired, see the docs)::
+or through the command line, with ``tag_domain`` (its arguments given as
+``--domain-arg KEY=VALUE``; see docs/domains.md)::
 
-    stratagem train --domain examples/mpe_tag.py:make_domain ...
+    stratagem train --domain examples/mpe_tag.py:tag_domain --domain-arg tactic=flee ...
 
 The game: ``simple_tag_v4`` with two pursuers (mpe2's "adversaries", slower)
 and one evader (its "good agent", faster) among two round obstacles. **Our
@@ -188,6 +189,25 @@ def make_domain(tactic: str | None = "flee", weights=None, period: int = 8, max_
     return macro_domain(name, partial(make_env, max_cycles), {p: team for p in PURSUERS},
                         {EVADER: opponent}, horizon=max_cycles, time_limit=time_limit,
                         reward_range=(0.0, 20.0 * max_cycles))
+
+
+def tag_domain(tactic: str = "flee", period: int = 8, max_cycles: int = 40, stay: float = 8.0,
+               weights_seed: int = 0, time_limit: float | None = 30.0):
+    """``make_domain`` for the command line: ``tactic`` is flee, circle, hide or switching.
+
+    ``switching`` is E(u) with u one draw from pi(u) (``SwitchingPrior(stay=stay)``)
+    seeded by ``weights_seed``: the E(u) of ``study(seed=weights_seed)``.
+    """
+    if tactic == "switching":
+        from stratagem.adversary import SwitchingPrior
+
+        prior = SwitchingPrior(n_opponents=1, n_tactics=len(TACTICS), stay=float(stay))
+        weights = prior.draw(np.random.default_rng(int(weights_seed)))[0]
+        return make_domain(None, weights=weights, period=period, max_cycles=max_cycles,
+                           time_limit=time_limit)
+    if tactic not in EVADER_TACTICS:
+        raise ValueError(f"tactic must be one of {(*TACTICS, 'switching')}, got {tactic!r}")
+    return make_domain(tactic, period=period, max_cycles=max_cycles, time_limit=time_limit)
 
 
 # --- the whole study: stratagems, both fusions, the matrix -------------------------------

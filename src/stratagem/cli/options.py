@@ -59,6 +59,26 @@ def _names(text: str) -> list[str]:
     return [n.strip() for n in text.split(",")]
 
 
+def _domain_arg(text: str) -> str:
+    from stratagem.runs.pydomain import parse_args
+
+    try:
+        parse_args([text])
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _variant(text: str) -> str:
+    from stratagem.runs.pydomain import parse_variant
+
+    try:
+        parse_variant(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 # the checks a spec field names in its ``parse``
 PARSERS: dict[str, Callable[[str], Any]] = {
     "positive_int": _int_at_least(1),
@@ -71,6 +91,8 @@ PARSERS: dict[str, Callable[[str], Any]] = {
     "nonneg_float": _float_in(0.0, math.inf, low_open=False, high_open=True),
     "switch_prior": _float_in(0.0, 1.0, low_open=False, high_open=True),
     "names": _names,
+    "domain_arg": _domain_arg,
+    "variant": _variant,
 }
 
 
@@ -109,6 +131,8 @@ def _add(group, f: Field, doc: str, default: Any, parse: str | None = None,
         kwargs.pop("metavar")
     if meta.get("nargs"):
         kwargs["nargs"] = meta["nargs"]
+    if meta.get("repeat"):
+        kwargs["action"] = "append"
     if meta.get("required"):
         kwargs["required"] = True
     group.add_argument(flag, **kwargs)

@@ -173,8 +173,10 @@ def check_unchanged(run: rundir.RunDir, paths: Sequence[str], digests: Sequence[
                                  f"since the run started; start a new run")
 
 
-def baselines(domain, config, value: float, value_se: float, backend) -> dict[str, dict]:
-    """Scripted teams and random controllers on the stratagem's fresh episodes (same stream)."""
+def baselines(domain, config, value: float, value_se: float, backend,
+              scripted: bool = True) -> dict[str, dict]:
+    """Scripted teams (capture the flag: ``scripted``) and random controllers on the
+    stratagem's fresh episodes (same stream)."""
     import numpy as np
 
     from stratagem.controller import ControllerDistribution
@@ -184,7 +186,7 @@ def baselines(domain, config, value: float, value_se: float, backend) -> dict[st
 
     n, seed = config.final_episodes, config.seed
     out = {}
-    for kind in SCRIPTED_BASELINES:
+    for kind in SCRIPTED_BASELINES if scripted else ():
         res = simulate(domain, ctf.scripted_controller(domain, kind), n, seed=seed,
                        iteration=Stream.FINAL, crn=True, backend=backend)
         out[f"scripted {kind}"] = session.versus(res.mean[0], res.stderr[0], value, value_se)

@@ -10,7 +10,7 @@ from typing import Any
 
 from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError
-from stratagem.runs import ctf, rundir, session
+from stratagem.runs import ctf, pydomain, rundir, session
 from stratagem.runs.specs import DEFAULT_WEIGHTS_SAMPLES, FuseSpec
 from stratagem.runs.tabular import as_given
 
@@ -37,16 +37,62 @@ def _weights(given: Mapping[str, Any], settings: dict[str, Any], spec, seed: int
     return spec.training_weights(settings["weights_samples"], seed, c, s)
 
 
+def _python_settings(given: Mapping[str, Any], typed: dict[str, Any], found, controllers):
+    """``_settings`` of a fusion over a factory domain: the training opponents are the domain
+    (``--domain-arg``) or its ``--variant`` s; no switching weights (the factory has them)."""
+    if given.get("resume") is None:
+        pydomain.refuse_ctf_options(given, ("config", "team_size", "horizon", "weights",
+                                            "weights_samples", "concentration", "stay"))
+        spec, base = found
+        variants = [base | pydomain.parse_variant(v) for v in given.get("variant") or ()] or [base]
+        mode = given.get("opponent_switching") or ("known" if len(variants) == 1 else "sampled")
+        if mode == "known" and len(variants) > 1:
+            raise session.UsageError(f"--opponent-switching known trains against one opponent; "
+                                     f"{len(variants)} --variant given (use sampled)")
+        settings, run, _ = session.open_run(FuseSpec, "fuse", dict(typed, opponent_switching=mode))
+        names = (ctf.names_for(given.get("names"), controllers, "stratagem")
+                 if given.get("names") is not None else None)
+        settings.update(
+            names=names or ctf.unique([ctf.controller_label(p, c) for p, c in controllers]),
+            stratagem_sha256=[rundir.file_sha256(Path(p)) for p, _ in controllers],
+            weights_samples=len(variants), config="", weights="",
+            name=settings.get("name") or ("C(w)" if mode == "known" else "C(w-hat)"))
+        doc = pydomain.domain_doc(spec, base, variants=variants)
+    else:
+        settings, run, stored = session.open_run(
+            FuseSpec, "fuse", typed,
+            required=("opponent_switching", "stratagems", "names", "stratagem_sha256"))
+        doc = stored.get("domain")
+        pydomain.check_same(given, doc, f"--resume {run.path}")
+        ctf.check_unchanged(run, settings["stratagems"], settings["stratagem_sha256"])
+        controllers = ctf.load_controllers(settings["stratagems"])
+    ctf.check_team(controllers, "fusion")
+    settings["n_nodes"] = sum(c.n_nodes for _, c in controllers)
+    config = session.gdice_config(settings)
+    domains = [pydomain.build(doc["python"], v) for v in doc.get("variants") or [doc["args"]]]
+    settings.update(team_size=domains[0].n_agents, horizon=domains[0].horizon)
+    return settings, run, doc, controllers, domains, config
+
+
 def _settings(given: Mapping[str, Any]):
     """Settings, run directory, game, stratagems and training weights of this fuse run."""
     from stratagem.domains.ctf.configfile import load_weights, parse_domain_config
 
+    pydomain.check_name(given.get("domain"), "fuse")
     paths = list(given.get("stratagems") or [])
     typed = dict(given, config=ctf.config_path(given),
                  stratagems=[str(Path(p).resolve()) for p in paths] or None,
                  weights=(str(Path(given["weights"]).resolve())
                           if given.get("weights") is not None else None))
     if given.get("resume") is None:
+        if pydomain.is_factory(given.get("domain")) or (
+                given.get("domain") is None and len(paths) >= 2):
+            controllers = ctf.load_controllers(paths)
+            found = pydomain.game_of(given, controllers)
+            if found is not None:
+                return _python_settings(given, typed, found, controllers)
+        elif given.get("variant"):
+            raise session.UsageError("--variant needs --domain MODULE:FACTORY")
         mode = given.get("opponent_switching")
         if mode is None:
             raise session.UsageError("fuse needs --opponent-switching known or sampled (see "
@@ -69,6 +115,9 @@ def _settings(given: Mapping[str, Any]):
         names = (ctf.names_for(given.get("names"), controllers, "stratagem")
                  if given.get("names") is not None else None)
     else:
+        stored = rundir.open_for_resume(given["resume"], "fuse").read_config().get("domain")
+        if pydomain.is_doc(stored):
+            return _python_settings(given, typed, None, [])
         settings, run, doc = session.open_run(
             FuseSpec, "fuse", typed,
             required=("opponent_switching", "stratagems", "names", "stratagem_sha256"))
@@ -104,16 +153,18 @@ def fuse(given: Mapping[str, Any] | FuseSpec, say: Callable[[str], None] | None 
     given = as_given(given)
     sim = session.sim_options(given)
     settings, run, spec, controllers, ws, config = _settings(given)
+    factory = pydomain.is_doc(spec)  # then spec is the [domain] table, ws the domains
     stratagems = [c for _, c in controllers]
-    domains = [spec.switching(u) for u in ws]
+    domains = ws if factory else [spec.switching(u) for u in ws]
     for path, c in controllers:
         ctf.check_fits_domain(domains[0], c, path)
     session.check_before_work(run, config, domains[0])
     mode, name, names = settings["opponent_switching"], settings["name"], settings["names"]
-    doc = session.sections(FuseSpec, settings, config, domain=spec.to_doc())
+    doc = session.sections(FuseSpec, settings, config,
+                           domain=spec if factory else spec.to_doc())
 
     def write_weights():
-        if not run.resumed:
+        if not run.resumed and not factory:
             from stratagem.atomic import atomic_write_text
 
             atomic_write_text(run.file(ctf.WEIGHTS_FILE), weights_doc(
@@ -136,11 +187,18 @@ def fuse(given: Mapping[str, Any] | FuseSpec, say: Callable[[str], None] | None 
     (result, compare), threads = session.optimise(run, sim, doc, "fuse", header, work, say,
                                                   before=write_weights)
     controller = result.controller
-    stored_spec = spec.with_weights(ws[0]) if mode == "known" else spec
-    ctf.save_ctf_controller(run, controller, stored_spec, name=name, opponent="E(u)",
-                            horizon=domains[0].horizon,
-                            stratagem_files=list(settings["stratagems"]),
-                            fusion={**controller.meta.get("fusion", {}), "mode": mode})
+    fusion_meta = {**controller.meta.get("fusion", {}), "mode": mode}
+    if factory:
+        first = (spec.get("variants") or [spec["args"]])[0]
+        pydomain.save_controller(run, controller, spec["python"], first, name=name,
+                                 opponent=domains[0].name if mode == "known" else "sampled",
+                                 domain=domains[0], stratagem_files=list(settings["stratagems"]),
+                                 fusion=fusion_meta)
+    else:
+        stored_spec = spec.with_weights(ws[0]) if mode == "known" else spec
+        ctf.save_ctf_controller(run, controller, stored_spec, name=name, opponent="E(u)",
+                                horizon=domains[0].horizon,
+                                stratagem_files=list(settings["stratagems"]), fusion=fusion_meta)
     curve = session.learning_curve(run.metrics_path, run.path,
                                    f"{name}: fusion of {', '.join(names)}")
     out = {
@@ -152,11 +210,11 @@ def fuse(given: Mapping[str, Any] | FuseSpec, say: Callable[[str], None] | None 
         "weights_samples": len(ws),
         "compare": compare,
         "nodes": controller.n_nodes,
-        "team_size": spec.ctf.n_blue,
+        "team_size": domains[0].n_agents,
         "horizon": domains[0].horizon,
         "switch_prior": settings["switch_prior"],
         **session.optimisation_result(run, result, config, t_start, threads, sim),
-        "weights_path": str(run.file(ctf.WEIGHTS_FILE)),
+        "weights_path": None if factory else str(run.file(ctf.WEIGHTS_FILE)),
         "learning_curve_path": str(curve) if curve else None,
     }
     run.write_result(out)

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from stratagem.runs import ctf, session
+from stratagem.runs import ctf, pydomain, session
 from stratagem.runs.specs import MatrixSpec, defaults
 from stratagem.runs.tabular import as_given
 
@@ -43,6 +43,24 @@ def columns(s: Mapping[str, Any], spec) -> tuple[dict[str, Any], dict[str, Any]]
     return cols, weights
 
 
+def factory_columns(s: Mapping[str, Any], spec: str, base: Mapping[str, Any]):
+    """Column name -> Domain of a factory domain: each ``--column`` on top of the base args
+    (named as written), else the base domain alone (named by the domain)."""
+    pydomain.refuse_ctf_options(s, ("config", "team_size", "horizon", "opponents",
+                                    "switching_weights", "unseen", "concentration", "stay"))
+    cols: dict[str, Any] = {}
+    args: dict[str, dict] = {}
+    for text in s.get("column") or ():
+        if text in cols:
+            raise session.UsageError(f"--column lists {text} twice")
+        args[text] = dict(base) | pydomain.parse_variant(text)
+        cols[text] = pydomain.build(spec, args[text])
+    if not cols:
+        domain = pydomain.build(spec, base)
+        cols[domain.name], args[domain.name] = domain, dict(base)
+    return cols, args
+
+
 def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
     """The matrix into a run directory; returns what result.json holds."""
     import numpy as np
@@ -67,8 +85,19 @@ def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
     controllers = ctf.load_controllers(s["controllers"])
     ctf.check_team(controllers, "evaluate-matrix")
     names = ctf.names_for(s.get("names"), controllers, "controller")
-    spec = ctf.game(s, controllers)
-    cols, weights = columns(s, spec)
+    pydomain.check_name(s.get("domain"), "evaluate-matrix")
+    found = pydomain.game_of(s, controllers)
+    if found is None:
+        if s.get("column"):
+            raise session.UsageError("--column needs --domain MODULE:FACTORY (or controller files "
+                                     "that store their domain factory)")
+        spec = ctf.game(s, controllers)
+        cols, weights = columns(s, spec)
+        domain_doc = spec.to_doc()
+    else:
+        cols, col_args = factory_columns(s, *found)
+        weights = {}
+        domain_doc = pydomain.domain_doc(*found, columns=col_args)
     first = next(iter(cols.values()))
     for path, c in controllers:
         ctf.check_fits_domain(first, c, path)
@@ -80,7 +109,7 @@ def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
                 "threads": threads, "backend": sim.backend or "local"}
     with session.open_backend(sim) as backend:
         run.ensure()
-        run.write_config({"evaluate_matrix": settings, "domain": spec.to_doc()})
+        run.write_config({"evaluate_matrix": settings, "domain": domain_doc})
         if weights:
             atomic_write_text(run.file(ctf.WEIGHTS_FILE), weights_doc(
                 np.array(list(weights.values())), spec.team_tactic_names,

@@ -156,9 +156,12 @@ def set_threads(n: int | None) -> int:
 
 def sim_options(given: Mapping[str, Any]) -> Simulation:
     """The ``Simulation`` options of ``given``, checked: ``--address`` needs ``--backend ray``."""
-    sim = Simulation(**{k: given.get(k) for k in ("backend", "address", "threads")})
+    sim = Simulation(**{k: given.get(k) for k in ("backend", "address", "threads", "workers")})
     if sim.address and sim.backend != "ray":
         raise UsageError("--address names a Ray cluster; it needs --backend ray")
+    if sim.workers is not None and sim.backend != "pool":
+        raise UsageError("--workers counts the worker processes of --backend pool; it needs "
+                         "--backend pool")
     return sim
 
 

@@ -52,16 +52,17 @@ def opt(default: Any = None, doc: str = "", *, parse: str | None = None,
         metavar: str | None = None, choices: tuple | None = None, nargs: str | None = None,
         positional: bool = False, group: str | None = None, section: str | None = None,
         key: str | None = None, cli: bool = True, stored: bool = True,
-        label: str | None = None, required: bool = False) -> Any:
+        label: str | None = None, required: bool = False, repeat: bool = False) -> Any:
     """A spec field: its default, help (``doc``) and how the CLI and config.toml spell it.
 
     ``cli=False``: derived by the run, not an option. ``stored=False``: not kept in
     config.toml (where and how the run goes, not what it computes). ``section`` /
     ``key``: its place in config.toml (default: the command's table, the field name).
+    ``repeat``: the option may be given several times (a list, in order).
     """
     meta = dict(doc=doc, parse=parse, metavar=metavar, choices=choices, nargs=nargs,
                 positional=positional, group=group, section=section, key=key, cli=cli,
-                stored=stored, label=label, required=required)
+                stored=stored, label=label, required=required, repeat=repeat)
     if isinstance(default, list):
         return field(default_factory=lambda: list(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -182,6 +183,24 @@ class Game:
                               parse="positive_int", metavar="H", group=_CTF)
 
 
+_OWN = "your own simulator (docs/domains.md, Python domains)"
+_DOMAIN_ARG_DOC = ("a keyword argument of the domain factory, repeatable; VALUE is read as an "
+                   "int, a float or a bool (true/false) when it looks like one, else a string")
+
+
+@dataclass(frozen=True)
+class Simulator:
+    """A domain named by its factory: ``MODULE:FACTORY`` or ``file.py:FACTORY`` and its kwargs."""
+
+    domain: str | None = opt(
+        None, "the game: ctf (capture the flag, the default), or MODULE:FACTORY / FILE.py:FACTORY, "
+        "a function returning a Python or numba domain (default for fuse and evaluate-matrix: "
+        "the one stored in the first controller file)", metavar="MODULE:FACTORY", group=_OWN,
+        stored=False)
+    domain_arg: list | None = opt(None, _DOMAIN_ARG_DOC, metavar="KEY=VALUE", parse="domain_arg",
+                                  group=_OWN, stored=False, repeat=True)
+
+
 @dataclass(frozen=True)
 class Checkpointed(Session):
     """A run that checkpoints its G-DICE state (and so can be resumed after Ctrl-C)."""
@@ -259,15 +278,13 @@ class EvaluateSpec(Simulation):
 
 
 @dataclass(frozen=True)
-class TrainSpec(Game, Checkpointed):
+class TrainSpec(Simulator, Game, Checkpointed):
     """``train``: G-DICE against one opponent tactic of capture the flag, a stratagem."""
 
     SECTION = "train"
     GDICE = _GDICE_ALL
     FREE = ("iterations", "checkpoint_every", "checkpoint_seconds", "compare", "name")
 
-    domain: str = opt("ctf", "the game: ctf, capture the flag (the only one; for a tabular "
-                      ".dpomdp problem use 'stratagem solve')", metavar="DOMAIN", stored=False)
     opponent: str | None = opt(
         None, "the tactic to train against: a team tactic E1..E4 (paper Table 1) or one of the "
         "config file's, an individual tactic (DL, DR, DC, AS, AA: every opponent plays it) or "
@@ -278,7 +295,7 @@ class TrainSpec(Game, Checkpointed):
 
 
 @dataclass(frozen=True)
-class FuseSpec(Prior, Game, Checkpointed):
+class FuseSpec(Simulator, Prior, Game, Checkpointed):
     """``fuse``: stratagem fusion, one controller that switches between stratagems."""
 
     SECTION = "fuse"
@@ -306,10 +323,15 @@ class FuseSpec(Prior, Game, Checkpointed):
     names: list | None = opt(None, "the stratagems' names, comma-separated (default: from the "
                              "files: C1..C4 for stratagems against E1..E4)",
                              metavar="N1,N2,...", parse="names")
+    variant: list | None = opt(None, "with --domain MODULE:FACTORY: a training opponent, the "
+                               "domain with these factory arguments on top of --domain-arg; "
+                               "repeatable (one: known, several: sampled; default: the "
+                               "--domain-arg domain alone)", metavar="KEY=VALUE[,KEY=VALUE]",
+                               parse="variant", group=_OWN, stored=False, repeat=True)
 
 
 @dataclass(frozen=True)
-class MatrixSpec(Prior, Game, Session):
+class MatrixSpec(Simulator, Prior, Game, Session):
     """``evaluate-matrix``: every controller against every opponent."""
 
     SECTION = "evaluate_matrix"
@@ -322,6 +344,11 @@ class MatrixSpec(Prior, Game, Session):
     switching_weights: list = opt([], "columns E(u) with these weights (.json / .npz, one u or "
                                   "a stack; e.g. a fuse run's weights.json)", metavar="FILE",
                                   nargs="+")
+    column: list | None = opt(None, "with --domain MODULE:FACTORY: a column, the domain with "
+                              "these factory arguments on top of --domain-arg, named as "
+                              "written; repeatable (default: the --domain-arg domain alone)",
+                              metavar="KEY=VALUE[,KEY=VALUE]", parse="variant", group=_OWN,
+                              repeat=True)
     unseen: int | None = opt(None, "N columns E(u'1..N) against weights drawn from pi(u) on a "
                              "stream training never uses", parse="positive_int", metavar="N")
     names: list | None = opt(None, "row names, comma-separated (default: each file's stored "

@@ -8,7 +8,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from stratagem.errors import StratagemError
-from stratagem.runs import ctf, session
+from stratagem.runs import ctf, pydomain, rundir, session
 from stratagem.runs.specs import TrainSpec
 from stratagem.runs.tabular import as_given
 
@@ -19,11 +19,13 @@ def _settings(given: Mapping[str, Any]):
     """Every setting of this train run, its (checked) run directory, the game and the domain."""
     from stratagem.domains.ctf.configfile import SWITCHING, parse_domain_config
 
-    domain_name = given.get("domain") or CTF_DOMAIN
-    if domain_name != CTF_DOMAIN:
-        raise session.UsageError(f"--domain {domain_name}: train optimises capture-the-flag "
-                                 f"stratagems (--domain ctf); for a tabular problem use "
-                                 f"'stratagem solve {domain_name} --nodes K'")
+    pydomain.check_name(given.get("domain"), "train")
+    if pydomain.is_factory(given.get("domain")) or given.get("domain_arg"):
+        return _python_settings(given)
+    if given.get("resume") is not None:
+        doc = rundir.open_for_resume(given["resume"], "train").read_config().get("domain")
+        if pydomain.is_doc(doc):
+            return _python_settings(given)
     raw, given = given, dict(given, config=ctf.config_path(given))
     if given.get("resume") is None:
         if given.get("opponent") is None:
@@ -49,6 +51,39 @@ def _settings(given: Mapping[str, Any]):
     return settings, run, spec, spec.opponent(settings["opponent"], settings["seed"])
 
 
+class FactoryGame:
+    """A factory domain's game: what ``train`` stores of it (``[domain]``, controller meta)."""
+
+    def __init__(self, spec: str, args: Mapping[str, Any]):
+        self.spec, self.args = spec, dict(args)
+
+    def to_doc(self) -> dict[str, Any]:
+        return pydomain.domain_doc(self.spec, self.args)
+
+
+def _python_settings(given: Mapping[str, Any]):
+    """``_settings`` for ``--domain MODULE:FACTORY`` (new) or a run that stored one (resume)."""
+    if given.get("resume") is None:
+        pydomain.refuse_ctf_options(given, ("opponent", "config", "team_size", "horizon"))
+        found = pydomain.game_of(given)
+        if found is None:
+            raise session.UsageError("--domain-arg needs --domain MODULE:FACTORY")
+        game = FactoryGame(*found)
+        domain = pydomain.build(game.spec, game.args)
+        settings, run, _ = session.open_run(TrainSpec, "train", dict(given, opponent=domain.name))
+        settings.update(team_size=domain.n_agents, horizon=domain.horizon, config="",
+                        name=settings.get("name") or f"C[{domain.name}]")
+        return settings, run, game, domain
+    settings, run, doc = session.open_run(TrainSpec, "train", given,
+                                          required=("opponent", "name"))
+    if not pydomain.is_doc(doc.get("domain")):
+        raise StratagemError(f"{run.config_path}: [domain] does not name a domain factory")
+    pydomain.check_same(given, doc["domain"], f"--resume {run.path}")
+    session.gdice_config(settings)
+    game = FactoryGame(doc["domain"]["python"], doc["domain"].get("args") or {})
+    return settings, run, game, pydomain.build(game.spec, game.args)
+
+
 def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | None = None,
           progress: bool = False) -> dict[str, Any]:
     """A stratagem into a run directory; returns what result.json holds."""
@@ -58,6 +93,7 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
     settings, run, spec, domain = _settings(given)
     config = session.gdice_config(settings)
     name, opponent = settings["name"], settings["opponent"]
+    factory = isinstance(spec, FactoryGame)
     session.check_before_work(run, config, domain)
     doc = session.sections(TrainSpec, settings, config, domain=spec.to_doc())
 
@@ -69,15 +105,20 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
                               checkpoint_seconds=float(settings["checkpoint_seconds"]),
                                 progress=progress, backend=backend,
                                 label=f"G-DICE {name} vs {opponent}")
-        compare = (ctf.baselines(domain, config, result.value, result.stderr, backend)
+        compare = (ctf.baselines(domain, config, result.value, result.stderr, backend,
+                                 scripted=not factory)
                    if settings["compare"] else {})
         return result, compare
 
     header = (f"{name}: G-DICE against {opponent} on {domain.name} (horizon {domain.horizon}), "
               f"{config.n_nodes} nodes per agent")
     (result, compare), threads = session.optimise(run, sim, doc, "train", header, work, say)
-    ctf.save_ctf_controller(run, result.controller, spec, name=name, opponent=opponent,
-                            horizon=domain.horizon)
+    if factory:
+        pydomain.save_controller(run, result.controller, spec.spec, spec.args, name=name,
+                                 opponent=opponent, domain=domain)
+    else:
+        ctf.save_ctf_controller(run, result.controller, spec, name=name, opponent=opponent,
+                                horizon=domain.horizon)
     curve = session.learning_curve(run.metrics_path, run.path,
                                    f"{name} against {opponent}: G-DICE")
     out = {
@@ -87,9 +128,11 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
         "opponent": opponent,
         "compare": compare,
         "nodes": config.n_nodes,
-        "team_size": spec.ctf.n_blue,
+        "team_size": domain.n_agents,
         "horizon": domain.horizon,
         "config_file": settings["config"] or None,
+        "domain_spec": spec.spec if factory else None,
+        "domain_args": spec.args if factory else None,
         **session.optimisation_result(run, result, config, t_start, threads, sim),
         "learning_curve_path": str(curve) if curve else None,
     }
