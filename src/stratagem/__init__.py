@@ -28,6 +28,11 @@ Runs (what the commands do, into a run directory; the same numbers as the CLI)
     run_train        run a ``TrainSpec`` (a stratagem, compared with baselines)
     run_fuse         run a ``FuseSpec`` (a fused controller)
     run_matrix       run a ``MatrixSpec`` (matrix.md, matrix.csv, heatmap.png)
+Your own simulator (docs/domains.md, Python domains)
+    python_domain    a domain from a plain Python object (reset(seed), step(actions))
+    macro_domain     macro-actions over a PettingZoo ParallelEnv, as a Python domain
+    PythonPool       worker processes for a Python domain's episodes (a backend)
+    load_domain_spec the domain of ``"MODULE:FACTORY"`` / ``"file.py:FACTORY"`` (kwargs)
 Controllers and robots
     Controller       a deterministic joint finite-state controller
     load_controller  read and validate a controller file (``stratagem.controller/1`` JSON)
@@ -73,6 +78,10 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "run_train": ("stratagem.runs.train", "train"),
     "run_fuse": ("stratagem.runs.fuse", "fuse"),
     "run_matrix": ("stratagem.runs.matrix", "evaluate_matrix"),
+    "python_domain": ("stratagem.domains.python", "python_domain"),
+    "load_domain_spec": ("stratagem.domains.python", "load_domain_spec"),
+    "PythonPool": ("stratagem.domains.python_pool", "PythonPool"),
+    "macro_domain": ("stratagem.integrations.macro_pettingzoo", "macro_domain"),
     "Controller": ("stratagem.controller", "Controller"),
     "load_controller": ("stratagem.controller_io", "load_controller"),
     "save_controller": ("stratagem.controller_io", "save_controller"),
@@ -87,6 +96,7 @@ __all__ = [  # a literal list, so linters and IDEs read it (tests check it match
     "evaluate", "evaluate_matrix", "simulate", "trace", "render",
     "SolveSpec", "TrainSpec", "FuseSpec", "MatrixSpec",
     "run_solve", "run_train", "run_fuse", "run_matrix",
+    "python_domain", "load_domain_spec", "PythonPool", "macro_domain",
     "Controller", "load_controller", "save_controller", "AgentExecutor", "TeamExecutor",
 ]
 
@@ -111,11 +121,14 @@ if TYPE_CHECKING:  # for type checkers and IDEs; never executed
     from stratagem.controller_io import load_controller, save_controller
     from stratagem.domains.ctf import CTFConfig
     from stratagem.domains.ctf import make_domain as ctf_domain
+    from stratagem.domains.python import load_domain_spec, python_domain
+    from stratagem.domains.python_pool import PythonPool
     from stratagem.engine import simulate, trace
     from stratagem.evaluation import evaluate_matrix
     from stratagem.executor import AgentExecutor, TeamExecutor
     from stratagem.fusion import fuse
     from stratagem.gdice import GDiceConfig
+    from stratagem.integrations.macro_pettingzoo import macro_domain
     from stratagem.runs.fuse import fuse as run_fuse
     from stratagem.runs.matrix import evaluate_matrix as run_matrix
     from stratagem.runs.specs import FuseSpec, MatrixSpec, SolveSpec, TrainSpec

@@ -21,5 +21,5 @@ def show(out: dict[str, Any]) -> None:
         out, f"{out['name']}: {len(out['stratagem_names'])} stratagems fused, {out['nodes']} "
         f"nodes per agent, {out['iterations']} G-DICE iterations ({out['train_seconds']:.1f} s)",
         f"value on the {m} training weight{'s' if m > 1 else ''} ({out['final_episodes']} fresh "
-        f"episodes each)", "config.toml, weights.json, metrics.jsonl, controller.json, "
-        "learning_curve.png, result.json, checkpoint")
+        f"episodes each)", f"config.toml, {'weights.json, ' if out.get('weights_path') else ''}"
+        "metrics.jsonl, controller.json, learning_curve.png, result.json, checkpoint")

@@ -192,8 +192,9 @@ def open_backend(sim: Simulation) -> Iterator[Any]:
                              f"{type(exc).__name__}: {text}") from None
     try:
         yield backend
-    finally:
-        backend.shutdown()
+    finally:  # a Ray backend shuts down, a PythonPool closes its worker processes
+        stop = getattr(backend, "shutdown", None) or backend.close
+        stop()
 
 
 def resume_command(run: rundir.RunDir) -> str:
@@ -246,6 +247,7 @@ def optimisation_result(run: rundir.RunDir, result, config: GDiceConfig, t_start
         "seed": config.seed,
         "threads": threads,
         "backend": sim.backend or "local",
+        **({"workers": sim.workers} if sim.backend == "pool" else {}),
         "resumed": run.resumed,
         "run_dir": str(run.path),
         "controller_path": str(run.controller_path),
