@@ -101,3 +101,47 @@ def test_a_stratagem_beats_random_controllers_and_scripted_pursuit_by_5_standard
     assert m.z(0, 1, 0) > 5, m.to_markdown()
     assert z_random > 5, (m.mean[0, 0], rand_mean, rand_se)
     assert simulate(domain, stratagem, 2, seed=0).returns.shape == (1, 2)
+
+
+def test_the_example_runs_through_the_ordinary_commands(tmp_path, capsys):
+    """train per tactic, both fusions and the matrix, from the command line (tiny budgets)."""
+    import json
+
+    from stratagem import cli
+
+    spec = f"{EXAMPLE}:tag_domain"
+    small = ["--samples", "4", "--elites", "2", "--episodes", "2", "--final-episodes", "6"]
+
+    def run(*argv):
+        code = cli.main([str(a) for a in argv] + ["--json"])
+        out, err = capsys.readouterr()
+        assert code == 0, err
+        return json.loads(out)
+
+    paths = []
+    for t in mpe_tag.TACTICS:
+        out = run("train", "--domain", spec, "--domain-arg", f"tactic={t}", "--domain-arg",
+                  "max_cycles=12", "--nodes", "2", "--iterations", "1", *small,
+                  "--out", tmp_path / t)
+        assert out["domain"] == f"mpe-tag-{t}" and "random (20 controllers)" in out["compare"]
+        paths.append(out["controller_path"])
+    known = run("fuse", *paths, "--domain-arg", "tactic=switching", "--iterations", "1", *small,
+                "--out", tmp_path / "known")
+    sampled = run("fuse", *paths, "--variant", "tactic=switching,weights_seed=1", "--variant",
+                  "tactic=switching,weights_seed=2", "--iterations", "1", *small,
+                  "--out", tmp_path / "sampled")
+    assert (known["name"], sampled["name"]) == ("C(w)", "C(w-hat)")
+    assert sampled["weights_samples"] == 2
+    m = run("evaluate-matrix", *paths, known["controller_path"], sampled["controller_path"],
+            *[a for t in (*mpe_tag.TACTICS, "switching") for a in ("--column", f"tactic={t}")],
+            "--episodes", "6", "--out", tmp_path / "matrix")
+    assert m["cols"] == [f"tactic={t}" for t in (*mpe_tag.TACTICS, "switching")]
+    assert m["rows"] == ["C[mpe-tag-flee]", "C[mpe-tag-circle]", "C[mpe-tag-hide]", "C(w)",
+                         "C(w-hat)"]
+    assert np.isfinite(np.array(m["mean"])).all()
+    import tomllib
+
+    cfg = tomllib.loads((tmp_path / "matrix" / "config.toml").read_text())
+    assert cfg["domain"]["columns"]["tactic=hide"] == {"tactic": "hide", "max_cycles": 12}
+    # the switching column is the E(u) the good-for-one fusion trained against
+    assert mpe_tag.tag_domain("switching").name == "mpe-tag-E(u)"

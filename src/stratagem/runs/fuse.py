@@ -74,6 +74,17 @@ def _python_settings(given: Mapping[str, Any], typed: dict[str, Any], found, con
     return settings, run, doc, controllers, domains, config
 
 
+def _stores_factory(paths) -> bool:
+    """The first stratagem file names its domain factory (unreadable: no, the checks of the
+    capture-the-flag path report it in their order)."""
+    if not paths:
+        return False
+    try:
+        return pydomain.from_controllers(ctf.load_controllers(paths[:1])) is not None
+    except (StratagemError, OSError):
+        return False
+
+
 def _settings(given: Mapping[str, Any]):
     """Settings, run directory, game, stratagems and training weights of this fuse run."""
     from stratagem.domains.ctf.configfile import load_weights, parse_domain_config
@@ -86,12 +97,12 @@ def _settings(given: Mapping[str, Any]):
                           if given.get("weights") is not None else None))
     if given.get("resume") is None:
         if pydomain.is_factory(given.get("domain")) or (
-                given.get("domain") is None and len(paths) >= 2):
+                given.get("domain") is None and _stores_factory(paths)):
             controllers = ctf.load_controllers(paths)
             found = pydomain.game_of(given, controllers)
             if found is not None:
                 return _python_settings(given, typed, found, controllers)
-        elif given.get("variant"):
+        if given.get("variant"):
             raise session.UsageError("--variant needs --domain MODULE:FACTORY")
         mode = given.get("opponent_switching")
         if mode is None:
