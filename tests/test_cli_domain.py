@@ -94,6 +94,17 @@ def test_train_stores_the_factory_and_resumes_from_it(capsys, tmp_path, sim):
     code, _, err = run_cli(capsys, "train", "--resume", out["run_dir"], "--domain-arg",
                            "bias=0.3")
     assert code == 2 and "contradicts the run's stored" in err
+    # evaluate CONTROLLER.json: the stored domain, the final re-scoring's stream
+    code, stdout, err = run_cli(capsys, "evaluate", out["controller_path"], "--episodes", "20",
+                                "--json")
+    assert code == 0, err
+    ev = json.loads(stdout)
+    assert ev["domain"] == "guess-0.8" and ev["domain_args"] == {"bias": 0.8}
+    assert ev["value_mc"] == again["value_mc"] and ev["stderr_mc"] == again["stderr_mc"]
+    code, stdout, err = run_cli(capsys, "evaluate", out["controller_path"], "--domain-arg",
+                                "bias=0.1", "--episodes", "20", "--json")
+    assert code == 0, err
+    assert json.loads(stdout)["domain"] == "guess-0.1"
 
 
 def test_pool_workers_give_the_numbers_of_one_worker(capsys, tmp_path, sim):
@@ -143,12 +154,14 @@ def test_fuse_and_matrix_over_the_factory(capsys, tmp_path, sim):
 @pytest.mark.parametrize("argv, words", [
     (("train", "--domain", "{sim}", "--domain-arg", "novalue"), ("--domain-arg", "KEY=VALUE")),
     (("train", "--domain", "nosuch.py:make"), ("no file", "nosuch.py")),
-    (("train", "--domain", "{sim}", "--opponent", "E1"), ("--opponent", "capture-the-flag")),
+    (("train", "--domain", "{sim}", "--opponent", "E1"), ("--opponent", "factory domain")),
     (("train", "--domain", "{sim}", "--domain-arg", "colour=red"), ("unexpected keyword",)),
     (("train", "--domain", "dectiger", "--opponent", "E1"), ("MODULE:FACTORY", "solve dectiger")),
     (("train", "--opponent", "E1", "--workers", "2"), ("--workers", "--backend pool")),
+    (("evaluate", "dectiger"), ("evaluate needs FILE CONTROLLER.json", "dectiger")),
+    (("evaluate", "{ctrl}", "--horizon", "3"), ("--horizon", "factory domain")),
     (("evaluate-matrix", "{ctrl}", "--domain", "ctf", "--column", "bias=1"), ("--column",)),
-    (("evaluate-matrix", "{ctrl}", "--opponents", "E1"), ("--opponents", "capture-the-flag")),
+    (("evaluate-matrix", "{ctrl}", "--opponents", "E1"), ("--opponents", "factory domain")),
     (("fuse", "{ctrl}", "{ctrl}", "--variant", "bias=1", "--variant", "bias=2",
       "--opponent-switching", "known"), ("known", "sampled")),
 ])
@@ -157,7 +170,8 @@ def test_bad_input_exits_2_with_one_line(capsys, tmp_path, sim, argv, words):
     if "{ctrl}" in argv:
         ctrl = train(capsys, tmp_path, sim, 0.5)["controller_path"]
     argv = [a.replace("{sim}", sim).replace("{ctrl}", str(ctrl)) for a in argv]
-    code, _, err = run_cli(capsys, *argv, "--out", tmp_path / "bad")
+    out = [] if argv[0] == "evaluate" else ["--out", tmp_path / "bad"]
+    code, _, err = run_cli(capsys, *argv, *out)
     lines = [line for line in err.splitlines() if line.strip()]
     assert code == 2 and len(lines) == 1 and lines[0].startswith("stratagem: error: "), err
     for w in words:

@@ -105,9 +105,10 @@ def refuse_ctf_options(given: Mapping[str, Any], names: Sequence[str]) -> None:
         value = given.get(key)
         if value is not None and value != []:
             flag = "--" + key.replace("_", "-")
-            raise UsageError(f"{flag} is a capture-the-flag option; with --domain "
-                             f"{given.get('domain') or '(from the controller)'} the factory "
-                             f"sets the game and its opponent (--domain-arg KEY=VALUE)")
+            raise UsageError(f"{flag} is not an option of a factory domain (--domain "
+                             f"{given.get('domain') or 'stored in the controller'}): the "
+                             f"factory's arguments set the game, its horizon and its opponent "
+                             f"(--domain-arg KEY=VALUE)")
 
 
 def from_controllers(controllers: Sequence[tuple[str, Any]]) -> tuple[str, dict] | None:

@@ -194,8 +194,8 @@ class Simulator:
 
     domain: str | None = opt(
         None, "the game: ctf (capture the flag, the default), or MODULE:FACTORY / FILE.py:FACTORY, "
-        "a function returning a Python or numba domain (default for fuse and evaluate-matrix: "
-        "the one stored in the first controller file)", metavar="MODULE:FACTORY", group=_OWN,
+        "a function returning a Python or numba domain (default for fuse, evaluate and "
+        "evaluate-matrix: the one stored in the (first) controller file)", metavar="MODULE:FACTORY", group=_OWN,
         stored=False)
     domain_arg: list | None = opt(None, _DOMAIN_ARG_DOC, metavar="KEY=VALUE", parse="domain_arg",
                                   group=_OWN, stored=False, repeat=True)
@@ -256,12 +256,15 @@ class SolveSpec(Checkpointed):
 
 
 @dataclass(frozen=True)
-class EvaluateSpec(Simulation):
-    """``evaluate``: score a saved controller on a tabular model."""
+class EvaluateSpec(Simulator, Simulation):
+    """``evaluate``: score a saved controller on a tabular model (or a factory domain)."""
 
     problem: str = opt(None, "a .dpomdp file, or the name of a built-in problem (see "
-                       "'stratagem problems')", metavar="FILE", positional=True, label="FILE")
-    controller: str = opt(None, "a controller file", metavar="CONTROLLER.json", positional=True)
+                       "'stratagem problems'); alone, a controller of a --domain "
+                       "MODULE:FACTORY run, scored on its stored domain", metavar="FILE",
+                       positional=True, label="FILE")
+    controller: str = opt(None, "a controller file", metavar="CONTROLLER.json", positional=True,
+                          nargs="?")
     validate: bool = opt(True, "load a model whose rows do not sum to one (results are then "
                          "undefined)")
     horizon: int | None = opt(None, f"primitive steps per episode (default: the controller "

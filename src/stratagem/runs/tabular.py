@@ -301,6 +301,11 @@ def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
     if s["horizon"] is not None:  # before anything is loaded
         limits.check_horizon(s["horizon"], "--horizon")
     threads = session.set_threads(sim.threads)
+    if s.get("controller") is None:
+        return _evaluate_factory(s, sim, threads, t_start)
+    if s.get("domain") is not None or s.get("domain_arg"):
+        raise session.UsageError("--domain / --domain-arg take one file: 'stratagem evaluate "
+                                 "CONTROLLER.json --domain MODULE:FACTORY'")
     model, path = load_model(s["problem"], validate=s["validate"] is not False)
     if s["validate"] is False:
         warn_if_invalid(model)
@@ -341,4 +346,63 @@ def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
         "backend": sim.backend or "local",
         "seconds": time.perf_counter() - t_start,
         "_model": model.name,  # for the text output, not the JSON object
+    }
+
+
+def _evaluate_factory(s: Mapping[str, Any], sim, threads: int, t_start: float) -> dict[str, Any]:
+    """``evaluate CONTROLLER.json``: a controller of a factory domain on that domain (stored in
+    its meta, or ``--domain``), with the stream of the training run's final re-scoring."""
+    from stratagem.controller import Controller
+    from stratagem.engine import simulate, simulate_stochastic
+    from stratagem.engine.rng import Stream
+    from stratagem.runs import ctf, pydomain
+
+    pydomain.check_name(s.get("domain"), "evaluate")
+    if s.get("domain") == pydomain.CTF:
+        raise session.UsageError("evaluate scores tabular and factory domains; for capture the "
+                                 "flag use 'stratagem evaluate-matrix CONTROLLER.json "
+                                 "--opponents NAME'")
+    path = s["problem"]
+    if s.get("domain") is None and not (str(path).endswith(".json") and Path(path).is_file()):
+        raise session.UsageError(f"evaluate needs FILE CONTROLLER.json, got only {path} (a "
+                                 f"controller file alone is scored on the domain factory it "
+                                 f"stores; see 'stratagem evaluate --help')")
+    controllers = ctf.load_controllers([path])
+    found = pydomain.game_of(s, controllers)
+    if found is None:
+        raise session.UsageError(f"evaluate needs FILE CONTROLLER.json; {path} alone must be a "
+                                 f"controller of a --domain MODULE:FACTORY run (it stores no "
+                                 f"domain factory; give --domain MODULE:FACTORY)")
+    pydomain.refuse_ctf_options(s, ("horizon", "discount"))
+    domain = pydomain.build(*found)
+    controller = controllers[0][1]
+    if isinstance(controller, Controller):
+        ctf.check_fits_domain(domain, controller, path)
+        with session.open_backend(sim) as backend:
+            res = simulate(domain, controller, s["episodes"], seed=s["seed"],
+                           iteration=Stream.FINAL, backend=backend)
+    else:
+        res = simulate_stochastic(domain, controller, s["episodes"], seed=s["seed"],
+                                  iteration=Stream.FINAL)
+    return {
+        "command": "evaluate",
+        "problem": None,
+        "domain": domain.name,
+        "domain_spec": found[0],
+        "domain_args": found[1],
+        "controller_path": str(path),
+        "kind": "deterministic" if isinstance(controller, Controller) else "stochastic",
+        "value_mc": float(res.mean[0]),
+        "stderr_mc": float(res.stderr[0]),
+        "episodes": s["episodes"],
+        "value_exact": None,
+        "value_exact_infinite": None,
+        "exact_skipped": "not a tabular model",
+        "horizon": domain.horizon,
+        "discount": domain.discount,
+        "seed": s["seed"],
+        "threads": threads,
+        "backend": sim.backend or "local",
+        "seconds": time.perf_counter() - t_start,
+        "_model": domain.name,
     }
