@@ -195,8 +195,8 @@ class Simulator:
     domain: str | None = opt(
         None, "the game: ctf (capture the flag, the default), or MODULE:FACTORY / FILE.py:FACTORY, "
         "a function returning a Python or numba domain (default for fuse, evaluate and "
-        "evaluate-matrix: the one stored in the (first) controller file)", metavar="MODULE:FACTORY", group=_OWN,
-        stored=False)
+        "evaluate-matrix: the one stored in the (first) controller file)",
+        metavar="MODULE:FACTORY", group=_OWN, stored=False)
     domain_arg: list | None = opt(None, _DOMAIN_ARG_DOC, metavar="KEY=VALUE", parse="domain_arg",
                                   group=_OWN, stored=False, repeat=True)
 
