@@ -156,9 +156,12 @@ def set_threads(n: int | None) -> int:
 
 def sim_options(given: Mapping[str, Any]) -> Simulation:
     """The ``Simulation`` options of ``given``, checked: ``--address`` needs ``--backend ray``."""
-    sim = Simulation(**{k: given.get(k) for k in ("backend", "address", "threads")})
+    sim = Simulation(**{k: given.get(k) for k in ("backend", "address", "threads", "workers")})
     if sim.address and sim.backend != "ray":
         raise UsageError("--address names a Ray cluster; it needs --backend ray")
+    if sim.workers is not None and sim.backend != "pool":
+        raise UsageError("--workers counts the worker processes of --backend pool; it needs "
+                         "--backend pool")
     return sim
 
 
@@ -189,8 +192,9 @@ def open_backend(sim: Simulation) -> Iterator[Any]:
                              f"{type(exc).__name__}: {text}") from None
     try:
         yield backend
-    finally:
-        backend.shutdown()
+    finally:  # a Ray backend shuts down, a PythonPool closes its worker processes
+        stop = getattr(backend, "shutdown", None) or backend.close
+        stop()
 
 
 def resume_command(run: rundir.RunDir) -> str:
@@ -252,6 +256,7 @@ def optimisation_result(run: rundir.RunDir, result, config: GDiceConfig, t_start
         "seed": config.seed,
         "threads": threads,
         "backend": sim.backend or "local",
+        **({"workers": sim.workers} if sim.backend == "pool" else {}),
         "resumed": run.resumed,
         "run_dir": str(run.path),
         "controller_path": str(run.controller_path),
