@@ -226,7 +226,8 @@ def select_score(domains, cand, config) -> float:
 
 
 def check_train(domains, config):
-    result = train(domains[0], config, scorer=noise_scorer, final_domains=domains)
+    # polish off: this pins the choice between the two candidates, which polish then refines
+    result = train(domains[0], config, scorer=noise_scorer, final_domains=domains, polish=None)
     best, mode = gdice.best_batch(result.state), result.state.dist.mode()
     if same(best, mode):
         want, label = best, "best-sample"
