@@ -1,5 +1,6 @@
-"""Polish: never worse, the paired test refuses noise, and default training reaches the
-enumerated optimum over all 1- and 2-node joint controllers of the small shipped problems."""
+"""Polish: never worse, the paired test refuses noise, node insertions leave neutral
+plateaus, and default training reaches the enumerated optimum over all 1- and 2-node joint
+controllers of the small shipped problems (and beats always-listen on 3-node Dec-Tiger)."""
 
 from __future__ import annotations
 
@@ -128,24 +129,68 @@ def _always_listen(model) -> float:
                                np.zeros(2, int)), DISCOUNT, HORIZON)
 
 
-@pytest.mark.slow
-def test_dectiger_three_nodes_default_is_no_worse_than_always_listen():
-    model = load_problem("dectiger")
-    result = training.train(model.to_domain(HORIZON, DISCOUNT), gdice.GDiceConfig(n_nodes=3))
-    found = exact_value(model, result.controller, DISCOUNT, HORIZON)
-    assert found >= _always_listen(model) - 1e-6, found
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "issue 10 says 3-node Dec-Tiger controllers beat always-listen (-20) at discount 0.9, "
-    "horizon 100; exhaustive search over all symmetric 3-node controllers and 210 random-"
-    "restart climbs (exact values) found none: -20 may be the 3-node optimum here"))
 def test_dectiger_three_nodes_default_beats_always_listen():
+    # the issue's claim: 3-node controllers better than always-listen (-20) exist, e.g.
+    # -14.115 (each agent opens after hearing the tiger twice on one side); default
+    # training finds one through polish's node insertions
     model = load_problem("dectiger")
     result = training.train(model.to_domain(HORIZON, DISCOUNT), gdice.GDiceConfig(n_nodes=3))
     found = exact_value(model, result.controller, DISCOUNT, HORIZON)
-    assert found > _always_listen(model) + 1e-6, found
+    assert _always_listen(model) == pytest.approx(-20.0, abs=1e-3)
+    assert found > -18.0, found
+    assert found <= mdp_upper_bound(model, DISCOUNT, HORIZON) + 1e-9
+
+
+def _listen_forever(n_nodes: int = 3):
+    return (np.zeros((2, n_nodes), int), np.zeros((2, n_nodes, 2), int), np.zeros(2, int))
+
+
+def test_node_insertion_leaves_always_listen_where_single_and_pair_changes_cannot():
+    model = load_problem("dectiger")
+    space = polish.Space.uniform(2, 3, 3, 2)
+    scorer = exact_scorer(model, DISCOUNT, HORIZON)
+    start = _listen_forever()
+    stuck = polish.polish(start, space, polish.PolishConfig(restarts=0, insert_limit=0),
+                          scorer=scorer)
+    assert stuck.value == pytest.approx(_always_listen(model)) and stuck.steps == 0
+    moved = polish.polish(start, space, polish.PolishConfig(restarts=0), scorer=scorer)
+    assert moved.value == pytest.approx(-14.115128159, abs=1e-6)
+    assert exact_value(model, moved.tables, DISCOUNT, HORIZON) == pytest.approx(moved.value)
+    action = moved.tables[0]
+    assert sorted(action[:, 1:].max(axis=1)) == [1, 2]  # one opens left, the other right
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_node_splits_are_value_neutral_and_reach_the_new_nodes(seed):
+    model = load_problem("recycling")
+    space = polish.Space.uniform(2, 4, 3, 2)
+    rng = np.random.default_rng(seed)
+    action, nxt, start = space.random(rng)
+    nxt[:, :2] = rng.integers(0, 2, size=(2, 2, 2))  # nodes 2 and 3 unreachable
+    tables = (action, nxt, start)
+    value = exact_value(model, tables, DISCOUNT, 30)
+    for agent in range(2):
+        splits = space.expansions(tables, agent, 1000)
+        assert splits and all(new for _, new in splits)
+        for t, new in splits:
+            space.check(t)
+            assert space.reachable(t)[agent, new].all()
+            assert exact_value(model, t, DISCOUNT, 30) == pytest.approx(value, rel=1e-12)
+    ins = space.insertions(tables, 500, rng)
+    assert 0 < len(ins) <= 500
+    ring = np.tile(((np.arange(4) + 1) % 4)[None, :, None], (2, 1, 2))  # all reachable
+    full = (action, ring, start)
+    assert space.insertions(full, 500, rng) is None
+
+
+def test_node_insertions_respect_the_masks():
+    mask = np.array([[True, False, True], [True, True, True]])
+    space = polish.Space.uniform(2, 3, 3, 2, action_mask=mask, obs_counts=np.array([1, 2]))
+    ins = space.insertions(_listen_forever(), 10000, np.random.default_rng(0))
+    assert len(ins) > 0
+    for i in range(len(ins)):
+        space.check(ins.take(i))
+    assert not np.any(ins.next[:, 0, :, 1])  # agent 0's padded observation stays at node 0
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -263,7 +308,8 @@ def test_black_box_training_polishes_with_the_paired_test():
 
 
 @pytest.mark.parametrize("changes", [dict(restarts=-1), dict(episodes=1), dict(z=-1.0),
-                                     dict(max_evaluations=1.5), dict(sideways=-2)])
+                                     dict(max_evaluations=1.5), dict(sideways=-2),
+                                     dict(insert_limit=-1)])
 def test_bad_polish_configs_are_refused(changes):
     with pytest.raises(ConfigError):
         polish.PolishConfig(**changes).validate()

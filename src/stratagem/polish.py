@@ -9,11 +9,21 @@ best one if it is an improvement, and stops when none is (a local optimum of
 that neighbourhood). On a plateau (no neighbour better, some exactly as good:
 typically a change to a node the controller never reaches, which only pays
 with a second change) it may take up to ``sideways`` moves in a row to a random
-equal-valued neighbour not visited before in this climb; without them
-Dec-Tiger's "always listen" is a trap no single change leaves. At a single-change
+equal-valued neighbour not visited before in this climb (off by default: a
+random walk among neutral changes rarely finds the few that pay; the node
+insertions below search them systematically). At a single-change
 optimum whose pairs of changes number at most ``pair_limit``, all pairs are
 scored too (two agents' changes that only pay together: coordination), and the
-climb goes on from the best pair if it improves. Which entries may
+climb goes on from the best pair if it improves. At an optimum of pairs too,
+node insertions are scored when some agent has nodes its controller never
+reaches (at most ``insert_limit``; ``Space.insertions``): value-neutral node
+splits make unreachable nodes reachable clones of reached ones (an unrolling
+of the controller), then the macro-actions of one or two of the new nodes
+change. No single or pair move can find such a change, since a change to an
+unreachable node is worth nothing until an edge leads there: from Dec-Tiger's
+"always listen" (-20 at discount 0.9, horizon 100, 3 nodes) the -14.1
+controller in which each agent opens a door after hearing the tiger twice on
+the same side is six table entries away, four of them neutral. Which entries may
 change are read from boolean masks of
 the table shapes (``Space``): unavailable macro-actions, padded observations and
 entries frozen by fusion stay as they are.
@@ -22,7 +32,7 @@ Two kinds of scorer:
 
 - ``scorer`` (deterministic, e.g. ``engine.exact.exact_scorer`` on a tabular
   model): a change is kept when it raises the value by more than ``rel_tol``
-  relative.
+  relative. Pairs and node insertions are tried with this scorer only.
 - ``returns`` (black box): ``returns(batch, stream, episodes) -> (N, episodes)``
   per-episode returns on common random numbers (episode e of every sample sees the same
   stream). The incumbent and its neighbours are screened on one stream; the
@@ -75,10 +85,12 @@ class PolishConfig:
     candidates: int = 3  # black box: best-looking neighbours tried per step before stopping
     sideways: int = 0  # moves to an equal-valued neighbour allowed in a row (plateaus)
     pair_limit: int = 2000  # at a single-change optimum, try all pairs of changes if this few
+    insert_limit: int = 3000  # at a pair optimum, score this many node insertions (0: none)
 
     def validate(self) -> PolishConfig:
         """Raise ``ConfigError`` naming the first field out of range."""
-        for name in ("restarts", "max_evaluations", "seed", "sideways", "kick", "pair_limit"):
+        for name in ("restarts", "max_evaluations", "seed", "sideways", "kick", "pair_limit",
+                     "insert_limit"):
             value = getattr(self, name)
             if not _is_int(value) or value < 0:
                 raise ConfigError(f"polish {name} must be a non-negative integer, got {value!r}")
@@ -169,6 +181,122 @@ class Space:
             for t, flat, value in (where[a], where[b]):
                 tabs[t][r].flat[flat] = value
         return out
+
+    def reachable(self, tables: Tables) -> np.ndarray:
+        """(agents, nodes) bool: nodes each agent's controller can reach from its start node.
+
+        Every observation's edge counts (padded ones too), so this never misses a
+        reachable node; at worst it calls an unreachable one reachable.
+        """
+        action, nxt, start = tables
+        reach = np.zeros(action.shape, dtype=bool)
+        for k in range(action.shape[0]):
+            todo = [int(start[k])]
+            reach[k, todo[0]] = True
+            while todo:
+                for u in nxt[k, todo.pop()]:
+                    if not reach[k, u]:
+                        reach[k, u] = True
+                        todo.append(int(u))
+        return reach
+
+    def expansions(self, tables: Tables, agent: int, limit: int) -> list[tuple[Tables, list]]:
+        """Value-neutral node splits that make ``agent``'s unreachable nodes reachable.
+
+        A split picks a reachable edge (node q, observation o) -> p and an
+        unreachable node u, makes u a clone of p (p's macro-action and successors
+        as given, p itself if it was a clone's original) and redirects (q, o) to u:
+        the controller behaves exactly as before (an unrolling of the given one),
+        but u is now on its paths, so changing u is no longer value-neutral.
+        Returns every controller reached by one or more splits in a row (the
+        lowest unreachable node filled first; none that cuts a node off), each
+        with its list of new nodes, at most ``limit`` of them; splits the masks
+        forbid are skipped.
+        """
+        out, seen = [], {_key(tables)}
+        action, nxt, _ = tables
+        n_nodes, n_obs = self.mask_next.shape[1:3]
+        frontier = [(_copy(tables), [], list(range(n_nodes)))]  # tables, new nodes, origins
+        while frontier and len(out) < limit:
+            t, new, origin = frontier.pop(0)
+            reach = self.reachable(t)[agent]
+            lost = np.flatnonzero(~reach)
+            if lost.size == 0:
+                continue
+            u = int(lost[0])
+            for q in np.flatnonzero(reach):
+                for o in range(n_obs):
+                    p = origin[int(t[1][agent, q, o])]  # u becomes a clone of p, as given
+                    if not (self.mask_next[agent, q, o, u]
+                            and self.mask_action[agent, u, action[agent, p]]
+                            and self.mask_next[agent, u, np.arange(n_obs), nxt[agent, p]].all()):
+                        continue
+                    s = _copy(t)
+                    s[0][agent, u] = action[agent, p]
+                    s[1][agent, u] = nxt[agent, p]
+                    s[1][agent, q, o] = u
+                    s_reach = self.reachable(s)[agent]
+                    if _key(s) in seen or not s_reach[reach].all():  # a clone cut off: no gain
+                        continue
+                    seen.add(_key(s))
+                    s_origin = origin.copy()
+                    s_origin[u] = p
+                    out.append((s, new + [u]))
+                    frontier.append((s, new + [u], s_origin))
+                    if len(out) >= limit:
+                        return out
+        return out
+
+    def insertions(self, tables: Tables, limit: int, rng: np.random.Generator) -> SampleBatch | None:
+        """Node insertions: neutral splits (``expansions``), then new macro-actions on new nodes.
+
+        For every joint choice of splits (per agent: none, or a sequence from
+        ``expansions``), every controller that changes the macro-action of one or
+        two of the new nodes (of any agents). From Dec-Tiger's always-listen this
+        holds "agent 0 opens left after hearing right twice, agent 1 opens right
+        after hearing left twice", six table changes away and value-neutral until
+        the last two. Joint choices are tried in random order until ``limit``
+        controllers are gathered (None: no agent has an unreachable node).
+        """
+        k = tables[0].shape[0]
+        per_agent = [[(None, [])] + self.expansions(tables, a, limit) for a in range(k)]
+        if all(len(e) == 1 for e in per_agent):
+            return None
+        sizes = [len(e) for e in per_agent]
+        total = math.prod(sizes)
+        order = (rng.permutation(total) if total <= 4 * limit
+                 else rng.integers(total, size=4 * limit))
+        rows: list[Tables] = []
+        for flat in order:
+            pick = np.unravel_index(int(flat), sizes)
+            if all(int(i) == 0 for i in pick):
+                continue
+            base = _copy(tables)
+            changes = []  # (agent, node, new action) for every new node
+            for a, i in enumerate(pick):
+                t, new = per_agent[a][int(i)]
+                if t is None:
+                    continue
+                base[0][a], base[1][a] = t[0][a], t[1][a]
+                for u in new:
+                    changes += [(a, u, int(b)) for b in np.flatnonzero(self.mask_action[a, u])
+                                if b != base[0][a, u]]
+            for x in range(len(changes)):
+                for y in range(x, len(changes)):
+                    (a1, u1, b1), (a2, u2, b2) = changes[x], changes[y]
+                    if y > x and (a1, u1) == (a2, u2):
+                        continue
+                    t = _copy(base)
+                    t[0][a1, u1] = b1
+                    t[0][a2, u2] = b2
+                    rows.append(t)
+            if len(rows) >= limit:
+                break
+        if not rows:
+            return None
+        rows = rows[:limit]
+        return SampleBatch(np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows]),
+                           np.stack([r[2] for r in rows]))
 
     def kicked(self, tables: Tables, n: int, rng: np.random.Generator) -> Tables:
         """``tables`` after ``n`` random single-entry changes (each to a random neighbour)."""
@@ -317,6 +445,15 @@ class _Exact:
                     p_values = self._score(pairs)
                     if p_values[int(np.argmax(p_values))] > values[j]:
                         nb, values, j = pairs, p_values, int(np.argmax(p_values))
+            if not self.gain(float(values[j]), v) and self.config.insert_limit:
+                ins = self.space.insertions(tables, self.config.insert_limit, self.rng)
+                if ins is not None and not self.exhausted():
+                    left = self.config.max_evaluations - self.evaluations
+                    if self.config.max_evaluations and len(ins) > left:
+                        ins = ins.slice(0, left)
+                    i_values = self._score(ins)
+                    if i_values[int(np.argmax(i_values))] > values[j]:
+                        nb, values, j = ins, i_values, int(np.argmax(i_values))
             if self.gain(float(values[j]), v):
                 side = 0
             elif side < self.config.sideways:
