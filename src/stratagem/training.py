@@ -15,7 +15,7 @@ same result as an uninterrupted one.
 
 ``train`` is the usual entry point: G-DICE on a domain with the Monte Carlo
 scorer (or any scorer), then (unless ``polish=None``) the chosen controller
-polished one table entry at a time (``stratagem.polish``: exact values on a
+polished by local search over its table entries (``stratagem.polish``: exact values on a
 tabular model, common random numbers and a paired test otherwise), then the
 result re-scored on fresh episodes.
 """
