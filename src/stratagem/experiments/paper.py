@@ -32,14 +32,17 @@ stream (``stratagem.evaluation.EVAL_ITERATION``) of the master seed.
 
 ``reproduce_seeds`` runs several master seeds and writes a summary across them.
 
+The measurements and checks live in ``stratagem.experiments.fitness``, the report in
+``stratagem.experiments.report``; their public names are importable from here too.
+
 Every step writes into its own sub-directory and is skipped when already done,
 so ``--resume`` continues an interrupted reproduction.
 """
 
+
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -51,14 +54,37 @@ from stratagem.adversary import SwitchingPrior
 from stratagem.atomic import atomic_write_text
 from stratagem.controller import Controller
 from stratagem.controller_io import load_controller, save_controller
-from stratagem.domains.ctf import CTFConfig, make_domain, with_switching
+from stratagem.domains.ctf import CTFConfig, make_domain
 from stratagem.engine.rng import Draw
-from stratagem.evaluation import EVAL_ITERATION, Matrix, evaluate_matrix
+from stratagem.evaluation import Matrix, evaluate_matrix
+from stratagem.experiments.fitness import (
+    TACTIC_NAMES,
+    Z95,
+    check_stat,
+    fitness,
+    fitness_holds,
+    paired,
+    rises_and_levels,
+    shape_checks,
+    theorem1_check,
+)
+from stratagem.experiments.report import (
+    PAPER_TABLE2,
+    PAPER_TABLE3,
+    detection_figure,
+    to_plain,
+    write_report,
+)
 from stratagem.fusion import fuse, stratagem_of
 from stratagem.gdice import GDiceConfig
 from stratagem.training import TrainResult, train
 
-TACTIC_NAMES = ("E1", "E2", "E3", "E4")
+__all__ = [
+    "PAPER_TABLE2", "PAPER_TABLE3", "TACTIC_NAMES", "Z95", "ReproduceConfig", "ReproduceResult",
+    "curves", "figures", "fitness", "fitness_holds", "paired", "reproduce", "reproduce_seeds",
+    "shape_checks", "theorem1_check",
+]
+
 
 
 @dataclass(frozen=True)
@@ -206,225 +232,6 @@ def figures(run_dir: Path, out: Path | None = None) -> list[Path]:
     return written
 
 
-Z95 = 1.959964  # two-sided 95% normal quantile
-
-# the paper's Tables 2 and 3 (its game, not ours: side by side for shape)
-PAPER_TABLE2 = {
-    "C1": [(481.235, 0.119), (405.737, 0.933), (184.081, 1.453), (126.665, 1.277),
-           (329.598, 1.137)],
-    "C2": [(450.004, 1.217), (439.339, 0.699), (191.609, 1.279), (97.129, 1.392),
-           (295.037, 1.302)],
-    "C3": [(296.436, 2.616), (139.034, 1.573), (374.477, 1.049), (190.408, 1.285),
-           (263.993, 1.343)],
-    "C4": [(323.481, 2.463), (218.717, 1.432), (352.924, 0.924), (375.485, 0.893),
-           (309.696, 1.229)],
-    "C(w)": [(469.007, 0.774), (399.731, 0.949), (332.819, 1.006), (301.353, 1.095),
-             (386.831, 0.992)],
-}
-PAPER_TABLE3 = {
-    "C(w)": [(383.836, 1.006), (385.482, 0.892), (388.875, 0.875), (388.361, 0.876),
-             (389.545, 0.871), (389.824, 0.869)],
-    "C(w-hat)": [(385.811, 1.013), (390.403, 0.882), (393.296, 0.865), (391.793, 0.870),
-                 (394.021, 0.861), (391.698, 0.873)],
-}
-
-
-def paired(a: np.ndarray, b: np.ndarray) -> dict:
-    """Mean of a - b episode by episode (common random numbers), its s.e. and 95% interval."""
-    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
-    se = float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else 0.0
-    m = float(d.mean())
-    return {"estimate": m, "se": se, "interval": [m - Z95 * se, m + Z95 * se], "n": int(d.size)}
-
-
-def _stat(held: bool, est: dict | float, **extra) -> dict:
-    if isinstance(est, dict):
-        return {"held": bool(held), **est, **extra}
-    return {"held": bool(held), "estimate": float(est), "se": None, "interval": None, **extra}
-
-
-def theorem1_check(unseen_hat: dict, unseen_best: float, gap: float) -> bool:
-    """Theorem 1 in returns: V(C(w-hat)) >= V(w*) - gap >= V(X) - gap for every fused
-    controller X we have (C(w), and each stratagem: a fused controller that never leaves
-    it); all values rescaled to [0, 1], V(C(w-hat)) at the low end of its 95% interval.
-    It fails when C(w-hat) falls short of a controller we have by more than the bound."""
-    return bool(unseen_hat["interval"][0] >= unseen_best - gap)
-
-
-def shape_checks(t2: Matrix, t3: Matrix, hat_row: int, w_row: int) -> dict[str, dict]:
-    """The paper's result shapes as one-sided tests in the paper's direction (95%).
-
-    Table 2: each C_j beats every other stratagem against E_j (lower end of the
-    paired interval of C_j minus the runner-up above 0); each stratagem loses
-    significantly against some tactic; C(w) beats the best stratagem against E(u).
-    Table 3: C(w-hat) minus C(w), averaged over the unseen u (interval over u), above
-    0; and more unseen u where it is positive than not (one-sided sign test, 5%).
-    """
-    out = {}
-    col_u = len(TACTIC_NAMES)
-    for j, e in enumerate(TACTIC_NAMES):
-        others = [i for i in range(4) if i != j]
-        runner = max(others, key=lambda i: t2.mean[i, j])
-        st = paired(t2.returns[j, j], t2.returns[runner, j])
-        out[f"Table 2: C{j + 1} beats every other stratagem against {e}"] = _stat(
-            st["interval"][0] > 0, st, versus=f"C{runner + 1}")
-    for i in range(4):
-        best = None
-        for j in range(4):
-            for i2 in range(4):
-                if i2 != i:
-                    st = paired(t2.returns[i2, j], t2.returns[i, j])
-                    if best is None or st["interval"][0] > best[0]["interval"][0]:
-                        best = (st, f"C{i2 + 1} on {TACTIC_NAMES[j]}")
-        out[f"Table 2: C{i + 1} loses significantly against some tactic"] = _stat(
-            best[0]["interval"][0] > 0, best[0], versus=best[1])
-    top = max(range(4), key=lambda i: t2.mean[i, col_u])
-    st = paired(t2.returns[4, col_u], t2.returns[top, col_u])
-    out["Table 2: C(w) beats the best stratagem against E(u)"] = _stat(
-        st["interval"][0] > 0, st, versus=f"C{top + 1}")
-    diffs = np.array([paired(t3.returns[hat_row, c], t3.returns[w_row, c])["estimate"]
-                      for c in range(len(t3.cols))])
-    n_u = diffs.size
-    se = float(diffs.std(ddof=1) / np.sqrt(n_u)) if n_u > 1 else 0.0
-    m = float(diffs.mean())
-    out[f"Table 3: C(w-hat) beats C(w) on the mean over {n_u} unseen u"] = _stat(
-        m - Z95 * se > 0, {"estimate": m, "se": se, "interval": [m - Z95 * se, m + Z95 * se],
-                           "n": n_u})
-    wins = int((diffs > 0).sum())
-    p = float(sum(math.comb(n_u, k) for k in range(wins, n_u + 1)) / 2**n_u)
-    out["Table 3: C(w-hat) beats C(w) on more unseen u than not (sign test)"] = _stat(
-        p < 0.05, float(wins), p_value=p, n=n_u)
-    return out
-
-
-def _rises_and_levels(curves: list[list[float]]) -> bool:
-    """The seeds' mean curve ends higher than it starts and its last fifth is nearly flat."""
-    from stratagem.plots import curve_band
-
-    mean, _, _ = curve_band(curves)
-    n = len(mean)
-    if n < 5:
-        return False
-    k = max(1, n // 5)
-    first, last = mean[:k].mean(), mean[-k:].mean()
-    rise = last - first
-    # levelled off: the last fifth gains less than a quarter of the whole rise over the
-    # fifth before it
-    late = mean[-k:].mean() - mean[-2 * k:-k].mean()
-    return bool(rise > 0 and late < 0.25 * rise)
-
-
-def _bootstrap_ratio(num: np.ndarray, den: np.ndarray, seed: int, n_boot: int = 2000):
-    """95% percentile interval of mean(num) / mean(den), episodes resampled in pairs."""
-    rng = np.random.default_rng([seed, Draw.BOOTSTRAP])
-    n = num.size
-    idx = rng.integers(0, n, size=(n_boot, n))
-    ratio = num[idx].mean(axis=1) / np.where(np.abs(den[idx].mean(axis=1)) < 1e-12, np.nan,
-                                             den[idx].mean(axis=1))
-    ratio = ratio[np.isfinite(ratio)]
-    if ratio.size == 0:
-        return [float("nan"), float("nan")]
-    return [float(np.quantile(ratio, 0.025)), float(np.quantile(ratio, 0.975))]
-
-
-def _delay_summary(measured) -> dict:
-    d = measured.detected_delays()
-    later = d[d > 0]  # the robot was not in C_s' already when the opponent switched
-    return {"median": float(np.median(d)) if d.size else None,
-            "mean": float(d.mean()) if d.size else None,
-            "median_when_not_already": float(np.median(later)) if later.size else None,
-            "already_fraction": float((d == 0).mean()) if d.size else None,
-            "detected": int(d.size), "censored_fraction": measured.censored_fraction()}
-
-
-def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused, blind,
-            table2: Matrix, backend=None) -> tuple[dict, dict]:
-    """The domain's fitness measurements (DESIGN.md §7) and the raw data of the figures.
-
-    Every number is over ``eval_episodes`` episodes of the evaluation stream, paired
-    with Table 2's (the same episodes: common random numbers)."""
-    from stratagem.domains.ctf.measure import measure, measure_informed
-    from stratagem.engine import simulate
-
-    n, seed, it = config.eval_episodes, config.seed, EVAL_ITERATION
-    col_u = len(TACTIC_NAMES)
-    out: dict = {"episodes": n}
-    # observation must matter: C1 against its blind twin, on E1
-    if blind is not None:
-        c1 = table2.returns[0, 0]
-        b = simulate(stationary["E1"], blind, n, seed=seed, iteration=it, crn=True,
-                     backend=backend).returns[0]
-        st = paired(c1, b)
-        out.update(blind_gap=st["estimate"], blind_gap_se=st["se"],
-                   blind_gap_interval=st["interval"], blind_mean=float(b.mean()))
-    # switches against E(u), played by C(w)
-    m_w = measure(known_domain, fused["C(w)"], n, seed, it)
-    if not np.allclose(m_w.returns, table2.returns[4, col_u]):
-        raise RuntimeError("measure() and the engine disagree on C(w)'s E(u) episodes")
-    switched = m_w.first_switch >= 0
-    out.update(
-        switch_before_end_fraction=float(switched.mean()),
-        median_first_switch_step=float(np.median(m_w.first_switch[switched]))
-        if switched.any() else None,
-        median_episode_steps=float(np.median(m_w.lengths)),
-        mean_switches_per_episode=float(m_w.n_switches.mean()))
-    # the informed reference team against the best single stratagem
-    ordered = [stratagems[f"C{j + 1}"] for j in range(4)]
-    m_inf = measure_informed(known_domain, ordered, n, seed, it)
-    best = max(range(4), key=lambda i: table2.mean[i, col_u])
-    best_r = table2.returns[best, col_u]
-    st = paired(m_inf.returns, best_r)
-    out.update(informed_mean=float(m_inf.returns.mean()), best_stratagem=f"C{best + 1}",
-               best_stratagem_mean=float(best_r.mean()),
-               informed_minus_best_stratagem=st["estimate"],
-               informed_minus_best_stratagem_se=st["se"],
-               informed_minus_best_stratagem_interval=st["interval"])
-    # fusion: the share of that gap C(w) recovers
-    cw = table2.returns[4, col_u]
-    gap = float(m_inf.returns.mean() - best_r.mean())
-    out["fusion_gap_recovered"] = float((cw.mean() - best_r.mean()) / gap) if gap else None
-    out["fusion_gap_recovered_interval"] = _bootstrap_ratio(cw - best_r, m_inf.returns - best_r,
-                                                            seed)
-    # no switching: the same starts, identity u
-    no_switch = with_switching(known_domain, None, -1)
-    control = {}
-    teams = {**stratagems, **fused}
-    for name, c in teams.items():
-        r = simulate(no_switch, c, n, seed=seed, iteration=it, crn=True,
-                     backend=backend).returns[0]
-        e_u = simulate(known_domain, c, n, seed=seed, iteration=it, crn=True,
-                       backend=backend).returns[0]
-        control[name] = {"E(u)": float(e_u.mean()), "no switch": float(r.mean()),
-                         "E(u) se": float(e_u.std(ddof=1) / np.sqrt(n)),
-                         "no switch se": float(r.std(ddof=1) / np.sqrt(n))}
-    r = measure_informed(no_switch, ordered, n, seed, it).returns
-    control["informed"] = {"E(u)": float(m_inf.returns.mean()), "no switch": float(r.mean()),
-                           "E(u) se": float(m_inf.returns.std(ddof=1) / np.sqrt(n)),
-                           "no switch se": float(r.std(ddof=1) / np.sqrt(n))}
-    out["no_switch_control"] = control
-    # detection: steps from an opponent's switch to E_s' until each robot is in C_s'
-    m_hat = measure(known_domain, fused["C(w-hat)"], n, seed, it)
-    detection = {"C(w)": _delay_summary(m_w), "C(w-hat)": _delay_summary(m_hat),
-                 "informed": _delay_summary(m_inf)}
-    out["detection"] = detection
-    out["detection_median_steps"] = {k: v["median"] for k, v in detection.items()}
-    out["fit"] = fitness_holds(out)
-    raw = {"C(w)": m_w.detected_delays(), "C(w-hat)": m_hat.detected_delays(),
-           "informed": m_inf.detected_delays()}
-    return out, raw
-
-
-def fitness_holds(f: dict) -> dict[str, bool]:
-    """The three conditions of DESIGN.md §7 (the thresholds of issue 9)."""
-    held = {}
-    if "blind_gap" in f:
-        held["blind_gap > 5 s.e."] = bool(f["blind_gap"] > 5 * f["blind_gap_se"])
-    held["switch_before_end_fraction >= 0.6"] = bool(f["switch_before_end_fraction"] >= 0.6)
-    held["informed_minus_best_stratagem > 5 s.e."] = bool(
-        f["informed_minus_best_stratagem"] > 5 * f["informed_minus_best_stratagem_se"])
-    return held
-
-
 def _train_blind(config: ReproduceConfig, run_dir: Path, progress: bool, backend):
     """C1's blind twin: trained against E1 with every observation 0, the same budget; its
     next-node table then ignores the observation (column 0 copied to all)."""
@@ -518,7 +325,7 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
                   run_dir / "table2_heatmap.png", title="Table 2")
     plots.heatmap(table3_paper.rows, table3_paper.cols, table3_paper.mean, table3_paper.stderr,
                   run_dir / "table3_heatmap.png", title="Table 3")
-    _detection_figure(delays, run_dir / "detection.png")
+    detection_figure(delays, run_dir / "detection.png")
     replay = _replay(fused["C(w-hat)"], known_domain, run_dir, config)
 
     # 6. Theorem 1 terms on rescaled returns, and a check that can fail
@@ -551,61 +358,25 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
     }
 
     check_stats = shape_checks(table2, table3, hat_row, w_row)
-    check_stats["Figure 3: every stratagem's curve rises and levels off"] = _stat(
-        all(_rises_and_levels(c) for c in fig3.values()), float("nan"))
-    check_stats["Figure 4: both fusion curves rise and level off"] = _stat(
-        all(_rises_and_levels(c) for c in fig4.values()), float("nan"))
+    check_stats["Figure 3: every stratagem's curve rises and levels off"] = check_stat(
+        all(rises_and_levels(c) for c in fig3.values()), float("nan"))
+    check_stats["Figure 4: both fusion curves rise and level off"] = check_stat(
+        all(rises_and_levels(c) for c in fig4.values()), float("nan"))
     best_rescaled = bounds.rescale(others[best_other], lo, hi)
     check_stats["Theorem 1: C(w-hat) on unseen u is within the eps = 0 bound of every "
-                "controller we have"] = _stat(
+                "controller we have"] = check_stat(
         theorem1_check(hat_rescaled, best_rescaled, t1_gap),
         {"estimate": bounds.rescale(unseen_mean, lo, hi) - best_rescaled, "se": None,
          "interval": [hat_rescaled["interval"][0] - best_rescaled, None]},
         bound=-t1_gap, versus=best_other)
     checks = {name: bool(v["held"]) for name, v in check_stats.items()}
     seconds = time.perf_counter() - t0
-    report = _write_report(run_dir, config, table2, table3, theory, check_stats, replay, seconds,
-                           quick, fit)
+    report = write_report(run_dir, config, table2, table3, theory, check_stats, replay, seconds,
+                          quick, fit)
     atomic_write_text(run_dir / "result.json", json.dumps(
-        _plain({"checks": checks, "check_stats": check_stats, "fitness": fit, "theory": theory,
-                "seconds": seconds, "seed": config.seed, "report": str(report)}), indent=1))
+        to_plain({"checks": checks, "check_stats": check_stats, "fitness": fit, "theory": theory,
+                  "seconds": seconds, "seed": config.seed, "report": str(report)}), indent=1))
     return ReproduceResult(run_dir, report, checks, seconds, check_stats, fit)
-
-
-def _plain(x):
-    """JSON-able: numpy scalars to Python, NaN to None."""
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
-def _detection_figure(delays: dict[str, np.ndarray], path: Path) -> Path:
-    """Histogram of the detection delays of each team (steps to a C_s' node)."""
-    from matplotlib.figure import Figure
-
-    from stratagem.atomic import save_figure
-
-    fig = Figure(figsize=(7, 4))
-    ax = fig.add_subplot()
-    top = max([int(d.max()) for d in delays.values() if d.size] + [1])
-    bins = np.arange(0, min(top, 60) + 2) - 0.5
-    for name, d in delays.items():
-        if d.size:
-            ax.hist(np.minimum(d, bins[-1] - 0.5), bins=bins, density=True, histtype="step",
-                    linewidth=1.8, label=f"{name} (median {np.median(d):.0f}, n = {d.size})")
-    ax.set_xlabel("primitive steps from an opponent's switch to E_s' until our robot is in C_s'")
-    ax.set_ylabel("share of (switch, robot) pairs")
-    ax.set_title("Detection delay against E(u) (switches the robot never answered: not shown)")
-    ax.legend()
-    fig.tight_layout()
-    save_figure(fig, path, dpi=110)
-    return path
 
 
 def reproduce_seeds(config: ReproduceConfig, run_dir: Path, n_seeds: int, progress: bool = True,
@@ -635,7 +406,7 @@ def reproduce_seeds(config: ReproduceConfig, run_dir: Path, n_seeds: int, progre
         "fit": [r.fitness.get("fit") for r in results],
         "seconds": [r.seconds for r in results],
     }
-    atomic_write_text(run_dir / "summary.json", json.dumps(_plain(summary), indent=1))
+    atomic_write_text(run_dir / "summary.json", json.dumps(to_plain(summary), indent=1))
     lines = [f"# Reproduction over {n_seeds} master seeds", "",
              "| check | seeds where it held |", "|---|---|"]
     lines += [f"| {n} | {k} of {n_seeds} |" for n, k in summary["checks_held"].items()]
@@ -683,207 +454,3 @@ def _replay(controller: Controller, domain, run_dir: Path, config: ReproduceConf
         gif = None
     return {"episode": episode, "timeline": Path(path).name,
             "gif": Path(gif).name if gif else None, "return": tr.total}
-
-
-def _fmt_interval(st: dict) -> str:
-    est, iv = st.get("estimate"), st.get("interval")
-    if est is None or (isinstance(est, float) and not math.isfinite(est)):
-        return ""
-    if not iv or iv[0] is None:
-        return f"{est:+.4g}"
-    if iv[1] is None:
-        return f"{est:+.4g} (low end {iv[0]:+.4g})"
-    return f"{est:+.4g} [{iv[0]:+.4g}, {iv[1]:+.4g}]"
-
-
-def _side_by_side(ours: Matrix, paper: dict, rows: list[str], cols: list[int]) -> list[str]:
-    head = "| | " + " | ".join(f"{ours.cols[c]} ours | paper" for c in cols) + " |"
-    lines = [head, "|---|" + "---|---|" * len(cols)]
-    for r in rows:
-        i = ours.rows.index(r)
-        cells = []
-        for n, c in enumerate(cols):
-            pm, pe = paper[r][n]
-            cells.append(f"{ours.mean[i, c]:.1f} ± {ours.stderr[i, c]:.1f} | {pm:.1f} ± {pe:.1f}")
-        lines.append(f"| {r} | " + " | ".join(cells) + " |")
-    return lines
-
-
-def _num(x) -> str:
-    return "-" if x is None else f"{x:.1f}"
-
-
-def _num2(x) -> str:
-    return "-" if x is None else f"{x:.2f}"
-
-
-def _write_report(run_dir, config, table2, table3, theory, check_stats, replay, seconds, quick,
-                  fit):
-    held = sum(bool(v["held"]) for v in check_stats.values())
-    kind = ("Quick run (--quick): small budgets, the shapes are not expected to hold."
-            if quick else "Full run.")
-    fitness_lines = []
-    for name, ok in fit["fit"].items():
-        fitness_lines.append(f"- [{'x' if ok else ' '}] {name}")
-    f = fit
-    rows = [
-        ("blind_gap (C1 - its blind twin, on E1)",
-         f"{f['blind_gap']:+.1f} ± {f['blind_gap_se']:.1f}" if "blind_gap" in f else "not run"),
-        ("switch_before_end_fraction (E(u), played by C(w))",
-         f"{f['switch_before_end_fraction']:.3f}"),
-        ("median_first_switch_step", f"{f['median_first_switch_step']}"),
-        ("median_episode_steps", f"{f['median_episode_steps']}"),
-        ("mean opponent switches per episode", f"{f['mean_switches_per_episode']:.2f}"),
-        (f"informed_minus_best_stratagem (best: {f['best_stratagem']})",
-         f"{f['informed_minus_best_stratagem']:+.1f} ± "
-         f"{f['informed_minus_best_stratagem_se']:.1f}"),
-        ("informed reference team on E(u)", f"{f['informed_mean']:.1f}"),
-        ("fusion_gap_recovered: (C(w) - best) / (informed - best)",
-         "n/a" if f["fusion_gap_recovered"] is None else
-         f"{f['fusion_gap_recovered']:+.3f} [{f['fusion_gap_recovered_interval'][0]:+.3f}, "
-         f"{f['fusion_gap_recovered_interval'][1]:+.3f}]"),
-    ]
-    control = f["no_switch_control"]
-    det = f["detection"]
-    lines = [
-        "# Reproduction of Hoang et al., ICRA 2018, on stratagem's capture the flag",
-        "",
-        f"{kind} Master seed {config.seed}; {config.team_size}v{config.team_size}, horizon "
-        f"{config.horizon}, {config.seeds} training seeds per controller (the best by its "
-        f"selection-stream value kept), {config.eval_episodes} episodes per cell, "
-        f"{config.n_unseen_weights} unseen u; {seconds:.0f} s.",
-        "",
-        "## Is the domain fit for the paper's experiments? (DESIGN.md §7)",
-        "",
-        *fitness_lines,
-        "",
-        "| measurement | value |",
-        "|---|---|",
-        *[f"| {a} | {b} |" for a, b in rows],
-        "",
-        "The blind twin is a stratagem trained against E1 with every observation replaced "
-        "by 0 (same budget), its next node then the same for every observation. The "
-        "informed reference team holds all four stratagems and always knows the "
-        "opponents' current team tactics: it plays C_s for the tactic most opponents play "
-        "(a tie: the one entered last), following C_s's own edges, and on a change enters "
-        "C_s's start node at its next decision point (`stratagem.domains.ctf.measure`). "
-        "All differences are paired over the same episodes (common random numbers); ± is "
-        "one standard error.",
-        "",
-        "### Every controller against E(u) and against the same opponents without switching",
-        "",
-        "Identity u, the same start tactic per episode: what switching itself costs.",
-        "",
-        "| controller | E(u) | no switching |",
-        "|---|---|---|",
-        *[f"| {k} | {v['E(u)']:.1f} ± {v['E(u) se']:.1f} | {v['no switch']:.1f} ± "
-          f"{v['no switch se']:.1f} |" for k, v in control.items()],
-        "",
-        "### Detection: steps from an opponent's switch to E_s' until our robot is in C_s'",
-        "",
-        "| team | median | mean | median when not already in C_s' | (switch, robot) pairs "
-        "answered | of them already in C_s' | never answered |",
-        "|---|---|---|---|---|---|---|",
-        *[f"| {k} | {v['median']} | {_num(v['mean'])} | {_num(v['median_when_not_already'])}"
-          f" | {v['detected']} | {_num2(v['already_fraction'])} | "
-          f"{v['censored_fraction']:.2f} |" for k, v in det.items()],
-        "",
-        "![detection](detection.png)",
-        "",
-        "## Which of the paper's result shapes held in this run",
-        "",
-        "Each a one-sided test in the paper's direction at 95%; estimate and 95% interval of "
-        "the paired difference.",
-        "",
-        "| | shape | estimate [95% interval] |",
-        "|---|---|---|",
-        *[f"| {'x' if v['held'] else ' '} | {name}"
-          f"{' (vs ' + v['versus'] + ')' if v.get('versus') else ''} | {_fmt_interval(v)} |"
-          for name, v in check_stats.items()],
-        "",
-        f"{held} of {len(check_stats)} held.",
-        "",
-        "## Table 2: stratagems and C(w) against the basic tactics and E(u)",
-        "",
-        "Mean return ± standard error; bold: best in the column.",
-        "",
-        table2.to_markdown(),
-        "Beside the paper's Table 2 (the paper's game is not ours: compare the shape, not "
-        "the numbers):",
-        "",
-        *_side_by_side(table2, PAPER_TABLE2, list(PAPER_TABLE2), list(range(5))),
-        "",
-        "![Table 2 heatmap](table2_heatmap.png)",
-        "",
-        "## Table 3: good-for-one C(w) against good-for-all C(w-hat) on unseen switching weights",
-        "",
-        f"The first six of the {len(table3.cols)} unseen u, beside the paper's Table 3:",
-        "",
-        *_side_by_side(table3, PAPER_TABLE3, ["C(w)", "C(w-hat)"],
-                       list(range(min(6, len(table3.cols))))),
-        "",
-        "Paired difference C(w-hat) - C(w), episode by episode, on every unseen u:",
-        "",
-        "| | " + " | ".join(table3.cols) + " |",
-        "|---|" + "---|" * len(table3.cols),
-        "| difference | " + " | ".join(
-            f"{m:+.1f} ± {e:.1f}" for m, e in zip(*table3.paired_difference(1, 0), strict=True))
-        + " |",
-        "",
-        "All controllers on the unseen u (used by the Theorem 1 check):",
-        "",
-        table3.to_markdown(),
-        "![Table 3 heatmap](table3_heatmap.png)",
-        "",
-        "## Figure 3: learning curves of the stratagems",
-        "",
-        "Elite mean return per G-DICE iteration; band: 95% confidence over seeds.",
-        "",
-        "![Figure 3](fig3_stratagems.png)",
-        "",
-        "## Figure 4: learning curves of fusion",
-        "",
-        "![Figure 4](fig4_fusion.png)",
-        "",
-        "## Theorem 1 and Lemma 3 (returns rescaled to [0, 1])",
-        "",
-        f"m = {theory['m']} training switching weights, delta = {theory['delta']}, "
-        f"returns rescaled from [{theory['return_range'][0]:.0f}, {theory['return_range'][1]:.0f}].",
-        "",
-        "| term | value |",
-        "|---|---|",
-        f"| Lemma 3: sqrt(log(1/delta) / 2m) | {theory['lemma3_gap']:.4f} |",
-        f"| Theorem 1 gap, eps = 0 | {theory['theorem1_gap_eps0']:.4f} |",
-        f"| Theorem 1 gap, eps = 1 | {theory['theorem1_gap_eps1']:.4f} |",
-        f"| h = n r (r - 1) k^2 inter-controller weights | {theory['h_inter_controller_weights']} |",
-        f"| C(w-hat) mean on its training u(1..m) | {theory['measured_training_mean']:.2f} |",
-        f"| C(w-hat) mean on the unseen u | {theory['measured_unseen_mean']:.2f} |",
-        f"| measured gap, rescaled (training - unseen) | {theory['measured_gap_rescaled']:.4f} |",
-        f"| best other controller on the unseen u | {theory['unseen_best_other']} "
-        f"({theory['unseen_best_other_mean']:.2f}) |",
-        f"| m needed for a Theorem 1 gap of 0.1 (eps = 0) | {theory['m_for_gap_0.1_eps0']} |",
-        "",
-        "Theorem 1 bounds L(q) - L(w*): C(w-hat)'s value under pi(u) is at least that of the "
-        "best fusion weights w* less the gap, so at least that of every fused controller we "
-        "have (C(w), and each stratagem, a fused controller that never leaves it) less the "
-        "gap. The check takes C(w-hat)'s value on the unseen u at the low end of its 95% "
-        "interval; with eps = 0 (Assumption 1's KL term, which cannot be measured) and m "
-        "above 22 the gap is below 1, so the check can fail.",
-        "",
-        "## Replay: which stratagem each robot is in, and the opponents' tactics",
-        "",
-        f"C(w-hat) against E(u), episode {replay['episode']} (return {replay['return']:.0f}). "
-        "Solid: the stratagem whose node each of our robots is in; hatched: the team tactic "
-        "each opponent plays (C_s is the response to E_s); a change of hatching is a switch.",
-        "",
-        f"![stratagem timeline]({replay['timeline']})",
-        "",
-    ]
-    if replay.get("gif"):
-        lines += [f"![replay]({replay['gif']})", ""]
-    lines += ["## Settings", "",
-              "(`fusion.n_nodes` is unused: a fused controller has the stratagems' nodes.)", "",
-              "```json", json.dumps(config.to_dict(), indent=1), "```", ""]
-    path = run_dir / "report.md"
-    atomic_write_text(path, "\n".join(lines))
-    return path

@@ -1,0 +1,223 @@
+"""The domain's fitness measurements and the checks of the paper's result shapes.
+
+Used by ``stratagem.experiments.paper.reproduce``: ``paired`` differences over the
+same episodes (common random numbers) with their 95% intervals, the one-sided tests
+of the paper's Tables 2 and 3 (``shape_checks``), the Theorem 1 check, the learning
+curve shape of Figures 3 and 4, and ``fitness`` (DESIGN.md §7): the blind twin, switch
+timing, the informed reference team, the no-switching control and detection delays.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from stratagem.domains.ctf import with_switching
+from stratagem.engine.rng import Draw
+from stratagem.evaluation import EVAL_ITERATION, Matrix
+
+if TYPE_CHECKING:
+    from stratagem.experiments.paper import ReproduceConfig
+
+TACTIC_NAMES = ("E1", "E2", "E3", "E4")
+
+Z95 = 1.959964  # two-sided 95% normal quantile
+
+
+def paired(a: np.ndarray, b: np.ndarray) -> dict:
+    """Mean of a - b episode by episode (common random numbers), its s.e. and 95% interval."""
+    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    se = float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else 0.0
+    m = float(d.mean())
+    return {"estimate": m, "se": se, "interval": [m - Z95 * se, m + Z95 * se], "n": int(d.size)}
+
+
+def check_stat(held: bool, est: dict | float, **extra) -> dict:
+    """One check's record: whether it held, its estimate (and s.e., interval) and extras."""
+    if isinstance(est, dict):
+        return {"held": bool(held), **est, **extra}
+    return {"held": bool(held), "estimate": float(est), "se": None, "interval": None, **extra}
+
+
+def theorem1_check(unseen_hat: dict, unseen_best: float, gap: float) -> bool:
+    """Theorem 1 in returns: V(C(w-hat)) >= V(w*) - gap >= V(X) - gap for every fused
+    controller X we have (C(w), and each stratagem: a fused controller that never leaves
+    it); all values rescaled to [0, 1], V(C(w-hat)) at the low end of its 95% interval.
+    It fails when C(w-hat) falls short of a controller we have by more than the bound."""
+    return bool(unseen_hat["interval"][0] >= unseen_best - gap)
+
+
+def shape_checks(t2: Matrix, t3: Matrix, hat_row: int, w_row: int) -> dict[str, dict]:
+    """The paper's result shapes as one-sided tests in the paper's direction (95%).
+
+    Table 2: each C_j beats every other stratagem against E_j (lower end of the
+    paired interval of C_j minus the runner-up above 0); each stratagem loses
+    significantly against some tactic; C(w) beats the best stratagem against E(u).
+    Table 3: C(w-hat) minus C(w), averaged over the unseen u (interval over u), above
+    0; and more unseen u where it is positive than not (one-sided sign test, 5%).
+    """
+    out = {}
+    col_u = len(TACTIC_NAMES)
+    for j, e in enumerate(TACTIC_NAMES):
+        others = [i for i in range(4) if i != j]
+        runner = max(others, key=lambda i: t2.mean[i, j])
+        st = paired(t2.returns[j, j], t2.returns[runner, j])
+        out[f"Table 2: C{j + 1} beats every other stratagem against {e}"] = check_stat(
+            st["interval"][0] > 0, st, versus=f"C{runner + 1}")
+    for i in range(4):
+        best = None
+        for j in range(4):
+            for i2 in range(4):
+                if i2 != i:
+                    st = paired(t2.returns[i2, j], t2.returns[i, j])
+                    if best is None or st["interval"][0] > best[0]["interval"][0]:
+                        best = (st, f"C{i2 + 1} on {TACTIC_NAMES[j]}")
+        out[f"Table 2: C{i + 1} loses significantly against some tactic"] = check_stat(
+            best[0]["interval"][0] > 0, best[0], versus=best[1])
+    top = max(range(4), key=lambda i: t2.mean[i, col_u])
+    st = paired(t2.returns[4, col_u], t2.returns[top, col_u])
+    out["Table 2: C(w) beats the best stratagem against E(u)"] = check_stat(
+        st["interval"][0] > 0, st, versus=f"C{top + 1}")
+    diffs = np.array([paired(t3.returns[hat_row, c], t3.returns[w_row, c])["estimate"]
+                      for c in range(len(t3.cols))])
+    n_u = diffs.size
+    se = float(diffs.std(ddof=1) / np.sqrt(n_u)) if n_u > 1 else 0.0
+    m = float(diffs.mean())
+    out[f"Table 3: C(w-hat) beats C(w) on the mean over {n_u} unseen u"] = check_stat(
+        m - Z95 * se > 0, {"estimate": m, "se": se, "interval": [m - Z95 * se, m + Z95 * se],
+                           "n": n_u})
+    wins = int((diffs > 0).sum())
+    p = float(sum(math.comb(n_u, k) for k in range(wins, n_u + 1)) / 2**n_u)
+    out["Table 3: C(w-hat) beats C(w) on more unseen u than not (sign test)"] = check_stat(
+        p < 0.05, float(wins), p_value=p, n=n_u)
+    return out
+
+
+def rises_and_levels(curves: list[list[float]]) -> bool:
+    """The seeds' mean curve ends higher than it starts and its last fifth is nearly flat."""
+    from stratagem.plots import curve_band
+
+    mean, _, _ = curve_band(curves)
+    n = len(mean)
+    if n < 5:
+        return False
+    k = max(1, n // 5)
+    first, last = mean[:k].mean(), mean[-k:].mean()
+    rise = last - first
+    # levelled off: the last fifth gains less than a quarter of the whole rise over the
+    # fifth before it
+    late = mean[-k:].mean() - mean[-2 * k:-k].mean()
+    return bool(rise > 0 and late < 0.25 * rise)
+
+
+def _bootstrap_ratio(num: np.ndarray, den: np.ndarray, seed: int, n_boot: int = 2000):
+    """95% percentile interval of mean(num) / mean(den), episodes resampled in pairs."""
+    rng = np.random.default_rng([seed, Draw.BOOTSTRAP])
+    n = num.size
+    idx = rng.integers(0, n, size=(n_boot, n))
+    ratio = num[idx].mean(axis=1) / np.where(np.abs(den[idx].mean(axis=1)) < 1e-12, np.nan,
+                                             den[idx].mean(axis=1))
+    ratio = ratio[np.isfinite(ratio)]
+    if ratio.size == 0:
+        return [float("nan"), float("nan")]
+    return [float(np.quantile(ratio, 0.025)), float(np.quantile(ratio, 0.975))]
+
+
+def _delay_summary(measured) -> dict:
+    d = measured.detected_delays()
+    later = d[d > 0]  # the robot was not in C_s' already when the opponent switched
+    return {"median": float(np.median(d)) if d.size else None,
+            "mean": float(d.mean()) if d.size else None,
+            "median_when_not_already": float(np.median(later)) if later.size else None,
+            "already_fraction": float((d == 0).mean()) if d.size else None,
+            "detected": int(d.size), "censored_fraction": measured.censored_fraction()}
+
+
+def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused, blind,
+            table2: Matrix, backend=None) -> tuple[dict, dict]:
+    """The domain's fitness measurements (DESIGN.md §7) and the raw data of the figures.
+
+    Every number is over ``eval_episodes`` episodes of the evaluation stream, paired
+    with Table 2's (the same episodes: common random numbers)."""
+    from stratagem.domains.ctf.measure import measure, measure_informed
+    from stratagem.engine import simulate
+
+    n, seed, it = config.eval_episodes, config.seed, EVAL_ITERATION
+    col_u = len(TACTIC_NAMES)
+    out: dict = {"episodes": n}
+    # observation must matter: C1 against its blind twin, on E1
+    if blind is not None:
+        c1 = table2.returns[0, 0]
+        b = simulate(stationary["E1"], blind, n, seed=seed, iteration=it, crn=True,
+                     backend=backend).returns[0]
+        st = paired(c1, b)
+        out.update(blind_gap=st["estimate"], blind_gap_se=st["se"],
+                   blind_gap_interval=st["interval"], blind_mean=float(b.mean()))
+    # switches against E(u), played by C(w)
+    m_w = measure(known_domain, fused["C(w)"], n, seed, it)
+    if not np.allclose(m_w.returns, table2.returns[4, col_u]):
+        raise RuntimeError("measure() and the engine disagree on C(w)'s E(u) episodes")
+    switched = m_w.first_switch >= 0
+    out.update(
+        switch_before_end_fraction=float(switched.mean()),
+        median_first_switch_step=float(np.median(m_w.first_switch[switched]))
+        if switched.any() else None,
+        median_episode_steps=float(np.median(m_w.lengths)),
+        mean_switches_per_episode=float(m_w.n_switches.mean()))
+    # the informed reference team against the best single stratagem
+    ordered = [stratagems[f"C{j + 1}"] for j in range(4)]
+    m_inf = measure_informed(known_domain, ordered, n, seed, it)
+    best = max(range(4), key=lambda i: table2.mean[i, col_u])
+    best_r = table2.returns[best, col_u]
+    st = paired(m_inf.returns, best_r)
+    out.update(informed_mean=float(m_inf.returns.mean()), best_stratagem=f"C{best + 1}",
+               best_stratagem_mean=float(best_r.mean()),
+               informed_minus_best_stratagem=st["estimate"],
+               informed_minus_best_stratagem_se=st["se"],
+               informed_minus_best_stratagem_interval=st["interval"])
+    # fusion: the share of that gap C(w) recovers
+    cw = table2.returns[4, col_u]
+    gap = float(m_inf.returns.mean() - best_r.mean())
+    out["fusion_gap_recovered"] = float((cw.mean() - best_r.mean()) / gap) if gap else None
+    out["fusion_gap_recovered_interval"] = _bootstrap_ratio(cw - best_r, m_inf.returns - best_r,
+                                                            seed)
+    # no switching: the same starts, identity u
+    no_switch = with_switching(known_domain, None, -1)
+    control = {}
+    teams = {**stratagems, **fused}
+    for name, c in teams.items():
+        r = simulate(no_switch, c, n, seed=seed, iteration=it, crn=True,
+                     backend=backend).returns[0]
+        e_u = simulate(known_domain, c, n, seed=seed, iteration=it, crn=True,
+                       backend=backend).returns[0]
+        control[name] = {"E(u)": float(e_u.mean()), "no switch": float(r.mean()),
+                         "E(u) se": float(e_u.std(ddof=1) / np.sqrt(n)),
+                         "no switch se": float(r.std(ddof=1) / np.sqrt(n))}
+    r = measure_informed(no_switch, ordered, n, seed, it).returns
+    control["informed"] = {"E(u)": float(m_inf.returns.mean()), "no switch": float(r.mean()),
+                           "E(u) se": float(m_inf.returns.std(ddof=1) / np.sqrt(n)),
+                           "no switch se": float(r.std(ddof=1) / np.sqrt(n))}
+    out["no_switch_control"] = control
+    # detection: steps from an opponent's switch to E_s' until each robot is in C_s'
+    m_hat = measure(known_domain, fused["C(w-hat)"], n, seed, it)
+    detection = {"C(w)": _delay_summary(m_w), "C(w-hat)": _delay_summary(m_hat),
+                 "informed": _delay_summary(m_inf)}
+    out["detection"] = detection
+    out["detection_median_steps"] = {k: v["median"] for k, v in detection.items()}
+    out["fit"] = fitness_holds(out)
+    raw = {"C(w)": m_w.detected_delays(), "C(w-hat)": m_hat.detected_delays(),
+           "informed": m_inf.detected_delays()}
+    return out, raw
+
+
+def fitness_holds(f: dict) -> dict[str, bool]:
+    """The three conditions of DESIGN.md §7 (the thresholds of issue 9)."""
+    held = {}
+    if "blind_gap" in f:
+        held["blind_gap > 5 s.e."] = bool(f["blind_gap"] > 5 * f["blind_gap_se"])
+    held["switch_before_end_fraction >= 0.6"] = bool(f["switch_before_end_fraction"] >= 0.6)
+    held["informed_minus_best_stratagem > 5 s.e."] = bool(
+        f["informed_minus_best_stratagem"] > 5 * f["informed_minus_best_stratagem_se"])
+    return held

@@ -1,0 +1,274 @@
+"""The Markdown report of a reproduction (``report.md``) beside the paper's Tables 2 and 3,
+the detection-delay figure, and JSON-able values for ``result.json``."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from stratagem.atomic import atomic_write_text
+from stratagem.evaluation import Matrix
+
+# the paper's Tables 2 and 3 (its game, not ours: side by side for shape)
+PAPER_TABLE2 = {
+    "C1": [(481.235, 0.119), (405.737, 0.933), (184.081, 1.453), (126.665, 1.277),
+           (329.598, 1.137)],
+    "C2": [(450.004, 1.217), (439.339, 0.699), (191.609, 1.279), (97.129, 1.392),
+           (295.037, 1.302)],
+    "C3": [(296.436, 2.616), (139.034, 1.573), (374.477, 1.049), (190.408, 1.285),
+           (263.993, 1.343)],
+    "C4": [(323.481, 2.463), (218.717, 1.432), (352.924, 0.924), (375.485, 0.893),
+           (309.696, 1.229)],
+    "C(w)": [(469.007, 0.774), (399.731, 0.949), (332.819, 1.006), (301.353, 1.095),
+             (386.831, 0.992)],
+}
+PAPER_TABLE3 = {
+    "C(w)": [(383.836, 1.006), (385.482, 0.892), (388.875, 0.875), (388.361, 0.876),
+             (389.545, 0.871), (389.824, 0.869)],
+    "C(w-hat)": [(385.811, 1.013), (390.403, 0.882), (393.296, 0.865), (391.793, 0.870),
+                 (394.021, 0.861), (391.698, 0.873)],
+}
+
+
+def to_plain(x):
+    """JSON-able: numpy scalars to Python, NaN to None."""
+    if isinstance(x, dict):
+        return {str(k): to_plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [to_plain(v) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def detection_figure(delays: dict[str, np.ndarray], path: Path) -> Path:
+    """Histogram of the detection delays of each team (steps to a C_s' node)."""
+    from matplotlib.figure import Figure
+
+    from stratagem.atomic import save_figure
+
+    fig = Figure(figsize=(7, 4))
+    ax = fig.add_subplot()
+    top = max([int(d.max()) for d in delays.values() if d.size] + [1])
+    bins = np.arange(0, min(top, 60) + 2) - 0.5
+    for name, d in delays.items():
+        if d.size:
+            ax.hist(np.minimum(d, bins[-1] - 0.5), bins=bins, density=True, histtype="step",
+                    linewidth=1.8, label=f"{name} (median {np.median(d):.0f}, n = {d.size})")
+    ax.set_xlabel("primitive steps from an opponent's switch to E_s' until our robot is in C_s'")
+    ax.set_ylabel("share of (switch, robot) pairs")
+    ax.set_title("Detection delay against E(u) (switches the robot never answered: not shown)")
+    ax.legend()
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+    return path
+
+
+def _fmt_interval(st: dict) -> str:
+    est, iv = st.get("estimate"), st.get("interval")
+    if est is None or (isinstance(est, float) and not math.isfinite(est)):
+        return ""
+    if not iv or iv[0] is None:
+        return f"{est:+.4g}"
+    if iv[1] is None:
+        return f"{est:+.4g} (low end {iv[0]:+.4g})"
+    return f"{est:+.4g} [{iv[0]:+.4g}, {iv[1]:+.4g}]"
+
+
+def _side_by_side(ours: Matrix, paper: dict, rows: list[str], cols: list[int]) -> list[str]:
+    head = "| | " + " | ".join(f"{ours.cols[c]} ours | paper" for c in cols) + " |"
+    lines = [head, "|---|" + "---|---|" * len(cols)]
+    for r in rows:
+        i = ours.rows.index(r)
+        cells = []
+        for n, c in enumerate(cols):
+            pm, pe = paper[r][n]
+            cells.append(f"{ours.mean[i, c]:.1f} ± {ours.stderr[i, c]:.1f} | {pm:.1f} ± {pe:.1f}")
+        lines.append(f"| {r} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _num(x) -> str:
+    return "-" if x is None else f"{x:.1f}"
+
+
+def _num2(x) -> str:
+    return "-" if x is None else f"{x:.2f}"
+
+
+def write_report(run_dir, config, table2, table3, theory, check_stats, replay, seconds, quick,
+                 fit):
+    """Write ``report.md`` (fitness, checks, Tables 2-3 beside the paper's, figures, theory)."""
+    held = sum(bool(v["held"]) for v in check_stats.values())
+    kind = ("Quick run (--quick): small budgets, the shapes are not expected to hold."
+            if quick else "Full run.")
+    fitness_lines = []
+    for name, ok in fit["fit"].items():
+        fitness_lines.append(f"- [{'x' if ok else ' '}] {name}")
+    f = fit
+    rows = [
+        ("blind_gap (C1 - its blind twin, on E1)",
+         f"{f['blind_gap']:+.1f} ± {f['blind_gap_se']:.1f}" if "blind_gap" in f else "not run"),
+        ("switch_before_end_fraction (E(u), played by C(w))",
+         f"{f['switch_before_end_fraction']:.3f}"),
+        ("median_first_switch_step", f"{f['median_first_switch_step']}"),
+        ("median_episode_steps", f"{f['median_episode_steps']}"),
+        ("mean opponent switches per episode", f"{f['mean_switches_per_episode']:.2f}"),
+        (f"informed_minus_best_stratagem (best: {f['best_stratagem']})",
+         f"{f['informed_minus_best_stratagem']:+.1f} ± "
+         f"{f['informed_minus_best_stratagem_se']:.1f}"),
+        ("informed reference team on E(u)", f"{f['informed_mean']:.1f}"),
+        ("fusion_gap_recovered: (C(w) - best) / (informed - best)",
+         "n/a" if f["fusion_gap_recovered"] is None else
+         f"{f['fusion_gap_recovered']:+.3f} [{f['fusion_gap_recovered_interval'][0]:+.3f}, "
+         f"{f['fusion_gap_recovered_interval'][1]:+.3f}]"),
+    ]
+    control = f["no_switch_control"]
+    det = f["detection"]
+    lines = [
+        "# Reproduction of Hoang et al., ICRA 2018, on stratagem's capture the flag",
+        "",
+        f"{kind} Master seed {config.seed}; {config.team_size}v{config.team_size}, horizon "
+        f"{config.horizon}, {config.seeds} training seeds per controller (the best by its "
+        f"selection-stream value kept), {config.eval_episodes} episodes per cell, "
+        f"{config.n_unseen_weights} unseen u; {seconds:.0f} s.",
+        "",
+        "## Is the domain fit for the paper's experiments? (DESIGN.md §7)",
+        "",
+        *fitness_lines,
+        "",
+        "| measurement | value |",
+        "|---|---|",
+        *[f"| {a} | {b} |" for a, b in rows],
+        "",
+        "The blind twin is a stratagem trained against E1 with every observation replaced "
+        "by 0 (same budget), its next node then the same for every observation. The "
+        "informed reference team holds all four stratagems and always knows the "
+        "opponents' current team tactics: it plays C_s for the tactic most opponents play "
+        "(a tie: the one entered last), following C_s's own edges, and on a change enters "
+        "C_s's start node at its next decision point (`stratagem.domains.ctf.measure`). "
+        "All differences are paired over the same episodes (common random numbers); ± is "
+        "one standard error.",
+        "",
+        "### Every controller against E(u) and against the same opponents without switching",
+        "",
+        "Identity u, the same start tactic per episode: what switching itself costs.",
+        "",
+        "| controller | E(u) | no switching |",
+        "|---|---|---|",
+        *[f"| {k} | {v['E(u)']:.1f} ± {v['E(u) se']:.1f} | {v['no switch']:.1f} ± "
+          f"{v['no switch se']:.1f} |" for k, v in control.items()],
+        "",
+        "### Detection: steps from an opponent's switch to E_s' until our robot is in C_s'",
+        "",
+        "| team | median | mean | median when not already in C_s' | (switch, robot) pairs "
+        "answered | of them already in C_s' | never answered |",
+        "|---|---|---|---|---|---|---|",
+        *[f"| {k} | {v['median']} | {_num(v['mean'])} | {_num(v['median_when_not_already'])}"
+          f" | {v['detected']} | {_num2(v['already_fraction'])} | "
+          f"{v['censored_fraction']:.2f} |" for k, v in det.items()],
+        "",
+        "![detection](detection.png)",
+        "",
+        "## Which of the paper's result shapes held in this run",
+        "",
+        "Each a one-sided test in the paper's direction at 95%; estimate and 95% interval of "
+        "the paired difference.",
+        "",
+        "| | shape | estimate [95% interval] |",
+        "|---|---|---|",
+        *[f"| {'x' if v['held'] else ' '} | {name}"
+          f"{' (vs ' + v['versus'] + ')' if v.get('versus') else ''} | {_fmt_interval(v)} |"
+          for name, v in check_stats.items()],
+        "",
+        f"{held} of {len(check_stats)} held.",
+        "",
+        "## Table 2: stratagems and C(w) against the basic tactics and E(u)",
+        "",
+        "Mean return ± standard error; bold: best in the column.",
+        "",
+        table2.to_markdown(),
+        "Beside the paper's Table 2 (the paper's game is not ours: compare the shape, not "
+        "the numbers):",
+        "",
+        *_side_by_side(table2, PAPER_TABLE2, list(PAPER_TABLE2), list(range(5))),
+        "",
+        "![Table 2 heatmap](table2_heatmap.png)",
+        "",
+        "## Table 3: good-for-one C(w) against good-for-all C(w-hat) on unseen switching weights",
+        "",
+        f"The first six of the {len(table3.cols)} unseen u, beside the paper's Table 3:",
+        "",
+        *_side_by_side(table3, PAPER_TABLE3, ["C(w)", "C(w-hat)"],
+                       list(range(min(6, len(table3.cols))))),
+        "",
+        "Paired difference C(w-hat) - C(w), episode by episode, on every unseen u:",
+        "",
+        "| | " + " | ".join(table3.cols) + " |",
+        "|---|" + "---|" * len(table3.cols),
+        "| difference | " + " | ".join(
+            f"{m:+.1f} ± {e:.1f}" for m, e in zip(*table3.paired_difference(1, 0), strict=True))
+        + " |",
+        "",
+        "All controllers on the unseen u (used by the Theorem 1 check):",
+        "",
+        table3.to_markdown(),
+        "![Table 3 heatmap](table3_heatmap.png)",
+        "",
+        "## Figure 3: learning curves of the stratagems",
+        "",
+        "Elite mean return per G-DICE iteration; band: 95% confidence over seeds.",
+        "",
+        "![Figure 3](fig3_stratagems.png)",
+        "",
+        "## Figure 4: learning curves of fusion",
+        "",
+        "![Figure 4](fig4_fusion.png)",
+        "",
+        "## Theorem 1 and Lemma 3 (returns rescaled to [0, 1])",
+        "",
+        f"m = {theory['m']} training switching weights, delta = {theory['delta']}, "
+        f"returns rescaled from [{theory['return_range'][0]:.0f}, {theory['return_range'][1]:.0f}].",
+        "",
+        "| term | value |",
+        "|---|---|",
+        f"| Lemma 3: sqrt(log(1/delta) / 2m) | {theory['lemma3_gap']:.4f} |",
+        f"| Theorem 1 gap, eps = 0 | {theory['theorem1_gap_eps0']:.4f} |",
+        f"| Theorem 1 gap, eps = 1 | {theory['theorem1_gap_eps1']:.4f} |",
+        f"| h = n r (r - 1) k^2 inter-controller weights | {theory['h_inter_controller_weights']} |",
+        f"| C(w-hat) mean on its training u(1..m) | {theory['measured_training_mean']:.2f} |",
+        f"| C(w-hat) mean on the unseen u | {theory['measured_unseen_mean']:.2f} |",
+        f"| measured gap, rescaled (training - unseen) | {theory['measured_gap_rescaled']:.4f} |",
+        f"| best other controller on the unseen u | {theory['unseen_best_other']} "
+        f"({theory['unseen_best_other_mean']:.2f}) |",
+        f"| m needed for a Theorem 1 gap of 0.1 (eps = 0) | {theory['m_for_gap_0.1_eps0']} |",
+        "",
+        "Theorem 1 bounds L(q) - L(w*): C(w-hat)'s value under pi(u) is at least that of the "
+        "best fusion weights w* less the gap, so at least that of every fused controller we "
+        "have (C(w), and each stratagem, a fused controller that never leaves it) less the "
+        "gap. The check takes C(w-hat)'s value on the unseen u at the low end of its 95% "
+        "interval; with eps = 0 (Assumption 1's KL term, which cannot be measured) and m "
+        "above 22 the gap is below 1, so the check can fail.",
+        "",
+        "## Replay: which stratagem each robot is in, and the opponents' tactics",
+        "",
+        f"C(w-hat) against E(u), episode {replay['episode']} (return {replay['return']:.0f}). "
+        "Solid: the stratagem whose node each of our robots is in; hatched: the team tactic "
+        "each opponent plays (C_s is the response to E_s); a change of hatching is a switch.",
+        "",
+        f"![stratagem timeline]({replay['timeline']})",
+        "",
+    ]
+    if replay.get("gif"):
+        lines += [f"![replay]({replay['gif']})", ""]
+    lines += ["## Settings", "",
+              "(`fusion.n_nodes` is unused: a fused controller has the stratagems' nodes.)", "",
+              "```json", json.dumps(config.to_dict(), indent=1), "```", ""]
+    path = run_dir / "report.md"
+    atomic_write_text(path, "\n".join(lines))
+    return path
