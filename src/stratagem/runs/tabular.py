@@ -342,10 +342,7 @@ def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
         "problem": s["problem"],
         "problem_path": str(path.resolve()),
         "controller_path": str(s["controller"]),
-        "kind": "deterministic" if isinstance(controller, Controller) else "stochastic",
-        "value_mc": float(res.mean[0]),
-        "stderr_mc": float(res.stderr[0]),
-        "episodes": s["episodes"],
+        **_scored(controller, res, s["episodes"]),
         **exact,
         "horizon": horizon,
         "discount": discount,
@@ -355,6 +352,15 @@ def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
         "seconds": time.perf_counter() - t_start,
         "_model": model.name,  # for the text output, not the JSON object
     }
+
+
+def _scored(controller, res, episodes: int) -> dict[str, Any]:
+    """The fields of an evaluation's result that say what was scored and how it did."""
+    from stratagem.controller import Controller
+
+    return {"kind": "deterministic" if isinstance(controller, Controller) else "stochastic",
+            "value_mc": float(res.mean[0]), "stderr_mc": float(res.stderr[0]),
+            "episodes": episodes}
 
 
 def _evaluate_factory(s: Mapping[str, Any], sim, threads: int, t_start: float) -> dict[str, Any]:
@@ -399,10 +405,7 @@ def _evaluate_factory(s: Mapping[str, Any], sim, threads: int, t_start: float) -
         "domain_spec": found[0],
         "domain_args": found[1],
         "controller_path": str(path),
-        "kind": "deterministic" if isinstance(controller, Controller) else "stochastic",
-        "value_mc": float(res.mean[0]),
-        "stderr_mc": float(res.stderr[0]),
-        "episodes": s["episodes"],
+        **_scored(controller, res, s["episodes"]),
         "value_exact": None,
         "value_exact_infinite": None,
         "exact_skipped": "not a tabular model",
