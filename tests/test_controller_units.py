@@ -113,7 +113,8 @@ def test_normalised_zeroes_masked_entries_and_refuses_empty_rows():
     for table in ("mask_action", "mask_next", "mask_start"):
         masks = {t: getattr(d, t).copy() for t in ("mask_action", "mask_next", "mask_start")}
         masks[table][1] = False  # agent 1: every row of this table empty
-        with pytest.raises(ValidationError, match="a distribution row has no allowed entry"):
+        empty = r"^a distribution row has no allowed entry \(all masked out\)$"
+        with pytest.raises(ValidationError, match=empty):
             ControllerDistribution(d.p_action, d.p_next, d.p_start, **masks).normalised()
 
 
@@ -158,3 +159,17 @@ def test_draw_never_returns_past_the_last_entry():
 
     got = _draw(np.array([[0.2, 0.3, 0.5], [1.0, 0.0, 0.0]]), 2, One())
     np.testing.assert_array_equal(got, [[2, 2], [2, 2]])
+
+
+def test_entropy_of_rows_with_zeros_by_hand_and_without_warnings():
+    """5 actions, 3 nodes: the mean is over rows, not over another axis of the same size."""
+    import math
+    import warnings
+
+    d = ControllerDistribution.uniform(2, 3, 5, 4, action_mask=np.array([[1, 1, 0, 1, 1], [1] * 5]),
+                                       obs_counts=np.array([4, 2]))
+    h_action = (3 * math.log(4) + 3 * math.log(5)) / 6
+    h_next = (12 * math.log(3) + 6 * math.log(3) + 6 * 0.0) / 24  # agent 1: 2 padded observations
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # log(0) of the masked entries must not warn
+        assert d.entropy() == pytest.approx(0.5 * (h_action + h_next))
