@@ -1,0 +1,35 @@
+"""The per-controller exact evaluation's size guards, at their boundaries (issue 15: mutation audit)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import load_problem
+from stratagem.engine import exact
+from stratagem.errors import ValidationError
+
+# dectiger: 2 states, 2 agents, 4 joint observations; 2-node controllers: 4 joint nodes
+TABLES = (np.array([[0, 2], [1, 0]]), np.array([[[1, 0], [0, 1]], [[0, 0], [1, 1]]]), np.array([1, 0]))
+
+
+def test_the_pair_limit_at_its_boundary(monkeypatch):
+    model = load_problem("dectiger", 0.9)
+    monkeypatch.setattr(exact, "MAX_PAIRS", 8)  # 2 states x 4 joint nodes: exactly the limit
+    value = exact.exact_value(model, TABLES)
+    monkeypatch.setattr(exact, "MAX_PAIRS", 7)
+    with pytest.raises(ValidationError, match=r"^exact evaluation needs 8 \(state, joint node\) pairs; "
+                                              r"the limit is 7: use Monte Carlo \(--score mc\)$"):
+        exact.exact_value(model, TABLES)
+    assert np.isfinite(value)
+
+
+def test_the_entry_limit_at_its_boundary(monkeypatch):
+    model = load_problem("dectiger", 0.9)
+    entries = 2 * 2 * 4 * 4  # (s, s', joint obs) per joint node, times 4 joint nodes
+    monkeypatch.setattr(exact, "MAX_ENTRIES", entries)
+    exact.exact_value(model, TABLES)
+    monkeypatch.setattr(exact, "MAX_ENTRIES", entries - 1)
+    with pytest.raises(ValidationError, match=rf"^exact evaluation would build {entries} transition "
+                                              rf"entries \(limit {entries - 1}\): use Monte Carlo"):
+        exact.exact_value(model, TABLES)
