@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import load_problem
+from stratagem.controller import SampleBatch
 from stratagem.engine import exact
 from stratagem.errors import ValidationError
 
@@ -33,3 +34,12 @@ def test_the_entry_limit_at_its_boundary(monkeypatch):
     with pytest.raises(ValidationError, match=rf"^exact evaluation would build {entries} transition "
                                               rf"entries \(limit {entries - 1}\): use Monte Carlo"):
         exact.exact_value(model, TABLES)
+
+
+def test_a_discount_of_zero_is_the_first_reward():
+    model = load_problem("dectiger", 0.9)
+    batch = SampleBatch(TABLES[0][None], TABLES[1][None], TABLES[2][None])
+    ja = model.joint_action(TABLES[0][[0, 1], TABLES[2]])  # each agent's start action
+    want = float(model.b0 @ model.R[:, ja])
+    assert exact.exact_values(model, batch, discount=0.0)[0] == pytest.approx(want, abs=1e-12)
+    assert exact.exact_value(model, TABLES, discount=0.0) == pytest.approx(want, abs=1e-12)
