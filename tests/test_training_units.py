@@ -65,8 +65,17 @@ def test_write_lines_on_a_full_disk_is_an_environment_error():
     pending = ["a\n"]
     with pytest.raises(UserEnvironmentError, match="No space left on device") as err:
         training._write_lines(Sink(fail=True), pending)
-    assert "metrics.jsonl" in str(err.value)
+    assert "metrics.jsonl" in str(err.value) and "Errno" not in str(err.value)
     assert pending == ["a\n"]
+
+
+def test_write_lines_error_without_strerror_keeps_the_message():
+    class Bare(Sink):
+        def write(self, text):
+            raise OSError("disk gone")
+
+    with pytest.raises(UserEnvironmentError, match="disk gone"):
+        training._write_lines(Bare(), ["a\n"])
 
 
 def test_truncate_metrics_keeps_lines_up_to_the_checkpoint(tmp_path):
@@ -74,7 +83,7 @@ def test_truncate_metrics_keeps_lines_up_to_the_checkpoint(tmp_path):
     training._truncate_metrics(path, 3)  # no file: nothing happens
     assert not path.exists()
     lines = [json.dumps({"iteration": i, "v": i * 1.5}) for i in (1, 2, 3, 4, 5)]
-    path.write_text("\n".join(lines[:2]) + "\n" + json.dumps({"other": 1}) + "\n"
+    path.write_text("\n".join(lines[:2]) + "\n" + json.dumps({"other": 1}) + "\n{torn\n"
                     + "\n".join(lines[2:]) + "\n" + '{"iteration": 6, "v"')
     training._truncate_metrics(path, 3)
     assert path.read_text() == "".join(x + "\n" for x in
