@@ -53,7 +53,6 @@ runs it as it runs any other.
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import importlib.util
 import math
@@ -219,11 +218,6 @@ def _show(value: Any, width: int = 60) -> str:
 
 _ENVS: dict[str, tuple[Callable, PythonEnv]] = {}  # key -> (factory, its simulator object)
 _MAX_ENVS = 8
-
-
-def domain_key(blob: bytes) -> str:
-    """A short name for a pickled domain (the cache key of its simulator object)."""
-    return hashlib.sha1(blob).hexdigest()
 
 
 def env_for(domain: PythonDomain, key: str) -> PythonEnv:

@@ -42,7 +42,7 @@ from multiprocessing import get_context
 import numpy as np
 
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
-from stratagem.domains.python import PythonDomain, PythonDomainError, check_transition, domain_key, env_for
+from stratagem.domains.python import PythonDomain, PythonDomainError, check_transition, env_for
 from stratagem.engine.simulate import SimResult, simulate_local
 from stratagem.errors import ConfigError
 
@@ -187,41 +187,30 @@ def run_episode(env, domain: PythonDomain, policy, key: int, where: str) -> tupl
 
 # --- chunks: what a worker process or a Ray task runs ----------------------------------
 
-_DOMAINS: dict[str, PythonDomain] = {}  # pickled-domain key -> domain, in a worker
+def _sendable(domain: PythonDomain) -> str:
+    """The cache key of ``domain`` in the workers, after checking it can be sent to them.
 
-
-def _dumps(domain: PythonDomain) -> bytes:
+    The domain object itself goes to the worker processes (multiprocessing's own
+    transport between this process and the ones it started, or Ray's); stratagem
+    never loads serialized bytes itself. The key names this process's domain.
+    """
     try:
-        import cloudpickle
-    except ImportError:  # pragma: no cover - cloudpickle comes with gymnasium and ray
-        cloudpickle = pickle
-    try:
-        return cloudpickle.dumps(domain)
+        pickle.dumps(domain)  # only a check that the transport will accept it
     except Exception as err:
         raise ConfigError(f"python domain {domain.name!r} cannot be sent to worker processes: "
-                          f"pickling it failed ({type(err).__name__}: {err}); build it from "
-                          "module-level functions and classes, or run with one worker") from err
-
-
-def _unpickled(blob: bytes, key: str) -> PythonDomain:
-    domain = _DOMAINS.get(key)
-    if domain is None:
-        domain = pickle.loads(blob)
-        _DOMAINS.clear()  # keep one: a worker serves one domain at a time
-        _DOMAINS[key] = domain
-    return domain
+                          f"{type(err).__name__}: {err}; build it from module-level functions "
+                          "and classes, or run with one worker") from err
+    return f"{os.getpid()}-{id(domain)}-{domain.name}"
 
 
 def run_chunk(domain, key: str, kind: str, tables: tuple, lo: int, hi: int, n_episodes: int,
               seed: int, iteration: int, crn: bool, offset: int) -> tuple[np.ndarray, np.ndarray]:
     """Episodes ``lo..hi-1`` (flat index ``i * n_episodes + e``) of a call.
 
-    ``domain`` is the domain or its pickle; ``kind`` is ``"batch"`` (tables:
+    ``domain`` is the domain (sent by the pool's transport); ``kind`` is ``"batch"`` (tables:
     action, next, start of the N samples) or ``"stochastic"`` (tables: the three
     cumulative distributions).
     """
-    if isinstance(domain, bytes):
-        domain = _unpickled(domain, key)
     env = env_for(domain, key)
     returns = np.empty(hi - lo, dtype=np.float64)
     lengths = np.empty(hi - lo, dtype=np.int64)
@@ -300,10 +289,9 @@ class PythonPool:
                         domain, key, kind, tables, lo, hi, n_episodes, seed, iteration, crn, 0)
                     bar.advance(hi - lo)
                 return returns, lengths
-            blob = _dumps(domain)
-            key = domain_key(blob)
+            key = _sendable(domain)
             executor = self._pool()
-            futures = {executor.submit(run_chunk, blob, key, kind,
+            futures = {executor.submit(run_chunk, domain, key, kind,
                                        *_piece(kind, tables, lo, hi, n_episodes), n_episodes,
                                        seed, iteration, crn, lo // n_episodes if kind == "batch" else 0):
                        (lo, hi) for lo, hi in pieces}
@@ -447,11 +435,10 @@ def _runner(backend):
 
 
 def _run_ray(backend, domain, kind, tables, total, n_episodes, seed, iteration, crn):
-    blob = _dumps(domain)
-    key = domain_key(blob)
+    key = _sendable(domain)
     n_chunks = min(total, backend.chunks)
     bounds = np.linspace(0, total, n_chunks + 1).astype(int).tolist()
-    args = [(blob, key, kind, *_piece(kind, tables, lo, hi, n_episodes), n_episodes, seed,
+    args = [(domain, key, kind, *_piece(kind, tables, lo, hi, n_episodes), n_episodes, seed,
              iteration, crn, lo // n_episodes if kind == "batch" else 0)
             for lo, hi in zip(bounds[:-1], bounds[1:], strict=True) if hi > lo]
     parts = backend.run_tasks(run_chunk, args)
