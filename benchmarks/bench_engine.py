@@ -66,6 +66,15 @@ def machine() -> str:
             + (f" | load {os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else ""))
 
 
+def report_end(missed: list[str]) -> None:
+    """The closing lines of a benchmark: the targets it missed and the load at the end."""
+    if missed:
+        print("\nmissed targets: " + "; ".join(missed))
+    warning = busy_warning()
+    if warning:
+        print(warning.replace("before starting", "at the end"))
+
+
 def busy_warning() -> str:
     """A warning when other processes hold the CPUs (the figures would read low)."""
     if not hasattr(os, "getloadavg"):
@@ -198,11 +207,7 @@ def main(argv: list[str] | None = None) -> int:
               f"max |z| = {r['z']:.2f}")
         if not ok:
             missed.append(f"{name} ratio {ratio:.1f}x < {TARGET_RATIO:.0f}x")
-    if missed:
-        print("\nmissed targets: " + "; ".join(missed))
-    warning = busy_warning()
-    if warning:
-        print(warning.replace("before starting", "at the end"))
+    report_end(missed)
     return 1 if (args.check and missed) else 0
 
 

@@ -41,7 +41,7 @@ import numba
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_engine import busy_warning, machine  # noqa: E402
+from bench_engine import busy_warning, machine, report_end  # noqa: E402
 
 from stratagem import gdice  # noqa: E402
 from stratagem.domains.dpomdp import load_dpomdp, problem_path  # noqa: E402
@@ -179,11 +179,7 @@ def main(argv: list[str] | None = None) -> int:
             missed.append(f"{name}: monte carlo {mc['median'] * 1e3:.2f} ms per iteration")
         if mc["overhead"] >= TARGET_OVERHEAD:
             missed.append(f"{name}: overhead {mc['overhead'] * 100:.1f}%")
-    if missed:
-        print("\nmissed targets: " + "; ".join(missed))
-    warning = busy_warning()
-    if warning:
-        print(warning.replace("before starting", "at the end"))
+    report_end(missed)
     return 0
 
 

@@ -48,8 +48,8 @@ def bench_mpe() -> None:
     import mpe_tag
 
     from stratagem.controller import ControllerDistribution
-    from stratagem.engine import simulate
     from stratagem.domains.python_pool import PythonPool
+    from stratagem.engine import simulate
 
     domain = mpe_tag.make_domain("flee")
     dist = ControllerDistribution.uniform(domain.n_agents, 3, domain.n_actions, domain.n_obs,
