@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -186,9 +187,15 @@ def make_domain(tactic: str | None = "flee", weights=None, period: int = 8, max_
     else:
         raise ValueError(f"tactic must be one of {TACTICS} (or give weights), got {tactic!r}")
     team = TeamAgent(MACRO_ACTIONS, observe, OBS_NAMES)
-    return macro_domain(name, partial(make_env, max_cycles), {p: team for p in PURSUERS},
-                        {EVADER: opponent}, horizon=max_cycles, time_limit=time_limit,
-                        reward_range=(0.0, 20.0 * max_cycles))
+    domain = macro_domain(name, partial(make_env, max_cycles), {p: team for p in PURSUERS},
+                          {EVADER: opponent}, horizon=max_cycles, time_limit=time_limit,
+                          reward_range=(0.0, 20.0 * max_cycles))
+    # the macro-actions are closures, so worker processes build the domain again from this
+    # recipe (what load_domain_spec records) rather than receive it
+    domain.info["recipe"] = (f"{Path(__file__).resolve()}:make_domain",
+                             {"tactic": tactic, "weights": weights, "period": period,
+                              "max_cycles": max_cycles, "time_limit": time_limit})
+    return domain
 
 
 def tag_domain(tactic: str = "flee", period: int = 8, max_cycles: int = 40, stay: float = 8.0,

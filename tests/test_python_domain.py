@@ -311,3 +311,34 @@ def test_make_backend_builds_a_pool_that_also_runs_numba_domains():
     batch = random_batch(domain, n=2)
     np.testing.assert_array_equal(simulate(domain, batch, 10, seed=1, backend=pool).returns,
                                   simulate(domain, batch, 10, seed=1).returns)
+
+
+_LAMBDA_FACTORY = '''
+from functools import partial
+
+from stratagem.domains.dpomdp import load_dpomdp, problem_path
+from stratagem.domains.python_tabular import tabular_python_domain
+
+
+def make(horizon=6):
+    base = tabular_python_domain(load_dpomdp(problem_path("dectiger")).with_discount(0.9),
+                                 horizon=int(horizon))
+    factory = base.factory
+    # a lambda: the standard pickler cannot send it to worker processes
+    return base.__class__(**{**base.__dict__, "params": (lambda: factory(), *base.params[1:])})
+'''
+
+
+def test_a_domain_with_closures_reaches_workers_as_its_recipe(tmp_path):
+    """Workers rebuild a load_domain_spec domain from (spec, args): no object, no bytes loaded;
+    built any other way, a domain the transport cannot send is refused up front."""
+    (tmp_path / "lam.py").write_text(_LAMBDA_FACTORY)
+    domain = load_domain_spec(f"{tmp_path / 'lam.py'}:make", horizon=6)
+    assert domain.info["recipe"] == (f"{(tmp_path / 'lam.py').resolve()}:make", {"horizon": 6})
+    batch = random_batch(domain, n=3)
+    with PythonPool(1) as one, PythonPool(2) as two:
+        np.testing.assert_array_equal(simulate(domain, batch, 40, seed=2, backend=one).returns,
+                                      simulate(domain, batch, 40, seed=2, backend=two).returns)
+        bare = domain.__class__(**{**domain.__dict__, "info": {}})
+        with pytest.raises(ConfigError, match="cannot be sent to worker processes"):
+            simulate(bare, batch, 40, seed=2, backend=two)

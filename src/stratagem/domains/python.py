@@ -358,6 +358,11 @@ def load_domain_spec(spec: str, **kwargs: Any) -> Domain:
     if not isinstance(domain, Domain):
         raise ConfigError(f"--domain {spec!r}: {attr}() returned a {type(domain).__name__}, "
                           "expected a stratagem Domain (python_domain(...) or a numba Domain)")
+    if isinstance(domain, PythonDomain) and isinstance(domain.info, dict):
+        # how to build it again: worker processes rebuild the domain from this recipe
+        # (importing the user's module) instead of receiving the object
+        where = str(Path(where).resolve()) if where.endswith(".py") else where
+        domain.info["recipe"] = (f"{where}:{attr}", dict(kwargs))
     return domain
 
 

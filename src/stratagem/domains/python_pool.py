@@ -38,6 +38,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
+from typing import NamedTuple
 
 import numpy as np
 
@@ -187,20 +188,51 @@ def run_episode(env, domain: PythonDomain, policy, key: int, where: str) -> tupl
 
 # --- chunks: what a worker process or a Ray task runs ----------------------------------
 
-def _sendable(domain: PythonDomain) -> str:
-    """The cache key of ``domain`` in the workers, after checking it can be sent to them.
+def _sendable(domain: PythonDomain) -> tuple[object, str]:
+    """What goes to the workers for ``domain``, and its cache key there.
 
-    The domain object itself goes to the worker processes (multiprocessing's own
-    transport between this process and the ones it started, or Ray's); stratagem
-    never loads serialized bytes itself. The key names this process's domain.
+    A domain built by ``load_domain_spec`` (every ``--domain MODULE:FACTORY``) is
+    sent as its recipe, (spec, keyword arguments), and rebuilt in the worker by
+    importing the user's module; any other domain object itself, through the
+    pool's own transport (multiprocessing between this process and the workers
+    it started, or Ray), which needs module-level functions. stratagem never
+    loads serialized bytes itself.
     """
+    key = f"{os.getpid()}-{id(domain)}-{domain.name}"
+    recipe = domain.info.get("recipe") if isinstance(domain.info, dict) else None
+    if recipe is not None:
+        return _Recipe(*recipe), key
     try:
         pickle.dumps(domain)  # only a check that the transport will accept it
     except Exception as err:
         raise ConfigError(f"python domain {domain.name!r} cannot be sent to worker processes: "
                           f"{type(err).__name__}: {err}; build it from module-level functions "
-                          "and classes, or run with one worker") from err
-    return f"{os.getpid()}-{id(domain)}-{domain.name}"
+                          "and classes, load it with load_domain_spec('module:factory'), or run "
+                          "with one worker") from err
+    return domain, key
+
+
+class _Recipe(NamedTuple):
+    """(spec, kwargs) of ``load_domain_spec``: how a worker builds the domain itself."""
+
+    spec: str
+    kwargs: dict
+
+
+_BUILT: dict[str, PythonDomain] = {}  # key -> domain rebuilt from its recipe, in a worker
+
+
+def _domain_of(sent, key: str) -> PythonDomain:
+    if not isinstance(sent, _Recipe):
+        return sent
+    domain = _BUILT.get(key)
+    if domain is None:
+        from stratagem.domains.python import load_domain_spec
+
+        domain = load_domain_spec(sent.spec, **sent.kwargs)
+        _BUILT.clear()  # a worker serves one domain at a time
+        _BUILT[key] = domain
+    return domain
 
 
 def run_chunk(domain, key: str, kind: str, tables: tuple, lo: int, hi: int, n_episodes: int,
@@ -211,6 +243,7 @@ def run_chunk(domain, key: str, kind: str, tables: tuple, lo: int, hi: int, n_ep
     action, next, start of the N samples) or ``"stochastic"`` (tables: the three
     cumulative distributions).
     """
+    domain = _domain_of(domain, key)
     env = env_for(domain, key)
     returns = np.empty(hi - lo, dtype=np.float64)
     lengths = np.empty(hi - lo, dtype=np.int64)
@@ -289,9 +322,9 @@ class PythonPool:
                         domain, key, kind, tables, lo, hi, n_episodes, seed, iteration, crn, 0)
                     bar.advance(hi - lo)
                 return returns, lengths
-            key = _sendable(domain)
+            sent, key = _sendable(domain)
             executor = self._pool()
-            futures = {executor.submit(run_chunk, domain, key, kind,
+            futures = {executor.submit(run_chunk, sent, key, kind,
                                        *_piece(kind, tables, lo, hi, n_episodes), n_episodes,
                                        seed, iteration, crn, lo // n_episodes if kind == "batch" else 0):
                        (lo, hi) for lo, hi in pieces}
@@ -435,10 +468,10 @@ def _runner(backend):
 
 
 def _run_ray(backend, domain, kind, tables, total, n_episodes, seed, iteration, crn):
-    key = _sendable(domain)
+    sent, key = _sendable(domain)
     n_chunks = min(total, backend.chunks)
     bounds = np.linspace(0, total, n_chunks + 1).astype(int).tolist()
-    args = [(domain, key, kind, *_piece(kind, tables, lo, hi, n_episodes), n_episodes, seed,
+    args = [(sent, key, kind, *_piece(kind, tables, lo, hi, n_episodes), n_episodes, seed,
              iteration, crn, lo // n_episodes if kind == "batch" else 0)
             for lo, hi in zip(bounds[:-1], bounds[1:], strict=True) if hi > lo]
     parts = backend.run_tasks(run_chunk, args)
