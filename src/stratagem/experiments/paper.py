@@ -94,12 +94,15 @@ class ReproduceConfig:
     team_size: int = 3  # robots per team (3v3 as in the paper)
     horizon: int = 100  # primitive steps per episode
     seeds: int = 3  # G-DICE training seeds per learning curve (Figures 3-4), best one kept
+    # G-DICE for each stratagem. Common random numbers: every sample of an iteration
+    # meets the same episodes, so the elites are chosen on paired differences, not
+    # on which sample drew the easy games (one CTF episode's return has s.d. ~350).
     stratagem: GDiceConfig = field(default_factory=lambda: GDiceConfig(
-        n_nodes=4, iterations=60, n_samples=60, n_elites=6, alpha=0.2, n_episodes=60,
-        final_episodes=500))  # G-DICE for each stratagem
+        n_nodes=4, iterations=150, n_samples=100, n_elites=10, alpha=0.2, n_episodes=100,
+        final_episodes=500, crn=True))
     fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=160,
-        final_episodes=500))  # G-DICE for fusion (n_nodes is set by the stratagems)
+        final_episodes=500, crn=True))  # G-DICE for fusion (n_nodes is set by the stratagems)
     switch_prior: float = 0.1  # prior mass on inter-controller transitions
     n_training_weights: int = 32  # m: u(1..m) drawn from pi(u) for C(w-hat) (Theorem 1's
     # eps = 0 gap is below 1 from m = 23 on, so its check can fail)
@@ -118,9 +121,9 @@ class ReproduceConfig:
         return cls(
             seeds=2,
             stratagem=GDiceConfig(n_nodes=3, iterations=12, n_samples=30, n_elites=4, alpha=0.3,
-                                  n_episodes=30, final_episodes=200),
+                                  n_episodes=30, final_episodes=200, crn=True),
             fusion=GDiceConfig(iterations=10, n_samples=30, n_elites=4, alpha=0.3,
-                               n_episodes=40, final_episodes=200),
+                               n_episodes=40, final_episodes=200, crn=True),
             n_training_weights=4, n_unseen_weights=6, eval_episodes=1000,
         )
 
