@@ -10,6 +10,7 @@ from stratagem.domains import ctf
 from stratagem.domains.ctf import measure as M
 from stratagem.domains.ctf import sim
 from stratagem.engine import simulate, trace
+from stratagem.errors import ConfigError
 from stratagem.experiments import paper
 
 U = np.stack([
@@ -118,3 +119,28 @@ def test_paired_differences_use_the_episodes_in_pairs():
     st = paper.paired(common + 5.0 + rng.normal(0, 1, 5000), common)
     assert st["interval"][0] > 4.9 and st["interval"][1] < 5.1
     assert st["se"] < 0.05
+
+
+@pytest.mark.parametrize("bits", ["ab", "bd", "f"])
+def test_observed_bits_keep_exactly_those_bits_of_the_same_game(bits):
+    full = ctf.make_domain(None, "E2")
+    part = ctf.make_domain(None, "E2", observed_bits=bits[::-1])  # any order
+    mask = sum(1 << "abcdef".index(b) for b in bits)
+    assert part.info.observed_bits == bits and part.name.endswith(f"-sees-{bits}")
+    team = ctf.scripted_controller(full, "sweep")
+    dropped = 0
+    for e in range(8):
+        a, b = trace(full, team, seed=3, episode=e), trace(part, team, seed=3, episode=e)
+        np.testing.assert_array_equal(a.snapshots, b.snapshots)  # the game does not change
+        np.testing.assert_array_equal(b.obs[b.done], a.obs[a.done] & mask)
+        dropped += int(((a.obs[a.done] & ~mask) != 0).sum())
+    assert dropped > 0  # the inputs do show bits being removed
+    assert ctf.with_switching(part, None).info.observed_bits == bits
+
+
+def test_observed_bits_are_checked():
+    with pytest.raises(ConfigError, match="letters of 'abcdef'"):
+        ctf.make_domain(None, "E1", observed_bits="abz")
+    with pytest.raises(ConfigError, match="blind=True keeps no observation bit"):
+        ctf.make_domain(None, "E1", blind=True, observed_bits="a")
+    assert ctf.make_domain(None, "E1", observed_bits="").info.blind

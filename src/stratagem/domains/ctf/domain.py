@@ -106,7 +106,7 @@ def _lookouts(config: CTFConfig) -> np.ndarray:
 
 
 def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
-                 initial: np.ndarray, start: np.ndarray | None = None, blind: bool = False
+                 initial: np.ndarray, start: np.ndarray | None = None, obs_mask: int = 63
                  ) -> tuple[np.ndarray, np.ndarray]:
     """The params ``(pf, pi)`` of ``sim.py``: two flat arrays, blocks located by ``pi``."""
     cfg = config
@@ -150,7 +150,7 @@ def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
         sim.PI_N_INT: compiled.tac_int.shape[2], sim.PI_N_TEAM: compiled.team_tac.shape[0],
         sim.PI_RECONSIDER: cfg.reconsider_steps,
         sim.PI_CAND_MASK: int(sum(1 << i for i, w in enumerate(flags) if w > 0)),
-        sim.PI_BLIND: int(bool(blind)),
+        sim.PI_OBS_MASK: int(obs_mask),
     }
     for key, value in sizes.items():
         pi_head[key] = value
@@ -289,6 +289,7 @@ def make_domain(
     team_tactics: Mapping[str, Sequence[str]] | None = None,
     start_weights: Sequence[float] | np.ndarray | None = None,
     blind: bool = False,
+    observed_bits: str | None = None,
 ) -> Domain:
     """The capture-the-flag simulator against ``opponent``.
 
@@ -305,6 +306,11 @@ def make_domain(
         ``TEAM_TACTICS``); pass ``{**TACTICS, "X": my_tactic}`` to add your own.
     blind: every macro-observation of ours is 0 (the same game with the observations
         removed: a controller trained here ignores them; the fitness control of §7).
+    observed_bits: the letters of the observation bits our robots keep (``"ab"``:
+        territory and flag in sight; the others read 0), a control between blind (``""``,
+        the same as ``blind=True``) and the full observation (None, ``"abcdef"``): a
+        controller trained here depends on those bits only. ``benchmarks/
+        probe_ctf_observation.py`` uses it to measure what each bit is worth.
     """
     cfg = config if config is not None else CTFConfig()
     if not isinstance(cfg, CTFConfig):
@@ -330,12 +336,14 @@ def make_domain(
         raise ConfigError(f"horizon must be an integer in [1, {MAX_STEPS}], got {h!r}")
     h = int(h)
     start_dist = validate_start(start_weights, n_s)
-    params = build_params(cfg, compiled, u, init, start_dist, blind)
+    bits = _observed_bits(observed_bits, blind)
+    mask = sum(1 << OBS_BITS.index(b) for b in bits)
+    params = build_params(cfg, compiled, u, init, start_dist, mask)
     n_robots = cfg.n_blue + cfg.n_red
     actions = macro_action_names(cfg, 0)
     info = CTFInfo(
         config=cfg, opponent=opponent, switching=None if switching is None else u,
-        initial_tactic=init, start_weights=start_dist, blind=bool(blind),
+        initial_tactic=init, start_weights=start_dist, blind=not bits, observed_bits=bits,
         tactics=compiled.tactic_names,
         tactic_states=compiled.state_names, team_tactics=compiled.team_tactic_names,
         team_members=compiled.members, tactic_library=lib, robots=robot_names(cfg),
@@ -344,7 +352,7 @@ def make_domain(
         relative_action_names=macro_action_names(cfg), obs_bits=OBS_BITS,
         obs_bit_meanings=OBS_BIT_MEANINGS)
     name = (f"ctf-{cfg.n_blue}v{cfg.n_red}-{opponent}" + ("" if switching is None else "-switching")
-            + ("-blind" if blind else ""))
+            + ("-blind" if not bits else "" if bits == "".join(OBS_BITS) else f"-sees-{bits}"))
     return Domain(
         name=name,
         module=MODULE,
@@ -360,6 +368,19 @@ def make_domain(
     )
 
 
+def _observed_bits(observed_bits: str | None, blind: bool) -> str:
+    """The observation letters kept, in bit order; checks ``observed_bits``."""
+    every = "".join(OBS_BITS)
+    if observed_bits is None:
+        return "" if blind else every
+    if not isinstance(observed_bits, str) or set(observed_bits) - set(every):
+        raise ConfigError(f"observed_bits must be letters of {every!r}, got {observed_bits!r}")
+    if blind and observed_bits:
+        raise ConfigError(f"blind=True keeps no observation bit, but observed_bits = "
+                          f"{observed_bits!r}; give one of them")
+    return "".join(b for b in every if b in observed_bits)
+
+
 def with_switching(domain: Domain, switching: np.ndarray | None,
                    initial_tactic: int | Sequence[int] | None = None) -> Domain:
     """The same game against the same tactic library with other switching weights u."""
@@ -369,7 +390,7 @@ def with_switching(domain: Domain, switching: np.ndarray | None,
         info.initial_tactic if initial_tactic is None else initial_tactic,
         domain.horizon, tactics=info.tactic_library,
         team_tactics=dict(zip(info.team_tactics, info.team_members, strict=True)),
-        start_weights=info.start_weights, blind=info.blind,
+        start_weights=info.start_weights, observed_bits=info.observed_bits,
     )
 
 

@@ -22,6 +22,7 @@ class CTFInfo:
     initial_tactic: np.ndarray  # (opponents,) team tactic index each opponent starts in (-1 any)
     start_weights: np.ndarray  # (S,) start distribution of the team tactic E_s (part of u)
     blind: bool  # our robots' observations removed (the blind control of reproduce's fitness)
+    observed_bits: str  # the observation letters our robots keep ("abcdef": all; "": blind)
     tactics: tuple[str, ...]  # the individual tactics compiled, in table order
     tactic_states: tuple[tuple[str, ...], ...]  # per tactic: its state names
     team_tactics: tuple[str, ...]  # the S team tactics, in order

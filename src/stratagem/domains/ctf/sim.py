@@ -326,7 +326,7 @@ def step(params, state, actions, started, obs, done, rng):
                 if uniform(rng) < noise:
                     v ^= 1
                 o |= v << bit
-            obs[r] = 0 if pi[PI_BLIND] else o
+            obs[r] = o & pi[PI_OBS_MASK]
     for r in range(n_blue, n_robots):
         if ist[r, I_DONE]:
             ist[r, I_NEEDDEC] = 1

@@ -67,7 +67,7 @@ PI_RECONSIDER = 32  # an opponent reconsiders its team tactic at least every thi
 PO_FLAGCDF = 33  # pf block (K,): cumulative distribution of the flag's own point
 PO_SCDF = 34  # pf block (S,): cumulative start distribution of the team tactic (shared draw)
 PI_CAND_MASK = 35  # bit mask of the own points that may hold a flag (positive weight)
-PI_BLIND = 36  # 1: every macro-observation of ours is 0 (a control: observations removed)
+PI_OBS_MASK = 36  # bits of our macro-observations kept (63: all; 0: blind, the control)
 N_PI = 37
 
 # --- state = (ist, fst, g) -----------------------------------------------------------------

@@ -1,0 +1,85 @@
+"""What is each observation bit worth to a stratagem? (issue 9's blind-gap diagnosis)
+
+    .venv/bin/python benchmarks/probe_ctf_observation.py                  # C1 vs E1, reproduce's budget
+    .venv/bin/python benchmarks/probe_ctf_observation.py --bits "" ab abcd abcdef --seeds 0 1
+    .venv/bin/python benchmarks/probe_ctf_observation.py --opponent E2 --iterations 60
+
+For each set of observation bits (``make_domain(observed_bits=...)``: the robots see only
+those bits, the rest read 0; ``""`` is reproduce's blind twin, ``abcdef`` the normal
+stratagem) it trains a stratagem against one opponent with G-DICE at the budget of
+``ReproduceConfig().stratagem`` (one training seed per row, no polish), evaluates it on
+the same ``--episodes`` common-random-number episodes of the full game, and prints each
+one's mean and its paired difference with the first set (± one standard error).
+
+A controller that sees fewer bits is a controller of the full game whose next node does
+not depend on the others, so with a perfect optimiser every row is at least the first
+(blind) one's. Two things can then make the normal stratagem lose to the blind one: the
+bits are worth little in this game (rows with few bits reach the blind value), or G-DICE
+does not find what they are worth over 64 noisy observations (rows with few bits beat
+the full one). Not part of ``make bench``: it measures the domain, not speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_engine import machine  # noqa: E402
+
+from stratagem.domains.ctf import CTFConfig, make_domain  # noqa: E402
+from stratagem.engine import simulate  # noqa: E402
+from stratagem.experiments.paper import ReproduceConfig  # noqa: E402
+from stratagem.training import train  # noqa: E402
+
+EVAL_ITERATION = 7  # evaluation stream (distinct from G-DICE's, selection's and final's)
+
+
+def main(argv: list[str] | None = None) -> int:
+    base = ReproduceConfig()
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--bits", nargs="+", default=["", "ab", "abcd", "abcdef"],
+                   help="observation bit sets, the first is the reference (default: '' ab abcd "
+                        "abcdef)")
+    p.add_argument("--opponent", default="E1", help="team tactic to train against (default E1)")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0], help="G-DICE seeds (default 0)")
+    p.add_argument("--iterations", type=int, default=base.stratagem.iterations)
+    p.add_argument("--episodes", type=int, default=5000, help="evaluation episodes per row")
+    args = p.parse_args(argv)
+    print(f"machine: {machine()}")
+    ctf = CTFConfig(n_blue=base.team_size, n_red=base.team_size)
+    cfg = replace(base.stratagem, iterations=args.iterations)
+    print(f"{args.opponent}, G-DICE {cfg.n_nodes} nodes, {cfg.iterations} iterations x "
+          f"{cfg.n_samples} samples x {cfg.n_episodes} episodes, crn={cfg.crn}; "
+          f"{args.episodes} evaluation episodes\n")
+    print("| seed | bits seen | mean | minus the first row | training s |")
+    print("|---|---|---|---|---|")
+    for seed in args.seeds:
+        first = None
+        for bits in args.bits:
+            d = make_domain(ctf, args.opponent, horizon=base.horizon, observed_bits=bits)
+            t = time.perf_counter()
+            c = train(d, replace(cfg, seed=seed), polish=None).controller
+            seconds = time.perf_counter() - t
+            # played in the game with those bits only: the same as the tied controller in
+            # the full game (its next node ignores the other bits)
+            r = simulate(d, c, args.episodes, seed=10_000 + seed, iteration=EVAL_ITERATION,
+                         crn=True).returns[0]
+            if first is None:
+                first, diff = r, "-"
+            else:
+                dd = r - first
+                diff = f"{dd.mean():+.1f} ± {dd.std(ddof=1) / np.sqrt(dd.size):.1f}"
+            print(f"| {seed} | {bits or '(blind)'} | {r.mean():.1f} | {diff} | {seconds:.0f} |",
+                  flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
