@@ -154,6 +154,12 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         "C_s's start node at its next decision point (`stratagem.domains.ctf.measure`). "
         "All differences are paired over the same episodes (common random numbers); ± is "
         "one standard error.",
+        *([] if f.get("blind_gap", 1.0) > 0 else [
+            "",
+            "The blind twin is at least as good as the observing stratagem here. What each "
+            "observation bit is worth against E1 (a stratagem trained per bit set) is "
+            "measured by `benchmarks/probe_ctf_observation.py`; the last measurements and "
+            "the diagnosis are in `docs/ctf.md`, \"Is the game fit?\"."]),
         "",
         "### Every controller against E(u) and against the same opponents without switching",
         "",
