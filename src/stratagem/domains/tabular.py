@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from stratagem.engine.domain import Domain
-from stratagem.engine.rng import categorical_cdf
+from stratagem.engine.rng import categorical_cdf, uniform
 from stratagem.errors import ValidationError
 
 MODULE = "stratagem.domains.tabular"
@@ -150,8 +150,8 @@ class TabularModel:
         for k in range(self.n_agents - 2, -1, -1):
             mult[k] = mult[k + 1] * self.n_actions[k + 1]
         params = (
-            np.ascontiguousarray(np.cumsum(self.T, axis=2)),  # (S, JA, S)
-            np.ascontiguousarray(np.cumsum(self.O, axis=2)),  # (JA, S, JO)
+            _draw_table(self.T, "T", self.source or self.name),  # (S, JA, S)
+            _draw_table(self.O, "O", self.source or self.name),  # (JA, S, JO)
             np.ascontiguousarray(self.R, dtype=np.float64),  # (S, JA)
             np.ascontiguousarray(np.cumsum(self.b0)),  # (S,)
             self.split_joint_obs(),  # (JO, agents)
@@ -172,6 +172,48 @@ class TabularModel:
             reward_range=(r_lo * steps, r_hi * steps),
             info={"model": self},
         )
+
+
+def _draw_table(p: np.ndarray, what: str, where: str) -> np.ndarray:
+    """Cumulative rows of ``p`` for ``_count_draw``: every entry but the last is the
+    running maximum of the cumulative sums; the last is the row's sum.
+
+    For rows of non-negative entries that is the plain cumulative sum (adding a
+    non-negative float never decreases a sum). A model loaded without validation may
+    hold small negative entries; the running maximum keeps its draws equal to
+    ``categorical_cdf`` on the plain cumulative sums (the first ``j`` with ``u <
+    cdf[j]`` is the first with ``u < max(cdf[:j + 1])``). Non-finite sums have no
+    meaningful draw and are refused.
+    """
+    cdf = np.cumsum(np.asarray(p, dtype=np.float64), axis=-1)
+    if not np.all(np.isfinite(cdf)):
+        raise ValidationError(f"{where}: {what} holds NaN or infinite entries (or sums): it "
+                              f"cannot be simulated")
+    if cdf.shape[-1] > 1:
+        cdf[..., :-1] = np.maximum.accumulate(cdf[..., :-1], axis=-1)
+    return np.ascontiguousarray(cdf)
+
+
+@njit(cache=True, inline="always")
+def _count_draw(rng, cdf):
+    """``categorical_cdf(rng, cdf)`` without data-dependent branches (a ``_draw_table`` row).
+
+    The index drawn is the number of ``j < n - 1`` with ``u >= cdf[j]``, which for
+    finite entries non-decreasing up to ``n - 1`` is the linear search's first ``j``
+    with ``u < cdf[j]``: the same index from the same uniform. The search mispredicts
+    a branch on most random draws (Dec-Tiger's observations, its state after an
+    open); the count does not, and so lets ``kernel_template.evaluate`` overlap its
+    two episodes (1 thread, CPU time, 100 random 3-node controllers x 1000 episodes x
+    100 steps, two episodes per loop: Dec-Tiger 35 -> 75 M steps/s, recycling 55 ->
+    73 M with the count instead of the search). ``u >= c`` counts faster than ``not
+    u < c`` or ``j -= u < c`` there (75 against 68 M).
+    """
+    n = cdf.shape[0]
+    u = uniform(rng) * cdf[n - 1]
+    j = 0
+    for k in range(n - 1):
+        j += np.int64(u >= cdf[k])
+    return j
 
 
 # --- simulator functions (the Domain interface of stratagem.engine.domain) -------------
@@ -199,8 +241,8 @@ def step(params, state, actions, started, obs, done, rng):
     ja = np.uintp(ja)  # unsigned indices: numba adds no negative-index wrap-around
     s = np.uintp(state[0])
     reward = rewards[s, ja]
-    s_next = np.uintp(categorical_cdf(rng, t_cdf[s, ja]))
-    jo = np.uintp(categorical_cdf(rng, o_cdf[ja, s_next]))
+    s_next = np.uintp(_count_draw(rng, t_cdf[s, ja]))
+    jo = np.uintp(_count_draw(rng, o_cdf[ja, s_next]))
     for k in range(actions.shape[0]):
         obs[k] = split[jo, k]
         done[k] = True

@@ -14,7 +14,8 @@ Every episode's randomness comes from ``stream_key(seed, iteration, i, e)``
 writes its own output slot, so the results are the same for any thread count.
 
 The loop is written out three times (a batch of deterministic controllers, one
-stochastic controller, one recorded episode) on purpose: folding them into one
+stochastic controller, one recorded episode; the first runs two episodes side by
+side, ``evaluate``) on purpose: folding them into one
 loop that takes the policy as a function argument makes numba refuse to cache
 the kernels ("uses dynamic globals", probed with numba 0.68), and a loop with
 flags for each case puts branches in the hot path. Change all three together.
@@ -31,6 +32,16 @@ cast in ``domains.tabular.step``); the same numbers for the same seed.
 hot loop (measured on Dec-Tiger: 13 -> 22 M steps/s on one thread); a domain's
 ``step`` compiled with ``inline="always"`` gains again (22 -> 25 M, 43 -> 58 M on
 two threads), because numba then optimises it together with the loop.
+
+``evaluate`` steps two episodes in turn in one loop (issue 14): one episode's step
+is a chain of dependent loads (node, action, state, draw, observation, next node)
+that leaves the core idle; a second, independent chain fills it. With the tabular
+domain's branch-free draws (``domains.tabular._count_draw``, without which a
+mispredicted branch every draw stalls both chains), measured with 1 thread, CPU
+time, 100 random 3-node controllers x 1000 episodes x 100 steps: Dec-Tiger 35 ->
+73 M steps/s, recycling 57 -> 71 M, broadcast channel 62 -> 71 M; capture the flag
+unchanged (2.7 M); the same numbers for the same seed. More lanes gained nothing
+(3, 4, 8 lanes: 65-69 M on Dec-Tiger).
 """
 
 import numpy as np
@@ -38,6 +49,25 @@ from DOMAIN_MODULE import make_state, reset, snapshot, step  # noqa: F401  (repl
 from numba import njit, prange
 
 from stratagem.engine.rng import categorical_cdf, stream_key
+
+
+@njit(cache=True, inline="always")
+def _advance(params, action, nxt, ui, rng, state, node, act, started, obs, done):
+    """One primitive step of an episode of sample ``ui``; returns (reward, terminal).
+
+    Agents whose macro-action ended move to their next node and start its action.
+    """
+    reward, terminal = step(params, state, act, started, obs, done, rng)
+    if not terminal:
+        for k in range(act.shape[0]):
+            if done[k]:
+                nk = nxt[ui, k, np.uintp(node[k]), np.uintp(obs[k])]
+                node[k] = nk
+                act[k] = action[ui, k, np.uintp(nk)]
+                started[k] = True
+            else:
+                started[k] = False
+    return reward, terminal
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
@@ -51,48 +81,81 @@ def evaluate(params, action, nxt, start, n_episodes, horizon, discount, seed, it
     offset: stream index of sample 0 (a chunk of a larger batch keeps its global indices)
     returns (N * n_episodes,) float64 discounted returns, (N * n_episodes,) int64 steps,
     sample-major (episode e of sample i at i * n_episodes + e).
+
+    Each loop iteration runs two episodes (j = 2g and 2g + 1, of any samples) step by
+    step in turn: an episode is one long chain of dependent loads, and two independent
+    chains let the processor overlap them. Each episode's numbers are those of the
+    episode run alone: the same stream, the same operations in the same order. The
+    lanes' arrays are made here, not returned by a helper: a helper returning the seven
+    arrays as a tuple cost a tenth of the speed (67 against 73 M steps/s on Dec-Tiger).
     """
     n_samples = action.shape[0]
     n_agents = action.shape[1]
     total = n_samples * n_episodes
     returns = np.empty(total, dtype=np.float64)
     lengths = np.empty(total, dtype=np.int64)
-    for j in prange(total):
-        i = j // n_episodes
-        e = j - i * n_episodes
-        ui = np.uintp(i)  # unsigned indices: no negative-index wrap-around in the step loop
-        rng = np.empty(1, dtype=np.uint64)
-        rng[0] = stream_key(seed, iteration, 0 if crn else offset + i, e)
-        state = make_state(params)
-        reset(params, state, rng)
-        node = np.empty(n_agents, dtype=np.int64)
-        act = np.empty(n_agents, dtype=np.int64)
-        started = np.ones(n_agents, dtype=np.bool_)
-        obs = np.zeros(n_agents, dtype=np.int64)
-        done = np.zeros(n_agents, dtype=np.bool_)
+    for g in prange((total + 1) // 2):
+        ja = 2 * g
+        jb = ja + 1
+        has_b = jb < total  # an odd total leaves the last iteration one episode
+        ia = ja // n_episodes
+        ib = jb // n_episodes if has_b else ia
+        key_a = stream_key(seed, iteration, 0 if crn else offset + ia, ja - ia * n_episodes)
+        key_b = stream_key(seed, iteration, 0 if crn else offset + ib, jb - ib * n_episodes)
+        ua = np.uintp(ia)  # unsigned indices: no negative-index wrap-around in the step loop
+        ub = np.uintp(ib)
+        rng_a = np.empty(1, dtype=np.uint64)
+        rng_b = np.empty(1, dtype=np.uint64)
+        rng_a[0] = key_a
+        rng_b[0] = key_b
+        state_a = make_state(params)
+        state_b = make_state(params)
+        reset(params, state_a, rng_a)
+        if has_b:
+            reset(params, state_b, rng_b)
+        node_a = np.empty(n_agents, dtype=np.int64)
+        node_b = np.empty(n_agents, dtype=np.int64)
+        act_a = np.empty(n_agents, dtype=np.int64)
+        act_b = np.empty(n_agents, dtype=np.int64)
+        started_a = np.ones(n_agents, dtype=np.bool_)
+        started_b = np.ones(n_agents, dtype=np.bool_)
+        obs_a = np.zeros(n_agents, dtype=np.int64)
+        obs_b = np.zeros(n_agents, dtype=np.int64)
+        done_a = np.zeros(n_agents, dtype=np.bool_)
+        done_b = np.zeros(n_agents, dtype=np.bool_)
         for k in range(n_agents):
-            node[k] = start[i, k]
-            act[k] = action[i, k, node[k]]
-        total_reward = 0.0
-        weight = 1.0
-        t = 0
-        while t < horizon:
-            reward, terminal = step(params, state, act, started, obs, done, rng)
-            total_reward += weight * reward
-            weight *= discount
-            t += 1
-            if terminal:
-                break
-            for k in range(n_agents):
-                if done[k]:
-                    nk = nxt[ui, k, np.uintp(node[k]), np.uintp(obs[k])]
-                    node[k] = nk
-                    act[k] = action[ui, k, np.uintp(nk)]
-                    started[k] = True
-                else:
-                    started[k] = False
-        returns[j] = total_reward
-        lengths[j] = t
+            node_a[k] = start[ia, k]
+            act_a[k] = action[ia, k, node_a[k]]
+            node_b[k] = start[ib, k]
+            act_b[k] = action[ib, k, node_b[k]]
+        total_a = 0.0
+        total_b = 0.0
+        weight_a = 1.0
+        weight_b = 1.0
+        t_a = 0
+        t_b = 0
+        live_a = horizon > 0
+        live_b = has_b and horizon > 0
+        while live_a or live_b:
+            if live_a:
+                reward, terminal = _advance(params, action, nxt, ua, rng_a, state_a, node_a,
+                                            act_a, started_a, obs_a, done_a)
+                total_a += weight_a * reward
+                weight_a *= discount
+                t_a += 1
+                live_a = not terminal and t_a < horizon
+            if live_b:
+                reward, terminal = _advance(params, action, nxt, ub, rng_b, state_b, node_b,
+                                            act_b, started_b, obs_b, done_b)
+                total_b += weight_b * reward
+                weight_b *= discount
+                t_b += 1
+                live_b = not terminal and t_b < horizon
+        returns[ja] = total_a
+        lengths[ja] = t_a
+        if has_b:
+            returns[jb] = total_b
+            lengths[jb] = t_b
     return returns, lengths
 
 
