@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -44,6 +45,7 @@ MAX_JOINT_NEXT = 2**24  # (joint node, joint observation) entries of one sample'
 DENSE_MAX = 1024  # largest (state, joint node) chain the batched scorer solves by dense LU
 VI_TOL = 1e-12  # relative error bound at which infinite-horizon value iteration stops
 VI_MAX_SWEEPS = 10_000_000  # value-iteration sweeps beyond which the batched scorer gives up
+_CHUNKS_PER_THREAD = 4  # sample chunks per numba thread of the batched scorer (balance)
 DEDUP_MIN = 8  # batches of at least this many samples are valued once per distinct controller
 
 
@@ -153,6 +155,8 @@ class _Tables:
         for k in range(n - 2, -1, -1):
             mult[k] = mult[k + 1] * model.n_actions[k + 1]
         self.mult = mult  # (n,) joint action = sum_k action_k * mult[k]
+        self.n_actions = np.asarray(model.n_actions, dtype=np.int64)  # (n,)
+        self.sizes_checked: set = set()  # (n_nodes, horizon) that passed check_exact_size
 
 
 def exact_values(
@@ -184,25 +188,22 @@ def exact_values(
     if nxt.shape[3] < max(model.n_obs):
         raise ValidationError(f"controllers handle {nxt.shape[3]} observations, {model.name} "
                               f"has up to {max(model.n_obs)}")
-    if action.size and (action.min() < 0 or np.any(action >= np.asarray(model.n_actions)[None, :, None])):
-        raise ValidationError(f"controller actions outside the agents' ranges {model.n_actions}")
-    if nxt.size and (nxt.min() < 0 or nxt.max() >= n_nodes or start.min() < 0
-                     or start.max() >= n_nodes):
-        raise ValidationError(f"controller node indices outside [0, {n_nodes})")
-    check_exact_size(model, n_nodes, horizon)
     t = tables or _Tables(model)
-    if len(action) >= DEDUP_MIN:
-        # G-DICE draws the same controller many times once its distribution narrows:
-        # value each distinct one once (the kernel's numbers per controller are the same)
-        n = len(action)
-        rows = np.ascontiguousarray(np.concatenate(
-            [action.reshape(n, -1), nxt.reshape(n, -1), start], axis=1))
-        keys = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
-        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-        if first.size < n:
-            action, nxt, start = action[first], nxt[first], start[first]
-        else:
-            inverse = None
+    if (n_nodes, horizon) not in t.sizes_checked:
+        check_exact_size(model, n_nodes, horizon)
+        t.sizes_checked.add((n_nodes, horizon))
+    # range checks and grouping of repeated controllers in one compiled pass (numpy's
+    # reductions and np.unique cost more than the values of a small batch): G-DICE draws
+    # the same controller many times once its distribution narrows, and each distinct
+    # one is valued once (the kernel's numbers per controller are the same)
+    bad, first, inverse, n_first = _check_and_group(action, nxt, start, t.n_actions,
+                                                    len(action) >= DEDUP_MIN)
+    if bad == 1:
+        raise ValidationError(f"controller actions outside the agents' ranges {model.n_actions}")
+    if bad == 2:
+        raise ValidationError(f"controller node indices outside [0, {n_nodes})")
+    if n_first < len(action):
+        action, nxt, start = action[first], nxt[first], start[first]
     else:
         inverse = None
     if horizon is None:
@@ -213,12 +214,12 @@ def exact_values(
         sweeps = int(horizon)
     values, converged = _batch_values(t.T, t.Ot, t.Ot_nz, t.R, t.b0, t.split, t.mult, action,
                                       nxt, start, gamma, sweeps, horizon is None, dense_max,
-                                      VI_TOL)
+                                      VI_TOL, _CHUNKS_PER_THREAD * numba.get_num_threads())
     if not converged.all():  # pragma: no cover - needs a discount within ~1e-6 of 1
         raise ValidationError(
             f"the infinite-horizon value iteration did not converge in {VI_MAX_SWEEPS} sweeps "
             f"(discount {gamma}); give a horizon instead")
-    return values if inverse is None else values[inverse.ravel()]
+    return values if inverse is None else values[inverse]
 
 
 def _dense_limit(model: TabularModel, n_nodes: int, gamma: float) -> int:
@@ -246,33 +247,115 @@ def exact_scorer(model: TabularModel, discount: float | None = None, horizon: in
 
 
 @njit(cache=True)
-def _reachable_chain(Ot_nz, split, mult, action, nxt, start, i):
+def _check_and_group(action, nxt, start, n_actions, group):
+    """Range checks of a batch's tables, and (if ``group``) its distinct controllers.
+
+    Returns (bad, first, inverse, n_first): bad is 0, 1 (an action outside its agent's
+    range) or 2 (a node index outside [0, nodes)); first[:n_first] are the samples that
+    begin a group of equal controllers and inverse[i] the group of sample i (with
+    ``group`` false, n_first = N and first, inverse are empty). Equal controllers are
+    found by hashing their tables into an open-addressing table.
+    """
+    n = action.shape[0]
+    q = action.shape[2]
+    a2 = action.reshape(n, -1)
+    x2 = nxt.reshape(n, -1)
+    bad_action = False
+    bad_node = False
+    for i in range(n):
+        for k in range(action.shape[1]):
+            for j in range(q):
+                v = action[i, k, j]
+                if v < 0 or v >= n_actions[k]:
+                    bad_action = True
+        for j in range(x2.shape[1]):
+            if x2[i, j] < 0 or x2[i, j] >= q:
+                bad_node = True
+        for k in range(start.shape[1]):
+            if start[i, k] < 0 or start[i, k] >= q:
+                bad_node = True
+    empty = np.empty(0, dtype=np.int64)
+    if bad_action:
+        return 1, empty, empty, n
+    if bad_node:
+        return 2, empty, empty, n
+    if not group:
+        return 0, empty, empty, n
+    size = 1
+    while size < 2 * n:
+        size *= 2
+    slots = np.full(size, -1, dtype=np.int64)
+    first = np.empty(n, dtype=np.int64)
+    inverse = np.empty(n, dtype=np.int64)
+    n_first = 0
+    mask = np.uint64(size - 1)
+    for i in range(n):
+        h = np.uint64(1469598103934665603)
+        for j in range(a2.shape[1]):
+            h = (h ^ np.uint64(a2[i, j])) * np.uint64(1099511628211)
+        for j in range(x2.shape[1]):
+            h = (h ^ np.uint64(x2[i, j])) * np.uint64(1099511628211)
+        for k in range(start.shape[1]):
+            h = (h ^ np.uint64(start[i, k])) * np.uint64(1099511628211)
+        slot = np.intp((h ^ (h >> np.uint64(29))) & mask)
+        while True:
+            g = slots[slot]
+            if g < 0:
+                slots[slot] = n_first
+                first[n_first] = i
+                inverse[i] = n_first
+                n_first += 1
+                break
+            r = first[g]
+            same = True
+            for j in range(a2.shape[1]):
+                if a2[i, j] != a2[r, j]:
+                    same = False
+                    break
+            if same:
+                for j in range(x2.shape[1]):
+                    if x2[i, j] != x2[r, j]:
+                        same = False
+                        break
+            if same:
+                for k in range(start.shape[1]):
+                    if start[i, k] != start[r, k]:
+                        same = False
+                        break
+            if same:
+                inverse[i] = g
+                break
+            slot = (slot + 1) & (size - 1)
+    return 0, first[:n_first], inverse, n_first
+
+
+@njit(cache=True)
+def _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs, dest, node):
     """The joint nodes of sample i reachable from its start node, found breadth first.
 
-    Returns ja (m,) the joint action of each reached node (the start node first), and
+    Fills ja[:m], the joint action of each reached node (the start node first), and
     the chain's edges in CSR form: edges of node r are ptr[r]..ptr[r+1]-1, each a joint
     observation ``obs[e]`` (one that can occur under ja[r]) and the reached index
     ``dest[e]`` of the next joint node. Unreached joint nodes never affect the value.
+
+    The buffers are the caller's, reused from sample to sample (allocating them per
+    sample cost a third of a Dec-Tiger value); ``index`` (qj,) must hold -1 everywhere
+    and is left so. Returns (m, n_edges, order, ja, ptr, obs, dest): a buffer too small
+    comes back replaced by a larger one.
     """
     n_agents = action.shape[1]
     n_nodes = action.shape[2]
     qj = n_nodes**n_agents
     jo_count = split.shape[0]
-    index = np.full(qj, -1, dtype=np.int64)
-    order = np.empty(min(qj, 1 << 20), dtype=np.int64)
-    node = np.zeros(n_agents, dtype=np.int64)
     q0 = 0
     for k in range(n_agents):
         q0 = q0 * n_nodes + start[i, k]
     index[q0] = 0
     order[0] = q0
     m = 1
-    ja = np.empty(order.shape[0], dtype=np.int64)
-    ptr = np.zeros(order.shape[0] + 1, dtype=np.int64)
-    obs = np.empty(16, dtype=np.int64)
-    dest = np.empty(16, dtype=np.int64)
     n_edges = 0
     head = 0
+    ptr[0] = 0
     while head < m:
         q = order[head]
         rest = q
@@ -292,7 +375,7 @@ def _reachable_chain(Ot_nz, split, mult, action, nxt, start, i):
             if index[q2] < 0:
                 if m == order.shape[0]:  # grow the queue (only past 2**20 joint nodes)
                     bigger = np.empty(min(qj, 2 * m), dtype=np.int64)
-                    bigger[:m] = order
+                    bigger[:m] = order[:m]
                     order = bigger
                     ja2 = np.empty(bigger.shape[0], dtype=np.int64)
                     ja2[:m] = ja[:m]
@@ -306,8 +389,8 @@ def _reachable_chain(Ot_nz, split, mult, action, nxt, start, i):
             if n_edges == obs.shape[0]:
                 obs2 = np.empty(2 * n_edges, dtype=np.int64)
                 dest2 = np.empty(2 * n_edges, dtype=np.int64)
-                obs2[:n_edges] = obs
-                dest2[:n_edges] = dest
+                obs2[:n_edges] = obs[:n_edges]
+                dest2[:n_edges] = dest[:n_edges]
                 obs = obs2
                 dest = dest2
             obs[n_edges] = o
@@ -315,34 +398,107 @@ def _reachable_chain(Ot_nz, split, mult, action, nxt, start, i):
             n_edges += 1
         head += 1
         ptr[head] = n_edges
-    return ja[:m], ptr[:m + 1], obs[:n_edges], dest[:n_edges]
+    for r in range(m):  # leave index as it came: -1 everywhere
+        index[order[r]] = -1
+    return m, n_edges, order, ja, ptr, obs, dest
 
 
-@njit(cache=True, inline="always")
-def _sweep(T, Ot, R, ja, ptr, obs, dest, v, src, u, gamma):
-    """v[1 - src] = R + gamma P v[src] over the reached chain (v: (2, m, S); u: (S,) scratch).
-
-    One buffer and a parity, not two arrays swapped: swapping array variables costs
-    numba reference-count updates every sweep. Sums run in registers (accumulating
-    in u[s2] made the sweep wait on store-to-load forwarding) and indices are
-    unsigned (no negative-index wrap-around code).
-    """
+@njit(cache=True)
+def _flat_chain(T, Ot, R, ja, ptr, obs, dest, m, n_edges, wo, dof, tr, rr):
+    """The reached chain's numbers laid out for ``_sweep_flat``, in the given buffers
+    (replaced by larger ones where too small): per edge e its observation weights
+    ``wo[e S + s'] = Ot[a, obs[e], s']`` and the offset ``dof[e] = dest[e] S`` of its
+    next node's values; per node r ``tr[(r S + s) S + s'] = T[s, a, s']`` and ``rr[r S +
+    s] = R[s, a]``. The same numbers as the tables, only contiguous per node."""
     s_count = T.shape[0]
-    dst = 1 - src
-    for r in range(ja.shape[0]):
-        a = np.uintp(ja[r])
-        lo = ptr[r]
-        hi = ptr[r + 1]
-        for s2 in range(s_count):
-            acc = 0.0
-            for e in range(lo, hi):
-                acc += Ot[a, np.uintp(obs[e]), s2] * v[src, np.uintp(dest[e]), s2]
-            u[s2] = acc
-        for s in range(s_count):
-            acc = 0.0
+    if wo.shape[0] < n_edges * s_count:
+        wo = np.empty(2 * n_edges * s_count)
+        dof = np.empty(2 * n_edges, dtype=np.uintp)
+    if rr.shape[0] < m * s_count:
+        tr = np.empty(2 * m * s_count * s_count)
+        rr = np.empty(2 * m * s_count)
+    for r in range(m):
+        a = ja[r]
+        for e in range(ptr[r], ptr[r + 1]):
+            dof[e] = dest[e] * s_count
             for s2 in range(s_count):
-                acc += T[s, a, s2] * u[s2]
-            v[dst, r, s] = R[s, a] + gamma * acc
+                wo[e * s_count + s2] = Ot[a, obs[e], s2]
+        for s in range(s_count):
+            rr[r * s_count + s] = R[s, a]
+            for s2 in range(s_count):
+                tr[(r * s_count + s) * s_count + s2] = T[s, a, s2]
+    return wo, dof, tr, rr
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _sweep_flat(s_count, m, ptr, wo, dof, tr, rr, v, src, dst, u, gamma):
+    """v[dst:] = R + gamma P v[src:] over the reached chain of m nodes (flat, ``_flat_chain``).
+
+    Per pair (r, s): ``u[s'] = sum_e wo[e, s'] v[dest[e], s']`` over r's edges in
+    order, then ``R[s, a] + gamma sum_s' T[s, a, s'] u[s']``, each sum from 0.0 (the
+    order of operations fixes the numbers to the bit: keep it). Two and four states
+    are written out with the sums in registers; other counts loop.
+    """
+    src = np.uintp(src)
+    dst = np.uintp(dst)
+    if s_count == 2:
+        for r in range(m):
+            u0 = 0.0
+            u1 = 0.0
+            for e in range(ptr[r], ptr[r + 1]):
+                d = src + dof[e]
+                w = np.uintp(2 * e)
+                u0 += wo[w] * v[d]
+                u1 += wo[w + 1] * v[d + 1]
+            rb = np.uintp(2 * r)
+            tb = np.uintp(4 * r)
+            acc = 0.0
+            acc += tr[tb] * u0
+            acc += tr[tb + 1] * u1
+            v[dst + rb] = rr[rb] + gamma * acc
+            acc = 0.0
+            acc += tr[tb + 2] * u0
+            acc += tr[tb + 3] * u1
+            v[dst + rb + 1] = rr[rb + 1] + gamma * acc
+    elif s_count == 4:
+        for r in range(m):
+            u0 = 0.0
+            u1 = 0.0
+            u2 = 0.0
+            u3 = 0.0
+            for e in range(ptr[r], ptr[r + 1]):
+                d = src + dof[e]
+                w = np.uintp(4 * e)
+                u0 += wo[w] * v[d]
+                u1 += wo[w + 1] * v[d + 1]
+                u2 += wo[w + 2] * v[d + 2]
+                u3 += wo[w + 3] * v[d + 3]
+            rb = np.uintp(4 * r)
+            for s in range(4):
+                tb = np.uintp(16 * r + 4 * s)
+                acc = 0.0
+                acc += tr[tb] * u0
+                acc += tr[tb + 1] * u1
+                acc += tr[tb + 2] * u2
+                acc += tr[tb + 3] * u3
+                v[dst + rb + s] = rr[rb + s] + gamma * acc
+    else:
+        sc = np.uintp(s_count)
+        for r in range(m):
+            lo = ptr[r]
+            hi = ptr[r + 1]
+            for s2 in range(sc):
+                acc = 0.0
+                for e in range(lo, hi):
+                    acc += wo[np.uintp(e) * sc + s2] * v[src + dof[e] + s2]
+                u[s2] = acc
+            rb = np.uintp(r) * sc
+            for s in range(sc):
+                acc = 0.0
+                tb = (rb + s) * sc
+                for s2 in range(sc):
+                    acc += tr[tb + s2] * u[s2]
+                v[dst + rb + s] = rr[rb + s] + gamma * acc
 
 
 @njit(cache=True)
@@ -400,45 +556,75 @@ def _dense_solve(T, Ot, R, ja, ptr, obs, dest, gamma):
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def _batch_values(T, Ot, Ot_nz, R, b0, split, mult, action, nxt, start, gamma, sweeps, infinite,
-                  dense_max, tol):
+                  dense_max, tol, n_chunks):
     """Exact value of each sample: ``sweeps`` steps of the horizon, or the infinite-horizon fixed
     point (dense LU up to ``dense_max`` pairs, else value iteration until
-    gamma/(1-gamma) |dV| <= tol max(1, |V|), at most ``sweeps`` sweeps)."""
+    gamma/(1-gamma) |dV| <= tol max(1, |V|), at most ``sweeps`` sweeps).
+
+    The samples run in ``n_chunks`` chunks (``_CHUNKS_PER_THREAD`` per thread), each
+    with its own buffers reused from sample to sample; every value is computed alone,
+    so the numbers do not depend on the chunking or the thread count. (The chunk count
+    is an argument: ``numba.get_num_threads()`` in here stops numba caching the kernel.)"""
     n_samples = action.shape[0]
     s_count = T.shape[0]
+    n_agents = action.shape[1]
+    qj = action.shape[2]**n_agents
     values = np.empty(n_samples)
     converged = np.ones(n_samples, dtype=np.bool_)
-    for i in prange(n_samples):
-        ja, ptr, obs, dest = _reachable_chain(Ot_nz, split, mult, action, nxt, start, i)
-        m = ja.shape[0]
-        if infinite and m * s_count <= dense_max:
-            v = _dense_solve(T, Ot, R, ja, ptr, obs, dest, gamma)
-        else:
-            buf = np.zeros((2, m, s_count))
-            u = np.empty(s_count)
-            bound = gamma / (1.0 - gamma) if infinite else 0.0
+    n_chunks = max(1, min(n_samples, n_chunks))
+    bound = gamma / (1.0 - gamma) if infinite else 0.0
+    for c in prange(n_chunks):
+        cap = min(qj, 1 << 20)
+        index = np.full(qj, -1, dtype=np.int64)
+        order = np.empty(cap, dtype=np.int64)
+        ja = np.empty(cap, dtype=np.int64)
+        ptr = np.zeros(cap + 1, dtype=np.int64)
+        obs = np.empty(64, dtype=np.int64)
+        dest = np.empty(64, dtype=np.int64)
+        node = np.zeros(n_agents, dtype=np.int64)
+        wo = np.empty(0)
+        dof = np.empty(0, dtype=np.uintp)
+        tr = np.empty(0)
+        rr = np.empty(0)
+        v = np.empty(0)
+        u = np.empty(s_count)
+        for i in range(c * n_samples // n_chunks, (c + 1) * n_samples // n_chunks):
+            m, n_edges, order, ja, ptr, obs, dest = _reach(
+                Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs, dest, node)
+            if infinite and m * s_count <= dense_max:
+                dense = _dense_solve(T, Ot, R, ja[:m], ptr[:m + 1], obs[:n_edges],
+                                     dest[:n_edges], gamma)
+                acc = 0.0
+                for s in range(s_count):
+                    acc += b0[s] * dense[0, s]
+                values[i] = acc
+                continue
+            wo, dof, tr, rr = _flat_chain(T, Ot, R, ja, ptr, obs, dest, m, n_edges, wo, dof,
+                                          tr, rr)
+            n = m * s_count
+            if v.shape[0] < 2 * n:
+                v = np.empty(4 * n)
+            v[:2 * n] = 0.0
             ok = not infinite
             src = 0
             for _ in range(sweeps):
-                _sweep(T, Ot, R, ja, ptr, obs, dest, buf, src, u, gamma)
-                src = 1 - src
+                _sweep_flat(s_count, m, ptr, wo, dof, tr, rr, v, src, n - src, u, gamma)
+                src = n - src
                 if infinite:
                     delta = 0.0
                     size = 1.0
-                    for r in range(m):
-                        for s in range(s_count):
-                            d = abs(buf[src, r, s] - buf[1 - src, r, s])
-                            if d > delta:
-                                delta = d
-                            if abs(buf[src, r, s]) > size:
-                                size = abs(buf[src, r, s])
+                    for j in range(n):
+                        d = abs(v[src + j] - v[n - src + j])
+                        if d > delta:
+                            delta = d
+                        if abs(v[src + j]) > size:
+                            size = abs(v[src + j])
                     if bound * delta <= tol * size:
                         ok = True
                         break
             converged[i] = ok
-            v = buf[src]
-        acc = 0.0
-        for s in range(s_count):
-            acc += b0[s] * v[0, s]
-        values[i] = acc
+            acc = 0.0
+            for s in range(s_count):
+                acc += b0[s] * v[src + s]
+            values[i] = acc
     return values, converged
