@@ -187,19 +187,28 @@ class ControllerDistribution(_AgentsNodes):
     def entropy(self) -> float:
         """Mean entropy (nats) of the rows of p_action and p_next."""
         def ent(p):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                h = -np.where(p > 0, p * np.log(p), 0.0).sum(-1)
+            # the numbers of -where(p > 0, p log p, 0) with zeros not sent to the log
+            # (which needed np.errstate, the dearest part of a G-DICE update)
+            pos = p > 0
+            h = -np.where(pos, p * np.log(np.where(pos, p, 1.0)), 0.0).sum(-1)
             return float(h.mean())
 
         return 0.5 * (ent(self.p_action) + ent(self.p_next))
 
 
 def _draw(p: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """n draws from every row of p: returns (n, *p.shape[:-1]) int64."""
-    cdf = np.cumsum(p, axis=-1)
-    u = rng.random((n, *p.shape[:-1], 1)) * cdf[..., -1:]
-    idx = (cdf[None] <= u).sum(axis=-1)
-    return np.minimum(idx, p.shape[-1] - 1).astype(np.int64)
+    """n draws from every row of p: returns (n, *p.shape[:-1]) int64.
+
+    The numbers of ``cdf = cumsum(p)``, ``u = rng.random((n, *rows, 1)) * cdf[..., -1:]``,
+    ``min((cdf <= u).sum(-1), C - 1)``: the same uniforms, the lookup compiled
+    (``tables.draw_rows``).
+    """
+    from stratagem.tables import draw_rows
+
+    rows = p.shape[:-1]
+    u = rng.random((n, *rows, 1))
+    flat = np.ascontiguousarray(p, dtype=np.float64).reshape(-1, p.shape[-1])
+    return draw_rows(flat, u.reshape(n, -1)).reshape((n, *rows))
 
 
 def frequencies(tables: np.ndarray, size: int) -> np.ndarray:

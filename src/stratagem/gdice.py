@@ -45,7 +45,8 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from stratagem.controller import ControllerDistribution, SampleBatch, frequencies
-from stratagem.errors import ConfigError
+from stratagem.errors import ConfigError, ValidationError
+from stratagem.tables import divide_rows, mix_elites
 
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
 MAX_TABLE_ENTRIES = 2**27  # largest distribution table init allocates (agents x nodes x ...)
@@ -200,7 +201,8 @@ def tell(
         new.best_value = float(values[best_i])
         new.last_improvement = new.iteration
     entropy = dist.entropy()
-    share = relative_entropy(dist)
+    top_entropy = _uniform_entropy(dist)
+    share = 0.0 if top_entropy <= 0 else float(entropy / top_entropy)  # relative_entropy
     restarted = False
     if (config.restart and share < config.collapse_entropy
             and new.iteration - new.last_improvement >= config.stall_iterations):
@@ -231,8 +233,24 @@ def _uniform_like(dist: ControllerDistribution) -> ControllerDistribution:
 
 def relative_entropy(dist: ControllerDistribution) -> float:
     """``dist.entropy()`` as a share of the uniform distribution's over the same masks (0..1)."""
-    top = _uniform_like(dist).entropy()
+    top = _uniform_entropy(dist)
     return 0.0 if top <= 0 else float(dist.entropy() / top)
+
+
+_UNIFORM_ENTROPY: dict[bytes, float] = {}  # masks -> entropy of the uniform distribution
+
+
+def _uniform_entropy(dist: ControllerDistribution) -> float:
+    """``_uniform_like(dist).entropy()``, remembered per masks (they rarely change in a run)."""
+    key = b"|".join(
+        [repr((m.shape, m.dtype.str)).encode() + np.ascontiguousarray(m).tobytes()
+         for m in (dist.mask_action, dist.mask_next, dist.mask_start)])
+    top = _UNIFORM_ENTROPY.get(key)
+    if top is None:
+        if len(_UNIFORM_ENTROPY) >= 64:
+            _UNIFORM_ENTROPY.clear()
+        top = _UNIFORM_ENTROPY[key] = _uniform_like(dist).entropy()
+    return top
 
 
 def restart(state: GDiceState, config: GDiceConfig) -> GDiceState:
@@ -265,26 +283,40 @@ def restart(state: GDiceState, config: GDiceConfig) -> GDiceState:
 
 def _update(dist: ControllerDistribution, batch: SampleBatch, elites: np.ndarray,
             config: GDiceConfig) -> ControllerDistribution:
+    """``p <- (1 - alpha) p + alpha * elite_frequency`` (and the entropy floor), normalised.
+
+    The numbers of the numpy form (``frequencies``, the mix, ``normalised``), computed
+    by ``stratagem.tables`` in one compiled pass per table: numpy spent more on call
+    overhead than on these small tables.
+    """
     a = config.alpha
-    n_nodes = dist.n_nodes
-    f_action = frequencies(batch.action[elites], dist.p_action.shape[-1])
-    f_next = frequencies(batch.next[elites], n_nodes)
-    f_start = frequencies(batch.start[elites], n_nodes)
-    new = ControllerDistribution(
-        (1 - a) * dist.p_action + a * f_action,
-        (1 - a) * dist.p_next + a * f_next,
-        (1 - a) * dist.p_start + a * f_start,
-        dist.mask_action, dist.mask_next, dist.mask_start,
-    )
+    keep = 1 - a
+    elites = np.ascontiguousarray(elites, dtype=np.int64)
+    mixed = []
+    for tables, p, m in ((batch.action, dist.p_action, dist.mask_action),
+                         (batch.next, dist.p_next, dist.mask_next),
+                         (batch.start, dist.p_start, dist.mask_start)):
+        rows = np.ascontiguousarray(tables, dtype=np.int64).reshape(len(batch), -1)
+        flat = mix_elites(rows, elites, np.ascontiguousarray(p, dtype=np.float64).reshape(
+            -1, p.shape[-1]), np.ascontiguousarray(m).reshape(-1, m.shape[-1]), keep, a)
+        mixed.append(flat.reshape(p.shape))
     if config.entropy_floor > 0:
         uni = _uniform_like(dist)
         e = config.entropy_floor
         new = ControllerDistribution(
-            (1 - e) * new.p_action + e * uni.p_action, (1 - e) * new.p_next + e * uni.p_next,
-            (1 - e) * new.p_start + e * uni.p_start,
+            (1 - e) * mixed[0] + e * uni.p_action, (1 - e) * mixed[1] + e * uni.p_next,
+            (1 - e) * mixed[2] + e * uni.p_start,
             dist.mask_action, dist.mask_next, dist.mask_start,
         )
-    return new.normalised()
+        return new.normalised()
+    out = []
+    for p in mixed:  # normalised(): the masked entries are zero already
+        flat = p.reshape(-1, p.shape[-1])
+        q, ok = divide_rows(flat, flat.sum(axis=-1, keepdims=True))
+        if not ok:
+            raise ValidationError("a distribution row has no allowed entry (all masked out)")
+        out.append(q.reshape(p.shape))
+    return ControllerDistribution(*out, dist.mask_action, dist.mask_next, dist.mask_start)
 
 
 def best_batch(state: GDiceState) -> SampleBatch:
