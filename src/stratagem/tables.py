@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def draw_rows(p, u):
     """Categorical draws from every row of ``p (R, C)`` for uniforms ``u (n, R)``: (n, R) int64.
 
@@ -47,7 +47,7 @@ def draw_rows(p, u):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mix_elites(tables, elites, p, mask, keep, alpha):
     """``where(mask, keep * p + alpha * freq, 0)`` for one table of a distribution.
 
@@ -73,7 +73,7 @@ def mix_elites(tables, elites, p, mask, keep, alpha):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def divide_rows(p, sums):
     """``p / sums`` (rows of p (R, C) by sums (R, 1)); ``ok`` false if a sum is ``<= 0``."""
     n_rows, n_cols = p.shape

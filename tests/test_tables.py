@@ -1,0 +1,153 @@
+"""The compiled G-DICE table work (``stratagem.tables``, issue 14) gives the numbers of the
+numpy code it replaced, to the bit: the draws of ``ask``, the update of ``tell`` (with and
+without the entropy floor), the entropy and its share of the uniform's."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stratagem import gdice
+from stratagem.controller import ControllerDistribution, SampleBatch, _draw
+from stratagem.errors import ValidationError
+
+# --- the numpy forms as they were before issue 14 -----------------------------------------
+
+def draw_before(p, n, rng):
+    cdf = np.cumsum(p, axis=-1)
+    u = rng.random((n, *p.shape[:-1], 1)) * cdf[..., -1:]
+    idx = (cdf[None] <= u).sum(axis=-1)
+    return np.minimum(idx, p.shape[-1] - 1).astype(np.int64)
+
+
+def frequencies_before(tables, size):
+    onehot = np.zeros((*tables.shape, size))
+    np.put_along_axis(onehot, tables[..., None], 1.0, axis=-1)
+    return onehot.mean(axis=0)
+
+
+def normalised_before(p, m):
+    p = np.where(m, p, 0.0)
+    return p / p.sum(axis=-1, keepdims=True)
+
+
+def update_before(dist, batch, elites, config):
+    a = config.alpha
+    mixed = [(1 - a) * dist.p_action + a * frequencies_before(batch.action[elites],
+                                                              dist.p_action.shape[-1]),
+             (1 - a) * dist.p_next + a * frequencies_before(batch.next[elites], dist.n_nodes),
+             (1 - a) * dist.p_start + a * frequencies_before(batch.start[elites], dist.n_nodes)]
+    masks = (dist.mask_action, dist.mask_next, dist.mask_start)
+    if config.entropy_floor > 0:
+        e = config.entropy_floor
+        uni = [normalised_before(m.astype(float), m) for m in masks]
+        mixed = [(1 - e) * p + e * u for p, u in zip(mixed, uni, strict=True)]
+    return [normalised_before(p, m) for p, m in zip(mixed, masks, strict=True)]
+
+
+def entropy_before(dist):
+    def ent(p):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h = -np.where(p > 0, p * np.log(p), 0.0).sum(-1)
+        return float(h.mean())
+
+    return 0.5 * (ent(dist.p_action) + ent(dist.p_next))
+
+
+def random_dist(rng, k, q, a, o, sparse=0.3):
+    """A distribution with zero entries and masked ones (every row keeps one entry)."""
+    allowed = rng.random((k, a)) > 0.3
+    allowed[:, 0] = True  # every row keeps an allowed entry
+    base = ControllerDistribution.uniform(k, q, a, o, action_mask=allowed,
+                                          obs_counts=rng.integers(1, o + 1, k), learn_start=True)
+
+    def table(mask):
+        p = rng.dirichlet(np.ones(mask.shape[-1]), mask.shape[:-1])
+        p[rng.random(p.shape) < sparse] = 0.0
+        p[..., 0] += 1e-3
+        return p
+
+    return ControllerDistribution(table(base.mask_action), table(base.mask_next),
+                                  table(base.mask_start), base.mask_action, base.mask_next,
+                                  base.mask_start).normalised()
+
+
+SHAPES = [(2, 3, 3, 2), (1, 1, 1, 1), (3, 9, 10, 4), (2, 13, 2, 3)]  # rows of 1 to 13 entries
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_draws_are_those_of_the_numpy_form(shape):
+    rng = np.random.default_rng(sum(shape))
+    dist = random_dist(rng, *shape)
+    for p in (dist.p_action, dist.p_next, dist.p_start):
+        for seed in range(3):
+            got = _draw(p, 40, np.random.default_rng([seed, 1, 0]))
+            want = draw_before(p, 40, np.random.default_rng([seed, 1, 0]))
+            assert got.dtype == np.int64 and np.array_equal(got, want)
+    got = dist.sample(17, np.random.default_rng(5))
+    gen = np.random.default_rng(5)
+    want = [draw_before(p, 17, gen) for p in (dist.p_action, dist.p_next, dist.p_start)]
+    assert all(np.array_equal(g, w) for g, w in zip(got.take(slice(None)), want, strict=True))
+
+
+@pytest.mark.parametrize("floor", [0.0, 0.07])
+@pytest.mark.parametrize("shape", SHAPES)
+def test_the_update_is_that_of_the_numpy_form(shape, floor):
+    rng = np.random.default_rng(len(shape) + int(100 * floor))
+    dist = random_dist(rng, *shape)
+    config = gdice.GDiceConfig(n_nodes=shape[1], n_samples=30, n_elites=7, alpha=0.23,
+                               entropy_floor=floor)
+    for seed in range(3):
+        batch = dist.sample(30, np.random.default_rng(seed))
+        elites = rng.permutation(30)[: 1 + seed * 3]
+        got = gdice._update(dist, batch, elites, config)
+        want = update_before(dist, batch, elites, config)
+        for g, w in zip((got.p_action, got.p_next, got.p_start), want, strict=True):
+            assert g.shape == w.shape and np.array_equal(g, w)
+        dist = got
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_entropy_and_its_share_are_those_of_the_numpy_form(shape):
+    dist = random_dist(np.random.default_rng(3), *shape, sparse=0.5)
+    assert dist.entropy() == entropy_before(dist)
+    uni = gdice._uniform_like(dist)
+    assert gdice.relative_entropy(dist) == (0.0 if entropy_before(uni) <= 0 else
+                                            float(entropy_before(dist) / entropy_before(uni)))
+
+
+def test_the_uniform_entropy_is_remembered_per_masks():
+    rng = np.random.default_rng(0)
+    a, b = random_dist(rng, 2, 3, 4, 2), random_dist(rng, 2, 3, 4, 2)
+    assert not np.array_equal(a.mask_action, b.mask_action)
+    for d in (a, b, a, b):
+        assert gdice._uniform_entropy(d) == gdice._uniform_like(d).entropy()
+    c = ControllerDistribution(a.p_action, a.p_next, a.p_start, a.mask_action.copy(),
+                               a.mask_next, a.mask_start)
+    row = c.mask_action[0, 0]
+    row[:] = not row.all()  # the same shapes, another mask (one entry or all): another entry
+    row[0] = True
+    assert gdice._uniform_entropy(c) == gdice._uniform_like(c).entropy()
+    assert gdice._uniform_entropy(c) != gdice._uniform_entropy(a)
+
+
+def test_an_update_that_empties_a_row_is_refused():
+    dist = ControllerDistribution.uniform(1, 2, 2, 1)
+    dist.mask_action[0, 1, :] = False  # no allowed action in node 1: nothing to normalise
+    batch = SampleBatch(np.zeros((2, 1, 2), dtype=np.int64), np.zeros((2, 1, 2, 1), dtype=np.int64),
+                        np.zeros((2, 1), dtype=np.int64))
+    with pytest.raises(ValidationError, match="no allowed entry"):
+        gdice._update(dist, batch, np.array([0]), gdice.GDiceConfig(n_nodes=2))
+
+
+def test_draws_at_the_ends_of_the_unit_interval():
+    """u = 0 skips leading zero-probability entries; u near 1 never passes the last entry."""
+    from stratagem.tables import draw_rows
+
+    p = np.array([[0.0, 0.0, 0.5, 0.5], [0.25, 0.25, 0.5, 0.0], [0.1, 0.2, 0.3, 0.4]])
+    u = np.array([[0.0, 0.0, 0.0], [1 - 2**-53, 1 - 2**-53, 1 - 2**-53], [0.5, 0.5, 0.5]])
+    cdf = np.cumsum(p, axis=-1)
+    want = np.minimum((cdf[None] <= (u[..., None] * cdf[..., -1:])).sum(-1), 3)
+    got = draw_rows(p, u)
+    assert np.array_equal(got, want)
+    assert got[0].tolist() == [2, 0, 0] and got[1].tolist() == [3, 2, 3]  # zeros never drawn
