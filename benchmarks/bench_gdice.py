@@ -14,8 +14,10 @@ the default checkpoint policy) after one warm-up iteration, and prints
   whole run including its final checkpoint ("all"),
 - for Monte Carlo, primitive steps simulated per second of scoring,
 - CPU seconds per iteration (all threads of the process, so with 2 threads it
-  includes the time OpenMP workers spin while waiting); with ``--threads 1`` it is
-  the figure least disturbed by other processes on a shared machine,
+  includes the time OpenMP workers spin while waiting): the median over iterations
+  and the run's mean with its final checkpoint; with ``--threads 1`` the median is
+  the figure least disturbed by other processes on a shared machine, and the
+  ratio of the two scorers' medians is printed as well,
 - the old exact scorer for comparison (scipy, one controller at a time, as it was
   before issue 14),
 - the ratio against the port's 1.34 s per iteration: a figure RECORDED in issue 14
@@ -99,15 +101,16 @@ def time_run(scorer, domain, iterations: int, seed: int = 0) -> dict:
         warm = gdice.GDiceConfig(**{**config.to_dict(), "iterations": 1})
         state = run_gdice(scorer, state, warm, run_dir=Path(tmp), progress=False)
         timed = Timed(scorer)
-        per_iteration = []
-        marks = [time.perf_counter()]
+        per_iteration, cpu_per_iteration = [], []
+        marks = [time.perf_counter(), time.process_time()]
         t_start = marks[0]
-        cpu_start = time.process_time()
+        cpu_start = marks[1]
 
         def tick(_state):
-            now = time.perf_counter()
+            now, cpu_now = time.perf_counter(), time.process_time()
             per_iteration.append(now - marks[0])
-            marks[0] = now
+            cpu_per_iteration.append(cpu_now - marks[1])
+            marks[0], marks[1] = now, cpu_now
 
         state = run_gdice(timed, state, config, run_dir=Path(tmp), progress=False,
                           on_iteration=tick)
@@ -118,7 +121,7 @@ def time_run(scorer, domain, iterations: int, seed: int = 0) -> dict:
             "score": statistics.median(timed.seconds),
             "overhead": statistics.median(overheads),
             "overhead_all": 1.0 - sum(timed.seconds) / total, "best": state.best_value,
-            "cpu": cpu / iterations}
+            "cpu": cpu / iterations, "cpu_median": statistics.median(cpu_per_iteration)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -143,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     missed = []
     header = (f"{'problem':18s} {'scorer':14s} {'s/iter (med)':>12s} {'(mean, all)':>13s} "
               f"{'overhead (med)':>14s} {'(all)':>7s} {'steps/s':>10s} {'x port':>8s} "
-              f"{'CPU s/iter':>11s}")
+              f"{'CPU/iter (med)':>14s} {'(mean, all)':>11s}")
     print(header)
     for name in PROBLEMS:
         model = load_dpomdp(problem_path(name))
@@ -163,7 +166,8 @@ def main(argv: list[str] | None = None) -> int:
                      if label == "monte carlo" else f"{'-':>10s}")
             print(f"{name:18s} {label:14s} {r['median'] * 1e3:9.2f} ms {r['mean'] * 1e3:10.2f} ms "
                   f"{r['overhead'] * 100:13.1f}% {r['overhead_all'] * 100:6.1f}% {steps} "
-                  f"{PORT_SECONDS / r['median']:7.0f}x {r['cpu'] * 1e3:8.2f} ms", flush=True)
+                  f"{PORT_SECONDS / r['median']:7.0f}x {r['cpu_median'] * 1e3:11.2f} ms "
+                  f"{r['cpu'] * 1e3:8.2f} ms", flush=True)
         mc, ex, old = figures["monte carlo"], figures["exact"], figures["exact (old)"]
         speedup = mc["median"] / ex["median"]
         print(f"{'':18s} exact vs monte carlo {speedup:.1f}x (target >= {TARGET_EXACT_SPEEDUP:.0f}x"
@@ -172,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
               f"(target <= {TARGET_MC_SECONDS * 1e3:.0f} ms "
               f"{'ok' if mc['median'] <= TARGET_MC_SECONDS else 'MISSED'}); overhead "
               f"{mc['overhead'] * 100:.1f}% (target < {TARGET_OVERHEAD * 100:.0f}% "
-              f"{'ok' if mc['overhead'] < TARGET_OVERHEAD else 'MISSED'})")
+              f"{'ok' if mc['overhead'] < TARGET_OVERHEAD else 'MISSED'}); CPU time per iteration "
+              f"(medians) monte carlo / exact {mc['cpu_median'] / ex['cpu_median']:.1f}x")
         if speedup < TARGET_EXACT_SPEEDUP:
             missed.append(f"{name}: exact only {speedup:.1f}x faster than monte carlo")
         if mc["median"] > TARGET_MC_SECONDS:
