@@ -2,7 +2,8 @@
 
 For Dec-Tiger and the recycling robots with random 3-node joint controllers,
 this prints the steps per second of ``stratagem.engine.simulate`` with 1 and 2
-numba threads (after a warm-up call, best of ``REPEATS``), of the plain-Python
+numba threads (after a warm-up call, best of ``REPEATS``; for 1 thread also per
+second of CPU time, which other processes on a shared machine disturb least), of the plain-Python
 reference evaluator ``stratagem.engine.reference`` on a smaller batch in the
 same process, their ratio, and the machine. The targets are printed next to the
 figures. It also checks that the two evaluators agree on the controllers both
@@ -41,7 +42,7 @@ REPEATS = 3  # timed engine calls per thread count (the best is reported)
 THREADS = (1, 2)  # numba thread counts to time
 REF_CONTROLLERS = 5  # controllers the plain-Python reference runs
 REF_EPISODES = 200  # episodes per controller for the reference
-TARGET_STEPS = 50e6  # steps/s wanted from the engine with 2 threads
+TARGET_STEPS = 100e6  # steps/s wanted from the engine with 2 threads (issue 14; was 50 M)
 TARGET_RATIO = 200.0  # engine (2 threads) / reference speed wanted
 BUSY_LOAD = 0.5  # 1-minute load average above which the figures are flagged as disturbed
 
@@ -136,17 +137,21 @@ def bench_problem(name: str) -> dict:
     first_call = time.perf_counter() - t0
 
     engine = {}
+    cpu_rate = None
     result = None
     for threads in THREADS:
         if threads > numba.config.NUMBA_NUM_THREADS:
             continue
         numba.set_num_threads(threads)
-        best = math.inf
+        best = best_cpu = math.inf
         for _ in range(REPEATS):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             result = simulate(domain, batch, N_EPISODES, seed=2)
             best = min(best, time.perf_counter() - t0)
+            best_cpu = min(best_cpu, time.process_time() - c0)
         engine[threads] = result.steps / best
+        if threads == 1:
+            cpu_rate = result.steps / best_cpu
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
 
     t0 = time.perf_counter()
@@ -160,7 +165,8 @@ def bench_problem(name: str) -> dict:
     z = max(abs(ref_means[i] - result.mean[i]) / max(math.hypot(ref_se[i], result.stderr[i]),
                                                      1e-12)
             for i in range(REF_CONTROLLERS))
-    return {"name": name, "first_call": first_call, "engine": engine, "reference": ref_rate,
+    return {"name": name, "first_call": first_call, "engine": engine, "cpu_rate": cpu_rate,
+            "reference": ref_rate,
             "z": z, "unjitted": unjitted_rate(name)}
 
 
@@ -188,6 +194,9 @@ def main(argv: list[str] | None = None) -> int:
                 if not ok:
                     missed.append(f"{name} engine {rate / 1e6:.1f} M steps/s < "
                                   f"{TARGET_STEPS / 1e6:.0f} M")
+            if threads == 1 and r["cpu_rate"]:
+                target = (f"(per second of CPU time: {fmt(r['cpu_rate'])}, the figure least "
+                          f"disturbed by other processes)")
             print(f"  engine    {threads} thread{'s' if threads > 1 else ' '}  "
                   f"{fmt(rate)}   {target}")
         print(f"  reference 1 thread   {fmt(r['reference'])}")

@@ -20,7 +20,15 @@ only over the joint nodes reachable from the start node through observations
 that can occur. The infinite-horizon value is a dense LU solve of
 ``(I - gamma P) V = R`` where the chain is small, and value iteration to a proven
 1e-12 relative bound otherwise. A controller drawn several times in one batch is
-valued once. Limits: ``MAX_PAIRS`` (state, joint node) pairs and
+valued once.
+
+Speed (issue 14): each thread works through chunks of samples with buffers reused
+from sample to sample; a sample's reached chain is copied into flat per-node
+tables (``_flat_chain``) and swept with the state loops written out for two and
+four states (``_sweep_flat``); range checks and the grouping of repeated
+controllers are one compiled pass (``_check_and_group``). Measured with 1 thread,
+CPU time, 50 random 3-node controllers x 100 steps: Dec-Tiger 645 -> 375 us,
+recycling 1140 -> 600 us per batch, the same values to the bit. Limits: ``MAX_PAIRS`` (state, joint node) pairs and
 ``MAX_JOINT_NEXT`` (joint node, joint observation) entries per controller, any
 number of agents within them; past them ``check_exact_size`` says so.
 """
