@@ -11,7 +11,9 @@ the default checkpoint policy) after one warm-up iteration, and prints
   the checkpoint always written at its end),
 - the share of the iteration spent outside the scorer (sampling, the update,
   metrics, checkpoints), the "overhead": the median over iterations, and over the
-  whole run including its final checkpoint ("all"),
+  whole run including its final checkpoint ("all"); the summary line adds the
+  median share by CPU time (the same split of ``time.process_time``), which a
+  busy machine's preemptions disturb less than the wall clock,
 - for Monte Carlo, primitive steps simulated per second of scoring,
 - CPU seconds per iteration (all threads of the process, so with 2 threads it
   includes the time OpenMP workers spin while waiting): the median over iterations
@@ -74,15 +76,16 @@ def old_exact_scorer(model, discount, horizon):
 
 
 class Timed:
-    """A scorer wrapper that records the seconds spent inside the scorer, per call."""
+    """A scorer wrapper that records the seconds (wall and CPU) spent inside the scorer, per call."""
 
     def __init__(self, scorer):
-        self.scorer, self.seconds = scorer, []
+        self.scorer, self.seconds, self.cpu = scorer, [], []
 
     def __call__(self, batch, iteration):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = self.scorer(batch, iteration)
         self.seconds.append(time.perf_counter() - t0)
+        self.cpu.append(time.process_time() - c0)
         return out
 
 
@@ -117,9 +120,12 @@ def time_run(scorer, domain, iterations: int, seed: int = 0) -> dict:
         total = time.perf_counter() - t_start  # with the final checkpoint
         cpu = time.process_time() - cpu_start
     overheads = [1.0 - sc / it for sc, it in zip(timed.seconds, per_iteration, strict=True)]
+    cpu_overheads = [1.0 - sc / it for sc, it in zip(timed.cpu, cpu_per_iteration, strict=True)
+                     if it > 0]
     return {"median": statistics.median(per_iteration), "mean": total / iterations,
             "score": statistics.median(timed.seconds),
             "overhead": statistics.median(overheads),
+            "overhead_cpu": statistics.median(cpu_overheads) if cpu_overheads else float("nan"),
             "overhead_all": 1.0 - sum(timed.seconds) / total, "best": state.best_value,
             "cpu": cpu / iterations, "cpu_median": statistics.median(cpu_per_iteration)}
 
@@ -176,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
               f"(target <= {TARGET_MC_SECONDS * 1e3:.0f} ms "
               f"{'ok' if mc['median'] <= TARGET_MC_SECONDS else 'MISSED'}); overhead "
               f"{mc['overhead'] * 100:.1f}% (target < {TARGET_OVERHEAD * 100:.0f}% "
-              f"{'ok' if mc['overhead'] < TARGET_OVERHEAD else 'MISSED'}); CPU time per iteration "
+              f"{'ok' if mc['overhead'] < TARGET_OVERHEAD else 'MISSED'}; by CPU time "
+              f"{mc['overhead_cpu'] * 100:.1f}%); CPU time per iteration "
               f"(medians) monte carlo / exact {mc['cpu_median'] / ex['cpu_median']:.1f}x")
         if speedup < TARGET_EXACT_SPEEDUP:
             missed.append(f"{name}: exact only {speedup:.1f}x faster than monte carlo")
