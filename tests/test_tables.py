@@ -72,7 +72,8 @@ def random_dist(rng, k, q, a, o, sparse=0.3):
                                   base.mask_start).normalised()
 
 
-SHAPES = [(2, 3, 3, 2), (1, 1, 1, 1), (3, 9, 10, 4), (2, 13, 2, 3)]  # rows of 1 to 13 entries
+SHAPES = [(2, 3, 3, 2), (1, 1, 1, 1), (2, 7, 7, 2), (2, 8, 3, 2), (3, 9, 10, 4), (2, 13, 2, 3)]
+# rows of 1 to 13 entries: shorter than 8 (one compiled update), 8 and more (numpy sums)
 
 
 @pytest.mark.parametrize("shape", SHAPES)

@@ -166,9 +166,12 @@ class ControllerDistribution(_AgentsNodes):
 
     def sample(self, n: int, rng: np.random.Generator) -> SampleBatch:
         """Draw n deterministic joint controllers (independently per table row)."""
-        return SampleBatch(
-            _draw(self.p_action, n, rng), _draw(self.p_next, n, rng), _draw(self.p_start, n, rng)
-        )
+        from stratagem.tables import draw_tables
+
+        tables = (self.p_action, self.p_next, self.p_start)
+        u = [rng.random((n, *p.shape[:-1], 1)) for p in tables]  # the draws of ``_draw``
+        return SampleBatch(*draw_tables(
+            *(np.ascontiguousarray(p, dtype=np.float64) for p in tables), *u))
 
     def mode(self) -> SampleBatch:
         """The most likely deterministic controller, as a batch of one."""
@@ -190,8 +193,8 @@ class ControllerDistribution(_AgentsNodes):
             # the numbers of -where(p > 0, p log p, 0) with zeros not sent to the log
             # (which needed np.errstate, the dearest part of a G-DICE update)
             pos = p > 0
-            h = -np.where(pos, p * np.log(np.where(pos, p, 1.0)), 0.0).sum(-1)
-            return float(h.mean())
+            h = np.where(pos, p * np.log(np.where(pos, p, 1.0)), 0.0).sum(-1)
+            return float(-h.mean())  # mean(-h) == -mean(h): negation is exact
 
         return 0.5 * (ent(self.p_action) + ent(self.p_next))
 

@@ -46,7 +46,7 @@ import numpy as np
 
 from stratagem.controller import ControllerDistribution, SampleBatch, frequencies
 from stratagem.errors import ConfigError, ValidationError
-from stratagem.tables import divide_rows, mix_elites
+from stratagem.tables import SHORT_ROW, divide_rows, mix_elites, update_tables
 
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
 MAX_TABLE_ENTRIES = 2**27  # largest distribution table init allocates (agents x nodes x ...)
@@ -237,14 +237,13 @@ def relative_entropy(dist: ControllerDistribution) -> float:
     return 0.0 if top <= 0 else float(dist.entropy() / top)
 
 
-_UNIFORM_ENTROPY: dict[bytes, float] = {}  # masks -> entropy of the uniform distribution
+_UNIFORM_ENTROPY: dict[tuple, float] = {}  # masks -> entropy of the uniform distribution
 
 
 def _uniform_entropy(dist: ControllerDistribution) -> float:
     """``_uniform_like(dist).entropy()``, remembered per masks (they rarely change in a run)."""
-    key = b"|".join(
-        [repr((m.shape, m.dtype.str)).encode() + np.ascontiguousarray(m).tobytes()
-         for m in (dist.mask_action, dist.mask_next, dist.mask_start)])
+    key = tuple((m.shape, m.dtype.str, m.tobytes())
+                for m in (dist.mask_action, dist.mask_next, dist.mask_start))
     top = _UNIFORM_ENTROPY.get(key)
     if top is None:
         if len(_UNIFORM_ENTROPY) >= 64:
@@ -292,6 +291,18 @@ def _update(dist: ControllerDistribution, batch: SampleBatch, elites: np.ndarray
     a = config.alpha
     keep = 1 - a
     elites = np.ascontiguousarray(elites, dtype=np.int64)
+    tables = (dist.p_action, dist.p_next, dist.p_start)
+    if config.entropy_floor == 0 and all(p.shape[-1] < SHORT_ROW for p in tables):
+        # one compiled call for the three tables (rows short enough for an exact sum)
+        c = np.ascontiguousarray
+        pa, pn, ps, ok = update_tables(
+            c(batch.action, dtype=np.int64), c(batch.next, dtype=np.int64),
+            c(batch.start, dtype=np.int64), elites, *(c(p, dtype=np.float64) for p in tables),
+            c(dist.mask_action), c(dist.mask_next), c(dist.mask_start), keep, a)
+        if not ok:
+            raise ValidationError("a distribution row has no allowed entry (all masked out)")
+        return ControllerDistribution(pa, pn, ps, dist.mask_action, dist.mask_next,
+                                      dist.mask_start)
     mixed = []
     for tables, p, m in ((batch.action, dist.p_action, dist.mask_action),
                          (batch.next, dist.p_next, dist.mask_next),

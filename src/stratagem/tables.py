@@ -86,3 +86,64 @@ def divide_rows(p, sums):
         for c in range(n_cols):
             out[r, c] = p[r, c] / s
     return out, ok
+
+
+@njit(cache=True, error_model="numpy")
+def _rows(a):
+    """A C-contiguous array as (rows, last axis)."""
+    return a.reshape((a.size // a.shape[-1], a.shape[-1]))
+
+
+@njit(cache=True, error_model="numpy")
+def draw_tables(p_action, p_next, p_start, u_action, u_next, u_start):
+    """``draw_rows`` for the three tables of a distribution in one call (``sample``).
+
+    p_*: the C-contiguous tables; u_*: the Generator's uniforms, shaped (n, *rows, 1).
+    Returns the (n, agents, nodes), (n, agents, nodes, obs), (n, agents) tables.
+    """
+    n = u_action.shape[0]
+    action = draw_rows(_rows(p_action), u_action.reshape((n, u_action.size // n)))
+    nxt = draw_rows(_rows(p_next), u_next.reshape((n, u_next.size // n)))
+    start = draw_rows(_rows(p_start), u_start.reshape((n, u_start.size // n)))
+    return (action.reshape(u_action.shape[:-1]), nxt.reshape(u_next.shape[:-1]),
+            start.reshape(u_start.shape[:-1]))
+
+
+SHORT_ROW = 8  # numpy sums rows shorter than this one entry after another (longer: pairwise)
+
+
+@njit(cache=True, error_model="numpy")
+def _update_table(tables, elites, p, mask, keep, alpha):
+    """``mix_elites`` then ``normalised`` of one table whose rows are shorter than SHORT_ROW.
+
+    The row sum runs left to right from the first entry, as numpy's ``sum`` does for
+    rows of fewer than eight entries (``update_tables`` is used only then).
+    """
+    mixed = mix_elites(tables, elites, p, mask, keep, alpha)
+    n_rows, n_cols = mixed.shape
+    sums = np.empty((n_rows, 1))
+    for r in range(n_rows):
+        acc = mixed[r, 0]
+        for c in range(1, n_cols):
+            acc = acc + mixed[r, c]
+        sums[r, 0] = acc
+    return divide_rows(mixed, sums)
+
+
+@njit(cache=True, error_model="numpy")
+def update_tables(action, nxt, start, elites, p_action, p_next, p_start, m_action, m_next,
+                  m_start, keep, alpha):
+    """G-DICE's update of the three tables in one call (no entropy floor, short rows).
+
+    The numbers of ``mix_elites``, numpy's row sum and ``divide_rows`` for each table;
+    returns the three normalised tables (in their shapes) and ``ok`` (every row sum > 0).
+    """
+    n = action.shape[0]
+    a, ok_a = _update_table(action.reshape((n, action.size // max(n, 1))), elites,
+                            _rows(p_action), _rows(m_action), keep, alpha)
+    x, ok_x = _update_table(nxt.reshape((n, nxt.size // max(n, 1))), elites, _rows(p_next),
+                            _rows(m_next), keep, alpha)
+    s, ok_s = _update_table(start.reshape((n, start.size // max(n, 1))), elites,
+                            _rows(p_start), _rows(m_start), keep, alpha)
+    return (a.reshape(p_action.shape), x.reshape(p_next.shape), s.reshape(p_start.shape),
+            ok_a and ok_x and ok_s)

@@ -28,9 +28,11 @@ tables (``_flat_chain``) and swept with the state loops written out for two and
 four states (``_sweep_flat``); range checks and the grouping of repeated
 controllers are one compiled pass (``_check_and_group``). Measured with 1 thread,
 CPU time, 50 random 3-node controllers x 100 steps: Dec-Tiger 645 -> 375 us,
-recycling 1140 -> 600 us per batch, the same values to the bit. Limits: ``MAX_PAIRS`` (state, joint node) pairs and
-``MAX_JOINT_NEXT`` (joint node, joint observation) entries per controller, any
-number of agents within them; past them ``check_exact_size`` says so.
+recycling 1140 -> 600 us per batch, the same values to the bit.
+
+Limits: ``MAX_PAIRS`` (state, joint node) pairs and ``MAX_JOINT_NEXT`` (joint
+node, joint observation) entries per controller, any number of agents within
+them; past them ``check_exact_size`` says so.
 """
 
 from __future__ import annotations
