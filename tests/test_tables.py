@@ -72,8 +72,10 @@ def random_dist(rng, k, q, a, o, sparse=0.3):
                                   base.mask_start).normalised()
 
 
-SHAPES = [(2, 3, 3, 2), (1, 1, 1, 1), (2, 7, 7, 2), (2, 8, 3, 2), (3, 9, 10, 4), (2, 13, 2, 3)]
-# rows of 1 to 13 entries: shorter than 8 (one compiled update), 8 and more (numpy sums)
+SHAPES = [(2, 3, 3, 2), (1, 1, 1, 1), (2, 7, 7, 2), (2, 8, 3, 2), (3, 9, 10, 4), (2, 13, 2, 3),
+          (3, 9, 2, 6)]
+# rows of 1 to 13 entries: shorter than 8 (one compiled update), 8 and more (numpy sums);
+# up to 162 rows (the entropy's compiled pass takes 128, numpy the rest)
 
 
 @pytest.mark.parametrize("shape", SHAPES)
@@ -152,3 +154,13 @@ def test_draws_at_the_ends_of_the_unit_interval():
     got = draw_rows(p, u)
     assert np.array_equal(got, want)
     assert got[0].tolist() == [2, 0, 0] and got[1].tolist() == [3, 2, 3]  # zeros never drawn
+
+
+@pytest.mark.parametrize("n", list(range(1, 20)) + [31, 64, 100, 127, 128])
+def test_the_compiled_sum_adds_as_numpy_does(n):
+    from stratagem.tables import numpy_sum
+
+    rng = np.random.default_rng(n)
+    for _ in range(50):
+        a = rng.random(n + 3) * 10.0 ** rng.uniform(-4, 4, n + 3)
+        assert numpy_sum(a, 3, n) == a[3:].sum()

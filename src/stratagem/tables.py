@@ -147,3 +147,72 @@ def update_tables(action, nxt, start, elites, p_action, p_next, p_start, m_actio
                             _rows(p_start), _rows(m_start), keep, alpha)
     return (a.reshape(p_action.shape), x.reshape(p_next.shape), s.reshape(p_start.shape),
             ok_a and ok_x and ok_s)
+
+
+PAIRWISE_BLOCK = 128  # numpy's pairwise sum splits runs longer than this (not done here)
+
+
+@njit(cache=True, error_model="numpy")
+def numpy_sum(a, lo, n):
+    """``a[lo:lo + n].sum()`` as numpy adds a contiguous float64 run, for n <= 128.
+
+    Below 8 entries one after another from 0.0; up to 128 in eight interleaved partial
+    sums combined as ((0+1)+(2+3))+((4+5)+(6+7)), the rest added after (numpy's
+    ``pairwise_sum``, whose longer runs split in two: callers keep to 128 entries;
+    ``tests/test_tables`` checks the equality against the numpy installed).
+    """
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True, error_model="numpy")
+def _table_entropy(p, log_p):
+    """``float(-where(p > 0, p log p, 0).sum(-1).mean())`` of one table, given numpy's logs.
+
+    ``log_p`` is ``np.log(np.where(p > 0, p, 1))`` (numpy's log: its values, not libm's);
+    rows and row count at most ``PAIRWISE_BLOCK``.
+    """
+    flat = p.reshape(p.size)
+    logs = log_p.reshape(log_p.size)
+    n_cols = p.shape[-1]
+    n_rows = p.size // n_cols
+    terms = np.empty(p.size)
+    for j in range(p.size):
+        terms[j] = flat[j] * logs[j] if flat[j] > 0 else 0.0
+    rows = np.empty(n_rows)
+    for r in range(n_rows):
+        rows[r] = -numpy_sum(terms, r * n_cols, n_cols)
+    return numpy_sum(rows, 0, n_rows) / n_rows
+
+
+@njit(cache=True, error_model="numpy")
+def entropy(p_action, log_action, p_next, log_next):
+    """``ControllerDistribution.entropy`` from the tables and numpy's logs of them."""
+    return 0.5 * (_table_entropy(p_action, log_action) + _table_entropy(p_next, log_next))
