@@ -73,9 +73,9 @@ def random_dist(rng, k, q, a, o, sparse=0.3):
 
 
 SHAPES = [(2, 3, 3, 2), (1, 1, 1, 1), (2, 7, 7, 2), (2, 8, 3, 2), (3, 9, 10, 4), (2, 13, 2, 3),
-          (3, 9, 2, 6)]
-# rows of 1 to 13 entries: shorter than 8 (one compiled update), 8 and more (numpy sums);
-# up to 162 rows (the entropy's compiled pass takes 128, numpy the rest)
+          (3, 9, 2, 6), (1, 130, 2, 1)]
+# rows of 1 to 130 entries (numpy adds 8 and more pairwise; the compiled passes take up to
+# 128, numpy the rest) and up to 162 rows (the same limit for the entropy's mean)
 
 
 @pytest.mark.parametrize("shape", SHAPES)

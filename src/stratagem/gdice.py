@@ -46,7 +46,7 @@ import numpy as np
 
 from stratagem.controller import ControllerDistribution, SampleBatch, frequencies
 from stratagem.errors import ConfigError, ValidationError
-from stratagem.tables import SHORT_ROW, divide_rows, mix_elites, update_tables
+from stratagem.tables import PAIRWISE_BLOCK, divide_rows, mix_elites, update_tables
 
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
 MAX_TABLE_ENTRIES = 2**27  # largest distribution table init allocates (agents x nodes x ...)
@@ -292,8 +292,8 @@ def _update(dist: ControllerDistribution, batch: SampleBatch, elites: np.ndarray
     keep = 1 - a
     elites = np.ascontiguousarray(elites, dtype=np.int64)
     tables = (dist.p_action, dist.p_next, dist.p_start)
-    if config.entropy_floor == 0 and all(p.shape[-1] < SHORT_ROW for p in tables):
-        # one compiled call for the three tables (rows short enough for an exact sum)
+    if config.entropy_floor == 0 and all(p.shape[-1] <= PAIRWISE_BLOCK for p in tables):
+        # one compiled call for the three tables (numpy's row sums, written out)
         c = np.ascontiguousarray
         pa, pn, ps, ok = update_tables(
             c(batch.action, dtype=np.int64), c(batch.next, dtype=np.int64),

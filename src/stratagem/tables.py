@@ -9,9 +9,11 @@ functions do the same arithmetic in one compiled pass each.
 They reproduce the numpy expressions they replace operation for operation (the
 same IEEE operations in the same order, no fused multiply-add: numba's default
 ``fastmath=False``), so a run gives the same numbers to the bit; the uniforms of
-a draw still come from the same ``numpy.random.Generator`` calls. Sums over the
-rows of a table are left to numpy (``ndarray.sum``), whose pairwise order for
-rows of eight or more entries is its own.
+a draw still come from the same ``numpy.random.Generator`` calls, logarithms from
+``np.log``. Sums follow numpy's pairwise order (``numpy_sum``) for runs of up to
+128 entries; longer tables keep the numpy code (``gdice._update``,
+``ControllerDistribution.entropy``). ``tests/test_tables.py`` holds each against
+the numpy form it replaced.
 """
 
 from __future__ import annotations
@@ -109,46 +111,6 @@ def draw_tables(p_action, p_next, p_start, u_action, u_next, u_start):
             start.reshape(u_start.shape[:-1]))
 
 
-SHORT_ROW = 8  # numpy sums rows shorter than this one entry after another (longer: pairwise)
-
-
-@njit(cache=True, error_model="numpy")
-def _update_table(tables, elites, p, mask, keep, alpha):
-    """``mix_elites`` then ``normalised`` of one table whose rows are shorter than SHORT_ROW.
-
-    The row sum runs left to right from the first entry, as numpy's ``sum`` does for
-    rows of fewer than eight entries (``update_tables`` is used only then).
-    """
-    mixed = mix_elites(tables, elites, p, mask, keep, alpha)
-    n_rows, n_cols = mixed.shape
-    sums = np.empty((n_rows, 1))
-    for r in range(n_rows):
-        acc = mixed[r, 0]
-        for c in range(1, n_cols):
-            acc = acc + mixed[r, c]
-        sums[r, 0] = acc
-    return divide_rows(mixed, sums)
-
-
-@njit(cache=True, error_model="numpy")
-def update_tables(action, nxt, start, elites, p_action, p_next, p_start, m_action, m_next,
-                  m_start, keep, alpha):
-    """G-DICE's update of the three tables in one call (no entropy floor, short rows).
-
-    The numbers of ``mix_elites``, numpy's row sum and ``divide_rows`` for each table;
-    returns the three normalised tables (in their shapes) and ``ok`` (every row sum > 0).
-    """
-    n = action.shape[0]
-    a, ok_a = _update_table(action.reshape((n, action.size // max(n, 1))), elites,
-                            _rows(p_action), _rows(m_action), keep, alpha)
-    x, ok_x = _update_table(nxt.reshape((n, nxt.size // max(n, 1))), elites, _rows(p_next),
-                            _rows(m_next), keep, alpha)
-    s, ok_s = _update_table(start.reshape((n, start.size // max(n, 1))), elites,
-                            _rows(p_start), _rows(m_start), keep, alpha)
-    return (a.reshape(p_action.shape), x.reshape(p_next.shape), s.reshape(p_start.shape),
-            ok_a and ok_x and ok_s)
-
-
 PAIRWISE_BLOCK = 128  # numpy's pairwise sum splits runs longer than this (not done here)
 
 
@@ -190,6 +152,40 @@ def numpy_sum(a, lo, n):
         res += a[lo + i]
         i += 1
     return res
+
+
+@njit(cache=True, error_model="numpy")
+def _update_table(tables, elites, p, mask, keep, alpha):
+    """``mix_elites`` then ``normalised`` of one table (rows of at most PAIRWISE_BLOCK).
+
+    The row sums are numpy's (``numpy_sum``), the division ``divide_rows``.
+    """
+    mixed = mix_elites(tables, elites, p, mask, keep, alpha)
+    n_rows, n_cols = mixed.shape
+    flat = mixed.reshape(mixed.size)
+    sums = np.empty((n_rows, 1))
+    for r in range(n_rows):
+        sums[r, 0] = numpy_sum(flat, r * n_cols, n_cols)
+    return divide_rows(mixed, sums)
+
+
+@njit(cache=True, error_model="numpy")
+def update_tables(action, nxt, start, elites, p_action, p_next, p_start, m_action, m_next,
+                  m_start, keep, alpha):
+    """G-DICE's update of the three tables in one call (no entropy floor, rows <= 128).
+
+    The numbers of ``mix_elites``, numpy's row sum and ``divide_rows`` for each table;
+    returns the three normalised tables (in their shapes) and ``ok`` (every row sum > 0).
+    """
+    n = action.shape[0]
+    a, ok_a = _update_table(action.reshape((n, action.size // max(n, 1))), elites,
+                            _rows(p_action), _rows(m_action), keep, alpha)
+    x, ok_x = _update_table(nxt.reshape((n, nxt.size // max(n, 1))), elites, _rows(p_next),
+                            _rows(m_next), keep, alpha)
+    s, ok_s = _update_table(start.reshape((n, start.size // max(n, 1))), elites,
+                            _rows(p_start), _rows(m_start), keep, alpha)
+    return (a.reshape(p_action.shape), x.reshape(p_next.shape), s.reshape(p_start.shape),
+            ok_a and ok_x and ok_s)
 
 
 @njit(cache=True, error_model="numpy")
