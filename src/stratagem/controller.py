@@ -166,9 +166,12 @@ class ControllerDistribution(_AgentsNodes):
 
     def sample(self, n: int, rng: np.random.Generator) -> SampleBatch:
         """Draw n deterministic joint controllers (independently per table row)."""
-        return SampleBatch(
-            _draw(self.p_action, n, rng), _draw(self.p_next, n, rng), _draw(self.p_start, n, rng)
-        )
+        from stratagem.tables import draw_tables
+
+        tables = (self.p_action, self.p_next, self.p_start)
+        u = [rng.random((n, *p.shape[:-1], 1)) for p in tables]  # the draws of ``_draw``
+        return SampleBatch(*draw_tables(
+            *(np.ascontiguousarray(p, dtype=np.float64) for p in tables), *u))
 
     def mode(self) -> SampleBatch:
         """The most likely deterministic controller, as a batch of one."""
@@ -186,20 +189,40 @@ class ControllerDistribution(_AgentsNodes):
 
     def entropy(self) -> float:
         """Mean entropy (nats) of the rows of p_action and p_next."""
+        from stratagem.tables import PAIRWISE_BLOCK, entropy
+
+        pa, pn = self.p_action, self.p_next
+        if all(p.dtype == np.float64 and p.size and p.flags.c_contiguous
+               and p.shape[-1] <= PAIRWISE_BLOCK and p.size // p.shape[-1] <= PAIRWISE_BLOCK
+               for p in (pa, pn)):
+            # the same numbers in one compiled pass (numpy's logs, numpy's pairwise sums)
+
+            return float(entropy(pa, np.log(np.where(pa > 0, pa, 1.0)),
+                                 pn, np.log(np.where(pn > 0, pn, 1.0))))
+
         def ent(p):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                h = -np.where(p > 0, p * np.log(p), 0.0).sum(-1)
-            return float(h.mean())
+            # the numbers of -where(p > 0, p log p, 0) with zeros not sent to the log
+            # (which needed np.errstate, the dearest part of a G-DICE update)
+            pos = p > 0
+            h = np.where(pos, p * np.log(np.where(pos, p, 1.0)), 0.0).sum(-1)
+            return float(-h.mean())  # mean(-h) == -mean(h): negation is exact
 
         return 0.5 * (ent(self.p_action) + ent(self.p_next))
 
 
 def _draw(p: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """n draws from every row of p: returns (n, *p.shape[:-1]) int64."""
-    cdf = np.cumsum(p, axis=-1)
-    u = rng.random((n, *p.shape[:-1], 1)) * cdf[..., -1:]
-    idx = (cdf[None] <= u).sum(axis=-1)
-    return np.minimum(idx, p.shape[-1] - 1).astype(np.int64)
+    """n draws from every row of p: returns (n, *p.shape[:-1]) int64.
+
+    The numbers of ``cdf = cumsum(p)``, ``u = rng.random((n, *rows, 1)) * cdf[..., -1:]``,
+    ``min((cdf <= u).sum(-1), C - 1)``: the same uniforms, the lookup compiled
+    (``tables.draw_rows``).
+    """
+    from stratagem.tables import draw_rows
+
+    rows = p.shape[:-1]
+    u = rng.random((n, *rows, 1))
+    flat = np.ascontiguousarray(p, dtype=np.float64).reshape(-1, p.shape[-1])
+    return draw_rows(flat, u.reshape(n, -1)).reshape((n, *rows))
 
 
 def frequencies(tables: np.ndarray, size: int) -> np.ndarray:
