@@ -4,7 +4,7 @@ Two teams of 2-3 robots (any n vs m) on a 10 x 10 field split at y = 0: ours
 (blue, y < 0) is driven by finite-state controllers over macro-actions; the
 opposition (red, y > 0) runs hand-coded tactics inside the black-box
 simulator. Each territory has 10 vantage points; each team's flag sits on one
-of its 3 back-row points, drawn per episode.
+of them, drawn per episode (DESIGN.md §7, version 2).
 
 Quick start::
 
@@ -42,6 +42,7 @@ DC, AS and AA are written the same way::
     )
 """
 
+from stratagem.domains.ctf import _cache  # noqa: F401  (first: drops stale numba caches)
 from stratagem.domains.ctf.config import MAX_STEPS, MAX_TEAM, CTFConfig, macro_action_names
 from stratagem.domains.ctf.domain import (
     MODULE,

@@ -8,10 +8,8 @@ plain ints that numba compiles in as constants. ``sim`` re-exports them all
 (``sim.PI_K`` and so on).
 
 numba keys the on-disk cache of a function on its own file only (a callee or a
-constant from another file is not checked): after editing this file, run ``make
-clean`` (it removes the ``__pycache__`` folders numba caches in), else the cached
-functions of ``sim`` and ``sim_tactics`` may keep the old code. A fresh checkout is
-not affected.
+constant from another file is not checked), so the package drops its numba cache
+whenever any of its files changed (``_cache.py``, ``stratagem.numba_cache``).
 """
 
 # --- params = (pf, pi): two flat arrays ----------------------------------------------------

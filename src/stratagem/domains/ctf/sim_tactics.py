@@ -10,10 +10,8 @@ after a step). Like the rest of the simulator they are compiled without referenc
 counting and never allocate (see ``sim``'s docstring, Speed).
 
 numba keys the on-disk cache of a function on its own file only (a callee or a
-constant from another file is not checked): after editing this file, run ``make
-clean`` (it removes the ``__pycache__`` folders numba caches in), else the cached
-functions of ``sim`` and ``sim_tactics`` may keep the old code. A fresh checkout is
-not affected.
+constant from another file is not checked), so the package drops its numba cache
+whenever any of its files changed (``_cache.py``, ``stratagem.numba_cache``).
 """
 
 # ruff: noqa: F403, F405 - the layout's constants come in by the star import from sim_layout
