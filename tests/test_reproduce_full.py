@@ -31,9 +31,9 @@ def test_switches_happen_while_the_game_is_open(full):
 
 @pytest.mark.xfail(strict=True, reason=(
     "measured, not met (issue 9 stays open): the blind control beats the observing stratagem "
-    "(blind_gap -94.7 +- 3.5 at seed 0, negative in all 5 seeds) and the informed reference leads "
-    "the best stratagem by 30.0 +- 6.6 (4.5 s.e., under the 5 s.e. threshold); strict, so this "
-    "fails loudly once the domain is fit"))
+    "(blind_gap -22.6 +- 1.7 at seed 0, negative in all 5 seeds; docs/ctf.md 'Is the game fit?') "
+    "and the informed reference leads the best stratagem by 36.7 +- 7.4 (4.98 s.e., under the "
+    "5 s.e. threshold); strict, so this fails loudly once the domain is fit"))
 def test_the_domain_is_fit_for_the_papers_experiments(full):
     # DESIGN.md §7: the domain is fit for the paper's experiments (issue 9's thresholds)
     fit = full[0].fitness
