@@ -7,15 +7,38 @@ Ctrl-C at any later point (issue 12). So the import happens inside ``run``.
 
 import sys
 
+_SIGINT_SEEN = []  # one entry per Ctrl-C received while the command line was imported
+
+
+def _on_sigint(signum, frame):
+    """Python's own Ctrl-C handler, remembering that it ran: a C extension interrupted
+    while importing (numpy's ``PyCapsule_Import`` of ``datetime``) can turn the
+    KeyboardInterrupt into an ImportError that does not chain it, and a library may
+    then catch that ImportError as an optional module missing."""
+    _SIGINT_SEEN.append(signum)
+    raise KeyboardInterrupt
+
 
 def run() -> int:
     """Import the command line and run it; Ctrl-C while importing is exit code 130."""
+    previous = None
     try:
-        from stratagem.cli import main
+        import signal
 
+        try:
+            previous = signal.signal(signal.SIGINT, _on_sigint)
+        except ValueError:  # not the main thread: nothing of ours to install
+            previous = None
+        try:
+            from stratagem.cli import main
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
+        if _SIGINT_SEEN:  # a Ctrl-C that some import swallowed
+            raise KeyboardInterrupt
         return main()
     except BaseException as exc:  # noqa: BLE001 - sorted out just below
-        if not interrupted(exc):
+        if not (interrupted(exc) or (_SIGINT_SEEN and isinstance(exc, ImportError))):
             raise
         try:
             sys.stderr.write("stratagem: interrupted\n")
