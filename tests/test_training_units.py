@@ -6,12 +6,18 @@ recorder where the wiring is what is tested). Fast: no kernel runs."""
 from __future__ import annotations
 
 import json
+import os
+import re
+import signal
 import sys
+import threading
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+import stratagem.engine.exact as exact_module
 from stratagem import gdice, training
 from stratagem.controller import SampleBatch
 from stratagem.engine.rng import FUSION_SEED_STRIDE
@@ -158,3 +164,571 @@ def test_progress_is_silent_when_disabled():
     with bar as b:
         b.update({"iteration": 3, "best_ever": 1.0, "elite_mean": 0.5})
     assert bar._progress is None and (bar.label, bar.total, bar.done) == ("x", 10, 2)
+
+
+def test_progress_shows_the_label_count_and_latest_scores_on_stderr(capsys):
+    bar = training._Progress("G-DICE lab", 10, 2, enabled=True)
+    with bar as b:
+        task = bar._progress.tasks[0]
+        assert (task.description, task.total, task.completed, task.fields) == (
+            "G-DICE lab", 10, 2, {"info": ""})
+        b.update({"iteration": 3, "best_ever": 1.234, "elite_mean": -0.5})
+        assert task.completed == 3 and task.fields["info"] == "best 1.23  elite mean -0.50"
+        b.update({"iteration": 7, "best_ever": 2.0, "elite_mean": 0.256})
+    assert not bar._progress.live.is_started  # stopped on exit
+    assert task.completed == 7
+    err = capsys.readouterr()
+    assert err.out == ""
+    # the columns: label, bar, done/total, time elapsed, the latest scores
+    last = err.err.strip().splitlines()[-1]
+    assert re.fullmatch(r"G-DICE lab ━+[╸ ]+7/10 \d:\d\d:\d\d best 2\.00  elite mean 0\.26", last), last
+
+
+def test_progress_exit_passes_the_exception_on_and_does_not_swallow_it():
+    bar = training._Progress("x", 4, 0, enabled=True)
+    with pytest.raises(RuntimeError, match="boom"), bar:
+        raise RuntimeError("boom")
+    assert not bar._progress.live.is_started
+    assert training._Progress("x", 4, 0, enabled=False).__exit__(None, None, None) is False
+
+
+# --- _select: the better of the best sample and the mode, on the selection stream -----------
+
+def state_with_best(config, same_as_mode=False, n_agents=2, n_actions=3, n_obs=2):
+    """A fresh state whose best sample is (or is not) the distribution's mode."""
+    state = gdice.init(config, n_agents, n_actions, n_obs)
+    mode = state.dist.mode()
+    best = [t[0].copy() for t in (mode.action, mode.next, mode.start)]
+    if not same_as_mode:
+        best[0][-1, -1] = n_actions - 1  # one entry differs (the mode's is 0)
+    state.best_action, state.best_next, state.best_start = best
+    state.best_value = 1.0
+    return state
+
+
+def is_batch(got, want):
+    return all(np.array_equal(x, y) for x, y in zip(got.take(0), want.take(0), strict=True))
+
+
+def fake_select_simulate(scores, calls, mode):
+    """simulate for _select: ``scores[candidate][domain]``, the candidate told by its tables."""
+
+    def fake(d, cand, n, *, seed, iteration, backend):
+        which = "mode" if is_batch(cand, mode) else "best"
+        calls.append((d, which, n, seed, iteration, backend))
+        return SimpleNamespace(mean=np.array([scores[which][d]]))
+
+    return fake
+
+
+@pytest.mark.parametrize(("scores", "label"), [
+    # the mean over the domains decides, although the first domain alone prefers the other
+    ({"best": [1.0, 4.0], "mode": [3.0, 1.0]}, "best-sample"),
+    ({"best": [3.0, -2.0], "mode": [1.0, 1.5]}, "distribution-mode"),
+    ({"best": [2.0, 2.0], "mode": [3.0, 1.0]}, "best-sample"),  # a tie keeps the best sample
+    ({"best": [-1.0, 0.0], "mode": [-0.75, 0.0]}, "distribution-mode"),
+])
+def test_select_keeps_the_candidate_with_the_higher_mean_over_domains(monkeypatch, scores, label):
+    config = gdice.GDiceConfig(n_nodes=3, final_episodes=37, seed=11)
+    state = state_with_best(config)
+    calls = []
+    monkeypatch.setattr(training, "simulate", fake_select_simulate(scores, calls, state.dist.mode()))
+    got, chosen = training._select(state, [0, 1], config, "bk")
+    assert chosen == label
+    want = gdice.best_batch(state) if label == "best-sample" else state.dist.mode()
+    assert is_batch(got, want)
+    it = training.SELECT_ITERATION
+    assert calls == [(0, "best", 37, 11, it, "bk"), (1, "best", 37, 11, it, "bk"),
+                     (0, "mode", 37, 11, it, "bk"), (1, "mode", 37, 11, it, "bk")]
+    assert it == int(training.Stream.SELECT) and it not in (0, training.FINAL_ITERATION)
+
+
+def test_select_without_a_choice_returns_the_best_sample_unscored(monkeypatch):
+    config = gdice.GDiceConfig(n_nodes=2)
+    state = state_with_best(config, same_as_mode=True)
+    monkeypatch.setattr(training, "simulate", lambda *a, **k: pytest.fail("scored"))
+    got, chosen = training._select(state, [0], config, None)
+    assert chosen == "best-sample" and is_batch(got, gdice.best_batch(state))
+    # a difference in any table is a choice: the start node
+    state.best_start = state.best_start.copy()
+    state.best_start[1] = 1
+    calls = []
+    monkeypatch.setattr(training, "simulate", fake_select_simulate(
+        {"best": [0.0], "mode": [1.0]}, calls, state.dist.mode()))
+    assert training._select(state, [0], config, None)[1] == "distribution-mode" and len(calls) == 2
+
+
+# --- _polish: exact scoring where it fits, else common random numbers; the budgets ----------
+
+class PolishSpy:
+    """Stands in for ``polish.polish``: records its arguments, returns shifted tables."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, start, space, pconfig, *, scorer=None, returns=None):
+        self.calls.append(SimpleNamespace(start=start, space=space, pconfig=pconfig,
+                                          scorer=scorer, returns=returns))
+        a, n, s = (t.copy() for t in start)
+        a[0, 0] += 1
+        return training.polishing.PolishResult((a, n, s), 2.5, 1.5, 7, 3, 2, True)
+
+
+@pytest.fixture
+def polish_spy(monkeypatch):
+    spy = PolishSpy()
+    monkeypatch.setattr(training.polishing, "polish", spy)
+    return spy
+
+
+@pytest.mark.parametrize(("max_work", "max_evaluations", "cap"), [
+    (1000.0, 0, 6),  # 0: no limit, so the work cap (1000 // 144)
+    (1000.0, 100, 6),
+    (1000.0, 6, 6),
+    (1000.0, 5, 5),
+    (100.0, 0, 1),  # at least one evaluation
+])
+def test_polish_scores_exactly_within_the_work_cap(monkeypatch, polish_spy, max_work,
+                                                  max_evaluations, cap):
+    config = gdice.GDiceConfig(n_nodes=2, seed=21)
+    state = state_with_best(config)
+    best = gdice.best_batch(state)
+    # 3 states, 4 joint observations, 2 agents of 2 nodes: one evaluation costs 9 * 4 * 4 = 144
+    model = SimpleNamespace(n_states=3, O=np.zeros((2, 3, 4)), n_agents=2)
+    seen = []
+    monkeypatch.setattr(training, "_exact_polish_model",
+                        lambda domains, start: seen.append((domains, start)) or model)
+    monkeypatch.setattr(exact_module, "exact_scorer",
+                        lambda m, discount, horizon: ("exact", m, discount, horizon))
+    domains = [SimpleNamespace(discount=0.95, horizon=12)]
+    pconfig = training.polishing.PolishConfig(max_work=max_work, max_evaluations=max_evaluations,
+                                              seed=3, restarts=4)
+    got, info = training._polish(best, state, domains, config, pconfig, "bk")
+    (call,) = polish_spy.calls
+    assert call.scorer == ("exact", model, 0.95, 12) and call.returns is None
+    assert call.pconfig == replace(pconfig, seed=21, max_evaluations=cap)
+    assert call.space.mask_next is state.dist.mask_next
+    assert call.space.mask_action is state.dist.mask_action
+    assert call.space.mask_start is state.dist.mask_start
+    assert seen[0][0] is domains
+    for s, b in zip(call.start, best.take(0), strict=True):
+        assert np.array_equal(s, b) and not np.shares_memory(s, b)  # a copy
+    polished = call.start[0].copy()
+    polished[0, 0] += 1  # what the spy returned, as a batch of one
+    for g, w in zip(got.take(0), (polished, call.start[1], call.start[2]), strict=True):
+        assert np.array_equal(g, w)
+    assert len(got) == 1
+    assert info.pop("seconds") >= 0
+    assert info == {"value_before": 1.5, "value_after": 2.5, "evaluations": 7, "steps": 3,
+                    "climbs": 2, "from_restart": True, "scored": "exact",
+                    "config": call.pconfig.to_dict()}
+
+
+@pytest.mark.parametrize(("n_episodes", "p_episodes", "confirm", "max_evaluations", "mc_share",
+                          "want"), [
+    # want: (episodes, confirm_episodes, max_evaluations) of the polish
+    (30, 20, 1000, 0, 0.25, (20, 100, 15)),  # cap 0.25 * 4 iterations * 10 samples * 30 / 20
+    (30, 50, 120, 7, 0.25, (30, 120, 7)),  # episodes at most G-DICE's; cap 10, budget 7
+    (30, 50, 120, 12, 0.25, (30, 120, 10)),  # the cap wins
+    (1, 20, 1000, 0, 0.25, (2, 10, 5)),  # one-episode G-DICE: pairs need 2; cap 10 * 1 / 2
+    (30, 20, 1000, 0, 0.001, (20, 100, 1)),  # at least one evaluation
+])
+def test_polish_by_simulation_stays_within_its_share_of_gdice(monkeypatch, polish_spy, n_episodes,
+                                                            p_episodes, confirm,
+                                                            max_evaluations, mc_share, want):
+    config = gdice.GDiceConfig(n_nodes=2, seed=8, iterations=4, n_samples=10, n_elites=2,
+                               n_episodes=n_episodes)
+    state = state_with_best(config)
+    monkeypatch.setattr(training, "_exact_polish_model", lambda domains, start: None)
+    monkeypatch.setattr(training, "crn_returns",
+                        lambda domains, seed, backend: ("crn", tuple(domains), seed, backend))
+    pconfig = training.polishing.PolishConfig(episodes=p_episodes, confirm_episodes=confirm,
+                                              max_evaluations=max_evaluations, mc_share=mc_share)
+    got, info = training._polish(gdice.best_batch(state), state, ["d0", "d1"], config, pconfig,
+                                 "bk")
+    (call,) = polish_spy.calls
+    assert call.scorer is None and call.returns == ("crn", ("d0", "d1"), 8, "bk")
+    episodes, confirm_episodes, budget = want
+    assert call.pconfig == replace(pconfig, seed=8, episodes=episodes,
+                                   confirm_episodes=confirm_episodes, max_evaluations=budget)
+    assert info["scored"] == "paired-mc" and info["config"] == call.pconfig.to_dict()
+
+
+def test_exact_polish_model_is_a_single_tabular_domain_that_fits(monkeypatch):
+    from conftest import load_problem
+    from stratagem.errors import ValidationError
+
+    model = load_problem("dectiger")
+    calls = []
+
+    def exact_value(m, start, discount, horizon):
+        calls.append((m, start, discount, horizon))
+        if horizon > 50:
+            raise ValidationError("too big")
+        if horizon == 13:
+            raise RuntimeError("a bug")
+        return 0.0
+
+    monkeypatch.setattr(exact_module, "exact_value", exact_value)
+
+    def dom(info, horizon=9):
+        return SimpleNamespace(info=info, discount=0.85, horizon=horizon)
+
+    start = ("a", "n", "s")
+    assert training._exact_polish_model([dom({"model": model})], start) is model
+    assert calls == [(model, start, 0.85, 9)]
+    calls.clear()
+    for domains in ([dom({"model": model}), dom({"model": model})],  # several: simulation
+                    [dom({"model": model}, horizon=60)],  # exact evaluation refuses it
+                    [dom({})], [dom({"model": "not a model"})], [dom(None)],
+                    [dom(SimpleNamespace(get=lambda key: model))]):  # info not a dict
+        assert training._exact_polish_model(domains, start) is None
+    assert calls == [(model, start, 0.85, 60)]  # only the one that reached exact_value
+    with pytest.raises(RuntimeError, match="a bug"):  # not a size refusal: not hidden
+        training._exact_polish_model([dom({"model": model}, horizon=13)], start)
+
+
+def test_load_checkpoint_reads_the_state_and_checks_that_it_fits(tmp_path):
+    from stratagem.checkpoint import save_state
+
+    config = gdice.GDiceConfig(n_nodes=3, seed=2)
+    state = state_with_best(config, n_agents=2, n_actions=4, n_obs=5)
+    state.iteration, state.best_value = 6, 4.25
+    save_state(tmp_path, state)
+    dom = SimpleNamespace(n_agents=2, n_actions=4, n_obs=5)
+    got = training.load_checkpoint(tmp_path, dom, config)
+    assert got.iteration == 6 and got.best_value == 4.25
+    assert np.array_equal(got.best_action, state.best_action)
+    assert np.array_equal(got.dist.p_next, state.dist.p_next)
+    with pytest.raises(StratagemError, match=rf"^{re.escape(str(tmp_path))}: the checkpoint holds "
+                                             r"controllers for 2 agents, 3 nodes, 4 macro"):
+        training.load_checkpoint(tmp_path, SimpleNamespace(n_agents=2, n_actions=4, n_obs=4),
+                                 config)
+    with pytest.raises(StratagemError, match="no checkpoint here"):
+        training.load_checkpoint(tmp_path / "none", dom, config)
+
+
+# --- train: the wiring of G-DICE, selection, polish and the final re-scoring ------------------
+
+def tables_batch(shift):
+    """A 2-agent, 2-node controller (3 actions, 2 observations) told apart by ``shift``."""
+    action = (np.array([[0, 1], [2, 0]]) + shift) % 3
+    nxt = (np.array([[[0, 1], [1, 1]], [[1, 0], [0, 0]]]) + shift) % 2
+    start = np.array([shift % 2, 1])
+    return SampleBatch(action[None], nxt[None], start[None])
+
+
+class TrainRig:
+    """``train`` with every stage replaced by a recorder; the final returns are chosen."""
+
+    def __init__(self, monkeypatch, finals):
+        self.log, self.finals, self.clock = [], finals, 100.0
+        self.state = SimpleNamespace(tag="trained")
+        self.selected, self.polished = tables_batch(1), tables_batch(2)
+        self.polish_info = {"value_before": 1.0, "value_after": 2.0, "seconds": 9.5}
+        rig = self
+
+        class Clock:
+            @staticmethod
+            def perf_counter():
+                return rig.clock
+
+        def init(config, n_agents, n_actions, n_obs, mask, counts, *, prior):
+            self.log.append(("init", n_agents, n_actions, n_obs, mask, counts, prior))
+            return SimpleNamespace(tag="fresh")
+
+        def run_gdice(scorer, state, config, **kw):
+            self.log.append(("run_gdice", scorer, state.tag, kw))
+            rig.clock += 2.5  # the optimisation's wall time
+            return self.state
+
+        def select(state, domains, config, backend):
+            self.log.append(("select", state.tag, list(domains), backend))
+            rig.clock += 100.0  # not part of ``seconds``
+            return self.selected, "distribution-mode"
+
+        def polish(best, state, domains, config, pconfig, backend):
+            self.log.append(("polish", best, state.tag, list(domains), pconfig, backend))
+            return self.polished, dict(self.polish_info)
+
+        def simulate(d, batch, n, *, seed, iteration, backend):
+            self.log.append(("simulate", d, batch, n, seed, iteration, backend))
+            return SimpleNamespace(returns=np.array([self.finals[d.name]]))
+
+        monkeypatch.setattr(training, "time", Clock)
+        monkeypatch.setattr(gdice, "init", init)
+        monkeypatch.setattr(training, "run_gdice", run_gdice)
+        monkeypatch.setattr(training, "_select", select)
+        monkeypatch.setattr(training, "_polish", polish)
+        monkeypatch.setattr(training, "simulate", simulate)
+        monkeypatch.setattr(training, "mc_scorer",
+                            lambda domain, config, backend: ("mc", domain.name, backend))
+        monkeypatch.setattr(training, "load_checkpoint", lambda run_dir, domain, config: (
+            self.log.append(("load", run_dir, domain.name)) or SimpleNamespace(tag="loaded")))
+
+    def calls(self, what):
+        return [c[1:] for c in self.log if c[0] == what]
+
+
+def fake_domain(name="dom"):
+    return SimpleNamespace(
+        name=name, n_agents=2, n_actions=3, n_obs=2, horizon=np.int64(7),
+        discount=np.float64(0.75), agent_names=("a", "b"),
+        action_names=(("x", "y", "z"), ("u", "v", "w")), obs_names=(("o", "p"), ("q", "r")),
+        action_mask=lambda: "mask", obs_counts=lambda: "counts")
+
+
+def test_train_wires_gdice_selection_polish_and_the_final_stream(monkeypatch):
+    dom = fake_domain()
+    rig = TrainRig(monkeypatch, {"dom": [1.0, 2.0, 6.0]})
+    config = gdice.GDiceConfig(n_nodes=2, final_episodes=3, seed=17)
+    pconfig = training.polishing.PolishConfig(restarts=2)
+    result = training.train(dom, config, prior="prior", run_dir="rd", checkpoint_every=3,
+                            checkpoint_seconds=4.5, progress=True, backend="bk", polish=pconfig)
+    assert rig.calls("init") == [(2, 3, 2, "mask", "counts", "prior")]
+    assert rig.calls("run_gdice") == [(("mc", "dom", "bk"), "fresh", {
+        "run_dir": "rd", "checkpoint_every": 3, "checkpoint_seconds": 4.5, "progress": True,
+        "label": "G-DICE dom"})]
+    assert rig.calls("select") == [("trained", [dom], "bk")]
+    assert rig.calls("polish") == [(rig.selected, "trained", [dom], pconfig, "bk")]
+    # the polished controller is re-scored on the final stream, and returned
+    assert rig.calls("simulate") == [(dom, rig.polished, 3, 17, training.FINAL_ITERATION, "bk")]
+    c = result.controller
+    assert is_batch(c.batch(), rig.polished)
+    assert (c.agent_names, c.action_names, c.obs_names) == (
+        dom.agent_names, dom.action_names, dom.obs_names)
+    assert result.value == 3.0 and result.stderr == pytest.approx(np.std([1, 2, 6], ddof=1) / 3**0.5)
+    assert result.seconds == 2.5 and result.state is rig.state
+    assert result.polish == rig.polish_info  # with its seconds
+    assert c.meta == {"domain": "dom", "horizon": 7, "discount": 0.75, "value_mc": 3.0,
+                      "stderr_mc": result.stderr, "final_episodes": 3,
+                      "selected": "distribution-mode", "gdice": config.to_dict(),
+                      "polish": {"value_before": 1.0, "value_after": 2.0}}  # no timings
+    assert type(c.meta["horizon"]) is int and type(c.meta["discount"]) is float
+    assert type(c.meta["value_mc"]) is float and type(result.value) is float
+    assert type(c.meta["final_episodes"]) is int
+    # the controller owns its tables
+    assert not np.shares_memory(c.action, rig.polished.action)
+
+
+def test_train_without_polish_returns_the_selected_controller_over_the_final_domains(monkeypatch):
+    dom, other = fake_domain(), fake_domain("other")
+    rig = TrainRig(monkeypatch, {"dom": [0.0, 1.0], "other": [5.0, 7.0, 2.0]})
+    config = gdice.GDiceConfig(n_nodes=2, final_episodes=4, seed=5)
+    result = training.train(dom, config, scorer="mine", label="lab", final_domains=[other, dom],
+                            polish=None)
+    (run,) = rig.calls("run_gdice")
+    assert run[0] == "mine" and run[2] == {"run_dir": None, "checkpoint_every": None,
+                                           "checkpoint_seconds": training.CHECKPOINT_SECONDS,
+                                           "progress": False, "label": "lab"}
+    assert rig.calls("select") == [("trained", [other, dom], None)]
+    assert rig.calls("polish") == []
+    assert [c[:2] for c in rig.calls("simulate")] == [(other, rig.selected), (dom, rig.selected)]
+    returns = np.array([5.0, 7.0, 2.0, 0.0, 1.0])  # concatenated over the domains
+    assert result.value == pytest.approx(returns.mean())
+    assert result.stderr == pytest.approx(returns.std(ddof=1) / np.sqrt(5))
+    assert result.polish is None and "polish" not in result.controller.meta
+    assert result.controller.meta["final_episodes"] == 5
+    assert is_batch(result.controller.batch(), rig.selected)
+
+
+def test_train_resumes_from_the_run_directorys_checkpoint(monkeypatch, tmp_path):
+    dom = fake_domain()
+    rig = TrainRig(monkeypatch, {"dom": [1.0, 3.0]})
+    config = gdice.GDiceConfig(n_nodes=2)
+    training.train(dom, config, run_dir=tmp_path, resume=True, polish=None)
+    assert rig.calls("load") == [(tmp_path, "dom")] and rig.calls("init") == []
+    assert rig.calls("run_gdice")[0][1] == "loaded"
+    with pytest.raises(StratagemError, match="^resume needs a run directory$"):
+        training.train(dom, config, resume=True)
+    bad = gdice.GDiceConfig(n_nodes=0)
+    with pytest.raises(gdice.ConfigError, match="n_nodes"):  # the settings are checked first
+        training.train(dom, bad, run_dir=tmp_path, resume=True)
+    assert len(rig.calls("load")) == 1
+
+
+# --- run_gdice with a numpy scorer (no kernels): history, metrics, progress, errors, Ctrl-C ---
+
+RUN_CONFIG = gdice.GDiceConfig(n_nodes=2, n_samples=6, n_elites=2, iterations=4, seed=3)
+
+
+def table_scorer(batch, iteration):
+    """A score read off the tables (plus the iteration): the best sample changes over a run."""
+    return (batch.action.sum(axis=(1, 2)) * 1.5 - batch.next.sum(axis=(1, 2, 3))
+            + 0.1 * iteration).astype(float)
+
+
+def fresh_state(config=RUN_CONFIG):
+    return gdice.init(config, 2, 3, 2)
+
+
+def metric_rows(run_dir):
+    return [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_run_gdice_keeps_the_history_writes_it_and_reports_each_state(tmp_path):
+    seen = []
+    state = training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG, run_dir=tmp_path,
+                               progress=False, extra={"k": [1, 2]},
+                               on_iteration=lambda s: seen.append((s.iteration, len(s.history))))
+    assert state.iteration == 4 and seen == [(1, 1), (2, 2), (3, 3), (4, 4)]
+    assert [r["iteration"] for r in state.history] == [1, 2, 3, 4]
+    assert metric_rows(tmp_path) == state.history  # one line per row, in order
+    assert (tmp_path / "metrics.jsonl").read_text().endswith("}\n")
+    # the same run without a run directory: the same state, no files
+    other = tmp_path / "none"
+    same = training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG, progress=False)
+    assert [{k: v for k, v in r.items() if k != "seconds"} for r in same.history] == [
+        {k: v for k, v in r.items() if k != "seconds"} for r in state.history]
+    assert not other.exists()
+    # the checkpoint holds the final state and the extra
+    from stratagem.checkpoint import load_state
+
+    saved, extra = load_state(tmp_path)
+    assert saved.iteration == 4 and extra == {"k": [1, 2]}
+    assert saved.best_value == state.best_value
+    # a run already done runs nothing, and keeps the file
+    again = training.run_gdice(pytest.fail, saved, RUN_CONFIG, run_dir=tmp_path, progress=False)
+    assert again.iteration == 4 and metric_rows(tmp_path) == state.history
+
+
+def test_run_gdice_resumed_appends_after_the_checkpoints_lines(tmp_path):
+    half = replace(RUN_CONFIG, iterations=2)
+    first = training.run_gdice(table_scorer, fresh_state(), half, run_dir=tmp_path,
+                               progress=False)
+    with (tmp_path / "metrics.jsonl").open("a") as f:  # a line past the checkpoint (a crash)
+        f.write(json.dumps({"iteration": 3, "stale": True}) + "\n")
+    done = training.run_gdice(table_scorer, first, RUN_CONFIG, run_dir=tmp_path, progress=False)
+    got = metric_rows(tmp_path)
+    assert [r["iteration"] for r in got] == [1, 2, 3, 4] and "stale" not in got[2]
+    assert got == done.history
+
+
+def test_run_gdice_shows_its_progress_by_default(capsys):
+    training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG)
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert re.match(r"G-DICE ━+ 4/4 .* best -?\d+\.\d\d  elite mean -?\d+\.\d\d$", last), last
+    training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG, label="mine", progress=True)
+    assert capsys.readouterr().err.strip().splitlines()[-1].startswith("mine ━")
+    training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG, progress=False)
+    assert capsys.readouterr().err == ""
+
+
+def test_run_gdice_cannot_open_its_metrics_file(tmp_path):
+    (tmp_path / "metrics.jsonl").mkdir()  # a directory where the file goes
+    with pytest.raises(UserEnvironmentError) as err:
+        training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG, run_dir=tmp_path,
+                           progress=False)
+    assert err.value.path == tmp_path / "metrics.jsonl"
+    assert err.value.reason == "Is a directory" and "Errno" not in str(err.value)
+
+
+def test_run_gdice_saves_the_iterations_done_when_the_scorer_fails(tmp_path):
+    def failing(batch, iteration):
+        if iteration == 2:
+            raise KeyError("lost worker")
+        return table_scorer(batch, iteration)
+
+    with pytest.raises(KeyError, match="lost worker"):
+        training.run_gdice(failing, fresh_state(), RUN_CONFIG, run_dir=tmp_path,
+                           checkpoint_seconds=None, progress=False, extra={"e": 1})
+    from stratagem.checkpoint import load_state
+
+    saved, extra = load_state(tmp_path)
+    assert saved.iteration == 2 and extra == {"e": 1}
+    assert [r["iteration"] for r in metric_rows(tmp_path)] == [1, 2]
+    with pytest.raises(KeyError):  # no run directory: the error alone
+        training.run_gdice(failing, fresh_state(), RUN_CONFIG, progress=False)
+
+
+def test_run_gdice_failing_at_once_writes_no_checkpoint(tmp_path):
+    def failing(batch, iteration):
+        raise ValueError("bad domain")
+
+    with pytest.raises(ValueError, match="bad domain"):
+        training.run_gdice(failing, fresh_state(), RUN_CONFIG, run_dir=tmp_path, progress=False)
+    assert not (tmp_path / "state.npz").exists()
+    assert (tmp_path / "metrics.jsonl").read_text() == ""
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
+                    reason="signal handlers need the main thread")
+@pytest.mark.parametrize("with_dir", [True, False])
+def test_run_gdice_ctrl_c_message(tmp_path, with_dir):
+    def interrupting(batch, iteration):
+        if iteration == 1:
+            os.kill(os.getpid(), signal.SIGINT)  # the handler only sets a flag
+        return table_scorer(batch, iteration)
+
+    run_dir = tmp_path if with_dir else None
+    with pytest.raises(training.Interrupted) as err:
+        training.run_gdice(interrupting, fresh_state(), RUN_CONFIG, run_dir=run_dir,
+                           checkpoint_seconds=None, progress=False)
+    if with_dir:
+        assert str(err.value) == ("interrupted after iteration 2/4; checkpoint saved. Continue "
+                                  f"with the same command and --resume {tmp_path}")
+        assert [r["iteration"] for r in metric_rows(tmp_path)] == [1, 2]
+    else:
+        assert str(err.value) == "interrupted after iteration 2/4"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
+                    reason="signal handlers need the main thread")
+def test_ctrl_c_in_the_last_iteration_finishes_the_run(tmp_path):
+    def interrupting(batch, iteration):
+        if iteration == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+        return table_scorer(batch, iteration)
+
+    state = training.run_gdice(interrupting, fresh_state(), RUN_CONFIG, run_dir=tmp_path,
+                               checkpoint_seconds=None, progress=False)
+    assert state.iteration == 4
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
+                    reason="signal handlers need the main thread")
+def test_sigint_flag_second_ctrl_c_and_grace_period(monkeypatch):
+    clock = SimpleNamespace(now=50.0)
+    monkeypatch.setattr(training, "time", SimpleNamespace(monotonic=lambda: clock.now))
+    checks = []
+    monkeypatch.setattr(training, "interrupt_check", _recording_check(checks))
+    with training._sigint_flag() as flag:
+        assert flag == {"stop": False, "when": 0.0}
+        (between,) = checks
+        between()  # no Ctrl-C yet: nothing
+        os.kill(os.getpid(), signal.SIGINT)
+        assert flag == {"stop": True, "when": 50.0}
+        clock.now = 50.0 + training.STOP_GRACE_S
+        between()  # within the grace period: the iteration may finish
+        clock.now += 0.01
+        with pytest.raises(KeyboardInterrupt):
+            between()
+        with pytest.raises(KeyboardInterrupt):  # a second Ctrl-C stops at once
+            os.kill(os.getpid(), signal.SIGINT)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def _recording_check(checks):
+    from contextlib import contextmanager
+
+    @contextmanager
+    def check(fn):
+        checks.append(fn)
+        yield
+
+    return check
+
+
+def test_sigint_flag_off_the_main_thread_is_a_plain_flag():
+    out = {}
+
+    def body():
+        with training._sigint_flag() as flag:
+            out["flag"] = dict(flag)
+            out["handler"] = signal.getsignal(signal.SIGINT)
+
+    t = threading.Thread(target=body)
+    t.start()
+    t.join()
+    assert out == {"flag": {"stop": False, "when": 0.0}, "handler": signal.default_int_handler}
