@@ -661,6 +661,7 @@ def test_run_gdice_ctrl_c_message(tmp_path, with_dir):
         return table_scorer(batch, iteration)
 
     run_dir = tmp_path if with_dir else None
+    before = signal.getsignal(signal.SIGINT)
     with pytest.raises(training.Interrupted) as err:
         training.run_gdice(interrupting, fresh_state(), RUN_CONFIG, run_dir=run_dir,
                            checkpoint_seconds=None, progress=False)
@@ -670,7 +671,7 @@ def test_run_gdice_ctrl_c_message(tmp_path, with_dir):
         assert [r["iteration"] for r in metric_rows(tmp_path)] == [1, 2]
     else:
         assert str(err.value) == "interrupted after iteration 2/4"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    assert signal.getsignal(signal.SIGINT) is before  # restored
 
 
 @pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
@@ -693,6 +694,7 @@ def test_sigint_flag_second_ctrl_c_and_grace_period(monkeypatch):
     monkeypatch.setattr(training, "time", SimpleNamespace(monotonic=lambda: clock.now))
     checks = []
     monkeypatch.setattr(training, "interrupt_check", _recording_check(checks))
+    before = signal.getsignal(signal.SIGINT)
     with training._sigint_flag() as flag:
         assert flag == {"stop": False, "when": 0.0}
         (between,) = checks
@@ -706,7 +708,7 @@ def test_sigint_flag_second_ctrl_c_and_grace_period(monkeypatch):
             between()
         with pytest.raises(KeyboardInterrupt):  # a second Ctrl-C stops at once
             os.kill(os.getpid(), signal.SIGINT)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def _recording_check(checks):
@@ -728,7 +730,8 @@ def test_sigint_flag_off_the_main_thread_is_a_plain_flag():
             out["flag"] = dict(flag)
             out["handler"] = signal.getsignal(signal.SIGINT)
 
+    before = signal.getsignal(signal.SIGINT)
     t = threading.Thread(target=body)
     t.start()
     t.join()
-    assert out == {"flag": {"stop": False, "when": 0.0}, "handler": signal.default_int_handler}
+    assert out == {"flag": {"stop": False, "when": 0.0}, "handler": before}

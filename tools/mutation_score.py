@@ -22,7 +22,8 @@ NO_TESTS = {5, 33}
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("modules", nargs="*", help="dotted names, e.g. stratagem.bounds (default: all run)")
+    ap.add_argument("modules", nargs="*", help="dotted names, e.g. stratagem.bounds, or a package "
+                    "(stratagem.domains.dpomdp: each of its modules) (default: all run)")
     ap.add_argument("--mutants", default="mutants", help="mutmut's mutants directory")
     ap.add_argument("--survivors", action="store_true", help="list the surviving mutants")
     args = ap.parse_args(argv)
@@ -35,7 +36,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{'unchecked':>9} {'score':>6}")
     for meta in metas:
         module = ".".join(meta.relative_to(root).with_suffix("").with_suffix("").parts)
-        if args.modules and module not in args.modules:
+        if args.modules and not any(module == m or module.startswith(m + ".")
+                                    for m in args.modules):  # a package: its modules
             continue
         codes = json.loads(meta.read_text())["exit_code_by_key"]
         count = Counter()

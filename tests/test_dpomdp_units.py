@@ -1,0 +1,1 @@
+"""Unit tests of the ``.dpomdp`` reader's parts (lexer, reader, tables): issue 15."""
