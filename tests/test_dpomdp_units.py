@@ -6,6 +6,8 @@ checked whole. Fast: small inline models, no kernels."""
 from __future__ import annotations
 
 import itertools
+import os
+import sys
 import warnings
 
 import numpy as np
@@ -218,6 +220,7 @@ def test_show_listing_and_integers():
     assert lexer.is_int("042") and not lexer.is_int("-1") and not lexer.is_int("1.0")
     assert not lexer.is_int("\u0663") and not lexer.is_int("")  # an Arabic-Indic digit
     assert lexer.to_int("9" * 18) == 10**18 - 1 and lexer.to_int("1" + "0" * 18) == 10**18
+    assert lexer.to_int("2" + "0" * 18) == 10**18  # 19 digits: capped
     assert lexer.to_int("9" * 5000) == 10**18
 
 
@@ -247,7 +250,7 @@ def test_number_refuses_what_is_not_a_finite_decimal(tok, message):
 def test_tokens_unquote_and_refuse_broken_quotes():
     assert lexer.tokens('  a "b" "*"\t c ') == ["a", "b", "*", "c"]
     assert lexer.tokens("") == []
-    for bad in ('"', '""', '"a', 'a"', '"a"b"', 'x"y'):
+    for bad in ('"', '""', '"a', 'a"', '"a"b"', 'x"y', '""a"', '"a""'):
         with pytest.raises(lexer.Bad) as err:
             lexer.tokens(f"ok {bad}")
         assert str(err.value) == f"unbalanced or empty quotes in {lexer.show(bad)}"
@@ -266,7 +269,7 @@ def test_bad_keeps_its_line():
 
 
 def test_statements_group_lines_under_their_keys():
-    text = ("\ufeff# c\nagents: 2 # two\n\n  start   include :  s0\n  s1 # more\nT: * :\n"
+    text = ("\ufeff# c\nagents: 2 # two\n\n  start   include :  s0\n  s1 # more # again\nT: * :\n"
             "0.5 0.5\n\t# gap\n0.5 0.5\nR:* : * : 1")
     stmts, last = lexer.statements(text, "p")
     assert stmts == [("agents", 2, " 2", []),
@@ -280,6 +283,8 @@ def test_statements_group_lines_under_their_keys():
 @pytest.mark.parametrize(("text", "line", "message"), [
     ("agents: 2\n\nx\x00y", 3, "NUL character: this is not a text .dpomdp file"),
     ("\x00", 1, "NUL character: this is not a text .dpomdp file"),
+    ("\nagents\x00", 2, "NUL character: this is not a text .dpomdp file"),
+    ("a\x00\nb\x00", 1, "NUL character: this is not a text .dpomdp file"),  # the first
     ("", 1, "empty file: expected a .dpomdp model starting with 'agents:'"),
     ("# c\n \n", 1, "empty file: expected a .dpomdp model starting with 'agents:'"),
     ("\n\nhello: 1\nagents: 2", 3, "expected the header, starting with 'agents:', got 'hello: 1'"),
@@ -519,9 +524,21 @@ def test_uniform_fills_the_missing_axes_with_one_over_the_last():
 
 # --- warnings, and the package's functions -----------------------------------------------------
 
+UNDER_MUTMUT = "MUTANT_UNDER_TEST" in os.environ  # its trampoline adds a frame to each call
+
+
+CALLS = {}  # the file and line of the last call to the reader made by ``caught``
+
+
+def at_caller(w):
+    """A warning points at the line that called the reader (``stacklevel``)."""
+    return UNDER_MUTMUT or (w.filename, w.lineno) == CALLS["parse"]
+
+
 def caught(text, validate=False, path="m.dpomdp"):
     with warnings.catch_warnings(record=True) as got:
         warnings.simplefilter("always")
+        CALLS["parse"] = (__file__, sys._getframe().f_lineno + 1)
         model = dpomdp.parse_dpomdp(text, path, validate=validate)
     return model, got
 
@@ -532,6 +549,7 @@ def test_repeated_entries_with_another_value_warn_once_with_the_count():
     (w,) = got
     assert str(w.message) == ("m.dpomdp:16: 'T: 0 : s1 : s1 :' repeats line 15 with a different "
                               "value; the later line wins, but this looks like a typo (2 such lines)")
+    assert at_caller(w)
     _, got = caught(body_with("T: 0 : s1 : s1 : 0.5\nT: 0 : s1 : s1 : 0.25\n"))
     assert [str(w.message) for w in got] == [
         "m.dpomdp:16: 'T: 0 : s1 : s1 :' repeats line 15 with a different value; the later line "
@@ -545,6 +563,7 @@ def test_a_model_without_rewards_warns():
     (w,) = got
     assert str(w.message) == ("m.dpomdp:13: the model has no 'R:' line, so every reward is 0 and "
                               "every controller is worth 0 (add 'R:' entries)")
+    assert at_caller(w)
 
 
 def test_skipped_entries_warn_once_with_the_count_and_the_first():
@@ -553,6 +572,7 @@ def test_skipped_entries_warn_once_with_the_count_and_the_first():
     assert str(w.message) == ("m.dpomdp: skipped 2 entries with out-of-range indices (first on "
                               "line 15: joint action index 9 is out of range (4 joint actions, "
                               "0..3))")
+    assert at_caller(w)
     assert (m.T[0, :, 0] == 1).all() and (m.O[:, 1] == 0.25).all()  # the skipped ones: no trace
 
 
@@ -567,7 +587,7 @@ def test_out_of_range_with_bad_data_is_still_a_data_error():
 def test_rows_near_one_warn_without_validation_and_fail_with_it():
     text = body_with("T: 0 : s1 :\n0.5 0.49\n")
     m, got = caught(text)
-    assert len(got) == 1 and "sums to 0.99" in str(got[0].message)
+    assert len(got) == 1 and "sums to 0.99" in str(got[0].message) and at_caller(got[0])
     with pytest.raises(ValidationError, match="sums to 0.99"):
         dpomdp.parse_dpomdp(text)
     assert m.source == "m.dpomdp" and m.name == "m"
@@ -610,6 +630,13 @@ def test_load_names_the_model_after_the_file(tmp_path):
     with pytest.raises(ParseError) as err:
         dpomdp.load_dpomdp("bad\x00name")  # ValueError: no strerror
     assert str(err.value) == "bad\x00name: cannot read the file: embedded null byte"
+
+
+def test_load_names_a_file_called_like_the_string_placeholder(monkeypatch, tmp_path):
+    (tmp_path / "<string>").write_text(body_with(""))
+    monkeypatch.chdir(tmp_path)
+    m = dpomdp.load_dpomdp("<string>")
+    assert m.name == "<string>" and m.source == "<string>"
 
 
 def test_builtin_problems_and_problem_path(monkeypatch, tmp_path):
