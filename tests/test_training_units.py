@@ -290,11 +290,11 @@ def polish_spy(monkeypatch):
 ])
 def test_polish_scores_exactly_within_the_work_cap(monkeypatch, polish_spy, max_work,
                                                   max_evaluations, cap):
-    config = gdice.GDiceConfig(n_nodes=2, seed=21)
+    config = gdice.GDiceConfig(n_nodes=3, seed=21)
     state = state_with_best(config)
     best = gdice.best_batch(state)
-    # 3 states, 4 joint observations, 2 agents of 2 nodes: one evaluation costs 9 * 4 * 4 = 144
-    model = SimpleNamespace(n_states=3, O=np.zeros((2, 3, 4)), n_agents=2)
+    # 2 states, 4 joint observations, 2 agents of 3 nodes: one evaluation costs 4 * 4 * 3**2 = 144
+    model = SimpleNamespace(n_states=2, O=np.zeros((2, 2, 4)), n_agents=2)
     seen = []
     monkeypatch.setattr(training, "_exact_polish_model",
                         lambda domains, start: seen.append((domains, start)) or model)
@@ -303,6 +303,13 @@ def test_polish_scores_exactly_within_the_work_cap(monkeypatch, polish_spy, max_
     domains = [SimpleNamespace(discount=0.95, horizon=12)]
     pconfig = training.polishing.PolishConfig(max_work=max_work, max_evaluations=max_evaluations,
                                               seed=3, restarts=4)
+    clock = SimpleNamespace(now=50.0)
+
+    def perf_counter():
+        clock.now += 0.75
+        return clock.now
+
+    monkeypatch.setattr(training, "time", SimpleNamespace(perf_counter=perf_counter))
     got, info = training._polish(best, state, domains, config, pconfig, "bk")
     (call,) = polish_spy.calls
     assert call.scorer == ("exact", model, 0.95, 12) and call.returns is None
@@ -318,7 +325,7 @@ def test_polish_scores_exactly_within_the_work_cap(monkeypatch, polish_spy, max_
     for g, w in zip(got.take(0), (polished, call.start[1], call.start[2]), strict=True):
         assert np.array_equal(g, w)
     assert len(got) == 1
-    assert info.pop("seconds") >= 0
+    assert info.pop("seconds") == 0.75  # the polish's own wall time
     assert info == {"value_before": 1.5, "value_after": 2.5, "evaluations": 7, "steps": 3,
                     "climbs": 2, "from_restart": True, "scored": "exact",
                     "config": call.pconfig.to_dict()}
@@ -348,6 +355,7 @@ def test_polish_by_simulation_stays_within_its_share_of_gdice(monkeypatch, polis
                                  "bk")
     (call,) = polish_spy.calls
     assert call.scorer is None and call.returns == ("crn", ("d0", "d1"), 8, "bk")
+    assert call.space.mask_next is state.dist.mask_next
     episodes, confirm_episodes, budget = want
     assert call.pconfig == replace(pconfig, seed=8, episodes=episodes,
                                    confirm_episodes=confirm_episodes, max_evaluations=budget)
@@ -464,7 +472,8 @@ class TrainRig:
         monkeypatch.setattr(training, "mc_scorer",
                             lambda domain, config, backend: ("mc", domain.name, backend))
         monkeypatch.setattr(training, "load_checkpoint", lambda run_dir, domain, config: (
-            self.log.append(("load", run_dir, domain.name)) or SimpleNamespace(tag="loaded")))
+            self.log.append(("load", run_dir, domain.name, config))
+            or SimpleNamespace(tag="loaded")))
 
     def calls(self, what):
         return [c[1:] for c in self.log if c[0] == what]
@@ -537,7 +546,7 @@ def test_train_resumes_from_the_run_directorys_checkpoint(monkeypatch, tmp_path)
     rig = TrainRig(monkeypatch, {"dom": [1.0, 3.0]})
     config = gdice.GDiceConfig(n_nodes=2)
     training.train(dom, config, run_dir=tmp_path, resume=True, polish=None)
-    assert rig.calls("load") == [(tmp_path, "dom")] and rig.calls("init") == []
+    assert rig.calls("load") == [(tmp_path, "dom", config)] and rig.calls("init") == []
     assert rig.calls("run_gdice")[0][1] == "loaded"
     with pytest.raises(StratagemError, match="^resume needs a run directory$"):
         training.train(dom, config, resume=True)
@@ -735,3 +744,48 @@ def test_sigint_flag_off_the_main_thread_is_a_plain_flag():
     t.start()
     t.join()
     assert out == {"flag": {"stop": False, "when": 0.0}, "handler": before}
+
+
+def test_run_gdice_times_each_iteration_and_checkpoints_when_the_interval_is_reached(
+        monkeypatch, tmp_path):
+    clock = SimpleNamespace(now=10.0)
+    fake = SimpleNamespace(monotonic=lambda: clock.now, perf_counter=lambda: clock.now)
+    monkeypatch.setattr(training, "time", fake)
+    saves = []
+    real = training.save_state
+    monkeypatch.setattr(training, "save_state", lambda d, st, extra=None: (
+        saves.append(st.iteration), real(d, st, extra)))
+
+    def scorer(batch, iteration):
+        clock.now += 4.0  # each iteration takes 4 s
+        return table_scorer(batch, iteration)
+
+    state = training.run_gdice(scorer, fresh_state(), replace(RUN_CONFIG, iterations=5),
+                               run_dir=tmp_path, checkpoint_seconds=8.0, progress=False)
+    assert [r["seconds"] for r in state.history] == [4.0] * 5  # the scorer's time, per row
+    assert saves == [2, 4, 5]  # 8 s since the last one (exactly: due), and the end
+
+
+def test_run_gdice_metrics_file_that_cannot_be_opened_without_an_errno(monkeypatch, tmp_path):
+    def no_open(*args, **kwargs):
+        raise OSError("refused by a plug-in")
+
+    monkeypatch.setattr(training, "open", no_open, raising=False)
+    with pytest.raises(UserEnvironmentError) as err:
+        training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG, run_dir=tmp_path,
+                           progress=False)
+    assert err.value.reason == "refused by a plug-in"
+
+
+def test_run_gdice_stopped_mid_iteration_still_writes_the_lines_done(tmp_path):
+    def stopping(batch, iteration):
+        if iteration == 3:
+            raise KeyboardInterrupt  # not an Exception: no checkpoint on the way out
+        return table_scorer(batch, iteration)
+
+    with pytest.raises(KeyboardInterrupt):
+        training.run_gdice(stopping, fresh_state(), RUN_CONFIG, run_dir=tmp_path,
+                           checkpoint_seconds=None, progress=False)
+    assert not (tmp_path / "state.npz").exists()
+    # the three completed rows are on disk (a resume drops them: they are past the checkpoint)
+    assert [r["iteration"] for r in metric_rows(tmp_path)] == [1, 2, 3]
