@@ -351,6 +351,18 @@ def header_with(old, new):
     (header_with("agents: 2", "agents: a b a"), 1, "agent name 'a' is listed twice"),
     (header_with("agents: 2", "agents: 2\n3"), 2,
      "expected a new 'key:' line after 'agents:', got '3'"),
+    (header_with("discount: 0.95", "discount: 0.95\n0.9"), 3,
+     "expected a new 'key:' line after 'discount:', got '0.9'"),
+    (header_with("values: reward", "values: reward\ncost"), 4,
+     "expected a new 'key:' line after 'values:', got 'cost'"),
+    (header_with("states: s1 s2", "states: s1 s2\ns3"), 5,
+     "expected a new 'key:' line after 'states:', got 's3'"),
+    ("observations:\n2\n2\nagents: 2\n", 1, "'observations:' must come after 'agents:'"),
+    (header_with("start: uniform", "start include: s1\ns2 *"), 6,
+     "'*' is not allowed in 'start include:'; list states"),
+    (header_with("start: uniform", "start: 0.5\n0.5"), 6,
+     "expected a new 'key:' line such as 'T:', got '0.5' (keys are case-sensitive; 'start:' "
+     "has its data on line 5)"),
     (header_with("discount: 0.95", "discount: 0.9 0.1"), 2,
      "expected one number after 'discount:', got '0.9 0.1'"),
     (header_with("discount: 0.95", "discount:"), 2, "expected one number after 'discount:', got ''"),
@@ -450,8 +462,9 @@ def body_with(extra):
     ("T: * : 0 : 2 : 1\n", 15, "state index 2 is out of range (2 states, 0..1) in "
      "'T: * : 0 : 2 :' (load with --no-validate to skip such entries)"),
     ("T: * : * : * : -0.25\n", 15, "probability -0.25 after 'T: * : * : * :' is negative"),
-    ("O: * : * :\n0.5 -0.5 0.5 0.5\n", 16,
+    ("O: * : * :\n0 -0.5 1 0.5\n", 16,  # the first negative number, not a zero before it
      "probability -0.5 after 'O: * : * :' is negative"),
+    ("T: * : * : * :\n", 15, "expected a probability after 'T: * : * : * :'"),
     ("R: * : * : * : -0.25\n", None, None),  # a negative reward is fine
     ("T: * :\n", 15, "expected a 2 x 2 matrix (a row per start state, a column per end "
      "state) after 'T: * :'"),
@@ -493,10 +506,11 @@ def test_entry_data_forms():
     m = dpomdp.parse_dpomdp(body_with(
         "T: go * : s1 :\n0.25 0.75\nT: stay * :\n0.5\n0.5\n0 1\n"  # a wrapped matrix
         "O: 0 : s2 :\n0.1 0.2 0.3 0.4\nR: 3 : s2 : 5\nR: * : s1 :\n1 2 3 4\n5 6 7 8\n"
+        "T: 3 : s2 : s1 :\n0.125\nT: 3 : s2 : s2 :\n0.875\n"
         ), "m.dpomdp")
     np.testing.assert_allclose(m.T[0, 0], [0.25, 0.75])
     np.testing.assert_allclose(m.T[:, 2], [[0.5, 0.5], [0, 1]])
-    np.testing.assert_allclose(m.T[:, 3], [[0.5, 0.5], [0, 1]])
+    np.testing.assert_allclose(m.T[:, 3], [[0.5, 0.5], [0.125, 0.875]])  # then entries
     np.testing.assert_allclose(m.T[:, 1], [[0.25, 0.75], [0.5, 0.5]])
     np.testing.assert_allclose(m.O[0, 1], [0.1, 0.2, 0.3, 0.4])
     np.testing.assert_allclose(m.O[1, 0], [0.25] * 4)
@@ -720,3 +734,42 @@ def test_the_size_limits_are_checked_at_their_bounds(monkeypatch):
     assert failure(text.replace("states: s1 s2", "states: a b c d"))[1] == "more than 3 states"
     dpomdp.parse_dpomdp(text.replace("states: s1 s2", "states: 3").replace(
         "start: uniform", "start: 2"))  # a count at the limit
+
+
+def test_a_reward_for_one_end_state_and_observation_is_reduced_under_t_and_o():
+    # only action 0 has a reward that depends on s' and o; action 1's is one constant
+    text = BASE + ("T: * : s1 :\n0.25 0.75\nT: * : s2 :\n1 0\nO: * : * :\n0.1 0.2 0.3 0.4\n"
+                   "R: * : * : 1\nR: 0 : s1 : s2 : 1 : 11\nR: 1 : * : * : 3\n"
+                   "R: 2 : s2 : * :\n1 2 3 4\n")
+    m = dpomdp.parse_dpomdp(text)
+    # R(s1, 0) = 1 + T(s2 | s1) O(1 | s2) (11 - 1); R(s2, 2) = sum_o O(o) (1 + o)
+    np.testing.assert_allclose(m.R, [[1 + 0.75 * 0.2 * 10, 3, 1, 1], [1, 3, 3.0, 1]])
+
+
+def test_a_one_state_one_observation_model_keeps_a_constant_reward():
+    text = ("agents: 1\ndiscount: 1\nvalues: reward\nstates: 1\nstart: 0\nactions:\n2\n"
+            "observations:\n1\nT: * : identity\nO: * : uniform\nR: 0 : 0 : 0 : 0 : 5\n"
+            "R: 1 : 0 : * : 2\n")
+    np.testing.assert_array_equal(dpomdp.parse_dpomdp(text).R, [[5, 2]])
+
+
+def test_start_forms_with_three_states_and_skipped_states():
+    three = BASE.replace("states: s1 s2", "states: s1 s2 s3")
+    body = "T: * : uniform\nO: * : uniform\nR: * : * : 1\n"
+    m = dpomdp.parse_dpomdp(three.replace("start: uniform", "start exclude: s2") + body)
+    np.testing.assert_allclose(m.b0, [0.5, 0, 0.5])
+    m = dpomdp.parse_dpomdp(three.replace("start: uniform", "start include: s3 s1") + body)
+    np.testing.assert_allclose(m.b0, [0.5, 0, 0.5])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = dpomdp.parse_dpomdp(three.replace("start: uniform", "start include: 7") + body,
+                                validate=False)  # only a skipped state: nothing to start in
+    np.testing.assert_array_equal(m.b0, [0, 0, 0])
+
+
+def test_exactly_max_names_names_are_allowed(monkeypatch):
+    from stratagem.domains.dpomdp import reader
+
+    monkeypatch.setattr(reader, "MAX_NAMES", 3)
+    text = BASE.replace("states: s1 s2", "states: a b c") + BODY
+    assert dpomdp.parse_dpomdp(text).state_names == ("a", "b", "c")
