@@ -50,6 +50,8 @@ class FakeKernels:
               snapshot_size):
         self.calls.append(("trace", params, action, nxt, start, horizon, discount, seed,
                            iteration, episode, snapshot_size))
+        for a in (action, nxt, start):
+            assert a.dtype == np.int64 and a.flags.c_contiguous
         t = 3
         cap = horizon + 1
         snaps = np.arange(cap * snapshot_size, dtype=float).reshape(cap, snapshot_size)
@@ -103,6 +105,9 @@ def test_a_batch_that_fits_passes():
     sim._check_batch(domain(), batch(4))
     # more observation columns than the domain emits: fine (padded tables)
     sim._check_batch(domain(n_obs=1), batch(2))
+    # one macro-action: index 0 everywhere fits, also in an empty batch
+    sim._check_batch(domain(n_actions=1), batch(3, actions=1))
+    sim._check_batch(domain(n_actions=1), batch(0, actions=1))
 
 
 @pytest.mark.parametrize(("make", "message"), [
@@ -141,6 +146,8 @@ def test_an_empty_batch_passes_the_index_checks():
 def test_size_checks(monkeypatch):
     monkeypatch.setattr(sim, "MAX_SIMULATIONS", 12)
     sim._check_size(3, 4)  # at the limit
+    with pytest.raises(ValidationError, match="^4 controllers x 4 episodes = 16 simulations"):
+        sim._check_size(4, 4)
     with pytest.raises(ValidationError) as err:
         sim._check_size(13, 1)
     assert str(err.value) == (
@@ -164,6 +171,8 @@ def test_chunk_sizes():
     assert sim._chunk_samples(10, 0, 0) == 10  # no division by zero
     assert sim._chunk_samples(7, 1, big // 5) == 5
     assert sim._chunk_samples(3, 1, big // 5) == 3  # never more than the batch
+    assert sim._chunk_samples(big, 1, 1) == big  # one step per sample: big samples a call
+    assert sim._chunk_samples(10, big // 2, 1) == 2  # horizon 1 counts as 1, not more
 
 
 # --- simulate: the kernel's arguments, chunks, interrupt checks, dispatch --------------------------
@@ -188,10 +197,22 @@ def test_simulate_calls_the_kernel_once_with_its_arguments(kern, crn):
 
 def test_simulate_takes_a_controller_and_other_integer_dtypes(kern):
     b = batch(1)
-    c = Controller(b.action[0].astype(np.int32), b.next[0].astype(np.int16), b.start[0])
+    c = Controller(b.action[0].astype(np.int32), b.next[0].astype(np.int16),
+                   b.start[0].astype(np.int32))
     res = sim.simulate(domain(), c, 2, seed=1)
     assert res.returns.shape == (1, 2)
     np.testing.assert_array_equal(kern.calls[0][2], b.action)
+    np.testing.assert_array_equal(kern.calls[0][4], b.start)
+
+
+def test_simulate_defaults_to_seed_0_iteration_0_and_no_crn(kern):
+    sim.simulate(domain(), batch(2), 3)
+    assert kern.calls[0][-4:] == (0, 0, False, 0)
+    sim.simulate_stochastic(domain(), ControllerDistribution.uniform(2, 2, 3, 2), 3)
+    assert kern.calls[1][-2:] == (0, 0)
+    b = batch(1)
+    sim.trace(domain(), Controller(b.action[0], b.next[0], b.start[0]))
+    assert kern.calls[2][-4:-1] == (0, 0, 0)  # seed, iteration, episode
 
 
 @pytest.mark.parametrize(("n", "episodes", "horizon", "per_call"), [
@@ -212,6 +233,7 @@ def test_a_long_call_runs_in_chunks_with_the_numbers_of_one_call(monkeypatch, ke
     offsets = [c[-1] for c in kern.calls]
     assert offsets == list(range(0, n, per_call))
     assert [c[2].shape[0] for c in kern.calls] == [min(per_call, n - o) for o in offsets]
+    assert all(c[1] == ("p", 1) and c[5:10] == (episodes, horizon, 0.5, 3, 5) for c in kern.calls)
     assert ticks == list(range(1, len(offsets) + 1))  # after every chunk
     assert sim._INTERRUPT_CHECKS == []
 
@@ -241,6 +263,12 @@ def test_an_interrupt_check_stops_between_chunks_and_is_removed(monkeypatch, ker
             lambda: order.append("b")):
         sim.simulate(domain(), batch(2), 2)
     assert order == ["a", "b", "a", "b"]
+    # a call that fits in one chunk is one kernel call, with no checks after it
+    order.clear()
+    monkeypatch.setattr(sim, "CHUNK_STEPS", 2 * 6 * 2)  # exactly 2 samples of 2 episodes
+    with sim.interrupt_check(lambda: order.append("c")):
+        sim.simulate(domain(), batch(2), 2)
+    assert order == []
 
 
 def test_simulate_refuses_before_any_work(kern):
@@ -250,6 +278,8 @@ def test_simulate_refuses_before_any_work(kern):
         sim.simulate(domain(), batch(2, agents=3), 0)  # the batch first
     with pytest.raises(ConfigError, match="seed"):
         sim.simulate(domain(), batch(2), 1, seed=-3)
+    with pytest.raises(ConfigError, match="^toy: horizon must be a positive integer, got 0$"):
+        sim.simulate(domain(horizon=0), batch(2), 1)
     assert kern.calls == []
 
 
@@ -270,6 +300,14 @@ def test_simulate_hands_a_python_domain_or_a_backend_the_call(kern):
 
 # --- the stochastic policy and the trace -------------------------------------------------------
 
+def test_simulate_stochastic_counts_one_controller(monkeypatch, kern):
+    monkeypatch.setattr(sim, "MAX_SIMULATIONS", 3)
+    dist = ControllerDistribution.uniform(2, 2, 3, 2)
+    assert sim.simulate_stochastic(domain(), dist, 3).returns.shape == (1, 3)
+    with pytest.raises(ValidationError, match="^1 controllers x 4 episodes"):
+        sim.simulate_stochastic(domain(), dist, 4)
+
+
 def test_simulate_stochastic(kern):
     dist = ControllerDistribution.uniform(2, 2, 3, 2)
     res = sim.simulate_stochastic(domain(horizon=np.int64(5)), dist, 4, seed=7, iteration=2)
@@ -286,6 +324,8 @@ def test_simulate_stochastic(kern):
     assert str(err.value) == "controller has 3 agents, domain 'toy' has 2"
     with pytest.raises(ConfigError, match="seed"):
         sim.simulate_stochastic(domain(), dist, 4, seed=-1)
+    with pytest.raises(ConfigError, match="^toy: horizon must be a positive integer, got 0$"):
+        sim.simulate_stochastic(domain(horizon=0), dist, 4)
     calls = []
     runner = SimpleNamespace(simulate_stochastic=lambda *a: calls.append(a) or "r")
     dom = domain(runner=runner)
@@ -295,7 +335,8 @@ def test_simulate_stochastic(kern):
 
 def test_trace_slices_the_recorded_steps(kern):
     b = batch(1)
-    c = Controller(b.action[0], b.next[0], b.start[0])
+    c = Controller(b.action[0].astype(np.int32), b.next[0].astype(np.int32),
+                   b.start[0].astype(np.int32))
     tr = sim.trace(domain(horizon=5, snapshot_size=3), c, seed=4, episode=6, iteration=2)
     (call,) = kern.calls
     assert call[0] == "trace" and call[1] == ("p", 1)
@@ -310,8 +351,8 @@ def test_trace_slices_the_recorded_steps(kern):
     np.testing.assert_array_equal(tr.obs, grid + 2)
     np.testing.assert_array_equal(tr.rewards, [0, 1, 2])
     assert tr.total == 3.0 and type(tr.total) is float
-    for bad in ({"seed": -1}, {"episode": -2}):
-        with pytest.raises(ConfigError):
+    for bad, what in (({"seed": -1}, "seed -1"), ({"episode": -2}, "episode index -2")):
+        with pytest.raises(ConfigError, match=f"^{what} is outside"):
             sim.trace(domain(), c, **bad)
     with pytest.raises(ConfigError, match="toy: horizon"):
         sim.trace(domain(horizon=0), c)
