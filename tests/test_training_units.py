@@ -282,7 +282,7 @@ def polish_spy(monkeypatch):
 
 
 @pytest.mark.parametrize(("max_work", "max_evaluations", "cap"), [
-    (1000.0, 0, 6),  # 0: no limit, so the work cap (1000 // 144)
+    (1000.0, 0, 6),  # 0: no limit, so the work cap (1000 // 162)
     (1000.0, 100, 6),
     (1000.0, 6, 6),
     (1000.0, 5, 5),
@@ -293,8 +293,9 @@ def test_polish_scores_exactly_within_the_work_cap(monkeypatch, polish_spy, max_
     config = gdice.GDiceConfig(n_nodes=3, seed=21)
     state = state_with_best(config)
     best = gdice.best_batch(state)
-    # 2 states, 4 joint observations, 2 agents of 3 nodes: one evaluation costs 4 * 4 * 3**2 = 144
-    model = SimpleNamespace(n_states=2, O=np.zeros((2, 2, 4)), n_agents=2)
+    # 3 states, 2 joint observations, 2 agents of 3 nodes: one evaluation costs 3**2 * 2 * 3**2
+    # = 162 (asymmetric enough that S * 2 or q * k would give another cap)
+    model = SimpleNamespace(n_states=3, O=np.zeros((2, 3, 2)), n_agents=2)
     seen = []
     monkeypatch.setattr(training, "_exact_polish_model",
                         lambda domains, start: seen.append((domains, start)) or model)
