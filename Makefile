@@ -17,7 +17,7 @@ help:
 	@echo "make test-fast  the fast tests only (~1 min)"
 	@echo "make fuzz       the long hypothesis fuzz runs (~3 min)"
 	@echo "make test-slow  only the slow tests"
-	@echo "make mutate     mutation testing of the core modules, one module at a time (~15 min on 2 cores)"
+	@echo "make mutate     mutation testing of the core modules, one module at a time (~45 min on 2 cores)"
 	@echo "                (MUTATE_MODULES=\"bounds executor\" for some of them; docs/testing.md)"
 	@echo "make bench      the benchmarks (benchmarks/run_all.py)"
 	@echo "make lint       ruff"
