@@ -17,7 +17,7 @@ help:
 	@echo "make test-fast  the fast tests only (~1 min)"
 	@echo "make fuzz       the long hypothesis fuzz runs (~3 min)"
 	@echo "make test-slow  only the slow tests"
-	@echo "make mutate     mutation testing of the core modules, one module at a time (~15 min on 2 cores)"
+	@echo "make mutate     mutation testing of the core modules, one module at a time (~45 min on 2 cores)"
 	@echo "                (MUTATE_MODULES=\"bounds executor\" for some of them; docs/testing.md)"
 	@echo "make bench      the benchmarks (benchmarks/run_all.py)"
 	@echo "make lint       ruff"
@@ -59,7 +59,7 @@ fuzz: install
 # mutates one module at a time and runs only the selected fast tests that reach each
 # mutated function. Not part of `make test`. MUTATE_JOBS caps the worker processes.
 # Runs with the sources mutmut copies into mutants/ (PYTHONPATH must not point elsewhere).
-MUTATE_MODULES ?= bounds adversary executor evaluation gdice controller domains.tabular engine.exact fusion training
+MUTATE_MODULES ?= bounds adversary executor evaluation gdice controller domains.tabular engine.exact fusion training domains.dpomdp engine.simulate
 MUTATE_JOBS ?= 2
 
 mutate: install
