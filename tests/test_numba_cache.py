@@ -6,8 +6,6 @@ import subprocess
 import sys
 import textwrap
 
-import pytest
-
 from stratagem import numba_cache
 
 
@@ -50,26 +48,15 @@ def test_nothing_is_touched_when_numba_caches_elsewhere(tmp_path, monkeypatch):
     assert len(list((pkg / "__pycache__").glob("*.nb[ic]"))) == 3
 
 
-def test_a_read_only_cache_folder_is_no_error(tmp_path, monkeypatch):
+def test_a_cache_folder_that_cannot_be_written_is_no_error(tmp_path, monkeypatch):
+    # a file where __pycache__ should be: no folder to write in, as on a read-only install
+    # (chmod would not stop root, who runs CI)
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     pkg = _package(tmp_path)
-    _cached(pkg)
-    (pkg / "__pycache__").chmod(0o500)
-    try:
-        if _writable(pkg / "__pycache__"):
-            pytest.skip("running as a user who can write a read-only folder (root)")
-        assert not numba_cache.drop_stale(pkg)  # no error, no stamp
-    finally:
-        (pkg / "__pycache__").chmod(0o700)
-
-
-def _writable(folder) -> bool:
-    try:
-        (folder / "probe").write_text("")
-    except OSError:
-        return False
-    (folder / "probe").unlink()
-    return True
+    (pkg / "__pycache__").rmdir()
+    (pkg / "__pycache__").write_text("not a folder")
+    assert not numba_cache.drop_stale(pkg)
+    assert (pkg / "__pycache__").read_text() == "not a folder"
 
 
 def test_a_stale_caller_of_an_edited_callee_is_recompiled(tmp_path):
