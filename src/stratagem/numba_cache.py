@@ -25,12 +25,19 @@ from pathlib import Path
 STAMP = "stratagem-numba-sources"  # file in __pycache__ holding the sources' hash
 
 
-def sources_digest(package_dir: Path) -> str:
-    """A hash of every ``.py`` file of ``package_dir`` (names and contents)."""
+def files_digest(paths) -> str:
+    """A hash of the files ``paths``, in order: each one's path and contents (also what the
+    engine's kernel file names hold, ``engine/kernel.py``)."""
     h = hashlib.sha256()
-    for path in sorted(Path(package_dir).glob("*.py")):
-        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    for path in paths:
+        h.update(str(path).encode())
+        h.update(Path(path).read_bytes())
     return h.hexdigest()
+
+
+def sources_digest(package_dir: Path) -> str:
+    """A hash of every ``.py`` file of ``package_dir``."""
+    return files_digest(sorted(Path(package_dir).resolve().glob("*.py")))
 
 
 def drop_stale(package_dir: Path | str) -> bool:

@@ -29,6 +29,8 @@ import threading
 from pathlib import Path
 from types import ModuleType
 
+from stratagem.numba_cache import files_digest
+
 _TEMPLATE = Path(__file__).with_name("kernel_template.py")
 _PLACEHOLDER = "\nfrom DOMAIN_MODULE import"
 _LOCK = threading.Lock()
@@ -50,11 +52,7 @@ def _source_digest(domain_file: str | None) -> str:
     files = sorted(engine.glob("*.py")) + [engine.parent / "domains" / "base.py"]
     if domain_file:
         files += sorted(Path(domain_file).resolve().parent.glob("*.py"))
-    h = hashlib.sha256()
-    for path in files:
-        h.update(str(path).encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()
+    return files_digest(files)
 
 
 def kernels_for(module_name: str) -> ModuleType:
