@@ -127,15 +127,21 @@ def test_reward_range_sums_the_steps_in_closed_form(discount):
 
 
 def test_the_domain_gives_a_learnable_signal():
-    """Against E1 a sensible team captures, random controllers mostly do not."""
+    """Against E1 a sensible team does better than a random one; a fixed tour that does not
+    look is punished by defenders whose tags reach as far as bit c warns (tag_range =
+    close_range), and captures when they reach less (the fitness of DESIGN.md §7)."""
     d = domain("E1")
     sweep = simulate(d, ctf.scripted_controller(d, "sweep"), 300, seed=1)
     middle = simulate(d, ctf.scripted_controller(d, "middle-flag"), 300, seed=1)
     rand = simulate(d, random_batch(d, n=50, seed=9), 60, seed=1)
-    assert sweep.mean[0] > 50  # touring every candidate finds the flag, defenders or not
+    short = ctf.make_domain(ctf.CTFConfig(tag_range=1.0), opponent="E1")
+    short_sweep = simulate(short, ctf.scripted_controller(short, "sweep"), 300, seed=1)
+    assert short_sweep.mean[0] > 50  # touring every candidate finds the flag past slow taggers
+    assert sweep.mean[0] < short_sweep.mean[0] - 100  # taggers in reach of the route
     assert middle.mean[0] < sweep.mean[0] - 200
     assert rand.mean.mean() < 0 and (rand.returns > 0).mean() < 0.5
-    assert (rand.mean > 0).sum() >= 1  # but some random controllers already do well
+    # but they differ (a signal for G-DICE to follow), and some of their games are won
+    assert rand.mean.max() - rand.mean.min() > 150 and (rand.returns > 400).any()
 
 
 @pytest.mark.parametrize("n_blue, n_red", [(2, 2), (2, 3), (3, 2), (4, 3)])

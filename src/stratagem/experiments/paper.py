@@ -110,7 +110,9 @@ class ReproduceConfig:
     # the paper's table, the claim uses them all)
     concentration: float = 1.0  # pi(u): Dirichlet concentration on every tactic
     stay: float = 8.0  # pi(u): extra concentration on keeping the current tactic
-    eval_episodes: int = 5000  # episodes per table cell and per fitness measurement
+    eval_episodes: int = 20000  # episodes per table cell and per fitness measurement: a paired
+    # difference of CTF returns has s.d. ~500 (wins and losses are +-500), so 20000 resolve an
+    # effect of 18 points at 5 s.e. (5000: 35 points)
     delta: float = 0.1  # failure probability of Theorem 1
     seed: int = 0  # master seed: switching weights, G-DICE seeds, evaluation
     blind_control: bool = True  # train the blind stratagem of the fitness check

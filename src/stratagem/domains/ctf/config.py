@@ -64,14 +64,15 @@ class CTFConfig:
     n_blue: int = 3  # our team's size (the agents the controllers drive), <= MAX_TEAM
     n_red: int = 3  # the opposition's size, <= MAX_TEAM
     speed: float = 1.0  # distance a robot covers per primitive step (straight lines)
-    tag_range: float = 1.0  # a Tag catches an intruder within this distance
+    tag_range: float = 1.5  # a Tag catches an intruder within this distance (= close_range:
+    # bit c, "opponent in close proximity", is the warning that a tagger is in reach)
     tag_steps: int = 5  # longest Tag pursuit, in primitive steps
     far_range: float = 4.0  # "opponent further away" bit, and how far a tagger sees intruders
     close_range: float = 1.5  # "opponent in close proximity" bit
     ally_range: float = 3.0  # "allied robot in the vicinity" bit
     sight_range: float = 3.0  # the enemy flag is in sight within this distance
     capture_range: float = 0.5  # a robot this close to the enemy flag captures it
-    noise: float = 0.05  # probability that each of bits b-f of a macro-observation flips
+    noise: float = 0.01  # probability that each of bits b-f of a macro-observation flips
     out_steps: int = 3  # primitive steps a tagged robot is out of action after respawning
     retreat_depth: float = 2.5  # a retreat goes to an own vantage point at least this deep
     step_cost: float = 1.0  # cost per robot of ours per primitive step
