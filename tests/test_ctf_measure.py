@@ -40,6 +40,34 @@ def test_measure_runs_the_engines_episodes():
         assert m.n_switches[e] == int((tac[1:] != tac[:-1]).sum())
 
 
+def test_the_start_tactic_is_the_traced_one_and_the_same_for_every_team():
+    d = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
+    teams = _teams(d)
+    m = M.measure(d, teams[0], 400, seed=6, iteration=1)
+    assert set(np.unique(m.start_tactic)) == {0, 1, 2, 3}  # drawn per episode
+    for e in range(12):
+        tr = trace(d, teams[1], seed=6, episode=e, iteration=1)
+        first = ctf.decode_snapshot(d, tr.snapshots[0]).team_tactic
+        assert (first == m.start_tactic[e]).all(), (e, first)
+    other = M.measure_informed(d, teams, 400, seed=6, iteration=1)
+    np.testing.assert_array_equal(other.start_tactic, m.start_tactic)
+
+
+def test_told_only_the_start_is_the_informed_team_until_the_first_switch():
+    """The start-only reference of the fitness (C_s of the starting tactic, to the end) is
+    the informed team in every episode whose opponents never switch."""
+    d = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
+    teams = _teams(d)
+    inf = M.measure_informed(d, teams, 600, seed=3, iteration=5)
+    rets = np.stack([simulate(d, c, 600, seed=3, iteration=5, crn=True).returns[0]
+                     for c in teams])
+    start_only = rets[inf.start_tactic, np.arange(600)]
+    calm = inf.first_switch < 0
+    assert 50 < calm.sum() < 600
+    np.testing.assert_array_equal(inf.returns[calm], start_only[calm])
+    assert (inf.returns[~calm] != start_only[~calm]).any()  # switches change the game
+
+
 @pytest.mark.parametrize("s", [0, 1, 2])
 def test_informed_team_against_a_stationary_tactic_plays_its_stratagem(s):
     d = ctf.make_domain(None, f"E{s + 1}")

@@ -177,6 +177,18 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
                informed_minus_best_stratagem=st["estimate"],
                informed_minus_best_stratagem_se=st["se"],
                informed_minus_best_stratagem_interval=st["interval"])
+    # where the informed lead comes from: the same team told only the starting tactic
+    # (C_s for the opponents' E_s at the start, kept to the end: its return in episode e is
+    # C_s's own, common random numbers) against the best stratagem and the informed team
+    start_only = table2.returns[m_w.start_tactic, col_u, np.arange(n)]
+    st_start = paired(start_only, best_r)
+    st_follow = paired(m_inf.returns, start_only)
+    out.update(informed_start_only_mean=float(start_only.mean()),
+               start_only_minus_best_stratagem=st_start["estimate"],
+               start_only_minus_best_stratagem_se=st_start["se"],
+               informed_minus_start_only=st_follow["estimate"],
+               informed_minus_start_only_se=st_follow["se"],
+               informed_minus_start_only_interval=st_follow["interval"])
     # fusion: the share of that gap C(w) recovers
     cw = table2.returns[4, col_u]
     gap = float(m_inf.returns.mean() - best_r.mean())

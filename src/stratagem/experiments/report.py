@@ -123,6 +123,12 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
          f"{f['informed_minus_best_stratagem']:+.1f} ± "
          f"{f['informed_minus_best_stratagem_se']:.1f}"),
         ("informed reference team on E(u)", f"{f['informed_mean']:.1f}"),
+        *([("the same team told only the starting tactic, minus the best stratagem",
+            f"{f['start_only_minus_best_stratagem']:+.1f} ± "
+            f"{f['start_only_minus_best_stratagem_se']:.1f}"),
+           ("informed minus told-only-the-start (what answering switches is worth)",
+            f"{f['informed_minus_start_only']:+.1f} ± {f['informed_minus_start_only_se']:.1f}")]
+          if "informed_minus_start_only" in f else []),
         ("fusion_gap_recovered: (C(w) - best) / (informed - best)",
          "n/a" if f["fusion_gap_recovered"] is None else
          f"{f['fusion_gap_recovered']:+.3f} [{f['fusion_gap_recovered_interval'][0]:+.3f}, "
@@ -152,6 +158,9 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         "opponents' current team tactics: it plays C_s for the tactic most opponents play "
         "(a tie: the one entered last), following C_s's own edges, and on a change enters "
         "C_s's start node at its next decision point (`stratagem.domains.ctf.measure`). "
+        "Told only the starting tactic, the same team plays C_s for the opponents' "
+        "starting E_s to the end, so the informed lead splits into knowing the start and "
+        "answering the switches. "
         "All differences are paired over the same episodes (common random numbers); ± is "
         "one standard error.",
         *([] if f.get("blind_gap", 1.0) > 0 else [

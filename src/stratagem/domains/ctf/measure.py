@@ -78,6 +78,7 @@ def _run(params, action, nxt, start, owner, entry, match, informed, n_episodes, 
     delays = np.full((n_episodes, MAX_EVENTS, n_agents), -2, dtype=np.int64)
     ev_from = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
     ev_to = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    start_tactic = np.empty(n_episodes, dtype=np.int64)
     for e in prange(n_episodes):
         rng = np.empty(1, dtype=np.uint64)
         rng[0] = stream_key(seed, iteration, 0, e)
@@ -93,7 +94,8 @@ def _run(params, action, nxt, start, owner, entry, match, informed, n_episodes, 
         last_entry = np.full(n_s, -1, dtype=np.int64)
         for j in range(n_red):
             prev[j] = ist[n_blue + j, sim.I_TEAMTAC]
-        target = match[_matching(ist, n_blue, n_red, n_s, last_entry)]
+        start_tactic[e] = _matching(ist, n_blue, n_red, n_s, last_entry)
+        target = match[start_tactic[e]]
         for k in range(n_agents):
             node[k] = entry[target, k] if informed else start[k]
             act[k] = action[k, node[k]]
@@ -166,7 +168,7 @@ def _run(params, action, nxt, start, owner, entry, match, informed, n_episodes, 
                     delays[e, v, k] = -1
         returns[e] = total
         lengths[e] = t
-    return returns, lengths, first, n_switch, delays, ev_from, ev_to
+    return returns, lengths, first, n_switch, delays, ev_from, ev_to, start_tactic
 
 
 @dataclass
@@ -180,6 +182,7 @@ class Measured:
     delays: np.ndarray  # (E, MAX_EVENTS, agents): steps to a C_s' node; -1 censored, -2 no event
     switch_from: np.ndarray  # (E, MAX_EVENTS) team tactic before each followed switch (-1 none)
     switch_to: np.ndarray  # (E, MAX_EVENTS) team tactic after it
+    start_tactic: np.ndarray  # (E,) the opponents' team tactic at the start (the plurality)
 
     def detected_delays(self) -> np.ndarray:
         """Every uncensored delay (one per followed switch and robot)."""
