@@ -29,16 +29,13 @@ def test_switches_happen_while_the_game_is_open(full):
     assert result.fitness["switch_before_end_fraction"] >= 0.6, result.fitness
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured, not met (issue 9 stays open): the blind control beats the observing stratagem "
-    "(blind_gap -22.6 +- 1.7 at seed 0, negative in all 5 seeds; docs/ctf.md 'Is the game fit?') "
-    "and the informed reference leads the best stratagem by 36.7 +- 7.4 (4.98 s.e., under the "
-    "5 s.e. threshold); strict, so this fails loudly once the domain is fit"))
 def test_the_domain_is_fit_for_the_papers_experiments(full):
     # DESIGN.md §7: the domain is fit for the paper's experiments (issue 9's thresholds)
     fit = full[0].fitness
     assert fit["blind_gap"] > 5 * fit["blind_gap_se"], fit
     assert fit["informed_minus_best_stratagem"] > 5 * fit["informed_minus_best_stratagem_se"], fit
+    assert fit["switch_before_end_fraction"] >= 0.6, fit
+    assert all(fit["fit"].values()), fit["fit"]
 
 
 def test_full_reproduction_reports_every_claim_with_its_interval(full):

@@ -100,9 +100,14 @@ class ReproduceConfig:
     stratagem: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         n_nodes=4, iterations=150, n_samples=100, n_elites=10, alpha=0.2, n_episodes=100,
         final_episodes=500, crn=True))
+    # G-DICE for fusion (n_nodes is set by the stratagems). Fused controllers differ from
+    # one another by a few switches, worth 10-20 points against a paired s.d. of ~250 per
+    # episode: with 160 episodes a sample the elites were chosen by noise (C(w) recovered
+    # 0.08 of the informed gap at master seed 0); with 640, 0.60 / 0.66 / 0.40 over three
+    # fusion seeds of the same stratagems.
     fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
-        iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=160,
-        final_episodes=500, crn=True))  # G-DICE for fusion (n_nodes is set by the stratagems)
+        iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=640,
+        final_episodes=500, crn=True))
     switch_prior: float = 0.1  # prior mass on inter-controller transitions
     n_training_weights: int = 32  # m: u(1..m) drawn from pi(u) for C(w-hat) (Theorem 1's
     # eps = 0 gap is below 1 from m = 23 on, so its check can fail)
