@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/probe_ctf_observation.py                  # C1 vs E1, reproduce's budget
     .venv/bin/python benchmarks/probe_ctf_observation.py --bits "" ab abcd abcdef --seeds 0 1
     .venv/bin/python benchmarks/probe_ctf_observation.py --opponent E2 --iterations 60
+    .venv/bin/python benchmarks/probe_ctf_observation.py --bits "" abcdef --set tag_range=1.0 noise=0.05
 
 For each set of observation bits (``make_domain(observed_bits=...)``: the robots see only
 those bits, the rest read 0; ``""`` is reproduce's blind twin, ``abcdef`` the normal
@@ -35,6 +36,7 @@ from bench_engine import machine  # noqa: E402
 
 from stratagem.domains.ctf import CTFConfig, make_domain  # noqa: E402
 from stratagem.engine import simulate  # noqa: E402
+from stratagem.errors import ConfigError  # noqa: E402
 from stratagem.experiments.paper import ReproduceConfig  # noqa: E402
 from stratagem.training import train  # noqa: E402
 
@@ -51,11 +53,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", nargs="+", type=int, default=[0], help="G-DICE seeds (default 0)")
     p.add_argument("--iterations", type=int, default=base.stratagem.iterations)
     p.add_argument("--episodes", type=int, default=5000, help="evaluation episodes per row")
+    p.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
+                   help="CTFConfig fields to change, e.g. tag_range=1.0 noise=0.05 (numbers)")
     args = p.parse_args(argv)
+    try:
+        changes = {k: type(getattr(CTFConfig(), k))(float(v))
+                   for k, v in (item.split("=", 1) for item in args.set)}
+    except (ValueError, AttributeError) as exc:
+        p.error(f"--set takes FIELD=NUMBER pairs of CTFConfig fields: {exc}")
     print(f"machine: {machine()}")
-    ctf = CTFConfig(n_blue=base.team_size, n_red=base.team_size)
+    try:
+        ctf = CTFConfig(n_blue=base.team_size, n_red=base.team_size, **changes)
+    except ConfigError as exc:
+        p.error(str(exc))
     cfg = replace(base.stratagem, iterations=args.iterations)
-    print(f"{args.opponent}, G-DICE {cfg.n_nodes} nodes, {cfg.iterations} iterations x "
+    print(f"{args.opponent}, {changes or 'default config'}, G-DICE {cfg.n_nodes} nodes, "
+          f"{cfg.iterations} iterations x "
           f"{cfg.n_samples} samples x {cfg.n_episodes} episodes, crn={cfg.crn}; "
           f"{args.episodes} evaluation episodes\n")
     print("| seed | bits seen | mean | minus the first row | training s |")
