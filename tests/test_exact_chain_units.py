@@ -43,3 +43,39 @@ def test_a_discount_of_zero_is_the_first_reward():
     want = float(model.b0 @ model.R[:, ja])
     assert exact.exact_values(model, batch, discount=0.0)[0] == pytest.approx(want, abs=1e-12)
     assert exact.exact_value(model, TABLES, discount=0.0) == pytest.approx(want, abs=1e-12)
+
+
+def _reach_with(model, batch, n_order, n_edges, grows=20):
+    """``exact._reach`` of sample 0 from buffers of the given sizes, grown as the kernel does."""
+    t = exact._Tables(model)
+    action, nxt, start = (np.ascontiguousarray(a, dtype=np.int64)
+                          for a in (batch.action, batch.next, batch.start))
+    qj = action.shape[2] ** action.shape[1]
+    index = np.full(qj, -1, dtype=np.int64)
+    bufs = (np.empty(n_order, dtype=np.int64), np.empty(n_order, dtype=np.int64),
+            np.zeros(n_order + 1, dtype=np.int64), np.empty(n_edges, dtype=np.int64),
+            np.empty(n_edges, dtype=np.int64))
+    node = np.zeros(action.shape[1], dtype=np.int64)
+    fulls = []
+    for _ in range(grows):
+        m, e = exact._reach(t.Ot_nz, t.split, t.mult, action, nxt, start, 0, index, *bufs, node)
+        assert (index == -1).all()  # left as it came, also when a buffer was too small
+        if m >= 0:
+            order, ja, ptr, obs, dest = bufs
+            return fulls, order[:m].tolist(), ja[:m].tolist(), ptr[:m + 1].tolist(), \
+                obs[:e].tolist(), dest[:e].tolist()
+        fulls.append(m)
+        bufs = exact._grow_reach(m, qj, *bufs)
+    raise AssertionError(f"still too small after {grows} grows: {fulls}")
+
+
+def test_reach_asks_for_larger_buffers_and_then_gives_the_same_chain():
+    model = load_problem("dectiger", 0.9)
+    batch = SampleBatch(TABLES[0][None], TABLES[1][None], TABLES[2][None])
+    fulls, *chain = _reach_with(model, batch, 4, 64)  # 4 joint nodes, 16 edges at most
+    assert fulls == [] and len(chain[0]) >= 2
+    small_nodes, *chain_n = _reach_with(model, batch, 1, 64)
+    small_edges, *chain_e = _reach_with(model, batch, 4, 1)
+    assert small_nodes[0] == -1 and set(small_nodes) == {-1}
+    assert small_edges[0] == -2 and set(small_edges) == {-2}
+    assert chain_n == chain and chain_e == chain

@@ -350,12 +350,13 @@ def _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs
 
     The buffers are the caller's, reused from sample to sample (allocating them per
     sample cost a third of a Dec-Tiger value); ``index`` (qj,) must hold -1 everywhere
-    and is left so. Returns (m, n_edges, order, ja, ptr, obs, dest): a buffer too small
-    comes back replaced by a larger one.
+    and is left so. Returns (m, n_edges), or (-1, 0) if ``order`` (and ``ja``, ``ptr``)
+    or (-2, 0) if ``obs`` (and ``dest``) is too small: the caller grows it
+    (``_grow_reach``) and calls again. (Growing the buffers in here, inside the loop,
+    made numba keep reference counts in the loop: 13x slower, issue 14.)
     """
     n_agents = action.shape[1]
     n_nodes = action.shape[2]
-    qj = n_nodes**n_agents
     jo_count = split.shape[0]
     q0 = 0
     for k in range(n_agents):
@@ -366,7 +367,8 @@ def _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs
     n_edges = 0
     head = 0
     ptr[0] = 0
-    while head < m:
+    full = 0
+    while head < m and full == 0:
         q = order[head]
         rest = q
         for k in range(n_agents - 1, -1, -1):  # last agent fastest, as np.ravel_multi_index
@@ -383,26 +385,15 @@ def _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs
             for k in range(n_agents):
                 q2 = q2 * n_nodes + nxt[i, k, node[k], split[o, k]]
             if index[q2] < 0:
-                if m == order.shape[0]:  # grow the queue (only past 2**20 joint nodes)
-                    bigger = np.empty(min(qj, 2 * m), dtype=np.int64)
-                    bigger[:m] = order[:m]
-                    order = bigger
-                    ja2 = np.empty(bigger.shape[0], dtype=np.int64)
-                    ja2[:m] = ja[:m]
-                    ja = ja2
-                    ptr2 = np.zeros(bigger.shape[0] + 1, dtype=np.int64)
-                    ptr2[:m + 1] = ptr[:m + 1]
-                    ptr = ptr2
+                if m == order.shape[0]:
+                    full = -1
+                    break
                 index[q2] = m
                 order[m] = q2
                 m += 1
             if n_edges == obs.shape[0]:
-                obs2 = np.empty(2 * n_edges, dtype=np.int64)
-                dest2 = np.empty(2 * n_edges, dtype=np.int64)
-                obs2[:n_edges] = obs[:n_edges]
-                dest2[:n_edges] = dest[:n_edges]
-                obs = obs2
-                dest = dest2
+                full = -2
+                break
             obs[n_edges] = o
             dest[n_edges] = index[q2]
             n_edges += 1
@@ -410,7 +401,23 @@ def _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs
         ptr[head] = n_edges
     for r in range(m):  # leave index as it came: -1 everywhere
         index[order[r]] = -1
-    return m, n_edges, order, ja, ptr, obs, dest
+    if full != 0:
+        return full, 0
+    return m, n_edges
+
+
+@njit(cache=True)
+def _grow_reach(full, qj, order, ja, ptr, obs, dest):
+    """The buffers of ``_reach`` with the one it found too small (``full``) doubled."""
+    if full == -1:  # the node queue (only past 2**20 joint nodes): at most qj
+        size = min(qj, 2 * order.shape[0])
+        order = np.empty(size, dtype=np.int64)
+        ja = np.empty(size, dtype=np.int64)
+        ptr = np.zeros(size + 1, dtype=np.int64)
+    else:
+        obs = np.empty(2 * obs.shape[0], dtype=np.int64)
+        dest = np.empty(2 * dest.shape[0], dtype=np.int64)
+    return order, ja, ptr, obs, dest
 
 
 @njit(cache=True)
@@ -599,8 +606,12 @@ def _batch_values(T, Ot, Ot_nz, R, b0, split, mult, action, nxt, start, gamma, s
         v = np.empty(0)
         u = np.empty(s_count)
         for i in range(c * n_samples // n_chunks, (c + 1) * n_samples // n_chunks):
-            m, n_edges, order, ja, ptr, obs, dest = _reach(
-                Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs, dest, node)
+            m, n_edges = _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr,
+                                obs, dest, node)
+            while m < 0:
+                order, ja, ptr, obs, dest = _grow_reach(m, qj, order, ja, ptr, obs, dest)
+                m, n_edges = _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja,
+                                    ptr, obs, dest, node)
             if infinite and m * s_count <= dense_max:
                 dense = _dense_solve(T, Ot, R, ja[:m], ptr[:m + 1], obs[:n_edges],
                                      dest[:n_edges], gamma)
