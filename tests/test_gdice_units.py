@@ -260,3 +260,11 @@ def test_collapse_rule_at_its_boundaries():
     assert row["entropy_share"] == 1.0 and row["restarted"] is False and new.restarts == 0
     new, row = stalled(True, iteration=5, stall=1, collapse=1.0)
     assert row["entropy_share"] < 1.0 and row["restarted"] is True and new.restarts == 1
+
+
+def test_tell_refuses_an_empty_batch_clearly():
+    config = gdice.GDiceConfig(n_nodes=2, n_samples=5, n_elites=2)
+    state = gdice.init(config, 1, 2, 2)
+    empty = gdice.ask(state, config).slice(0, 0)
+    with pytest.raises(ConfigError, match=r"^no scored samples to update from \(an empty batch\)$"):
+        gdice.tell(state, config, empty, np.zeros(0))

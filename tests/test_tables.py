@@ -164,3 +164,42 @@ def test_the_compiled_sum_adds_as_numpy_does(n):
     for _ in range(50):
         a = rng.random(n + 3) * 10.0 ** rng.uniform(-4, 4, n + 3)
         assert numpy_sum(a, 3, n) == a[3:].sum()
+
+
+def rank_before(values, threshold, n_elites):
+    """``tell``'s bookkeeping as numpy did it before the compiled ``rank_scores``."""
+    order = np.argsort(-values, kind="stable")
+    top = order[:n_elites]
+    elites = top[values[top] >= threshold]
+    return top, elites, float(values[top].mean()), float(values.mean())
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 8, 9, 50, 127, 128, 129, 300])
+def test_the_ranking_of_scores_is_that_of_the_numpy_form(n):
+    """Ties (in sample order), the threshold's prefix and both means, for the compiled pass
+    (up to 128 samples) and numpy's (more)."""
+    rng = np.random.default_rng(n)
+    for trial in range(30):
+        values = rng.normal(0, 10.0 ** rng.uniform(-3, 3), n)
+        if trial % 3 == 0:
+            values = np.round(values)  # many ties
+        if trial % 5 == 0:
+            values[rng.random(n) < 0.3] = 0.0
+            values[rng.random(n) < 0.3] = -0.0  # equal to 0.0: a tie, not an order
+        n_elites = int(rng.integers(1, n + 1))
+        threshold = (-np.inf if trial % 4 == 0 else float(rng.choice(values))
+                     + float(rng.choice([-1e-9, 0.0, 1e-9])))
+        finite, top, n_kept, elite_mean, sample_mean = gdice._rank(values, threshold, n_elites)
+        want_top, want_elites, want_elite_mean, want_mean = rank_before(values, threshold,
+                                                                       n_elites)
+        assert finite and np.array_equal(top, want_top)
+        assert np.array_equal(top[:n_kept], want_elites)
+        assert elite_mean == want_elite_mean and sample_mean == want_mean
+
+
+@pytest.mark.parametrize("n", [5, 200])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_the_ranking_refuses_a_score_that_is_not_finite(n, bad):
+    values = np.arange(n, dtype=np.float64)
+    values[n // 2] = bad
+    assert not gdice._rank(values, -np.inf, 3)[0]

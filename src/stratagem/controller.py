@@ -189,16 +189,17 @@ class ControllerDistribution(_AgentsNodes):
 
     def entropy(self) -> float:
         """Mean entropy (nats) of the rows of p_action and p_next."""
-        from stratagem.tables import PAIRWISE_BLOCK, entropy
+        from stratagem.tables import PAIRWISE_BLOCK, entropy, positive_or_one
 
         pa, pn = self.p_action, self.p_next
         if all(p.dtype == np.float64 and p.size and p.flags.c_contiguous
                and p.shape[-1] <= PAIRWISE_BLOCK and p.size // p.shape[-1] <= PAIRWISE_BLOCK
                for p in (pa, pn)):
-            # the same numbers in one compiled pass (numpy's logs, numpy's pairwise sums)
-
-            return float(entropy(pa, np.log(np.where(pa > 0, pa, 1.0)),
-                                 pn, np.log(np.where(pn > 0, pn, 1.0))))
+            # the same numbers in one compiled pass (numpy's logs, numpy's pairwise sums);
+            # one np.log call for both tables (each element's log is the same either way)
+            logs = positive_or_one(pa, pn)
+            np.log(logs, out=logs)
+            return float(entropy(pa, logs[:pa.size], pn, logs[pa.size:]))
 
         def ent(p):
             # the numbers of -where(p > 0, p log p, 0) with zeros not sent to the log

@@ -46,7 +46,7 @@ import numpy as np
 
 from stratagem.controller import ControllerDistribution, SampleBatch, frequencies
 from stratagem.errors import ConfigError, ValidationError
-from stratagem.tables import PAIRWISE_BLOCK, divide_rows, mix_elites, update_tables
+from stratagem.tables import PAIRWISE_BLOCK, divide_rows, mix_elites, rank_scores, update_tables
 
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
 MAX_TABLE_ENTRIES = 2**27  # largest distribution table init allocates (agents x nodes x ...)
@@ -185,16 +185,17 @@ def tell(
     values = np.asarray(values, dtype=np.float64)
     if values.shape != (len(batch),):
         raise ConfigError(f"expected {len(batch)} values, got shape {values.shape}")
-    if not np.all(np.isfinite(values)):
+    if len(values) == 0:
+        raise ConfigError("no scored samples to update from (an empty batch)")
+    finite, top, n_kept, elite_mean, sample_mean = _rank(values, state.threshold, config.n_elites)
+    if not finite:
         raise ConfigError("scores must be finite (a scorer returned NaN or infinity)")
-    order = np.argsort(-values, kind="stable")  # best first
-    top = order[: config.n_elites]
-    elites = top[values[top] >= state.threshold]
+    elites = top[:n_kept]  # the best n_elites at or above the level-set threshold
     dist, threshold = state.dist, state.threshold
     if elites.size:
         dist = _update(dist, batch, elites, config)
         threshold = float(values[elites[-1]])
-    best_i = int(order[0])
+    best_i = int(top[0])
     new = replace(state, dist=dist, threshold=threshold, iteration=state.iteration + 1)
     if values[best_i] > state.best_value:
         new.best_action, new.best_next, new.best_start = (t.copy() for t in batch.take(best_i))
@@ -212,8 +213,8 @@ def tell(
         "iteration": new.iteration,
         "best": float(values[best_i]),
         "best_ever": new.best_value,
-        "elite_mean": float(values[top].mean()),
-        "sample_mean": float(values.mean()),
+        "elite_mean": elite_mean,
+        "sample_mean": sample_mean,
         "threshold": threshold,
         "n_elites_kept": int(elites.size),
         "entropy": entropy,
@@ -222,6 +223,20 @@ def tell(
         "seconds": float(seconds),
     }
     return new, metrics
+
+
+def _rank(values: np.ndarray, threshold: float, n_elites: int):
+    """(finite, top, n_kept, elite_mean, sample_mean) of ``tables.rank_scores``; numpy's
+    form of the same numbers for more than ``PAIRWISE_BLOCK`` samples."""
+    if len(values) <= PAIRWISE_BLOCK:
+        finite, top, n_kept, elite_mean, sample_mean = rank_scores(
+            np.ascontiguousarray(values), float(threshold), int(n_elites))
+        return finite, top, n_kept, float(elite_mean), float(sample_mean)
+    if not np.all(np.isfinite(values)):
+        return False, np.empty(0, dtype=np.int64), 0, math.nan, math.nan
+    top = np.argsort(-values, kind="stable")[:n_elites]  # best first
+    n_kept = int(np.count_nonzero(values[top] >= threshold))  # a prefix: top is sorted
+    return True, top, n_kept, float(values[top].mean()), float(values.mean())
 
 
 def _uniform_like(dist: ControllerDistribution) -> ControllerDistribution:

@@ -212,3 +212,42 @@ def _table_entropy(p, log_p):
 def entropy(p_action, log_action, p_next, log_next):
     """``ControllerDistribution.entropy`` from the tables and numpy's logs of them."""
     return 0.5 * (_table_entropy(p_action, log_action) + _table_entropy(p_next, log_next))
+
+
+@njit(cache=True, error_model="numpy")
+def positive_or_one(p_action, p_next):
+    """``where(p > 0, p, 1)`` of both tables, flat and one after the other (the logs'
+    argument for ``entropy``: one ``np.log`` call for both tables)."""
+    a = p_action.reshape(p_action.size)
+    x = p_next.reshape(p_next.size)
+    out = np.empty(a.size + x.size)
+    for j in range(a.size):
+        out[j] = a[j] if a[j] > 0 else 1.0
+    for j in range(x.size):
+        out[a.size + j] = x[j] if x[j] > 0 else 1.0
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def rank_scores(values, threshold, n_elites):
+    """``tell``'s bookkeeping of one iteration's scores (1-D float64, at most 128) in one call.
+
+    Returns (finite, top, n_kept, elite_mean, sample_mean): ``finite`` false if a score
+    is NaN or infinite (the rest is then empty); ``top`` the ``n_elites`` best samples,
+    best first, ties in sample order (``np.argsort(-values, kind="stable")[:n_elites]``);
+    ``n_kept`` how many of them score at least ``threshold`` (a prefix of ``top``: it is
+    sorted); ``elite_mean``, ``sample_mean`` are ``values[top].mean()`` and
+    ``values.mean()`` as numpy computes them (``numpy_sum``, then the division).
+    """
+    n = values.shape[0]
+    for i in range(n):
+        if not np.isfinite(values[i]):
+            return False, np.empty(0, dtype=np.int64), 0, np.nan, np.nan
+    order = np.argsort(-values, kind="mergesort")  # stable: the permutation numpy's is
+    top = order[:n_elites].copy()
+    n_kept = 0
+    while n_kept < top.shape[0] and values[top[n_kept]] >= threshold:
+        n_kept += 1
+    top_values = values[top]
+    elite_mean = numpy_sum(top_values, 0, top.shape[0]) / top.shape[0]
+    return True, top, n_kept, elite_mean, numpy_sum(values, 0, n) / n
