@@ -24,11 +24,12 @@ valued once.
 
 Speed (issue 14): each thread works through chunks of samples with buffers reused
 from sample to sample; a sample's reached chain is copied into flat per-node
-tables (``_flat_chain``) and swept with the state loops written out for two and
-four states (``_sweep_flat``); range checks and the grouping of repeated
+tables (``_flat_chain``) and swept with two and four states as vectors of states
+(``_sweep_flat``, ``engine.simd``); range checks and the grouping of repeated
 controllers are one compiled pass (``_check_and_group``). Measured with 1 thread,
-CPU time, 50 random 3-node controllers x 100 steps: Dec-Tiger 645 -> 375 us,
-recycling 1140 -> 600 us per batch, the same values to the bit.
+CPU time, 50 random 3-node controllers x 100 steps: Dec-Tiger 645 -> 375 -> 142 us,
+recycling 1140 -> 600 -> 184 us per batch (the last step: the chain search without
+reference counting in its loop, and the vector sweep), the same values to the bit.
 
 Limits: ``MAX_PAIRS`` (state, joint node) pairs and ``MAX_JOINT_NEXT`` (joint
 node, joint observation) entries per controller, any number of agents within
@@ -47,6 +48,7 @@ from numba import njit, prange
 
 from stratagem.controller import Controller, SampleBatch
 from stratagem.engine.domain import TabularModel
+from stratagem.engine.simd import node_step2, node_step4
 from stratagem.errors import ValidationError
 
 MAX_PAIRS = 2_000_000  # state x joint-node pairs beyond which we refuse (memory)
@@ -425,8 +427,9 @@ def _flat_chain(T, Ot, R, ja, ptr, obs, dest, m, n_edges, wo, dof, tr, rr):
     """The reached chain's numbers laid out for ``_sweep_flat``, in the given buffers
     (replaced by larger ones where too small): per edge e its observation weights
     ``wo[e S + s'] = Ot[a, obs[e], s']`` and the offset ``dof[e] = dest[e] S`` of its
-    next node's values; per node r ``tr[(r S + s) S + s'] = T[s, a, s']`` and ``rr[r S +
-    s] = R[s, a]``. The same numbers as the tables, only contiguous per node."""
+    next node's values; per node r ``tr[(r S + s') S + s] = T[s, a, s']`` (the end state
+    first: ``engine.simd`` reads it a row of start states at a time) and ``rr[r S + s] =
+    R[s, a]``. The same numbers as the tables, only contiguous per node."""
     s_count = T.shape[0]
     if wo.shape[0] < n_edges * s_count:
         wo = np.empty(2 * n_edges * s_count)
@@ -443,7 +446,7 @@ def _flat_chain(T, Ot, R, ja, ptr, obs, dest, m, n_edges, wo, dof, tr, rr):
         for s in range(s_count):
             rr[r * s_count + s] = R[s, a]
             for s2 in range(s_count):
-                tr[(r * s_count + s) * s_count + s2] = T[s, a, s2]
+                tr[(r * s_count + s2) * s_count + s] = T[s, a, s2]
     return wo, dof, tr, rr
 
 
@@ -454,52 +457,18 @@ def _sweep_flat(s_count, m, ptr, wo, dof, tr, rr, v, src, dst, u, gamma):
     Per pair (r, s): ``u[s'] = sum_e wo[e, s'] v[dest[e], s']`` over r's edges in
     order, then ``R[s, a] + gamma sum_s' T[s, a, s'] u[s']``, each sum from 0.0 (the
     order of operations fixes the numbers to the bit: keep it). Two and four states
-    are written out with the sums in registers; other counts loop.
+    run as vectors of states (``engine.simd``: the same operations per state); other
+    counts loop.
     """
-    src = np.uintp(src)
-    dst = np.uintp(dst)
     if s_count == 2:
         for r in range(m):
-            u0 = 0.0
-            u1 = 0.0
-            for e in range(ptr[r], ptr[r + 1]):
-                d = src + dof[e]
-                w = np.uintp(2 * e)
-                u0 += wo[w] * v[d]
-                u1 += wo[w + 1] * v[d + 1]
-            rb = np.uintp(2 * r)
-            tb = np.uintp(4 * r)
-            acc = 0.0
-            acc += tr[tb] * u0
-            acc += tr[tb + 1] * u1
-            v[dst + rb] = rr[rb] + gamma * acc
-            acc = 0.0
-            acc += tr[tb + 2] * u0
-            acc += tr[tb + 3] * u1
-            v[dst + rb + 1] = rr[rb + 1] + gamma * acc
+            node_step2(v, src, dst, ptr[r], ptr[r + 1], wo, dof, tr, rr, r, gamma)
     elif s_count == 4:
         for r in range(m):
-            u0 = 0.0
-            u1 = 0.0
-            u2 = 0.0
-            u3 = 0.0
-            for e in range(ptr[r], ptr[r + 1]):
-                d = src + dof[e]
-                w = np.uintp(4 * e)
-                u0 += wo[w] * v[d]
-                u1 += wo[w + 1] * v[d + 1]
-                u2 += wo[w + 2] * v[d + 2]
-                u3 += wo[w + 3] * v[d + 3]
-            rb = np.uintp(4 * r)
-            for s in range(4):
-                tb = np.uintp(16 * r + 4 * s)
-                acc = 0.0
-                acc += tr[tb] * u0
-                acc += tr[tb + 1] * u1
-                acc += tr[tb + 2] * u2
-                acc += tr[tb + 3] * u3
-                v[dst + rb + s] = rr[rb + s] + gamma * acc
+            node_step4(v, src, dst, ptr[r], ptr[r + 1], wo, dof, tr, rr, r, gamma)
     else:
+        src = np.uintp(src)
+        dst = np.uintp(dst)
         sc = np.uintp(s_count)
         for r in range(m):
             lo = ptr[r]
@@ -512,9 +481,8 @@ def _sweep_flat(s_count, m, ptr, wo, dof, tr, rr, v, src, dst, u, gamma):
             rb = np.uintp(r) * sc
             for s in range(sc):
                 acc = 0.0
-                tb = (rb + s) * sc
                 for s2 in range(sc):
-                    acc += tr[tb + s2] * u[s2]
+                    acc += tr[(rb + s2) * sc + s] * u[s2]
                 v[dst + rb + s] = rr[rb + s] + gamma * acc
 
 
