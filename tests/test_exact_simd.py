@@ -64,3 +64,17 @@ def test_the_vector_step_is_the_scalar_step_to_the_bit(s, step):
         scalar_step(s, want, src, n - src, lo, hi, wo, dof, tr, rr, r, gamma)
         step(got, src, n - src, lo, hi, wo, dof, tr, rr, r, gamma)
         assert np.array_equal(got.view(np.int64), want.view(np.int64)), trial
+
+
+def test_the_engine_cache_is_stamped_with_the_engine_sources():
+    """exact's cached kernels hold simd's code: they go when any engine file changes."""
+    import os
+    from pathlib import Path
+
+    from stratagem.engine import exact
+    from stratagem.numba_cache import STAMP, sources_digest
+
+    engine = Path(exact.__file__).parent
+    if os.environ.get("NUMBA_CACHE_DIR") or not os.access(engine / "__pycache__", os.W_OK):
+        pytest.skip("numba caches elsewhere, or the engine's __pycache__ is not writable")
+    assert (engine / "__pycache__" / STAMP).read_text() == sources_digest(engine)

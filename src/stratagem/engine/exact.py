@@ -39,6 +39,7 @@ them; past them ``check_exact_size`` says so.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -50,6 +51,11 @@ from stratagem.controller import Controller, SampleBatch
 from stratagem.engine.domain import TabularModel
 from stratagem.engine.simd import node_step2, node_step4
 from stratagem.errors import ValidationError
+from stratagem.numba_cache import drop_stale
+
+# the kernels below compile engine.simd's steps in, and numba keys a cached function on its
+# own file only: the engine's numba cache goes when any engine source changed
+drop_stale(Path(__file__).parent)
 
 MAX_PAIRS = 2_000_000  # state x joint-node pairs beyond which we refuse (memory)
 MAX_ENTRIES = 50_000_000  # (s, q, s', o) transition entries beyond which we refuse
