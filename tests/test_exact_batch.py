@@ -177,3 +177,37 @@ def test_repeated_controllers_are_valued_once_with_the_same_numbers(monkeypatch)
     assert seen == [5]
     assert np.array_equal(got, exact_values(model, base, 0.9, 25)[pick])
     assert_close(got, reference(model, batch, 0.9, 25))
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two numba threads")
+def test_small_batches_run_on_one_thread_and_the_thread_count_comes_back(monkeypatch):
+    model = load_problem("recycling")
+    base = batch_for(model, 3, 6, seed=4)
+    want = real_values(model, base)
+    seen = []
+    real = exact._batch_values
+
+    def spy(*args):
+        seen.append(numba.get_num_threads())
+        if len(args[7]) == 1:
+            raise RuntimeError("a kernel that fails")
+        return real(*args)
+
+    monkeypatch.setattr(exact, "_batch_values", spy)
+    old = numba.get_num_threads()
+    try:
+        numba.set_num_threads(2)
+        for n in (2, exact.SERIAL_MAX_SAMPLES + 1):
+            sub = base.slice(0, n)
+            assert np.array_equal(exact_values(model, sub, 0.9, 20), want[:n])
+        with pytest.raises(RuntimeError, match="a kernel that fails"):
+            exact_values(model, base.slice(0, 1), 0.9, 20)
+        assert seen == [1, 2, 1] and numba.get_num_threads() == 2
+    finally:
+        numba.set_num_threads(old)
+
+
+def real_values(model, batch):
+    """Each controller of ``batch`` valued alone (20 steps, discount 0.9)."""
+    return np.concatenate([exact_values(model, batch.slice(i, i + 1), 0.9, 20)
+                           for i in range(len(batch))])

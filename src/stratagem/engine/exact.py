@@ -65,6 +65,10 @@ VI_TOL = 1e-12  # relative error bound at which infinite-horizon value iteration
 VI_MAX_SWEEPS = 10_000_000  # value-iteration sweeps beyond which the batched scorer gives up
 _CHUNKS_PER_THREAD = 4  # sample chunks per numba thread of the batched scorer (balance)
 DEDUP_MIN = 8  # batches of at least this many samples are valued once per distinct controller
+# Batches of at most this many (distinct) controllers run on one thread: waking a second one
+# costs more than it gains there (issue 14, 3-node controllers x 100 steps, 1 / 2 threads:
+# 1 sample 11.3 / 13.1 us, 2 samples 13.2 / 13.6 us, 4 samples 20.0 / 18.4 us)
+SERIAL_MAX_SAMPLES = 2
 
 
 def _chain(model: TabularModel, action: np.ndarray, nxt: np.ndarray):
@@ -230,10 +234,19 @@ def exact_values(
     else:
         dense_max = 0
         sweeps = int(horizon)
-    values, converged = _batch_values(t.T, t.Ot, t.Ot_nz, t.R, t.b0, t.split, t.mult, action,
-                                      nxt, start, gamma, sweeps, horizon is None, dense_max,
-                                      VI_TOL, _CHUNKS_PER_THREAD * numba.get_num_threads())
-    if not converged.all():  # pragma: no cover - needs a discount within ~1e-6 of 1
+    threads = numba.get_num_threads()
+    args = (t.T, t.Ot, t.Ot_nz, t.R, t.b0, t.split, t.mult, action, nxt, start, gamma, sweeps,
+            horizon is None, dense_max, VI_TOL, _CHUNKS_PER_THREAD * threads)
+    if len(action) <= SERIAL_MAX_SAMPLES and threads > 1:
+        numba.set_num_threads(1)  # this thread's launches only; restored below
+        try:
+            values, converged = _batch_values(*args)
+        finally:
+            numba.set_num_threads(threads)
+    else:
+        values, converged = _batch_values(*args)
+    # (a finite horizon runs its sweeps and is done: only value iteration can fall short)
+    if horizon is None and not converged.all():  # pragma: no cover - a discount within ~1e-6 of 1
         raise ValidationError(
             f"the infinite-horizon value iteration did not converge in {VI_MAX_SWEEPS} sweeps "
             f"(discount {gamma}); give a horizon instead")
