@@ -39,9 +39,12 @@ def _make_node_step(n_states: int):
 
     @intrinsic
     def node_step(typingctx, v, src, dst, lo, hi, wo, dof, tr, rr, r, gamma):
-        floats = (v, wo, tr, rr)
-        if not all(isinstance(a, types.Array) and a.dtype == types.float64 and a.ndim == 1
-                   for a in floats):
+        def flat(a, dtypes):  # a 1-D C-contiguous array: the steps read its data pointer
+            return isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" \
+                and a.dtype in dtypes
+
+        if not (all(flat(a, (types.float64,)) for a in (v, wo, tr, rr))
+                and flat(dof, (types.uint64, types.int64))):
             return None
         sig = types.void(v, src, dst, lo, hi, wo, dof, tr, rr, r, gamma)
 
