@@ -24,11 +24,12 @@ valued once.
 
 Speed (issue 14): each thread works through chunks of samples with buffers reused
 from sample to sample; a sample's reached chain is copied into flat per-node
-tables (``_flat_chain``) and swept with the state loops written out for two and
-four states (``_sweep_flat``); range checks and the grouping of repeated
+tables (``_flat_chain``) and swept with two and four states as vectors of states
+(``_sweep_flat``, ``engine.simd``); range checks and the grouping of repeated
 controllers are one compiled pass (``_check_and_group``). Measured with 1 thread,
-CPU time, 50 random 3-node controllers x 100 steps: Dec-Tiger 645 -> 375 us,
-recycling 1140 -> 600 us per batch, the same values to the bit.
+CPU time, 50 random 3-node controllers x 100 steps: Dec-Tiger 645 -> 375 -> 142 us,
+recycling 1140 -> 600 -> 184 us per batch (the last step: the chain search without
+reference counting in its loop, and the vector sweep), the same values to the bit.
 
 Limits: ``MAX_PAIRS`` (state, joint node) pairs and ``MAX_JOINT_NEXT`` (joint
 node, joint observation) entries per controller, any number of agents within
@@ -38,6 +39,7 @@ them; past them ``check_exact_size`` says so.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -47,7 +49,13 @@ from numba import njit, prange
 
 from stratagem.controller import Controller, SampleBatch
 from stratagem.engine.domain import TabularModel
+from stratagem.engine.simd import node_step2, node_step4
 from stratagem.errors import ValidationError
+from stratagem.numba_cache import drop_stale
+
+# the kernels below compile engine.simd's steps in, and numba keys a cached function on its
+# own file only: the engine's numba cache goes when any engine source changed
+drop_stale(Path(__file__).parent)
 
 MAX_PAIRS = 2_000_000  # state x joint-node pairs beyond which we refuse (memory)
 MAX_ENTRIES = 50_000_000  # (s, q, s', o) transition entries beyond which we refuse
@@ -57,6 +65,10 @@ VI_TOL = 1e-12  # relative error bound at which infinite-horizon value iteration
 VI_MAX_SWEEPS = 10_000_000  # value-iteration sweeps beyond which the batched scorer gives up
 _CHUNKS_PER_THREAD = 4  # sample chunks per numba thread of the batched scorer (balance)
 DEDUP_MIN = 8  # batches of at least this many samples are valued once per distinct controller
+# Batches of at most this many (distinct) controllers run on one thread: waking a second one
+# costs more than it gains there (issue 14, 3-node controllers x 100 steps, 1 / 2 threads:
+# 1 sample 11.3 / 13.1 us, 2 samples 13.2 / 13.6 us, 4 samples 20.0 / 18.4 us)
+SERIAL_MAX_SAMPLES = 2
 
 
 def _chain(model: TabularModel, action: np.ndarray, nxt: np.ndarray):
@@ -222,10 +234,19 @@ def exact_values(
     else:
         dense_max = 0
         sweeps = int(horizon)
-    values, converged = _batch_values(t.T, t.Ot, t.Ot_nz, t.R, t.b0, t.split, t.mult, action,
-                                      nxt, start, gamma, sweeps, horizon is None, dense_max,
-                                      VI_TOL, _CHUNKS_PER_THREAD * numba.get_num_threads())
-    if not converged.all():  # pragma: no cover - needs a discount within ~1e-6 of 1
+    threads = numba.get_num_threads()
+    args = (t.T, t.Ot, t.Ot_nz, t.R, t.b0, t.split, t.mult, action, nxt, start, gamma, sweeps,
+            horizon is None, dense_max, VI_TOL, _CHUNKS_PER_THREAD * threads)
+    if len(action) <= SERIAL_MAX_SAMPLES and threads > 1:
+        numba.set_num_threads(1)  # this thread's launches only; restored below
+        try:
+            values, converged = _batch_values(*args)
+        finally:
+            numba.set_num_threads(threads)
+    else:
+        values, converged = _batch_values(*args)
+    # (a finite horizon runs its sweeps and is done: only value iteration can fall short)
+    if horizon is None and not converged.all():  # pragma: no cover - a discount within ~1e-6 of 1
         raise ValidationError(
             f"the infinite-horizon value iteration did not converge in {VI_MAX_SWEEPS} sweeps "
             f"(discount {gamma}); give a horizon instead")
@@ -350,12 +371,13 @@ def _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs
 
     The buffers are the caller's, reused from sample to sample (allocating them per
     sample cost a third of a Dec-Tiger value); ``index`` (qj,) must hold -1 everywhere
-    and is left so. Returns (m, n_edges, order, ja, ptr, obs, dest): a buffer too small
-    comes back replaced by a larger one.
+    and is left so. Returns (m, n_edges), or (-1, 0) if ``order`` (and ``ja``, ``ptr``)
+    or (-2, 0) if ``obs`` (and ``dest``) is too small: the caller grows it
+    (``_grow_reach``) and calls again. (Growing the buffers in here, inside the loop,
+    made numba keep reference counts in the loop: 13x slower, issue 14.)
     """
     n_agents = action.shape[1]
     n_nodes = action.shape[2]
-    qj = n_nodes**n_agents
     jo_count = split.shape[0]
     q0 = 0
     for k in range(n_agents):
@@ -366,7 +388,8 @@ def _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs
     n_edges = 0
     head = 0
     ptr[0] = 0
-    while head < m:
+    full = 0
+    while head < m and full == 0:
         q = order[head]
         rest = q
         for k in range(n_agents - 1, -1, -1):  # last agent fastest, as np.ravel_multi_index
@@ -383,26 +406,15 @@ def _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs
             for k in range(n_agents):
                 q2 = q2 * n_nodes + nxt[i, k, node[k], split[o, k]]
             if index[q2] < 0:
-                if m == order.shape[0]:  # grow the queue (only past 2**20 joint nodes)
-                    bigger = np.empty(min(qj, 2 * m), dtype=np.int64)
-                    bigger[:m] = order[:m]
-                    order = bigger
-                    ja2 = np.empty(bigger.shape[0], dtype=np.int64)
-                    ja2[:m] = ja[:m]
-                    ja = ja2
-                    ptr2 = np.zeros(bigger.shape[0] + 1, dtype=np.int64)
-                    ptr2[:m + 1] = ptr[:m + 1]
-                    ptr = ptr2
+                if m == order.shape[0]:
+                    full = -1
+                    break
                 index[q2] = m
                 order[m] = q2
                 m += 1
             if n_edges == obs.shape[0]:
-                obs2 = np.empty(2 * n_edges, dtype=np.int64)
-                dest2 = np.empty(2 * n_edges, dtype=np.int64)
-                obs2[:n_edges] = obs[:n_edges]
-                dest2[:n_edges] = dest[:n_edges]
-                obs = obs2
-                dest = dest2
+                full = -2
+                break
             obs[n_edges] = o
             dest[n_edges] = index[q2]
             n_edges += 1
@@ -410,7 +422,23 @@ def _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs
         ptr[head] = n_edges
     for r in range(m):  # leave index as it came: -1 everywhere
         index[order[r]] = -1
-    return m, n_edges, order, ja, ptr, obs, dest
+    if full != 0:
+        return full, 0
+    return m, n_edges
+
+
+@njit(cache=True)
+def _grow_reach(full, qj, order, ja, ptr, obs, dest):
+    """The buffers of ``_reach`` with the one it found too small (``full``) doubled."""
+    if full == -1:  # the node queue (only past 2**20 joint nodes): at most qj
+        size = min(qj, 2 * order.shape[0])
+        order = np.empty(size, dtype=np.int64)
+        ja = np.empty(size, dtype=np.int64)
+        ptr = np.zeros(size + 1, dtype=np.int64)
+    else:
+        obs = np.empty(2 * obs.shape[0], dtype=np.int64)
+        dest = np.empty(2 * dest.shape[0], dtype=np.int64)
+    return order, ja, ptr, obs, dest
 
 
 @njit(cache=True)
@@ -418,8 +446,9 @@ def _flat_chain(T, Ot, R, ja, ptr, obs, dest, m, n_edges, wo, dof, tr, rr):
     """The reached chain's numbers laid out for ``_sweep_flat``, in the given buffers
     (replaced by larger ones where too small): per edge e its observation weights
     ``wo[e S + s'] = Ot[a, obs[e], s']`` and the offset ``dof[e] = dest[e] S`` of its
-    next node's values; per node r ``tr[(r S + s) S + s'] = T[s, a, s']`` and ``rr[r S +
-    s] = R[s, a]``. The same numbers as the tables, only contiguous per node."""
+    next node's values; per node r ``tr[(r S + s') S + s] = T[s, a, s']`` (the end state
+    first: ``engine.simd`` reads it a row of start states at a time) and ``rr[r S + s] =
+    R[s, a]``. The same numbers as the tables, only contiguous per node."""
     s_count = T.shape[0]
     if wo.shape[0] < n_edges * s_count:
         wo = np.empty(2 * n_edges * s_count)
@@ -436,7 +465,7 @@ def _flat_chain(T, Ot, R, ja, ptr, obs, dest, m, n_edges, wo, dof, tr, rr):
         for s in range(s_count):
             rr[r * s_count + s] = R[s, a]
             for s2 in range(s_count):
-                tr[(r * s_count + s) * s_count + s2] = T[s, a, s2]
+                tr[(r * s_count + s2) * s_count + s] = T[s, a, s2]
     return wo, dof, tr, rr
 
 
@@ -447,52 +476,18 @@ def _sweep_flat(s_count, m, ptr, wo, dof, tr, rr, v, src, dst, u, gamma):
     Per pair (r, s): ``u[s'] = sum_e wo[e, s'] v[dest[e], s']`` over r's edges in
     order, then ``R[s, a] + gamma sum_s' T[s, a, s'] u[s']``, each sum from 0.0 (the
     order of operations fixes the numbers to the bit: keep it). Two and four states
-    are written out with the sums in registers; other counts loop.
+    run as vectors of states (``engine.simd``: the same operations per state); other
+    counts loop.
     """
-    src = np.uintp(src)
-    dst = np.uintp(dst)
     if s_count == 2:
         for r in range(m):
-            u0 = 0.0
-            u1 = 0.0
-            for e in range(ptr[r], ptr[r + 1]):
-                d = src + dof[e]
-                w = np.uintp(2 * e)
-                u0 += wo[w] * v[d]
-                u1 += wo[w + 1] * v[d + 1]
-            rb = np.uintp(2 * r)
-            tb = np.uintp(4 * r)
-            acc = 0.0
-            acc += tr[tb] * u0
-            acc += tr[tb + 1] * u1
-            v[dst + rb] = rr[rb] + gamma * acc
-            acc = 0.0
-            acc += tr[tb + 2] * u0
-            acc += tr[tb + 3] * u1
-            v[dst + rb + 1] = rr[rb + 1] + gamma * acc
+            node_step2(v, src, dst, ptr[r], ptr[r + 1], wo, dof, tr, rr, r, gamma)
     elif s_count == 4:
         for r in range(m):
-            u0 = 0.0
-            u1 = 0.0
-            u2 = 0.0
-            u3 = 0.0
-            for e in range(ptr[r], ptr[r + 1]):
-                d = src + dof[e]
-                w = np.uintp(4 * e)
-                u0 += wo[w] * v[d]
-                u1 += wo[w + 1] * v[d + 1]
-                u2 += wo[w + 2] * v[d + 2]
-                u3 += wo[w + 3] * v[d + 3]
-            rb = np.uintp(4 * r)
-            for s in range(4):
-                tb = np.uintp(16 * r + 4 * s)
-                acc = 0.0
-                acc += tr[tb] * u0
-                acc += tr[tb + 1] * u1
-                acc += tr[tb + 2] * u2
-                acc += tr[tb + 3] * u3
-                v[dst + rb + s] = rr[rb + s] + gamma * acc
+            node_step4(v, src, dst, ptr[r], ptr[r + 1], wo, dof, tr, rr, r, gamma)
     else:
+        src = np.uintp(src)
+        dst = np.uintp(dst)
         sc = np.uintp(s_count)
         for r in range(m):
             lo = ptr[r]
@@ -505,9 +500,8 @@ def _sweep_flat(s_count, m, ptr, wo, dof, tr, rr, v, src, dst, u, gamma):
             rb = np.uintp(r) * sc
             for s in range(sc):
                 acc = 0.0
-                tb = (rb + s) * sc
                 for s2 in range(sc):
-                    acc += tr[tb + s2] * u[s2]
+                    acc += tr[(rb + s2) * sc + s] * u[s2]
                 v[dst + rb + s] = rr[rb + s] + gamma * acc
 
 
@@ -599,8 +593,12 @@ def _batch_values(T, Ot, Ot_nz, R, b0, split, mult, action, nxt, start, gamma, s
         v = np.empty(0)
         u = np.empty(s_count)
         for i in range(c * n_samples // n_chunks, (c + 1) * n_samples // n_chunks):
-            m, n_edges, order, ja, ptr, obs, dest = _reach(
-                Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs, dest, node)
+            m, n_edges = _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr,
+                                obs, dest, node)
+            while m < 0:
+                order, ja, ptr, obs, dest = _grow_reach(m, qj, order, ja, ptr, obs, dest)
+                m, n_edges = _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja,
+                                    ptr, obs, dest, node)
             if infinite and m * s_count <= dense_max:
                 dense = _dense_solve(T, Ot, R, ja[:m], ptr[:m + 1], obs[:n_edges],
                                      dest[:n_edges], gamma)
