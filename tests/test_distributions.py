@@ -30,7 +30,8 @@ def test_prior_parameters_by_hand():
     p = SwitchingPrior(n_opponents=2, n_tactics=3, concentration=0.5, stay=3.0)
     assert p.alpha() == pytest.approx(np.array([[3.5, 0.5, 0.5], [0.5, 3.5, 0.5], [0.5, 0.5, 3.5]]))
     assert p.mean_stay_probability() == pytest.approx(3.5 / 4.5)
-    assert SwitchingPrior(1, 4, 1.0, 8.0).mean_stay_probability() == pytest.approx(0.75)  # docstring
+    assert SwitchingPrior(1, 4, 1.0, 14.0).mean_stay_probability() == pytest.approx(15 / 18)  # docstring
+    assert SwitchingPrior(1, 4, 1.0, 8.0).mean_stay_probability() == pytest.approx(0.75)
     assert SwitchingPrior(1, 4, 2.0, 0.0).mean_stay_probability() == pytest.approx(0.25)
     assert SwitchingPrior(2, 1, 0.3, 5.0).mean_stay_probability() == 1.0  # one tactic: always kept
 

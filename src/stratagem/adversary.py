@@ -9,8 +9,11 @@ team tactic s to that of s'. The simulator of a domain takes u as a parameter
 with concentration ``concentration`` on every tactic plus ``stay`` on s itself.
 ``stay = 0`` is the symmetric Dirichlet of DESIGN.md §7; a positive ``stay``
 makes opponents keep a tactic for a while, so that switches are events a team
-can detect (with stay = 8 and concentration = 1 over four tactics, an opponent
-keeps its tactic with probability 0.75 on average at each decision point).
+can detect (with stay = 14 and concentration = 1 over four tactics, an opponent
+keeps its tactic with probability 15 / 18 = 0.83 on average at each decision point).
+The default 14 is the capture-the-flag experiment's (``stratagem.experiments.paper``):
+with 8, opponents reconsidering every 3 steps switched so often that knowing their
+current tactic was worth nothing to the informed reference team (docs/ctf.md).
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ import numpy as np
 from stratagem import limits
 from stratagem.errors import ConfigError
 
+DEFAULT_STAY = 14.0  # pi(u)'s extra concentration on the current tactic (see above)
+
 
 @dataclass(frozen=True)
 class SwitchingPrior:
@@ -30,7 +35,7 @@ class SwitchingPrior:
     n_opponents: int  # opponents, each with its own weights
     n_tactics: int  # team tactics S the opponents switch between
     concentration: float = 1.0  # Dirichlet concentration on every tactic
-    stay: float = 8.0  # extra concentration on keeping the current tactic
+    stay: float = DEFAULT_STAY  # extra concentration on keeping the current tactic
 
     def validate(self) -> SwitchingPrior:
         """Raise ``ConfigError`` for impossible settings."""

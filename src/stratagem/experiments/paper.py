@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from stratagem import bounds
-from stratagem.adversary import SwitchingPrior
+from stratagem.adversary import DEFAULT_STAY, SwitchingPrior
 from stratagem.atomic import atomic_write_text
 from stratagem.controller import Controller
 from stratagem.controller_io import load_controller, save_controller
@@ -114,7 +114,8 @@ class ReproduceConfig:
     n_unseen_weights: int = 20  # unseen u for Table 3 (the report shows the first six as
     # the paper's table, the claim uses them all)
     concentration: float = 1.0  # pi(u): Dirichlet concentration on every tactic
-    stay: float = 8.0  # pi(u): extra concentration on keeping the current tactic
+    stay: float = DEFAULT_STAY  # pi(u): extra concentration on keeping the current tactic (with 8,
+    # switches came so often that knowing the current tactic was worth nothing: docs/ctf.md)
     eval_episodes: int = 20000  # episodes per table cell and per fitness measurement: a paired
     # difference of CTF returns has s.d. ~500 (wins and losses are +-500), so 20000 resolve an
     # effect of 18 points at 5 s.e. (5000: 35 points)

@@ -28,7 +28,7 @@ E(u) and pi(u)). Every table is optional; an empty file is the default game::
     weights = [[[0.8, 0.2], [0.1, 0.9]], ...]   # u[k][s][s'], opponents x S x S
     [switching.prior]  # pi(u): every row u[k, s, :] ~ Dirichlet(concentration + stay * [s' = s])
     concentration = 1.0
-    stay = 8.0
+    stay = 14.0
     seed = 0
 
 S counts the team tactics in order: the built-in E1..E4 (Table 1), then the
@@ -64,7 +64,6 @@ from stratagem.tomlfile import Locator as _Locator
 from stratagem.tomlfile import parse_toml, toml_error  # noqa: F401 - re-exported
 
 SWITCHING = "E(u)"  # the opponent name of the config's switching opponent
-DEFAULT_STAY = 8.0  # pi(u): extra concentration on keeping the current tactic (adversary.py)
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "data" / "configs"  # shipped config files
 _TOP = ("ctf", "tactics", "team_tactics", "switching")
 _TACTIC_KEYS = ("description", "zone", "states")
@@ -145,7 +144,7 @@ class DomainSpec:
 
     def switching_prior(self, concentration: float | None = None, stay: float | None = None):
         """pi(u): arguments first, then ``[switching.prior]``, then the defaults."""
-        from stratagem.adversary import SwitchingPrior
+        from stratagem.adversary import DEFAULT_STAY, SwitchingPrior
 
         c = concentration if concentration is not None else self.prior.concentration
         s = stay if stay is not None else self.prior.stay
