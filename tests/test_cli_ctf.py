@@ -448,3 +448,28 @@ def test_train_on_ray_gives_the_local_numbers(tmp_path, capsys):
     import ray as ray_module
 
     assert not ray_module.is_initialized()  # the local runtime was shut down
+
+
+def test_reproduce_seeds_summarises_every_seed(tmp_path):
+    """--seeds N: per check and per fitness threshold, the count of seeds where it held,
+    as each seed's own result.json says; per fitness number, each seed's value."""
+    from dataclasses import replace
+
+    from stratagem.experiments.paper import ReproduceConfig, reproduce_seeds
+
+    quick = ReproduceConfig.quick()
+    config = replace(quick, seed=3, seeds=1, n_unseen_weights=2, n_training_weights=2,
+                     eval_episodes=300)
+    summary = reproduce_seeds(config, tmp_path, 2, progress=False, quick=True)
+    results = [json.loads((tmp_path / f"seed{s}" / "result.json").read_text()) for s in (3, 4)]
+    assert summary["seeds"] == [3, 4]
+    for name, held in summary["checks_held"].items():
+        assert held == sum(bool(r["checks"][name]) for r in results), name
+    for name, held in summary["fit_held"].items():
+        assert held == sum(bool(r["fitness"]["fit"][name]) for r in results), name
+    assert set(summary["fit_held"]) == set(results[0]["fitness"]["fit"])
+    for key in ("blind_gap", "informed_minus_start_only", "fusion_gap_recovered"):
+        assert summary["fitness"][key] == [r["fitness"][key] for r in results], key
+    assert results[0]["fitness"]["blind_gap"] != results[1]["fitness"]["blind_gap"]
+    text = (tmp_path / "summary.md").read_text()
+    assert "| fitness: blind_gap > 5 s.e. |" in text and "| seed 3 | seed 4 |" in text

@@ -413,14 +413,19 @@ def reproduce_seeds(config: ReproduceConfig, run_dir: Path, n_seeds: int, progre
                     for k in ("blind_gap", "blind_gap_se", "switch_before_end_fraction",
                               "median_first_switch_step", "median_episode_steps",
                               "informed_minus_best_stratagem",
-                              "informed_minus_best_stratagem_se", "fusion_gap_recovered")},
+                              "informed_minus_best_stratagem_se",
+                              "start_only_minus_best_stratagem", "informed_minus_start_only",
+                              "informed_minus_start_only_se", "fusion_gap_recovered")},
         "fit": [r.fitness.get("fit") for r in results],
+        "fit_held": {n: int(sum(bool((r.fitness.get("fit") or {}).get(n)) for r in results))
+                     for n in (results[0].fitness.get("fit") or {})},
         "seconds": [r.seconds for r in results],
     }
     atomic_write_text(run_dir / "summary.json", json.dumps(to_plain(summary), indent=1))
     lines = [f"# Reproduction over {n_seeds} master seeds", "",
              "| check | seeds where it held |", "|---|---|"]
     lines += [f"| {n} | {k} of {n_seeds} |" for n, k in summary["checks_held"].items()]
+    lines += [f"| fitness: {n} | {k} of {n_seeds} |" for n, k in summary["fit_held"].items()]
     lines += ["", "| fitness | " + " | ".join(f"seed {s}" for s in summary["seeds"]) + " |",
               "|---|" + "---|" * n_seeds]
     for k, vals in summary["fitness"].items():
