@@ -154,29 +154,26 @@ def test_joint_index_and_star_and_observations():
     assert r._joint("jo", ["5"]) == 5
     assert r._joint("jo", ["1", "z", "0"]) == 1 * 3 + 2
     np.testing.assert_array_equal(r._joint("jo", ["*", "y", "w"]), [1, 4])
-    with pytest.raises(lexer.OutOfRange) as err:
-        r._joint("ja", ["12"])
-    assert str(err.value) == "joint action index 12 is out of range (12 joint actions, 0..11)"
-    with pytest.raises(lexer.OutOfRange) as err:
-        r._joint("jo", ["6"])
-    assert str(err.value) == ("joint observation index 6 is out of range (6 joint observations, "
-                              "0..5)")
-    with pytest.raises(lexer.OutOfRange) as err:
-        r._joint("ja", ["up", "3", "0"])
-    assert str(err.value) == "action index 3 of bob is out of range (3 actions: l, m, r)"
-    with pytest.raises(lexer.OutOfRange) as err:
-        r._joint("jo", ["0", "0", "1"])
-    assert str(err.value) == "observation index 1 of cy is out of range (1 observations: w)"
-    with pytest.raises(lexer.Bad) as err:
-        r._joint("ja", ["up", "m"])
-    assert str(err.value) == ("expected a joint action: a joint index, '*', or 3 individual "
-                              "actions (one per agent), got 'up m'")
-    with pytest.raises(lexer.Bad) as err:
-        r._joint("ja", ["up", "n", "a0"])
-    assert str(err.value) == "unknown action 'n' of bob (bob has l, m, r)"
-    with pytest.raises(lexer.Bad) as err:
-        r._joint("jo", ["o0", "x", "%"])
-    assert str(err.value) == "expected an observation of cy (a name, an index or '*'), got '%'"
+    refused = [
+        (lexer.OutOfRange, "ja", ["12"],
+         "joint action index 12 is out of range (12 joint actions, 0..11)"),
+        (lexer.OutOfRange, "jo", ["6"],
+         "joint observation index 6 is out of range (6 joint observations, 0..5)"),
+        (lexer.OutOfRange, "ja", ["up", "3", "0"],
+         "action index 3 of bob is out of range (3 actions: l, m, r)"),
+        (lexer.OutOfRange, "jo", ["0", "0", "1"],
+         "observation index 1 of cy is out of range (1 observations: w)"),
+        (lexer.Bad, "ja", ["up", "m"],
+         "expected a joint action: a joint index, '*', or 3 individual actions (one per "
+         "agent), got 'up m'"),
+        (lexer.Bad, "ja", ["up", "n", "a0"], "unknown action 'n' of bob (bob has l, m, r)"),
+        (lexer.Bad, "jo", ["o0", "x", "%"],
+         "expected an observation of cy (a name, an index or '*'), got '%'"),
+    ]
+    for error, kind, tokens, message in refused:
+        with pytest.raises(error) as err:
+            r._joint(kind, tokens)
+        assert str(err.value) == message, tokens
     with pytest.raises(lexer.Bad) as err:
         r._joint("ja", ["down"])  # one name for three agents
     assert "3 individual actions" in str(err.value)
