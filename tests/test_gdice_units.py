@@ -171,6 +171,7 @@ def test_relative_entropy_by_hand():
     (dict(crn=1), "crn must be true or false, got 1"),
     (dict(learn_start="yes"), "learn_start must be true or false"),
     (dict(restart=0), "restart must be true or false"),
+    (dict(update="visited"), "update must be one of 'all', 'read', got 'visited'"),
 ])
 def test_each_bad_setting_is_named(changes, match):
     with pytest.raises(ConfigError, match=match):

@@ -31,7 +31,7 @@ from stratagem.engine import simulate
 from stratagem.engine.domain import Domain
 from stratagem.engine.rng import FUSION_SEED_STRIDE
 from stratagem.errors import ValidationError
-from stratagem.training import TrainResult, train
+from stratagem.training import TrainResult, domains_reader, train
 
 
 def _check_compatible(stratagems: Sequence[Controller]) -> None:
@@ -92,22 +92,34 @@ def fusion_prior(stratagems: Sequence[Controller], n_actions: int, obs_counts=No
     return dist.normalised(), np.broadcast_to(owner, (n_agents, total)).copy()
 
 
+def _streams(domains: Sequence[Domain], config: gdice.GDiceConfig) -> tuple[list[int], int]:
+    """The seed of each training domain and the episodes each gets per sample (Eq. (4))."""
+    seeds = [config.seed + FUSION_SEED_STRIDE * j for j in range(len(domains))]
+    return seeds, max(1, config.n_episodes // len(domains))
+
+
 def meta_scorer(domains: Sequence[Domain], config: gdice.GDiceConfig, backend=None):
     """Eq. (4): mean over the training switching weights of the simulated return.
 
     Each of the m domains (one per u(i)) gets ``max(1, n_episodes // m)`` episodes,
     so the cost per sample stays that of ``n_episodes`` simulations.
     """
-    per = max(1, config.n_episodes // len(domains))
+    seeds, per = _streams(domains, config)
 
     def score(batch: SampleBatch, iteration: int) -> np.ndarray:
         total = np.zeros(len(batch))
-        for j, d in enumerate(domains):
-            total += simulate(d, batch, per, seed=config.seed + FUSION_SEED_STRIDE * j, iteration=iteration,
-                              crn=config.crn, backend=backend).mean
+        for d, seed in zip(domains, seeds, strict=True):
+            total += simulate(d, batch, per, seed=seed, iteration=iteration, crn=config.crn,
+                              backend=backend).mean
         return total / len(domains)
 
     return score
+
+
+def meta_reader(domains: Sequence[Domain], config: gdice.GDiceConfig) -> gdice.Reader:
+    """The rows read by ``meta_scorer``'s episodes (G-DICE's ``update="read"``)."""
+    seeds, per = _streams(domains, config)
+    return domains_reader(list(domains), seeds, per, config.crn)
 
 
 def fuse(
@@ -137,7 +149,9 @@ def fuse(
     prior, owner = fusion_prior(stratagems, ref.n_actions, ref.obs_counts(), switch_prior)
     fconfig = gdice.GDiceConfig(**{**config.to_dict(), "n_nodes": prior.n_nodes,
                                    "learn_start": True})
-    result = train(ref, fconfig, scorer=meta_scorer(domains, fconfig, backend), prior=prior,
+    reader = meta_reader(domains, fconfig) if fconfig.update == "read" else None
+    result = train(ref, fconfig, scorer=meta_scorer(domains, fconfig, backend), reader=reader,
+                   prior=prior,
                    run_dir=run_dir, resume=resume, progress=progress, backend=backend,
                    label=label, final_domains=list(domains), polish=None)
     c = result.controller

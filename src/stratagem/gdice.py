@@ -15,6 +15,13 @@ Per iteration (DESIGN.md §4):
    ``p <- (1 - alpha) p + alpha * elite_frequency`` for every table entry and
    move the threshold up. Optionally mix every row with ``entropy_floor`` of
    the uniform distribution over its allowed entries (entropy injection).
+   With ``update="read"`` (not in the paper) an elite counts in a row only if
+   its scored episodes read that row (entered the node, for a macro-action row;
+   looked up the next node after that observation, for a next-node row); where
+   it did not, its entry was a draw from ``p`` that no episode tested, and it
+   contributes ``p`` itself, the draw's expectation. The update then has the
+   paper's expected value without the noise of untested draws, and a row no
+   elite read keeps its distribution (see ``read_frequency``).
 4. The best sample ever seen is kept; ``run`` re-scores it with fresh episodes
    at the end.
 5. Collapse (not in the paper; ``restart`` turns it off): when the
@@ -41,14 +48,21 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stratagem.controller import ControllerDistribution, SampleBatch, frequencies
+
+if TYPE_CHECKING:
+    from stratagem.engine.simulate import Reads
 from stratagem.errors import ConfigError, ValidationError
 from stratagem.tables import PAIRWISE_BLOCK, divide_rows, mix_elites, rank_scores, update_tables
 
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
+# (elites' batch, their indices in the scored batch, iteration) -> what their episodes read
+Reader = Callable[[SampleBatch, np.ndarray, int], "Reads"]
+UPDATES = ("all", "read")  # GDiceConfig.update
 MAX_TABLE_ENTRIES = 2**27  # largest distribution table init allocates (agents x nodes x ...)
 
 
@@ -71,6 +85,8 @@ class GDiceConfig:
     collapse_entropy: float = 0.5  # collapse: entropy below this share of the uniform's ...
     stall_iterations: int = 10  # ... and no new best-ever for this many iterations
     restart_width: float = 1.0  # share of uniform mixed into the best-ever on a restart
+    update: str = "all"  # "all": every elite entry counts (the paper); "read": only the
+    # entries its scored episodes read (the rest count as p: see the module docstring)
 
     def validate(self) -> GDiceConfig:
         """Raise ``ConfigError`` naming the first field out of range."""
@@ -103,6 +119,9 @@ class GDiceConfig:
             raise ConfigError(f"entropy_floor must lie in [0, 1), got {self.entropy_floor!r}")
         if not _is_int(self.seed) or self.seed < 0:
             raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if self.update not in UPDATES:
+            raise ConfigError(f"update must be one of {', '.join(map(repr, UPDATES))}, "
+                              f"got {self.update!r}")
         for name in ("crn", "learn_start", "restart"):
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
@@ -179,9 +198,16 @@ def ask(state: GDiceState, config: GDiceConfig) -> SampleBatch:
 
 def tell(
     state: GDiceState, config: GDiceConfig, batch: SampleBatch, values: np.ndarray,
-    seconds: float = 0.0,
+    seconds: float = 0.0, reader: Reader | None = None,
 ) -> tuple[GDiceState, dict]:
-    """Update the distribution from scored samples; returns the next state and its metrics."""
+    """Update the distribution from scored samples; returns the next state and its metrics.
+
+    ``reader`` (needed with ``update="read"``, unused otherwise) says which rows the
+    elites' scored episodes read (``training.mc_reader``).
+    """
+    if config.update == "read" and reader is None:
+        raise ConfigError("update='read' needs a reader: the rows each elite's scored "
+                          "episodes read (training.mc_reader)")
     values = np.asarray(values, dtype=np.float64)
     if values.shape != (len(batch),):
         raise ConfigError(f"expected {len(batch)} values, got shape {values.shape}")
@@ -193,7 +219,11 @@ def tell(
     elites = top[:n_kept]  # the best n_elites at or above the level-set threshold
     dist, threshold = state.dist, state.threshold
     if elites.size:
-        dist = _update(dist, batch, elites, config)
+        if config.update == "read":
+            sub = SampleBatch(*(t[elites] for t in (batch.action, batch.next, batch.start)))
+            dist = _read_update(dist, sub, reader(sub, elites, state.iteration), config)
+        else:
+            dist = _update(dist, batch, elites, config)
         threshold = float(values[elites[-1]])
     best_i = int(top[0])
     new = replace(state, dist=dist, threshold=threshold, iteration=state.iteration + 1)
@@ -343,6 +373,51 @@ def _update(dist: ControllerDistribution, batch: SampleBatch, elites: np.ndarray
             raise ValidationError("a distribution row has no allowed entry (all masked out)")
         out.append(q.reshape(p.shape))
     return ControllerDistribution(*out, dist.mask_action, dist.mask_next, dist.mask_start)
+
+
+def read_frequency(p: np.ndarray, choices: np.ndarray, read: np.ndarray) -> np.ndarray:
+    """The elites' frequency of each entry, an elite counting only in the rows it read.
+
+    p: (*rows, size) the distribution; choices: (E, *rows) the elites' entries; read:
+    (E, *rows) whether each elite's episodes read the row. Where an elite did not, it
+    adds ``p``'s row (the expectation of its untested draw) instead of its one-hot entry,
+    so a row no elite read comes out as ``p`` itself.
+    """
+    onehot = np.zeros((*choices.shape, p.shape[-1]))
+    np.put_along_axis(onehot, choices[..., None], 1.0, axis=-1)
+    return np.where(read[..., None], onehot, p[None]).mean(axis=0)
+
+
+def _read_update(dist: ControllerDistribution, elites: SampleBatch, reads,
+                 config: GDiceConfig) -> ControllerDistribution:
+    """``update="read"``: ``p <- (1 - alpha) p + alpha * read_frequency`` (and the floor).
+
+    An action row is read when the node is entered, a next-node row when it is looked
+    up; the start row is read by every episode.
+    """
+    n = len(elites)
+    for name, got, want in (("entries", reads.entries.shape, elites.action.shape),
+                            ("reads", reads.reads.shape, elites.next.shape)):
+        if got != want:
+            raise ValidationError(f"the reader returned {name} of shape {got} for {n} elites, "
+                                  f"expected {want}")
+    a = config.alpha
+    new = ControllerDistribution(
+        (1 - a) * dist.p_action + a * read_frequency(dist.p_action, elites.action,
+                                                     reads.entries > 0),
+        (1 - a) * dist.p_next + a * read_frequency(dist.p_next, elites.next, reads.reads > 0),
+        (1 - a) * dist.p_start + a * frequencies(elites.start, dist.p_start.shape[-1]),
+        dist.mask_action, dist.mask_next, dist.mask_start,
+    )
+    if config.entropy_floor > 0:
+        uni = _uniform_like(dist).normalised()
+        e = config.entropy_floor
+        new = ControllerDistribution(
+            (1 - e) * new.p_action + e * uni.p_action, (1 - e) * new.p_next + e * uni.p_next,
+            (1 - e) * new.p_start + e * uni.p_start,
+            dist.mask_action, dist.mask_next, dist.mask_start,
+        )
+    return new.normalised()
 
 
 def best_batch(state: GDiceState) -> SampleBatch:

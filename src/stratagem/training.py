@@ -40,8 +40,8 @@ from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.engine import FINAL_ITERATION, simulate
 from stratagem.engine.domain import Domain
 from stratagem.engine.rng import FUSION_SEED_STRIDE, Stream
-from stratagem.engine.simulate import interrupt_check
-from stratagem.errors import StratagemError, UserEnvironmentError, ValidationError
+from stratagem.engine.simulate import Reads, count_reads, interrupt_check
+from stratagem.errors import ConfigError, StratagemError, UserEnvironmentError, ValidationError
 
 
 class Interrupted(StratagemError):
@@ -68,6 +68,45 @@ def mc_scorer(domain: Domain, config: gdice.GDiceConfig, backend=None) -> gdice.
                         crn=config.crn, backend=backend).mean
 
     return score
+
+
+def mc_reader(domain: Domain, config: gdice.GDiceConfig) -> gdice.Reader:
+    """The rows read by the elites' episodes of ``mc_scorer`` (G-DICE's ``update="read"``).
+
+    The episodes are recounted (``engine.simulate.count_reads``, the same streams), which
+    costs ``n_elites / n_samples`` of the scoring: the elites are known only after it.
+    """
+    return domains_reader([domain], [config.seed], max(1, config.n_episodes), config.crn)
+
+
+def domains_reader(domains: list[Domain], seeds: list[int], n_episodes: int,
+                   crn: bool) -> gdice.Reader:
+    """The rows read by ``n_episodes`` episodes on each domain (its seed beside it), summed."""
+    for d in domains:
+        if d.runner is not None:
+            raise ConfigError(f"{d.name}: G-DICE's update='read' counts the rows each elite "
+                              "reads, which needs a compiled domain (a Python simulator has "
+                              "no counting loop); use update='all'")
+
+    def read(elites: SampleBatch, indices: np.ndarray, iteration: int) -> Reads:
+        entries = np.zeros(elites.action.shape, dtype=np.int64)
+        reads = np.zeros(elites.next.shape, dtype=np.int64)
+        for d, seed in zip(domains, seeds, strict=True):
+            if crn:  # every sample saw the same streams
+                r = count_reads(d, elites, n_episodes, seed=seed, iteration=iteration, crn=True)
+                entries += r.entries
+                reads += r.reads
+                continue
+            for j, i in enumerate(indices):  # elite j was sample i of the scored batch
+                one = SampleBatch(elites.action[j:j + 1], elites.next[j:j + 1],
+                                  elites.start[j:j + 1])
+                r = count_reads(d, one, n_episodes, seed=seed, iteration=iteration, crn=False,
+                                offset=int(i))
+                entries[j] += r.entries[0]
+                reads[j] += r.reads[0]
+        return Reads(entries, reads)
+
+    return read
 
 
 STOP_GRACE_S = 1.0  # a Ctrl-C lets the iteration finish (and checkpoint) for this long
@@ -116,6 +155,7 @@ def run_gdice(
     label: str = "G-DICE",
     extra: dict | None = None,
     on_iteration: Callable[[gdice.GDiceState], None] | None = None,
+    reader: gdice.Reader | None = None,
 ) -> gdice.GDiceState:
     """Iterate until ``config.iterations`` are done; returns the final state.
 
@@ -143,7 +183,7 @@ def run_gdice(
                 batch = gdice.ask(state, config)
                 values = scorer(batch, state.iteration)
                 state, row = gdice.tell(state, config, batch, values,
-                                        seconds=time.perf_counter() - t0)
+                                        seconds=time.perf_counter() - t0, reader=reader)
                 state.history = [*state.history, row]  # the run loop keeps the history
                 if metrics is not None:
                     pending.append(json.dumps(row) + "\n")
@@ -309,6 +349,7 @@ def train(
     config: gdice.GDiceConfig,
     *,
     scorer: gdice.Scorer | None = None,
+    reader: gdice.Reader | None = None,
     prior: ControllerDistribution | None = None,
     run_dir: Path | None = None,
     resume: bool = False,
@@ -323,7 +364,8 @@ def train(
     """Optimise a joint controller for ``domain`` with G-DICE and re-score the best.
 
     ``scorer`` defaults to the Monte Carlo mean over ``config.n_episodes``
-    episodes; ``prior`` replaces the uniform start distribution (fusion).
+    episodes (and ``reader``, which ``update="read"`` needs, to its episodes'
+    reads: ``mc_reader``); ``prior`` replaces the uniform start distribution (fusion).
     With ``resume`` the state is read from ``run_dir``'s checkpoint. The
     controller returned is the best sample seen or the final distribution's
     mode, whichever does better on fresh episodes (``_select``); its value is
@@ -333,6 +375,11 @@ def train(
     improves the chosen controller one table entry at a time (``_polish``).
     """
     config.validate()
+    if config.update == "read" and reader is None:
+        if scorer is not None:
+            raise ConfigError("update='read' with your own scorer needs its reader too: the "
+                              "rows each elite's scored episodes read (train(reader=...))")
+        reader = mc_reader(domain, config)
     if scorer is None:
         scorer = mc_scorer(domain, config, backend)
     if resume:
@@ -345,7 +392,7 @@ def train(
     t0 = time.perf_counter()
     state = run_gdice(scorer, state, config, run_dir=run_dir, checkpoint_every=checkpoint_every,
                       checkpoint_seconds=checkpoint_seconds, progress=progress,
-                      label=label or f"G-DICE {domain.name}")
+                      label=label or f"G-DICE {domain.name}", reader=reader)
     seconds = time.perf_counter() - t0
     domains = final_domains or [domain]
     best, chosen = _select(state, domains, config, backend)

@@ -13,12 +13,13 @@ Every episode's randomness comes from ``stream_key(seed, iteration, i, e)``
 (``i`` is 0 for all samples with common random numbers), and every episode
 writes its own output slot, so the results are the same for any thread count.
 
-The loop is written out three times (a batch of deterministic controllers, one
-stochastic controller, one recorded episode; the first runs two episodes side by
-side, ``evaluate``) on purpose: folding them into one
-loop that takes the policy as a function argument makes numba refuse to cache
-the kernels ("uses dynamic globals", probed with numba 0.68), and a loop with
-flags for each case puts branches in the hot path. Change all three together.
+The loop is written out four times (a batch of deterministic controllers, one
+stochastic controller, one recorded episode, the node and row reads of a batch:
+``count_reads``; the first runs two episodes side by side, ``evaluate``) on
+purpose: folding them into one loop that takes the policy as a function argument
+makes numba refuse to cache the kernels ("uses dynamic globals", probed with numba
+0.68), and a loop with flags for each case puts branches in the hot path. Change
+all four together.
 
 Table indices read from arrays (nodes, observations) are cast to ``np.uintp``
 before indexing: numba then skips the negative-index wrap-around it adds for
@@ -207,6 +208,55 @@ def evaluate_stochastic(params, action_cdf, next_cdf, start_cdf, n_episodes, hor
         returns[e] = total_reward
         lengths[e] = t
     return returns, lengths
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def count_reads(params, action, nxt, start, n_episodes, horizon, discount, seed, iteration, crn,
+                offset):
+    """How often each sample's episodes enter each node and read each next-node row.
+
+    The episodes of ``evaluate`` with the same arguments (the same streams, the same
+    steps), counted instead of scored: ``entries`` (N, agents, nodes) counts the start
+    node and every node moved to; ``reads`` (N, agents, nodes, obs) counts every look-up
+    ``nxt[i, k, node, obs]``. One sample per loop iteration (each owns its counts).
+    """
+    n_samples = action.shape[0]
+    n_agents = action.shape[1]
+    entries = np.zeros((n_samples, n_agents, action.shape[2]), dtype=np.int64)
+    reads = np.zeros(nxt.shape, dtype=np.int64)
+    for i in prange(n_samples):
+        ui = np.uintp(i)
+        for e in range(n_episodes):
+            rng = np.empty(1, dtype=np.uint64)
+            rng[0] = stream_key(seed, iteration, 0 if crn else offset + i, e)
+            state = make_state(params)
+            reset(params, state, rng)
+            node = np.empty(n_agents, dtype=np.int64)
+            act = np.empty(n_agents, dtype=np.int64)
+            started = np.ones(n_agents, dtype=np.bool_)
+            obs = np.zeros(n_agents, dtype=np.int64)
+            done = np.zeros(n_agents, dtype=np.bool_)
+            for k in range(n_agents):
+                node[k] = start[i, k]
+                act[k] = action[i, k, node[k]]
+                entries[i, k, node[k]] += 1
+            t = 0
+            while t < horizon:
+                reward, terminal = step(params, state, act, started, obs, done, rng)
+                t += 1
+                if terminal:
+                    break
+                for k in range(n_agents):
+                    if done[k]:
+                        reads[i, k, np.uintp(node[k]), np.uintp(obs[k])] += 1
+                        nk = nxt[ui, k, np.uintp(node[k]), np.uintp(obs[k])]
+                        node[k] = nk
+                        act[k] = action[ui, k, np.uintp(nk)]
+                        entries[i, k, np.uintp(nk)] += 1
+                        started[k] = True
+                    else:
+                        started[k] = False
+    return entries, reads
 
 
 @njit(cache=True, error_model="numpy")

@@ -187,6 +187,41 @@ def simulate_local(domain, batch, n_episodes, seed, iteration, crn, offset=0) ->
     return SimResult(returns, lengths)
 
 
+@dataclass
+class Reads:
+    """What a batch's episodes looked up (``count_reads``)."""
+
+    entries: np.ndarray  # (N, agents, nodes) times each node was entered (the start included)
+    reads: np.ndarray  # (N, agents, nodes, obs) times each next-node row was read
+
+
+def count_reads(domain: Domain, batch: SampleBatch, n_episodes: int, seed: int = 0,
+                iteration: int = 0, crn: bool = False, offset: int = 0) -> Reads:
+    """Count the node entries and next-node look-ups of ``simulate``'s episodes.
+
+    The same arguments give the same episodes as ``simulate`` (sample i of ``batch`` is
+    sample ``offset + i`` of the batch those episodes were scored in, which matters only
+    without ``crn``). Compiled domains only: a Python simulator has no counting loop.
+    """
+    _check_batch(domain, batch)
+    if n_episodes < 1:
+        raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
+    _check_size(len(batch), n_episodes, domain, seed)
+    if domain.runner is not None:
+        raise ValidationError(
+            f"{domain.name}: counting the rows a controller reads needs a compiled domain "
+            "(a Python simulator has no counting loop); use G-DICE's update='all'")
+    kern = kernels_for(domain.module)
+    entries, reads = _kernel_call(
+        kern.count_reads, domain.params,
+        np.ascontiguousarray(batch.action, dtype=np.int64),
+        np.ascontiguousarray(batch.next, dtype=np.int64),
+        np.ascontiguousarray(batch.start, dtype=np.int64),
+        int(n_episodes), int(domain.horizon), float(domain.discount), int(seed), int(iteration),
+        bool(crn), int(offset))
+    return Reads(entries, reads)
+
+
 def simulate_stochastic(
     domain: Domain, dist: ControllerDistribution, n_episodes: int, seed: int = 0, iteration: int = 0,
     backend=None,

@@ -1,0 +1,183 @@
+"""G-DICE's ``update="read"``: an elite counts only in the rows its scored episodes read.
+
+Hand-worked rows (``read_frequency``), the update of ``tell`` against the paper's update
+(equal where every row was read, untouched rows where none was), the readers of
+``training`` and ``fusion`` against ``count_reads`` of the very episodes scored, and the
+refusals (no reader, a Python simulator, a reader of the wrong shape)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import load_problem
+from stratagem import gdice
+from stratagem.controller import ControllerDistribution, SampleBatch
+from stratagem.engine.simulate import Reads, count_reads
+from stratagem.errors import ConfigError, ValidationError
+from stratagem.training import domains_reader, mc_reader, train
+
+
+def test_read_frequency_by_hand():
+    p = np.array([[0.5, 0.5, 0.0], [0.2, 0.3, 0.5]])  # two rows of three entries
+    choices = np.array([[0, 2], [1, 2]])  # elite 0 chose 0 and 2; elite 1 chose 1 and 2
+    read = np.array([[True, False], [False, False]])
+    f = gdice.read_frequency(p, choices, read)
+    # row 0: elite 0's one-hot at 0 and elite 1's untested draw counted as p
+    np.testing.assert_allclose(f[0], [(1 + 0.5) / 2, 0.5 / 2, 0.0])
+    np.testing.assert_allclose(f[1], p[1])  # nobody read row 1: p itself
+
+
+def _state_and_batch(seed=0):
+    dist = ControllerDistribution.uniform(
+        2, 3, 3, 2, action_mask=np.array([[1, 1, 1], [1, 0, 1]]), obs_counts=np.array([2, 1]),
+        learn_start=True)
+    dist = ControllerDistribution(dist.p_action, dist.p_next, dist.p_start, dist.mask_action,
+                                  dist.mask_next, dist.mask_start)
+    batch = dist.sample(6, np.random.default_rng(seed))
+    return gdice.GDiceState(dist=dist), batch
+
+
+def _reader(entries_fn, reads_fn, calls=None):
+    def read(elites, indices, iteration):
+        if calls is not None:
+            calls.append((indices.copy(), iteration))
+        return Reads(entries_fn(elites.action.shape), reads_fn(elites.next.shape))
+    return read
+
+
+CONFIG = dict(n_nodes=3, n_samples=6, n_elites=3, alpha=0.4, learn_start=True)
+
+
+def test_with_every_row_read_the_update_is_the_papers():
+    state, batch = _state_and_batch()
+    values = np.array([3.0, 9.0, 1.0, 7.0, 5.0, 0.0])
+    calls = []
+    ones = _reader(lambda s: np.ones(s, np.int64), lambda s: np.full(s, 2, np.int64), calls)
+    paper, _ = gdice.tell(state, gdice.GDiceConfig(**CONFIG), batch, values)
+    read, _ = gdice.tell(state, gdice.GDiceConfig(**CONFIG, update="read"), batch, values,
+                         reader=ones)
+    for name in ("p_action", "p_next", "p_start"):
+        np.testing.assert_allclose(getattr(read.dist, name), getattr(paper.dist, name),
+                                   atol=1e-12)
+    assert [list(i) for i, _ in calls] == [[1, 3, 4]] and calls[0][1] == 0  # best first
+
+
+def test_rows_no_elite_read_keep_their_distribution():
+    state, batch = _state_and_batch(1)
+    values = np.array([3.0, 9.0, 1.0, 7.0, 5.0, 0.0])
+    config = gdice.GDiceConfig(**CONFIG, update="read")
+
+    def some_reads(shape):  # only agent 0's node 1, observation 0 was read, by elite 0 only
+        r = np.zeros(shape, np.int64)
+        r[0, 0, 1, 0] = 4
+        return r
+
+    def some_entries(shape):  # node 2 of agent 1 entered by every elite
+        e = np.zeros(shape, np.int64)
+        e[:, 1, 2] = 1
+        return e
+
+    new, _ = gdice.tell(state, config, batch, values, reader=_reader(some_entries, some_reads))
+    p0, p1 = state.dist, new.dist
+    best = int(np.argmax(values))
+    want = (1 - 0.4) * p0.p_next[0, 1, 0] + 0.4 * (np.eye(3)[batch.next[best, 0, 1, 0]]
+                                                   + 2 * p0.p_next[0, 1, 0]) / 3
+    np.testing.assert_allclose(p1.p_next[0, 1, 0], want / want.sum())
+    untouched = np.ones(p0.p_next.shape[:-1], bool)
+    untouched[0, 1, 0] = False
+    np.testing.assert_array_equal(p1.p_next[untouched], p0.p_next[untouched])
+    action_untouched = np.ones(p0.p_action.shape[:-1], bool)
+    action_untouched[1, 2] = False
+    np.testing.assert_array_equal(p1.p_action[action_untouched], p0.p_action[action_untouched])
+    elites = [1, 3, 4]
+    counts = np.bincount(batch.action[elites, 1, 2], minlength=3) / 3
+    want = 0.6 * p0.p_action[1, 2] + 0.4 * counts
+    np.testing.assert_allclose(p1.p_action[1, 2], want / want.sum())
+    assert not np.allclose(p1.p_start, p0.p_start)  # every episode reads its start
+
+
+def test_the_read_update_is_refused_without_a_reader_or_with_a_wrong_one():
+    state, batch = _state_and_batch()
+    config = gdice.GDiceConfig(**CONFIG, update="read")
+    values = np.arange(6.0)
+    with pytest.raises(ConfigError, match="update='read' needs a reader"):
+        gdice.tell(state, config, batch, values)
+    wrong = _reader(lambda s: np.ones(s, np.int64), lambda s: np.ones(s[:-1], np.int64))
+    with pytest.raises(ValidationError, match="the reader returned reads of shape"):
+        gdice.tell(state, config, batch, values, reader=wrong)
+
+
+def _dectiger():
+    return load_problem("dectiger", 0.9).to_domain(horizon=20)
+
+
+@pytest.mark.parametrize("crn", [True, False])
+def test_the_reader_recounts_the_scored_episodes_of_each_elite(crn):
+    domain = _dectiger()
+    config = gdice.GDiceConfig(n_nodes=3, n_samples=8, n_elites=3, n_episodes=15, seed=4, crn=crn)
+    dist = ControllerDistribution.uniform(2, 3, 3, 2)
+    batch = dist.sample(8, np.random.default_rng(2))
+    everything = count_reads(domain, batch, 15, seed=4, iteration=6, crn=crn)
+    idx = np.array([5, 0, 6])
+    elites = SampleBatch(batch.action[idx], batch.next[idx], batch.start[idx])
+    got = mc_reader(domain, config)(elites, idx, 6)
+    np.testing.assert_array_equal(got.reads, everything.reads[idx])
+    np.testing.assert_array_equal(got.entries, everything.entries[idx])
+
+
+def test_a_reader_over_several_domains_sums_their_episodes():
+    model = load_problem("dectiger", 0.9)
+    a, b = model.to_domain(horizon=7), model.to_domain(horizon=20)  # different lengths
+    batch = ControllerDistribution.uniform(2, 2, 3, 2).sample(3, np.random.default_rng(0))
+    got = domains_reader([a, b], [3, 11], 10, True)(batch, np.arange(3), 2)
+    want = (count_reads(a, batch, 10, seed=3, iteration=2, crn=True).reads
+            + count_reads(b, batch, 10, seed=11, iteration=2, crn=True).reads)
+    np.testing.assert_array_equal(got.reads, want)
+
+
+def test_training_with_the_read_update_differs_from_the_papers_and_keeps_unread_rows():
+    """Capture the flag: 64 observations per node, most of them (noisy sensor readings)
+    never met in a few episodes. The paper's update moves every row; the read update
+    leaves the never-read rows uniform and moves the read ones."""
+    from stratagem.domains.ctf import CTFConfig, make_domain
+
+    domain = make_domain(CTFConfig(), "E1", horizon=40)
+    base = dict(n_nodes=3, iterations=4, n_samples=16, n_elites=4, n_episodes=10, seed=3,
+                final_episodes=20, restart=False, crn=True)
+    paper = train(domain, gdice.GDiceConfig(**base), polish=None)
+    read = train(domain, gdice.GDiceConfig(**base, update="read"), polish=None)
+    start = gdice.init(gdice.GDiceConfig(**base), domain.n_agents, domain.n_actions,
+                       domain.n_obs, domain.action_mask(), domain.obs_counts()).dist.p_next
+    kept = np.all(read.state.dist.p_next == start, axis=-1)
+    moved_by_paper = ~np.all(paper.state.dist.p_next == start, axis=-1)
+    assert 0.5 < kept.mean() < 1.0  # most rows never read; some were
+    assert moved_by_paper.all()  # the paper's update moves every row
+    assert not np.array_equal(read.controller.next, paper.controller.next)
+
+
+def test_a_python_simulator_or_an_own_scorer_without_reader_is_refused():
+    from stratagem.domains.python_tabular import tabular_python_domain
+
+    py = tabular_python_domain(load_problem("dectiger", 0.9), horizon=10)
+    with pytest.raises(ConfigError, match="needs a compiled domain"):
+        train(py, gdice.GDiceConfig(n_nodes=2, iterations=1, n_samples=4, n_elites=2,
+                                    update="read"), polish=None)
+    with pytest.raises(ConfigError, match="your own scorer needs its reader too"):
+        train(_dectiger(), gdice.GDiceConfig(n_nodes=2, iterations=1, n_samples=4, n_elites=2,
+                                             update="read"),
+              scorer=lambda batch, it: np.zeros(len(batch)), polish=None)
+
+
+def test_fusion_reads_the_episodes_its_meta_scorer_runs():
+    from stratagem.engine.rng import FUSION_SEED_STRIDE
+    from stratagem.fusion import meta_reader
+
+    model = load_problem("dectiger", 0.9)
+    domains = [model.to_domain(horizon=h) for h in (5, 9, 14)]
+    config = gdice.GDiceConfig(n_nodes=2, n_episodes=32, seed=7, crn=True, update="read")
+    batch = ControllerDistribution.uniform(2, 2, 3, 2).sample(2, np.random.default_rng(1))
+    got = meta_reader(domains, config)(batch, np.arange(2), 3)
+    want = sum(count_reads(d, batch, 32 // 3, seed=7 + FUSION_SEED_STRIDE * j, iteration=3,
+                           crn=True).reads for j, d in enumerate(domains))
+    np.testing.assert_array_equal(got.reads, want)
