@@ -249,6 +249,76 @@ def test_neighbours_change_exactly_one_allowed_entry():
     assert not np.any(nb.action[:, 0, :] == 1)
 
 
+def test_neighbours_of_read_rows_only():
+    space = polish.Space.uniform(2, 3, 3, 2, obs_counts=np.array([1, 2]))
+    start = space.random(np.random.default_rng(4))
+    entered = np.array([[True, False, True], [False, False, True]])
+    looked_up = np.zeros((2, 3, 2), bool)
+    looked_up[0, 2, 0] = looked_up[1, 2, 1] = True
+    nb = space.neighbours(start, (entered, looked_up))
+    # 3 entered nodes x 2 other actions, 2 looked-up rows x 2 other nodes, agent 0's start
+    # (node 0 fixed: no start changes)
+    assert len(nb) == 3 * 2 + 2 * 2
+    full = space.neighbours(start)
+    keys = {b"".join(t.tobytes() for t in full.take(i)) for i in range(len(full))}
+    for i in range(len(nb)):  # a subset of the full neighbourhood, each in a read entry
+        a, n, st = nb.take(i)
+        assert b"".join(t.tobytes() for t in (a, n, st)) in keys
+        changed_a = np.argwhere(a != start[0])
+        changed_n = np.argwhere(n != start[1])
+        assert all(entered[k, q] for k, q in changed_a)
+        assert all(looked_up[k, q, o] for k, q, o in changed_n)
+
+
+def test_screening_only_read_neighbours_makes_the_same_moves_for_fewer_evaluations():
+    """Dec-Tiger as a black box, 4 nodes of which the start controller reaches 2: the
+    neighbours that change an unread entry play every screening episode as the incumbent
+    does, so leaving them out changes no move."""
+    model = load_problem("dectiger")
+    domain = model.to_domain(20, DISCOUNT)
+    space = polish.Space.uniform(2, 4, 3, 2)
+    start = space.random(np.random.default_rng(0))
+    start[1][:, 2:, :] = 0  # nodes 0 and 1 lead only to nodes 0 and 1: 2 and 3 unreached
+    start[1][:, :2, :] = np.minimum(start[1][:, :2, :], 1)
+    config = polish.PolishConfig(restarts=0, episodes=60, confirm_episodes=300, z=2.0,
+                                 max_evaluations=0)
+    returns = training.crn_returns([domain], 5)
+    plain = polish.polish(start, space, config, returns=returns)
+    read = polish.polish(start, space, config, returns=returns,
+                         reads=training.crn_reads([domain], 5))
+    assert plain.steps >= 2 and read.steps == plain.steps
+    for a, b in zip(read.tables, plain.tables, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert read.value == plain.value
+    assert read.evaluations < 0.7 * plain.evaluations  # 177 against 301
+
+
+def test_the_reads_are_those_of_the_screening_that_follows():
+    model = load_problem("dectiger")
+    domain = model.to_domain(20, DISCOUNT)
+    space = polish.Space.uniform(2, 3, 3, 2)
+    calls = []
+    returns, reads = training.crn_returns([domain], 2), training.crn_reads([domain], 2)
+
+    def spy_returns(batch, stream, n):
+        calls.append(("returns", len(batch), stream, n))
+        return returns(batch, stream, n)
+
+    def spy_reads(batch, stream, n):
+        calls.append(("reads", len(batch), stream, n))
+        return reads(batch, stream, n)
+
+    polish.polish(space.random(np.random.default_rng(3)), space,
+                  polish.PolishConfig(restarts=0, episodes=40, confirm_episodes=200),
+                  returns=spy_returns, reads=spy_reads)
+    screens = [i for i, c in enumerate(calls) if c[0] == "reads"]
+    assert len(screens) >= 2
+    for i in screens:  # the incumbent alone, then it and its neighbours on that stream
+        assert calls[i][1] == 1
+        kind, n_batch, stream, n = calls[i + 1]
+        assert (kind, stream, n) == ("returns", calls[i][2], 40) and n_batch > 1
+
+
 # --- the black-box polish: common random numbers and the paired test ------------------
 
 def noisy_returns(signal):

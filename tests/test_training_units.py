@@ -266,9 +266,9 @@ class PolishSpy:
     def __init__(self):
         self.calls = []
 
-    def __call__(self, start, space, pconfig, *, scorer=None, returns=None):
+    def __call__(self, start, space, pconfig, *, scorer=None, returns=None, reads=None):
         self.calls.append(SimpleNamespace(start=start, space=space, pconfig=pconfig,
-                                          scorer=scorer, returns=returns))
+                                          scorer=scorer, returns=returns, reads=reads))
         a, n, s = (t.copy() for t in start)
         a[0, 0] += 1
         return training.polishing.PolishResult((a, n, s), 2.5, 1.5, 7, 3, 2, True)
@@ -350,17 +350,31 @@ def test_polish_by_simulation_stays_within_its_share_of_gdice(monkeypatch, polis
     monkeypatch.setattr(training, "_exact_polish_model", lambda domains, start: None)
     monkeypatch.setattr(training, "crn_returns",
                         lambda domains, seed, backend: ("crn", tuple(domains), seed, backend))
+    monkeypatch.setattr(training, "crn_reads", lambda domains, seed: ("reads", tuple(domains), seed))
     pconfig = training.polishing.PolishConfig(episodes=p_episodes, confirm_episodes=confirm,
                                               max_evaluations=max_evaluations, mc_share=mc_share)
-    got, info = training._polish(gdice.best_batch(state), state, ["d0", "d1"], config, pconfig,
-                                 "bk")
+    domains = [SimpleNamespace(runner=None, name="d0"), SimpleNamespace(runner=None, name="d1")]
+    got, info = training._polish(gdice.best_batch(state), state, domains, config, pconfig, "bk")
     (call,) = polish_spy.calls
-    assert call.scorer is None and call.returns == ("crn", ("d0", "d1"), 8, "bk")
+    assert call.scorer is None and call.returns == ("crn", tuple(domains), 8, "bk")
+    assert call.reads == ("reads", tuple(domains), 8)  # compiled domains: reads screen
     assert call.space.mask_next is state.dist.mask_next
     episodes, confirm_episodes, budget = want
     assert call.pconfig == replace(pconfig, seed=8, episodes=episodes,
                                    confirm_episodes=confirm_episodes, max_evaluations=budget)
     assert info["scored"] == "paired-mc" and info["config"] == call.pconfig.to_dict()
+
+
+def test_polish_by_simulation_on_a_python_simulator_screens_every_neighbour(monkeypatch,
+                                                                            polish_spy):
+    config = gdice.GDiceConfig(n_nodes=2, seed=8, iterations=4, n_samples=10, n_elites=2)
+    state = state_with_best(config)
+    monkeypatch.setattr(training, "_exact_polish_model", lambda domains, start: None)
+    monkeypatch.setattr(training, "crn_returns", lambda domains, seed, backend: "crn")
+    domains = [SimpleNamespace(runner=None, name="d0"), SimpleNamespace(runner="pool", name="py")]
+    training._polish(gdice.best_batch(state), state, domains, config,
+                     training.polishing.PolishConfig(), None)
+    assert polish_spy.calls[0].reads is None  # no counting loop in a Python simulator
 
 
 def test_exact_polish_model_is_a_single_tabular_domain_that_fits(monkeypatch):
@@ -498,7 +512,7 @@ def test_train_wires_gdice_selection_polish_and_the_final_stream(monkeypatch):
     assert rig.calls("init") == [(2, 3, 2, "mask", "counts", "prior")]
     assert rig.calls("run_gdice") == [(("mc", "dom", "bk"), "fresh", {
         "run_dir": "rd", "checkpoint_every": 3, "checkpoint_seconds": 4.5, "progress": True,
-        "label": "G-DICE dom"})]
+        "label": "G-DICE dom", "reader": None})]  # the paper's update reads nothing
     assert rig.calls("select") == [("trained", [dom], "bk")]
     assert rig.calls("polish") == [(rig.selected, "trained", [dom], pconfig, "bk")]
     # the polished controller is re-scored on the final stream, and returned
@@ -530,7 +544,8 @@ def test_train_without_polish_returns_the_selected_controller_over_the_final_dom
     (run,) = rig.calls("run_gdice")
     assert run[0] == "mine" and run[2] == {"run_dir": None, "checkpoint_every": None,
                                            "checkpoint_seconds": training.CHECKPOINT_SECONDS,
-                                           "progress": False, "label": "lab"}
+                                           "progress": False, "label": "lab",
+                                           "reader": None}
     assert rig.calls("select") == [("trained", [other, dom], None)]
     assert rig.calls("polish") == []
     assert [c[:2] for c in rig.calls("simulate")] == [(other, rig.selected), (dom, rig.selected)]

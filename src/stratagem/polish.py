@@ -40,6 +40,15 @@ Two kinds of scorer:
   paired test (mean difference over its standard error above ``z``), so noise
   and the winner's curse of the screening are not taken for progress.
 
+With ``reads`` beside ``returns`` (``reads(batch, stream, episodes)``: the
+node entries and next-node look-ups of those very episodes, ``engine.simulate.count_reads``),
+a climb screens only the neighbours that change an entry the incumbent's
+screening episodes read. The others play those episodes exactly as the incumbent
+does (no episode looks the changed entry up), so their screened difference is 0
+and they could never be chosen: leaving them out changes no move and saves their
+evaluations (on capture the flag, ~2650 neighbours of which ~80% change a row of a
+noisy sensor reading or an unreached node). Counting costs one evaluation.
+
 Random restarts (``restarts``; each starts from the best so far with ``kick``
 random entries changed, an iterated local search, or with ``kick=0`` from a
 uniform random controller of the space) and a
@@ -54,6 +63,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -62,8 +72,12 @@ from stratagem.engine.rng import Stream
 from stratagem.errors import ConfigError
 from stratagem.gdice import _is_int
 
+if TYPE_CHECKING:
+    from stratagem.engine.simulate import Reads
+
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
 Returns = Callable[[SampleBatch, int, int], np.ndarray]  # (batch, stream, episodes) -> (N, E)
+ReadsOf = Callable[[SampleBatch, int, int], "Reads"]  # (batch of one, stream, episodes) -> reads
 Tables = tuple[np.ndarray, np.ndarray, np.ndarray]  # action (k, q), next (k, q, o), start (k,)
 POLISH_ITERATION = int(Stream.POLISH)  # first random stream of the black-box polish
 
@@ -307,13 +321,21 @@ class Space:
             tables = _copy(nb.take(int(rng.integers(len(nb)))))
         return tables
 
-    def neighbours(self, tables: Tables) -> SampleBatch:
-        """Every controller that differs from ``tables`` in exactly one allowed entry."""
+    def neighbours(self, tables: Tables, read: tuple[np.ndarray, np.ndarray] | None = None
+                   ) -> SampleBatch:
+        """Every controller that differs from ``tables`` in exactly one allowed entry.
+
+        ``read`` = (entered (agents, nodes), looked up (agents, nodes, obs)) keeps only the
+        changes of a macro-action of an entered node or a next node of a looked-up row.
+        """
         action, nxt, start = tables
         alt_a = self.mask_action.copy()
         np.put_along_axis(alt_a, action[..., None], False, -1)
         alt_n = self.mask_next.copy()
         np.put_along_axis(alt_n, nxt[..., None], False, -1)
+        if read is not None:
+            alt_a &= np.asarray(read[0], dtype=bool)[..., None]
+            alt_n &= np.asarray(read[1], dtype=bool)[..., None]
         alt_s = self.mask_start.copy()
         np.put_along_axis(alt_s, start[..., None], False, -1)
         ia, inn, ist = np.argwhere(alt_a), np.argwhere(alt_n), np.argwhere(alt_s)
@@ -368,20 +390,25 @@ def polish(
     *,
     scorer: Scorer | None = None,
     returns: Returns | None = None,
+    reads: ReadsOf | None = None,
 ) -> PolishResult:
     """Hill-climb from ``start`` (then from random restarts); returns the best controller.
 
     Give exactly one of ``scorer`` (deterministic values, e.g. exact) or
-    ``returns`` (black box: per-episode returns on common random numbers).
+    ``returns`` (black box: per-episode returns on common random numbers), and
+    with ``returns`` optionally ``reads`` (the same episodes' reads: neighbours
+    no screening episode tells from the incumbent are not screened).
     """
     config = (config or PolishConfig()).validate()
     if (scorer is None) == (returns is None):
         raise ConfigError("polish needs exactly one of scorer= (deterministic) or returns= "
                           "(black box, per-episode returns)")
+    if reads is not None and returns is None:
+        raise ConfigError("polish: reads= goes with returns= (the black-box screening)")
     start = _copy(start)
     space.check(start)
     climb = (_Exact(scorer, config, space) if scorer is not None
-             else _Paired(returns, config, space))
+             else _Paired(returns, config, space, reads))
     best, best_v = start, climb.value(start)
     before = best_v
     best, best_v = climb.run(start, best_v)
@@ -478,10 +505,19 @@ class _Exact:
 class _Paired:
     """Steepest ascent on common random numbers, each move confirmed by a paired test."""
 
-    def __init__(self, returns: Returns, config: PolishConfig, space: Space):
-        self.returns, self.config, self.space = returns, config, space
+    def __init__(self, returns: Returns, config: PolishConfig, space: Space,
+                 reads: ReadsOf | None = None):
+        self.returns, self.config, self.space, self.reads = returns, config, space, reads
         self.evaluations = self.steps = 0
         self.stream = POLISH_ITERATION
+
+    def _neighbours(self, tables: Tables) -> SampleBatch:
+        """The neighbours worth screening on the next stream (all, without ``reads``)."""
+        if self.reads is None:
+            return self.space.neighbours(tables)
+        self.evaluations += 1  # counting replays the incumbent's screening episodes
+        r = self.reads(_one(tables), self.stream, self.config.episodes)
+        return self.space.neighbours(tables, (r.entries[0] > 0, r.reads[0] > 0))
 
     def exhausted(self) -> bool:
         return 0 < self.config.max_evaluations <= self.evaluations
@@ -507,7 +543,7 @@ class _Paired:
 
     def run(self, tables: Tables, v: float) -> tuple[Tables, float]:
         while not self.exhausted():
-            nb = self.space.neighbours(tables)
+            nb = self._neighbours(tables)
             if len(nb) == 0:
                 break
             left = self.config.max_evaluations - self.evaluations - 1

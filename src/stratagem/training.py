@@ -453,8 +453,10 @@ def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
         pconfig = replace(pconfig, episodes=max(2, episodes),
                           confirm_episodes=min(pconfig.confirm_episodes, 5 * max(2, episodes)),
                           max_evaluations=min(pconfig.max_evaluations or cap, cap))
+        compiled = all(d.runner is None for d in domains)  # count_reads needs the kernels
         result = polishing.polish(start, space, pconfig,
-                                  returns=crn_returns(domains, config.seed, backend))
+                                  returns=crn_returns(domains, config.seed, backend),
+                                  reads=crn_reads(domains, config.seed) if compiled else None)
     info = {**result.to_dict(), "scored": how, "seconds": time.perf_counter() - t0,
             "config": pconfig.to_dict()}
     a, n, s = result.tables
@@ -477,6 +479,16 @@ def _exact_polish_model(domains: list[Domain], start):
     except ValidationError:
         return None
     return model
+
+
+def crn_reads(domains: list[Domain], seed: int) -> polishing.ReadsOf:
+    """The reads of ``crn_returns``' episodes (summed over the domains), for the polish."""
+    seeds = [seed + FUSION_SEED_STRIDE * j for j in range(len(domains))]
+
+    def reads(batch: SampleBatch, stream: int, n: int) -> Reads:
+        return domains_reader(domains, seeds, n, True)(batch, np.arange(len(batch)), stream)
+
+    return reads
 
 
 def crn_returns(domains: list[Domain], seed: int, backend=None) -> polishing.Returns:
