@@ -85,8 +85,7 @@ class GDiceConfig:
     collapse_entropy: float = 0.5  # collapse: entropy below this share of the uniform's ...
     stall_iterations: int = 10  # ... and no new best-ever for this many iterations
     restart_width: float = 1.0  # share of uniform mixed into the best-ever on a restart
-    update: str = "all"  # "all": every elite entry counts (the paper); "read": only the
-    # entries its scored episodes read (the rest count as p: see the module docstring)
+    update: str = "all"  # all: every elite's entries count (the paper); read: only the rows its episodes read
 
     def validate(self) -> GDiceConfig:
         """Raise ``ConfigError`` naming the first field out of range."""

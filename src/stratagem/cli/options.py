@@ -79,6 +79,14 @@ def _variant(text: str) -> str:
     return text
 
 
+def _update(text: str) -> str:
+    from stratagem.gdice import UPDATES
+
+    if text not in UPDATES:
+        raise argparse.ArgumentTypeError(f"expected one of {', '.join(UPDATES)}, got {text!r}")
+    return text
+
+
 # the checks a spec field names in its ``parse``
 PARSERS: dict[str, Callable[[str], Any]] = {
     "positive_int": _int_at_least(1),
@@ -93,6 +101,7 @@ PARSERS: dict[str, Callable[[str], Any]] = {
     "names": _names,
     "domain_arg": _domain_arg,
     "variant": _variant,
+    "update": _update,
 }
 
 

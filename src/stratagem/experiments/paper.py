@@ -97,9 +97,13 @@ class ReproduceConfig:
     # G-DICE for each stratagem. Common random numbers: every sample of an iteration
     # meets the same episodes, so the elites are chosen on paired differences, not
     # on which sample drew the easy games (one CTF episode's return has s.d. ~350).
+    # update="read": of a node's 64 observation rows an episode reads a few; with the
+    # paper's update the untested rows drifted onto chance choices, and the observing C1
+    # scored 100 on average over five G-DICE seeds against 224 for its blind twin; with
+    # "read" 196 against 230 (no polish; docs/ctf.md, "The optimiser").
     stratagem: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         n_nodes=4, iterations=150, n_samples=100, n_elites=10, alpha=0.2, n_episodes=100,
-        final_episodes=500, crn=True))
+        final_episodes=500, crn=True, update="read"))
     # G-DICE for fusion (n_nodes is set by the stratagems). Fused controllers differ from
     # one another by a few switches, worth 10-20 points against a paired s.d. of ~250 per
     # episode: with 160 episodes a sample the elites were chosen by noise (C(w) recovered
@@ -129,7 +133,7 @@ class ReproduceConfig:
         return cls(
             seeds=2,
             stratagem=GDiceConfig(n_nodes=3, iterations=12, n_samples=30, n_elites=4, alpha=0.3,
-                                  n_episodes=30, final_episodes=200, crn=True),
+                                  n_episodes=30, final_episodes=200, crn=True, update="read"),
             fusion=GDiceConfig(iterations=10, n_samples=30, n_elites=4, alpha=0.3,
                                n_episodes=40, final_episodes=200, crn=True),
             n_training_weights=4, n_unseen_weights=6, eval_episodes=1000,

@@ -45,6 +45,7 @@ GDICE_OPTIONS = {
     "final_episodes": ("positive_int", "N"),
     "entropy_floor": ("floor", "E"),
     "crn": (None, None),
+    "update": ("update", "{all,read}"),
 }
 
 

@@ -173,7 +173,9 @@ def solve(given: Mapping[str, Any] | SolveSpec, say: Callable[[str], None] | Non
     def work(backend):
         from stratagem import training
 
-        return training.train(domain, config, scorer=scorer, run_dir=run.path,
+        # with --score exact, the rows an elite reads are counted on its Monte Carlo episodes
+        reader = training.mc_reader(domain, config) if config.update == "read" else None
+        return training.train(domain, config, scorer=scorer, reader=reader, run_dir=run.path,
                               resume=run.resumed,
                               checkpoint_every=settings.get("checkpoint_every"),
                               checkpoint_seconds=float(settings["checkpoint_seconds"]),
