@@ -156,13 +156,30 @@ def test_training_with_the_read_update_differs_from_the_papers_and_keeps_unread_
     assert not np.array_equal(read.controller.next, paper.controller.next)
 
 
-def test_a_python_simulator_or_an_own_scorer_without_reader_is_refused():
+def test_a_python_simulator_counts_the_same_reads_as_the_compiled_domain():
+    """The tabular model as a Python simulator: the reads counted by replaying its
+    episodes in this process are those of the same episodes traced one by one."""
     from stratagem.domains.python_tabular import tabular_python_domain
+    from test_count_reads import _traced
 
     py = tabular_python_domain(load_problem("dectiger", 0.9), horizon=10)
-    with pytest.raises(ConfigError, match="needs a compiled domain"):
-        train(py, gdice.GDiceConfig(n_nodes=2, iterations=1, n_samples=4, n_elites=2,
-                                    update="read"), polish=None)
+    batch = ControllerDistribution.uniform(2, 3, 3, 2).sample(3, np.random.default_rng(5))
+    got = count_reads(py, batch, 6, seed=2, iteration=1, crn=True)
+    for i in range(3):
+        entries, reads = _traced(py, batch, i, 6, seed=2, iteration=1)
+        np.testing.assert_array_equal(got.reads[i], reads)
+        np.testing.assert_array_equal(got.entries[i], entries)
+    one = SampleBatch(batch.action[1:2], batch.next[1:2], batch.start[1:2])
+    alone = count_reads(py, one, 6, seed=2, iteration=1, crn=False, offset=1)
+    np.testing.assert_array_equal(
+        alone.reads[0], count_reads(py, batch, 6, seed=2, iteration=1, crn=False).reads[1])
+    trained = train(py, gdice.GDiceConfig(n_nodes=2, iterations=2, n_samples=6, n_elites=2,
+                                          n_episodes=5, final_episodes=10, update="read"),
+                    polish=None)
+    assert trained.state.iteration == 2
+
+
+def test_an_own_scorer_without_reader_is_refused():
     with pytest.raises(ConfigError, match="your own scorer needs its reader too"):
         train(_dectiger(), gdice.GDiceConfig(n_nodes=2, iterations=1, n_samples=4, n_elites=2,
                                              update="read"),

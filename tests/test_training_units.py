@@ -365,18 +365,6 @@ def test_polish_by_simulation_stays_within_its_share_of_gdice(monkeypatch, polis
     assert info["scored"] == "paired-mc" and info["config"] == call.pconfig.to_dict()
 
 
-def test_polish_by_simulation_on_a_python_simulator_screens_every_neighbour(monkeypatch,
-                                                                            polish_spy):
-    config = gdice.GDiceConfig(n_nodes=2, seed=8, iterations=4, n_samples=10, n_elites=2)
-    state = state_with_best(config)
-    monkeypatch.setattr(training, "_exact_polish_model", lambda domains, start: None)
-    monkeypatch.setattr(training, "crn_returns", lambda domains, seed, backend: "crn")
-    domains = [SimpleNamespace(runner=None, name="d0"), SimpleNamespace(runner="pool", name="py")]
-    training._polish(gdice.best_batch(state), state, domains, config,
-                     training.polishing.PolishConfig(), None)
-    assert polish_spy.calls[0].reads is None  # no counting loop in a Python simulator
-
-
 def test_exact_polish_model_is_a_single_tabular_domain_that_fits(monkeypatch):
     from conftest import load_problem
     from stratagem.errors import ValidationError

@@ -82,12 +82,6 @@ def mc_reader(domain: Domain, config: gdice.GDiceConfig) -> gdice.Reader:
 def domains_reader(domains: list[Domain], seeds: list[int], n_episodes: int,
                    crn: bool) -> gdice.Reader:
     """The rows read by ``n_episodes`` episodes on each domain (its seed beside it), summed."""
-    for d in domains:
-        if d.runner is not None:
-            raise ConfigError(f"{d.name}: G-DICE's update='read' counts the rows each elite "
-                              "reads, which needs a compiled domain (a Python simulator has "
-                              "no counting loop); use update='all'")
-
     def read(elites: SampleBatch, indices: np.ndarray, iteration: int) -> Reads:
         entries = np.zeros(elites.action.shape, dtype=np.int64)
         reads = np.zeros(elites.next.shape, dtype=np.int64)
@@ -453,10 +447,9 @@ def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
         pconfig = replace(pconfig, episodes=max(2, episodes),
                           confirm_episodes=min(pconfig.confirm_episodes, 5 * max(2, episodes)),
                           max_evaluations=min(pconfig.max_evaluations or cap, cap))
-        compiled = all(d.runner is None for d in domains)  # count_reads needs the kernels
         result = polishing.polish(start, space, pconfig,
                                   returns=crn_returns(domains, config.seed, backend),
-                                  reads=crn_reads(domains, config.seed) if compiled else None)
+                                  reads=crn_reads(domains, config.seed))
     info = {**result.to_dict(), "scored": how, "seconds": time.perf_counter() - t0,
             "config": pconfig.to_dict()}
     a, n, s = result.tables

@@ -87,6 +87,27 @@ class _Tables:
         return q, self.action[k][q]
 
 
+class _Counting(_Tables):
+    """``_Tables`` that counts its node entries and next-node look-ups (``count_reads``)."""
+
+    def __init__(self, action, nxt, start):
+        super().__init__(action, nxt, start)
+        self.entries = np.zeros(np.shape(action), dtype=np.int64)
+        self.reads = np.zeros(np.shape(nxt), dtype=np.int64)
+
+    def begin(self, key: int) -> tuple[list[int], list[int]]:
+        nodes, act = super().begin(key)
+        for k, q in enumerate(nodes):
+            self.entries[k, q] += 1
+        return nodes, act
+
+    def advance(self, k: int, node: int, o: int) -> tuple[int, int]:
+        self.reads[k, node, o] += 1
+        q, a = super().advance(k, node, o)
+        self.entries[k, q] += 1
+        return q, a
+
+
 class _Stochastic:
     """A controller distribution used as a policy (cumulative rows, drawn by bisection)."""
 
@@ -496,6 +517,28 @@ def simulate_stochastic(domain: PythonDomain, dist: ControllerDistribution, n_ep
     r, ln = _runner(backend)(domain, "stochastic", tables, n_episodes, n_episodes, int(seed),
                              int(iteration), True)
     return SimResult(r[None], ln[None])
+
+
+def count_reads(domain: PythonDomain, batch: SampleBatch, n_episodes: int, seed: int,
+                iteration: int, crn: bool, offset: int) -> tuple[np.ndarray, np.ndarray]:
+    """``engine.simulate.count_reads`` for a Python domain: (entries, reads), run here.
+
+    The episodes of ``simulate`` with the same arguments (sample i of ``batch`` being
+    sample ``offset + i``), in this process: G-DICE counts only its elites' episodes.
+    """
+    key = f"local-{id(domain.factory)}"
+    env = env_for(domain, key)
+    entries = np.zeros(batch.action.shape, dtype=np.int64)
+    reads = np.zeros(batch.next.shape, dtype=np.int64)
+    for i in range(len(batch)):
+        policy = _Counting(batch.action[i], batch.next[i], batch.start[i])
+        sample = 0 if crn else offset + i
+        for e in range(n_episodes):
+            where = (f"python domain {domain.name!r}, episode {e} of sample {offset + i} (seed "
+                     f"{seed}, iteration {iteration}, counting reads)")
+            run_episode(env, domain, policy, episode_seed(seed, iteration, sample, e), where)
+        entries[i], reads[i] = policy.entries, policy.reads
+    return entries, reads
 
 
 def episode_return(domain: PythonDomain, controller: Controller, seed: int = 0, episode: int = 0,

@@ -201,16 +201,17 @@ def count_reads(domain: Domain, batch: SampleBatch, n_episodes: int, seed: int =
 
     The same arguments give the same episodes as ``simulate`` (sample i of ``batch`` is
     sample ``offset + i`` of the batch those episodes were scored in, which matters only
-    without ``crn``). Compiled domains only: a Python simulator has no counting loop.
+    without ``crn``). A Python simulator's episodes are run again in this process.
     """
     _check_batch(domain, batch)
     if n_episodes < 1:
         raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
     _check_size(len(batch), n_episodes, domain, seed)
     if domain.runner is not None:
-        raise ValidationError(
-            f"{domain.name}: counting the rows a controller reads needs a compiled domain "
-            "(a Python simulator has no counting loop); use G-DICE's update='all'")
+        from stratagem.domains import python_pool
+
+        return Reads(*python_pool.count_reads(domain, batch, int(n_episodes), int(seed),
+                                              int(iteration), bool(crn), int(offset)))
     kern = kernels_for(domain.module)
     entries, reads = _kernel_call(
         kern.count_reads, domain.params,
