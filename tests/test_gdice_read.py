@@ -198,3 +198,65 @@ def test_fusion_reads_the_episodes_its_meta_scorer_runs():
     want = sum(count_reads(d, batch, 32 // 3, seed=7 + FUSION_SEED_STRIDE * j, iteration=3,
                            crn=True).reads for j, d in enumerate(domains))
     np.testing.assert_array_equal(got.reads, want)
+
+
+# --- the tied phase: the first tied_iterations sample controllers that ignore what they see
+
+def _masked():
+    """Agent 0 sees 3 observations, agent 1 two (its third is padding: always node 0)."""
+    return ControllerDistribution.uniform(2, 3, 2, 3, obs_counts=np.array([3, 2]))
+
+
+def test_tied_samples_ignore_the_observation_until_the_tied_phase_ends():
+    dist = _masked()
+    config = gdice.GDiceConfig(n_nodes=3, n_samples=40, n_elites=4, tied_iterations=2)
+    for it in (0, 1):
+        b = gdice.ask(gdice.GDiceState(dist=dist, iteration=it), config)
+        assert np.all(b.next[:, 0] == b.next[:, 0, :, :1])  # all three observations
+        assert np.all(b.next[:, 1, :, 1] == b.next[:, 1, :, 0])
+        assert np.all(b.next[:, 1, :, 2] == 0)  # padding stays on node 0
+    b = gdice.ask(gdice.GDiceState(dist=dist, iteration=2), config)
+    assert not np.all(b.next[:, 0] == b.next[:, 0, :, :1])
+    assert np.all(b.next[:, 1, :, 2] == 0)
+
+
+@pytest.mark.parametrize("update", ["all", "read"])
+def test_a_tied_update_keeps_each_nodes_rows_equal(update):
+    dist = _masked()
+    config = gdice.GDiceConfig(n_nodes=3, n_samples=12, n_elites=3, alpha=0.5, update=update,
+                               tied_iterations=5)
+    state = gdice.GDiceState(dist=dist)
+
+    def reads(shape):  # each elite read one observation's row of one node only
+        r = np.zeros(shape, np.int64)
+        r[0, 0, 1, 2] = r[1, 1, 0, 1] = r[2, 0, 2, 0] = 1
+        return r
+
+    reader = _reader(lambda s: np.ones(s, np.int64), reads)
+    for it in range(3):
+        state = replace_iteration(state, it)
+        batch = gdice.ask(state, config)
+        state, _ = gdice.tell(state, config, batch, np.arange(12.0) * (it + 1), reader=reader)
+    p = state.dist.p_next
+    np.testing.assert_array_equal(p[0], np.repeat(p[0, :, :1], 3, axis=1))
+    np.testing.assert_array_equal(p[1, :, 1], p[1, :, 0])
+    assert not np.allclose(p[0, 1, 0], dist.p_next[0, 1, 0])  # read through observation 2
+    np.testing.assert_array_equal(p[1, :, 2], np.eye(3)[np.zeros(3, int)])  # padding
+
+
+def replace_iteration(state, it):
+    from dataclasses import replace
+
+    return replace(state, iteration=it)
+
+
+def test_training_fully_tied_gives_a_controller_that_ignores_the_observation():
+    from stratagem.domains.ctf import CTFConfig, make_domain
+
+    domain = make_domain(CTFConfig(), "E1", horizon=40)
+    config = gdice.GDiceConfig(n_nodes=3, iterations=3, n_samples=12, n_elites=3, n_episodes=8,
+                               final_episodes=10, crn=True, update="read", tied_iterations=3)
+    c = train(domain, config, polish=None).controller
+    assert np.all(c.next == c.next[:, :, :1])
+    with pytest.raises(ConfigError, match="tied_iterations must be a non-negative integer"):
+        gdice.GDiceConfig(tied_iterations=-1).validate()

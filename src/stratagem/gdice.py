@@ -86,6 +86,7 @@ class GDiceConfig:
     stall_iterations: int = 10  # ... and no new best-ever for this many iterations
     restart_width: float = 1.0  # share of uniform mixed into the best-ever on a restart
     update: str = "all"  # all: every elite's entries count (the paper); read: only the rows its episodes read
+    tied_iterations: int = 0  # the first N iterations sample one next node per node for all observations
 
     def validate(self) -> GDiceConfig:
         """Raise ``ConfigError`` naming the first field out of range."""
@@ -118,6 +119,9 @@ class GDiceConfig:
             raise ConfigError(f"entropy_floor must lie in [0, 1), got {self.entropy_floor!r}")
         if not _is_int(self.seed) or self.seed < 0:
             raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if not _is_int(self.tied_iterations) or self.tied_iterations < 0:
+            raise ConfigError(f"tied_iterations must be a non-negative integer, "
+                              f"got {self.tied_iterations!r}")
         if self.update not in UPDATES:
             raise ConfigError(f"update must be one of {', '.join(map(repr, UPDATES))}, "
                               f"got {self.update!r}")
@@ -192,7 +196,39 @@ def init(
 def ask(state: GDiceState, config: GDiceConfig) -> SampleBatch:
     """The joint controllers to score in this iteration (deterministic given the seed)."""
     rng = np.random.default_rng([config.seed, state.iteration, 0])
-    return state.dist.sample(config.n_samples, rng)
+    batch = state.dist.sample(config.n_samples, rng)
+    if state.iteration < config.tied_iterations:
+        batch = tie(batch, state.dist.mask_next)
+    return batch
+
+
+def real_observations(mask_next: np.ndarray) -> np.ndarray:
+    """(agents, obs) whether an observation is real (padded ones only lead to node 0)."""
+    return mask_next[:, 0].all(axis=-1)
+
+
+def tie(batch: SampleBatch, mask_next: np.ndarray) -> SampleBatch:
+    """``batch`` with every real observation's next node that of observation 0.
+
+    The tied phase of ``tied_iterations``: each sampled controller ignores what it
+    sees (its transitions are those of the blind controller it contains), and the
+    distribution's rows, updated from tied elites, stay equal across observations.
+    """
+    nxt = batch.next.copy()
+    real = real_observations(mask_next)
+    for k in range(nxt.shape[1]):
+        cols = np.flatnonzero(real[k])
+        nxt[:, k][:, :, cols] = nxt[:, k, :, :1]
+    return SampleBatch(batch.action, nxt, batch.start)
+
+
+def _tied_reads(reads, mask_next: np.ndarray):
+    """A node's tied row counts as read by an elite when any real observation's row was."""
+    from stratagem.engine.simulate import Reads
+
+    real = real_observations(mask_next)  # (agents, obs)
+    any_read = (reads.reads * real[None, :, None, :]).sum(axis=-1, keepdims=True)
+    return Reads(reads.entries, np.where(real[None, :, None, :], any_read, reads.reads))
 
 
 def tell(
@@ -220,7 +256,10 @@ def tell(
     if elites.size:
         if config.update == "read":
             sub = SampleBatch(*(t[elites] for t in (batch.action, batch.next, batch.start)))
-            dist = _read_update(dist, sub, reader(sub, elites, state.iteration), config)
+            reads = reader(sub, elites, state.iteration)
+            if state.iteration < config.tied_iterations:
+                reads = _tied_reads(reads, dist.mask_next)
+            dist = _read_update(dist, sub, reads, config)
         else:
             dist = _update(dist, batch, elites, config)
         threshold = float(values[elites[-1]])
