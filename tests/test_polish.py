@@ -319,6 +319,44 @@ def test_the_reads_are_those_of_the_screening_that_follows():
         assert (kind, stream, n) == ("returns", calls[i][2], 40) and n_batch > 1
 
 
+def test_node_moves_by_hand():
+    space = polish.Space.uniform(2, 3, 2, 3, obs_counts=np.array([3, 2]))
+    nxt = np.zeros((2, 3, 3), int)
+    nxt[0, 0] = [0, 1, 2]  # agent 0, node 0: three rows that differ
+    nxt[1, 1, :2] = [2, 2]  # agent 1, node 1: both real rows on node 2 (row 2 is padding)
+    tables = (np.zeros((2, 3), int), nxt, np.zeros(2, int))
+    moves = space.node_moves(tables)
+    got = set()
+    for i in range(len(moves)):
+        ((k, q),) = np.argwhere((moves.next[i] != nxt).any(axis=-1))  # one node changed
+        got.add((int(k), int(q), int(moves.next[i, k, q, 0])))
+    # agent 0 node 0: every target changes two of three rows; agent 0 nodes 1, 2 (all 0):
+    # targets 1 and 2; agent 1 (two real rows): nodes 0 and 2 to 1 or 2, node 1 to 0 or 1
+    want = {(0, 0, 0), (0, 0, 1), (0, 0, 2), (0, 1, 1), (0, 1, 2), (0, 2, 1), (0, 2, 2),
+            (1, 0, 1), (1, 0, 2), (1, 2, 1), (1, 2, 2), (1, 1, 0), (1, 1, 1)}
+    assert got == want and len(moves) == len(want)
+    assert np.all(moves.next[:, 1, :, 2] == 0)  # padding untouched
+    looked_up = np.zeros((2, 3, 3), bool)
+    looked_up[0, 0, :2] = True  # only rows 0 and 1 of agent 0's node 0 were read
+    few = space.node_moves(tables, looked_up)
+    assert len(few) == 1 and np.array_equal(few.next[0, 0, 0], [2, 2, 2])  # 0,1 -> 2,2
+
+
+def test_the_black_box_climb_makes_a_node_move_no_single_change_makes():
+    space = polish.Space.uniform(1, 3, 2, 3)
+    start = (np.zeros((1, 3), int), np.array([[[0, 1, 2], [0, 0, 0], [0, 0, 0]]]),
+             np.zeros(1, int))
+    # worth 3 when node 0 goes to node 1 after every observation, else 0: a plateau for
+    # single changes
+    signal = noisy_returns(lambda b: 3.0 * np.all(b.next[:, 0, 0] == 1, axis=-1))
+    config = polish.PolishConfig(restarts=0, episodes=100, pair_limit=0, insert_limit=0)
+    moved = polish.polish(start, space, config, returns=signal)
+    assert moved.steps == 1 and np.array_equal(moved.tables[1][0, 0], [1, 1, 1])
+    off = polish.polish(start, space, polish.PolishConfig(
+        restarts=0, episodes=100, pair_limit=0, insert_limit=0, node_moves=False), returns=signal)
+    assert off.steps == 0
+
+
 # --- the black-box polish: common random numbers and the paired test ------------------
 
 def noisy_returns(signal):

@@ -49,6 +49,14 @@ and they could never be chosen: leaving them out changes no move and saves their
 evaluations (on capture the flag, ~2650 neighbours of which ~80% change a row of a
 noisy sensor reading or an unreached node). Counting costs one evaluation.
 
+The black-box climb also screens *node moves* (``node_moves``, on by default:
+``Space.node_moves``): one agent's node sent to one node after every observation it
+can make. That is a single change of a controller that ignores what it sees, and
+one that no single-entry climb of an observing controller makes: on capture the
+flag (64 observations per node) a stratagem whose G-DICE ran tied (the blind
+controller it contains) was refined by single entries only 4 steps, against 13 for
+the blind twin's node-level moves over the same budget.
+
 Random restarts (``restarts``; each starts from the best so far with ``kick``
 random entries changed, an iterated local search, or with ``kick=0`` from a
 uniform random controller of the space) and a
@@ -100,9 +108,12 @@ class PolishConfig:
     sideways: int = 0  # moves to an equal-valued neighbour allowed in a row (plateaus)
     pair_limit: int = 2000  # at a single-change optimum, try all pairs of changes if this few
     insert_limit: int = 3000  # at a pair optimum, score this many node insertions (0: none)
+    node_moves: bool = True  # black box: also screen one node's next node for all observations
 
     def validate(self) -> PolishConfig:
         """Raise ``ConfigError`` naming the first field out of range."""
+        if not isinstance(self.node_moves, bool | np.bool_):
+            raise ConfigError(f"polish node_moves must be true or false, got {self.node_moves!r}")
         for name in ("restarts", "max_evaluations", "seed", "sideways", "kick", "pair_limit",
                      "insert_limit"):
             value = getattr(self, name)
@@ -321,12 +332,13 @@ class Space:
             tables = _copy(nb.take(int(rng.integers(len(nb)))))
         return tables
 
-    def neighbours(self, tables: Tables, read: tuple[np.ndarray, np.ndarray] | None = None
-                   ) -> SampleBatch:
+    def neighbours(self, tables: Tables, read: tuple[np.ndarray, np.ndarray] | None = None,
+                   groups: bool = False) -> SampleBatch:
         """Every controller that differs from ``tables`` in exactly one allowed entry.
 
         ``read`` = (entered (agents, nodes), looked up (agents, nodes, obs)) keeps only the
         changes of a macro-action of an entered node or a next node of a looked-up row.
+        ``groups`` adds ``node_moves`` after them.
         """
         action, nxt, start = tables
         alt_a = self.mask_action.copy()
@@ -349,6 +361,33 @@ class Space:
         out.next[r, inn[:, 0], inn[:, 1], inn[:, 2]] = inn[:, 3]
         r = rows[len(ia) + len(inn):]
         out.start[r, ist[:, 0]] = ist[:, 1]
+        if not groups:
+            return out
+        group = self.node_moves(tables, None if read is None else read[1])
+        return SampleBatch(*(np.concatenate([a, b]) for a, b in zip(
+            (out.action, out.next, out.start), (group.action, group.next, group.start),
+            strict=True)))
+
+    def node_moves(self, tables: Tables, looked_up: np.ndarray | None = None) -> SampleBatch:
+        """Every controller in which one node of one agent goes to one node q' after all
+        its real observations (the move of a controller that ignores what it sees).
+
+        Only those that change at least two (looked-up, if given) rows: one row is a
+        single change, and unread rows play no screening episode differently.
+        """
+        action, nxt, start = tables
+        real = self.mask_next.all(axis=-1)  # (agents, nodes, obs): padding allows one node
+        counted = real if looked_up is None else real & np.asarray(looked_up, dtype=bool)
+        moves = []
+        for k, q in np.argwhere(real.any(axis=-1)):
+            for target in range(nxt.shape[1]):
+                if np.count_nonzero(counted[k, q] & (nxt[k, q] != target)) >= 2:
+                    moves.append((k, q, target))
+        m = len(moves)
+        out = SampleBatch(np.repeat(action[None], m, 0), np.repeat(nxt[None], m, 0),
+                          np.repeat(start[None], m, 0))
+        for i, (k, q, target) in enumerate(moves):
+            out.next[i, k, q, real[k, q]] = target
         return out
 
 
@@ -513,11 +552,12 @@ class _Paired:
 
     def _neighbours(self, tables: Tables) -> SampleBatch:
         """The neighbours worth screening on the next stream (all, without ``reads``)."""
+        groups = self.config.node_moves
         if self.reads is None:
-            return self.space.neighbours(tables)
+            return self.space.neighbours(tables, groups=groups)
         self.evaluations += 1  # counting replays the incumbent's screening episodes
         r = self.reads(_one(tables), self.stream, self.config.episodes)
-        return self.space.neighbours(tables, (r.entries[0] > 0, r.reads[0] > 0))
+        return self.space.neighbours(tables, (r.entries[0] > 0, r.reads[0] > 0), groups=groups)
 
     def exhausted(self) -> bool:
         return 0 < self.config.max_evaluations <= self.evaluations
