@@ -349,7 +349,8 @@ def test_the_black_box_climb_makes_a_node_move_no_single_change_makes():
     # worth 3 when node 0 goes to node 1 after every observation, else 0: a plateau for
     # single changes
     signal = noisy_returns(lambda b: 3.0 * np.all(b.next[:, 0, 0] == 1, axis=-1))
-    config = polish.PolishConfig(restarts=0, episodes=100, pair_limit=0, insert_limit=0)
+    config = polish.PolishConfig(restarts=0, episodes=100, pair_limit=0, insert_limit=0,
+                                 node_moves=True)
     moved = polish.polish(start, space, config, returns=signal)
     assert moved.steps == 1 and np.array_equal(moved.tables[1][0, 0], [1, 1, 1])
     off = polish.polish(start, space, polish.PolishConfig(

@@ -49,13 +49,13 @@ and they could never be chosen: leaving them out changes no move and saves their
 evaluations (on capture the flag, ~2650 neighbours of which ~80% change a row of a
 noisy sensor reading or an unreached node). Counting costs one evaluation.
 
-The black-box climb also screens *node moves* (``node_moves``, on by default:
-``Space.node_moves``): one agent's node sent to one node after every observation it
+With ``node_moves`` the black-box climb also screens *node moves*
+(``Space.node_moves``): one agent's node sent to one node after every observation it
 can make. That is a single change of a controller that ignores what it sees, and
-one that no single-entry climb of an observing controller makes: on capture the
-flag (64 observations per node) a stratagem whose G-DICE ran tied (the blind
-controller it contains) was refined by single entries only 4 steps, against 13 for
-the blind twin's node-level moves over the same budget.
+one that no single-entry climb of an observing controller makes. Off by default
+(not shown to pay): on capture the flag a stratagem whose G-DICE ran tied
+(``GDiceConfig.tied_iterations = 100`` of 150) and was polished with node moves beat
+its blind twin on 2 of 5 seeds, by -28.6 on average (docs/ctf.md).
 
 Random restarts (``restarts``; each starts from the best so far with ``kick``
 random entries changed, an iterated local search, or with ``kick=0`` from a
@@ -108,7 +108,7 @@ class PolishConfig:
     sideways: int = 0  # moves to an equal-valued neighbour allowed in a row (plateaus)
     pair_limit: int = 2000  # at a single-change optimum, try all pairs of changes if this few
     insert_limit: int = 3000  # at a pair optimum, score this many node insertions (0: none)
-    node_moves: bool = True  # black box: also screen one node's next node for all observations
+    node_moves: bool = False  # black box: also screen one node's next node for all observations
 
     def validate(self) -> PolishConfig:
         """Raise ``ConfigError`` naming the first field out of range."""
