@@ -190,6 +190,16 @@ def _gdice(**changes):
     return gdice.GDiceConfig(**changes).validate()
 
 
+def _read_own_scorer():
+    from conftest import load_problem
+    from stratagem.training import train
+
+    domain = load_problem("dectiger").to_domain(horizon=5)
+    return train(domain, gdice.GDiceConfig(n_nodes=2, iterations=1, n_samples=2, n_elites=1,
+                                           update="read"),
+                 scorer=lambda batch, iteration: np.zeros(len(batch)), polish=None)
+
+
 def _ctf():
     from stratagem.domains import ctf
 
@@ -449,6 +459,13 @@ CASES = {
     "gdice-nan-score": lambda tmp: (lambda c, s: gdice.tell(
         s, c, gdice.ask(s, c), np.array([0.0, math.nan])))(
         *(lambda c: (c, gdice.init(c, 1, 2, 2)))(gdice.GDiceConfig(n_samples=2, n_elites=1))),
+    "gdice-update": lambda tmp: _gdice(update="visited"),
+    "gdice-read-no-reader": lambda tmp: (lambda c, s: gdice.tell(
+        s, c, gdice.ask(s, c), np.array([0.0, 1.0])))(
+        *(lambda c: (c, gdice.init(c, 1, 2, 2)))(gdice.GDiceConfig(n_samples=2, n_elites=1,
+                                                                   update="read"))),
+    "gdice-read-own-scorer": lambda tmp: _read_own_scorer(),
+    "gdice-tied": lambda tmp: _gdice(tied_iterations=-1),
     # capture the flag
     "ctf-vantage-outside": lambda tmp: _ctf().CTFConfig(front_x=(1.0, 3.0, 5.0, 7.0, 12.0)),
     "ctf-depth-outside": lambda tmp: _ctf().CTFConfig(back_depth=6.0),
