@@ -256,7 +256,7 @@ def tell(
     if elites.size:
         if config.update == "read":
             sub = SampleBatch(*(t[elites] for t in (batch.action, batch.next, batch.start)))
-            reads = reader(sub, elites, state.iteration)
+            reads = _checked(reader(sub, elites, state.iteration), sub)
             if state.iteration < config.tied_iterations:
                 reads = _tied_reads(reads, dist.mask_next)
             dist = _read_update(dist, sub, reads, config)
@@ -426,6 +426,16 @@ def read_frequency(p: np.ndarray, choices: np.ndarray, read: np.ndarray) -> np.n
     return np.where(read[..., None], onehot, p[None]).mean(axis=0)
 
 
+def _checked(reads, elites: SampleBatch):
+    """``reads`` if its tables have the elites' shapes, else a ``ValidationError``."""
+    for name, got, want in (("entries", np.shape(reads.entries), elites.action.shape),
+                            ("reads", np.shape(reads.reads), elites.next.shape)):
+        if got != want:
+            raise ValidationError(f"the reader returned {name} of shape {got} for "
+                                  f"{len(elites)} elites, expected {want}")
+    return reads
+
+
 def _read_update(dist: ControllerDistribution, elites: SampleBatch, reads,
                  config: GDiceConfig) -> ControllerDistribution:
     """``update="read"``: ``p <- (1 - alpha) p + alpha * read_frequency`` (and the floor).
@@ -433,12 +443,6 @@ def _read_update(dist: ControllerDistribution, elites: SampleBatch, reads,
     An action row is read when the node is entered, a next-node row when it is looked
     up; the start row is read by every episode.
     """
-    n = len(elites)
-    for name, got, want in (("entries", reads.entries.shape, elites.action.shape),
-                            ("reads", reads.reads.shape, elites.next.shape)):
-        if got != want:
-            raise ValidationError(f"the reader returned {name} of shape {got} for {n} elites, "
-                                  f"expected {want}")
     a = config.alpha
     new = ControllerDistribution(
         (1 - a) * dist.p_action + a * read_frequency(dist.p_action, elites.action,
