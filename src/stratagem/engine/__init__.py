@@ -2,8 +2,10 @@
 
 from stratagem.engine.simulate import (
     FINAL_ITERATION,
+    Reads,
     SimResult,
     Trace,
+    count_reads,
     simulate,
     simulate_local,
     simulate_stochastic,
@@ -11,6 +13,6 @@ from stratagem.engine.simulate import (
 )
 
 __all__ = [
-    "FINAL_ITERATION", "SimResult", "Trace", "simulate", "simulate_local",
+    "FINAL_ITERATION", "Reads", "SimResult", "Trace", "count_reads", "simulate", "simulate_local",
     "simulate_stochastic", "trace",
 ]
