@@ -168,7 +168,9 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
             "The blind twin is at least as good as the observing stratagem here. What each "
             "observation bit is worth against E1 (a stratagem trained per bit set) is "
             "measured by `benchmarks/probe_ctf_observation.py`; the last measurements and "
-            "the diagnosis are in `docs/ctf.md`, \"Is the game fit?\"."]),
+            "the diagnosis (G-DICE does not find the observing controller that beats the "
+            "best blind one, though it contains every blind one) are in `docs/ctf.md`, "
+            "\"Is the game fit?\" and \"The optimiser\"."]),
         "",
         "### Every controller against E(u) and against the same opponents without switching",
         "",
