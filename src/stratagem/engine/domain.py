@@ -61,8 +61,8 @@ class Domain:
         """What runs this domain's episodes instead of the numba kernels (None: the kernels).
 
         A domain that is not four jitted functions (``stratagem.domains.python``)
-        returns an object with ``simulate``, ``simulate_stochastic`` and ``trace``
-        taking the engine's arguments; the engine hands those calls to it.
+        returns an object with ``simulate``, ``simulate_stochastic``, ``trace`` and
+        ``count_reads`` taking the engine's arguments; the engine hands those calls to it.
         """
         return None
 

@@ -207,11 +207,9 @@ def count_reads(domain: Domain, batch: SampleBatch, n_episodes: int, seed: int =
     if n_episodes < 1:
         raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
     _check_size(len(batch), n_episodes, domain, seed)
-    if domain.runner is not None:
-        from stratagem.domains import python_pool
-
-        return Reads(*python_pool.count_reads(domain, batch, int(n_episodes), int(seed),
-                                              int(iteration), bool(crn), int(offset)))
+    if domain.runner is not None:  # a Python simulator replays them in this process
+        return Reads(*domain.runner.count_reads(domain, batch, int(n_episodes), int(seed),
+                                                int(iteration), bool(crn), int(offset)))
     kern = kernels_for(domain.module)
     entries, reads = _kernel_call(
         kern.count_reads, domain.params,
