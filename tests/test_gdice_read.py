@@ -63,6 +63,18 @@ def test_with_every_row_read_the_update_is_the_papers():
     assert [list(i) for i, _ in calls] == [[1, 3, 4]] and calls[0][1] == 0  # best first
 
 
+def test_with_every_row_read_and_an_entropy_floor_the_update_is_the_papers():
+    state, batch = _state_and_batch(2)
+    values = np.array([4.0, 1.0, 8.0, 2.0, 6.0, 3.0])
+    ones = _reader(lambda s: np.ones(s, np.int64), lambda s: np.ones(s, np.int64))
+    paper, _ = gdice.tell(state, gdice.GDiceConfig(**CONFIG, entropy_floor=0.1), batch, values)
+    read, _ = gdice.tell(state, gdice.GDiceConfig(**CONFIG, entropy_floor=0.1, update="read"),
+                         batch, values, reader=ones)
+    for name in ("p_action", "p_next", "p_start"):
+        np.testing.assert_allclose(getattr(read.dist, name), getattr(paper.dist, name),
+                                   atol=1e-12)
+
+
 def test_rows_no_elite_read_keep_their_distribution():
     state, batch = _state_and_batch(1)
     values = np.array([3.0, 9.0, 1.0, 7.0, 5.0, 0.0])

@@ -53,11 +53,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stratagem.controller import ControllerDistribution, SampleBatch, frequencies
+from stratagem.errors import ConfigError, ValidationError
+from stratagem.tables import PAIRWISE_BLOCK, divide_rows, mix_elites, rank_scores, update_tables
 
 if TYPE_CHECKING:
     from stratagem.engine.simulate import Reads
-from stratagem.errors import ConfigError, ValidationError
-from stratagem.tables import PAIRWISE_BLOCK, divide_rows, mix_elites, rank_scores, update_tables
 
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
 # (elites' batch, their indices in the scored batch, iteration) -> what their episodes read
@@ -224,11 +224,9 @@ def tie(batch: SampleBatch, mask_next: np.ndarray) -> SampleBatch:
 
 def _tied_reads(reads, mask_next: np.ndarray):
     """A node's tied row counts as read by an elite when any real observation's row was."""
-    from stratagem.engine.simulate import Reads
-
-    real = real_observations(mask_next)  # (agents, obs)
-    any_read = (reads.reads * real[None, :, None, :]).sum(axis=-1, keepdims=True)
-    return Reads(reads.entries, np.where(real[None, :, None, :], any_read, reads.reads))
+    real = real_observations(mask_next)[None, :, None, :]  # (1, agents, 1, obs)
+    any_read = (reads.reads * real).sum(axis=-1, keepdims=True)
+    return replace(reads, reads=np.where(real, any_read, reads.reads))
 
 
 def tell(
@@ -395,14 +393,7 @@ def _update(dist: ControllerDistribution, batch: SampleBatch, elites: np.ndarray
             -1, p.shape[-1]), np.ascontiguousarray(m).reshape(-1, m.shape[-1]), keep, a)
         mixed.append(flat.reshape(p.shape))
     if config.entropy_floor > 0:
-        uni = _uniform_like(dist)
-        e = config.entropy_floor
-        new = ControllerDistribution(
-            (1 - e) * mixed[0] + e * uni.p_action, (1 - e) * mixed[1] + e * uni.p_next,
-            (1 - e) * mixed[2] + e * uni.p_start,
-            dist.mask_action, dist.mask_next, dist.mask_start,
-        )
-        return new.normalised()
+        return _floored(mixed, dist, config.entropy_floor)
     out = []
     for p in mixed:  # normalised(): the masked entries are zero already
         flat = p.reshape(-1, p.shape[-1])
@@ -444,22 +435,25 @@ def _read_update(dist: ControllerDistribution, elites: SampleBatch, reads,
     up; the start row is read by every episode.
     """
     a = config.alpha
-    new = ControllerDistribution(
-        (1 - a) * dist.p_action + a * read_frequency(dist.p_action, elites.action,
-                                                     reads.entries > 0),
-        (1 - a) * dist.p_next + a * read_frequency(dist.p_next, elites.next, reads.reads > 0),
-        (1 - a) * dist.p_start + a * frequencies(elites.start, dist.p_start.shape[-1]),
-        dist.mask_action, dist.mask_next, dist.mask_start,
-    )
+    mixed = ((1 - a) * dist.p_action + a * read_frequency(dist.p_action, elites.action,
+                                                          reads.entries > 0),
+             (1 - a) * dist.p_next + a * read_frequency(dist.p_next, elites.next,
+                                                        reads.reads > 0),
+             (1 - a) * dist.p_start + a * frequencies(elites.start, dist.p_start.shape[-1]))
     if config.entropy_floor > 0:
-        uni = _uniform_like(dist).normalised()
-        e = config.entropy_floor
-        new = ControllerDistribution(
-            (1 - e) * new.p_action + e * uni.p_action, (1 - e) * new.p_next + e * uni.p_next,
-            (1 - e) * new.p_start + e * uni.p_start,
-            dist.mask_action, dist.mask_next, dist.mask_start,
-        )
-    return new.normalised()
+        return _floored(mixed, dist, config.entropy_floor)
+    return ControllerDistribution(*mixed, dist.mask_action, dist.mask_next,
+                                  dist.mask_start).normalised()
+
+
+def _floored(mixed, dist: ControllerDistribution, e: float) -> ControllerDistribution:
+    """The three updated tables with ``e`` of the uniform distribution mixed in, normalised."""
+    uni = _uniform_like(dist)
+    return ControllerDistribution(
+        (1 - e) * mixed[0] + e * uni.p_action, (1 - e) * mixed[1] + e * uni.p_next,
+        (1 - e) * mixed[2] + e * uni.p_start,
+        dist.mask_action, dist.mask_next, dist.mask_start,
+    ).normalised()
 
 
 def best_batch(state: GDiceState) -> SampleBatch:
