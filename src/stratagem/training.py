@@ -83,24 +83,23 @@ def domains_reader(domains: list[Domain], seeds: list[int], n_episodes: int,
                    crn: bool) -> gdice.Reader:
     """The rows read by ``n_episodes`` episodes on each domain (its seed beside it), summed."""
     def read(elites: SampleBatch, indices: np.ndarray, iteration: int) -> Reads:
-        entries = np.zeros(elites.action.shape, dtype=np.int64)
-        reads = np.zeros(elites.next.shape, dtype=np.int64)
-        for d, seed in zip(domains, seeds, strict=True):
-            if crn:  # every sample saw the same streams
-                r = count_reads(d, elites, n_episodes, seed=seed, iteration=iteration, crn=True)
-                entries += r.entries
-                reads += r.reads
-                continue
-            for j, i in enumerate(indices):  # elite j was sample i of the scored batch
-                one = SampleBatch(elites.action[j:j + 1], elites.next[j:j + 1],
-                                  elites.start[j:j + 1])
-                r = count_reads(d, one, n_episodes, seed=seed, iteration=iteration, crn=False,
-                                offset=int(i))
-                entries[j] += r.entries[0]
-                reads[j] += r.reads[0]
-        return Reads(entries, reads)
+        if crn:  # every sample saw the same streams
+            return _summed_reads(domains, seeds, elites, n_episodes, iteration, True)
+        # elite j was sample indices[j] of the scored batch: its own streams
+        each = [_summed_reads(domains, seeds, elites.slice(j, j + 1), n_episodes, iteration,
+                              False, offset=int(i)) for j, i in enumerate(indices)]
+        return Reads(np.concatenate([r.entries for r in each]),
+                     np.concatenate([r.reads for r in each]))
 
     return read
+
+
+def _summed_reads(domains: list[Domain], seeds: list[int], batch: SampleBatch, n_episodes: int,
+                  iteration: int, crn: bool, offset: int = 0) -> Reads:
+    """``count_reads`` of ``batch`` on every domain (with its seed), summed over the domains."""
+    parts = [count_reads(d, batch, n_episodes, seed=seed, iteration=iteration, crn=crn,
+                         offset=offset) for d, seed in zip(domains, seeds, strict=True)]
+    return Reads(sum(r.entries for r in parts), sum(r.reads for r in parts))
 
 
 STOP_GRACE_S = 1.0  # a Ctrl-C lets the iteration finish (and checkpoint) for this long
@@ -479,7 +478,7 @@ def crn_reads(domains: list[Domain], seed: int) -> polishing.ReadsOf:
     seeds = [seed + FUSION_SEED_STRIDE * j for j in range(len(domains))]
 
     def reads(batch: SampleBatch, stream: int, n: int) -> Reads:
-        return domains_reader(domains, seeds, n, True)(batch, np.arange(len(batch)), stream)
+        return _summed_reads(domains, seeds, batch, n, stream, True)
 
     return reads
 
