@@ -100,7 +100,8 @@ class ReproduceConfig:
     # update="read": of a node's 64 observation rows an episode reads a few; with the
     # paper's update the untested rows drifted onto chance choices, and the observing C1
     # scored 100 on average over five G-DICE seeds against 224 for its blind twin; with
-    # "read" 196 against 230 (no polish; docs/ctf.md, "The optimiser").
+    # "read" 196 against 230 (no polish; C1 read minus paper +96.6 [+25.0, +168.2] over the
+    # seeds; with the polish not shown: docs/ctf.md, "The optimiser").
     stratagem: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         n_nodes=4, iterations=150, n_samples=100, n_elites=10, alpha=0.2, n_episodes=100,
         final_episodes=500, crn=True, update="read"))
