@@ -190,6 +190,13 @@ def _gdice(**changes):
     return gdice.GDiceConfig(**changes).validate()
 
 
+def _tell_once(values, **changes):
+    """One ``tell`` of two sampled controllers scored ``values`` (1 agent, 2 actions, 2 obs)."""
+    config = gdice.GDiceConfig(n_samples=2, n_elites=1, **changes)
+    state = gdice.init(config, 1, 2, 2)
+    return gdice.tell(state, config, gdice.ask(state, config), np.array(values))
+
+
 def _read_own_scorer():
     from conftest import load_problem
     from stratagem.training import train
@@ -456,14 +463,9 @@ CASES = {
     "gdice-crn": lambda tmp: _gdice(crn=None),
     "gdice-too-many-simulations": lambda tmp: _gdice(n_samples=1000, n_episodes=10**6),
     "gdice-too-many-nodes": lambda tmp: gdice.init(gdice.GDiceConfig(n_nodes=100_000), 2, 3, 2),
-    "gdice-nan-score": lambda tmp: (lambda c, s: gdice.tell(
-        s, c, gdice.ask(s, c), np.array([0.0, math.nan])))(
-        *(lambda c: (c, gdice.init(c, 1, 2, 2)))(gdice.GDiceConfig(n_samples=2, n_elites=1))),
+    "gdice-nan-score": lambda tmp: _tell_once([0.0, math.nan]),
     "gdice-update": lambda tmp: _gdice(update="visited"),
-    "gdice-read-no-reader": lambda tmp: (lambda c, s: gdice.tell(
-        s, c, gdice.ask(s, c), np.array([0.0, 1.0])))(
-        *(lambda c: (c, gdice.init(c, 1, 2, 2)))(gdice.GDiceConfig(n_samples=2, n_elites=1,
-                                                                   update="read"))),
+    "gdice-read-no-reader": lambda tmp: _tell_once([0.0, 1.0], update="read"),
     "gdice-read-own-scorer": lambda tmp: _read_own_scorer(),
     "gdice-tied": lambda tmp: _gdice(tied_iterations=-1),
     # capture the flag
