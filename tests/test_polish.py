@@ -4,6 +4,7 @@ controllers of the small shipped problems (and beats always-listen on 3-node Dec
 
 from __future__ import annotations
 
+import functools
 import itertools
 
 import numpy as np
@@ -13,6 +14,7 @@ from conftest import load_problem
 from stratagem import gdice, polish, training
 from stratagem.controller import SampleBatch
 from stratagem.engine.exact import exact_scorer, exact_value
+from stratagem.engine.simulate import Reads
 from stratagem.errors import ConfigError
 from stratagem.upper_bound import mdp_upper_bound
 
@@ -432,3 +434,122 @@ def test_polish_needs_exactly_one_scorer_and_a_fitting_start():
     with pytest.raises(ConfigError, match="do not fit"):
         polish.polish((np.zeros((1, 3), int), np.zeros((1, 3, 2), int), np.zeros(1, int)),
                       space, scorer=lambda b, i: np.zeros(len(b)))
+
+
+# --- the blind climb (polish(blind=True)) and the blind-first polish of train -------------
+
+def _is_tied(tables, n_obs_real) -> bool:
+    nxt = tables[1]
+    return all((nxt[k, :, :n_obs_real[k]] == nxt[k, :, :1]).all() for k in range(nxt.shape[0]))
+
+
+def _blind_controllers(n_agents: int, n_nodes: int, n_actions: int, n_obs: int) -> SampleBatch:
+    """Every deterministic joint controller that ignores what it sees (start node 0)."""
+    per = [(np.array(a), np.array(n)) for a in itertools.product(range(n_actions), repeat=n_nodes)
+           for n in itertools.product(range(n_nodes), repeat=n_nodes)]
+    combos = list(itertools.product(range(len(per)), repeat=n_agents))
+    action = np.array([[per[i][0] for i in c] for c in combos], np.int64)
+    nxt = np.array([[np.repeat(per[i][1][:, None], n_obs, 1) for i in c] for c in combos],
+                   np.int64)
+    return SampleBatch(action, nxt, np.zeros((len(combos), n_agents), np.int64))
+
+
+@functools.cache
+def _recycling_best() -> tuple[float, float]:
+    """Recycling robots, 2 nodes: the best blind and the best observing value."""
+    model = load_problem("recycling")
+    blind = float(batch_values(model, _blind_controllers(2, 2, 3, 2), DISCOUNT, HORIZON).max())
+    return blind, optimum(model, 2)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_blind_climb_ends_tied_at_a_blind_local_optimum_below_the_blind_best(seed):
+    """Recycling robots, 2 nodes: the blind climb's controller ignores what it sees, no
+    blind single change (a macro-action, or a node's next node after every observation)
+    improves it, and it is no better than the best of all 1296 blind controllers (31.50
+    with observations against 26.32 blind, by enumeration)."""
+    model = load_problem("recycling")
+    space = polish.Space.uniform(2, 2, 3, 2)
+    scorer = exact_scorer(model, DISCOUNT, HORIZON)
+    blind_best, observing_best = _recycling_best()
+    assert observing_best > blind_best + 3  # observation matters here
+    result = polish.polish(space.random(np.random.default_rng(seed)), space,
+                           polish.PolishConfig(restarts=3, seed=seed, max_evaluations=0),
+                           scorer=scorer, blind=True)
+    assert _is_tied(result.tables, [2, 2])
+    assert result.value == pytest.approx(float(scorer(polish._one(result.tables), 0)[0]))
+    assert result.value <= blind_best + 1e-9
+    nb = space.neighbours(result.tables)
+    blind_nb = [i for i in range(len(nb)) if _is_tied(nb.take(i), [2, 2])]
+    moves = space.node_moves(result.tables)
+    values = np.concatenate([scorer(nb.slice(i, i + 1), 0) for i in blind_nb]
+                            + [scorer(moves, 0)])
+    assert values.max() <= result.value + 1e-9 * max(1.0, abs(result.value))
+
+
+def test_the_blind_reads_count_observation_zero_where_any_real_observation_was_read():
+    space = polish.Space.uniform(2, 2, 3, 3, obs_counts=np.array([3, 2]))
+    seen = []
+
+    def reads(batch, stream, episodes):
+        seen.append(batch)
+        r = np.zeros((1, 2, 2, 3), np.int64)
+        r[0, 0, 1, 2] = 4  # agent 0, node 1: only observation 2 looked up
+        r[0, 1, 0, 1] = 1  # agent 1, node 0: observation 1
+        r[0, 1, 1, 2] = 7  # agent 1's padded observation 2: not a real one
+        return Reads(np.ones((1, 2, 2), np.int64), r)
+
+    _, _, tied_reads = polish._blind(space, None, lambda *a: None, reads)
+    start = space.random(np.random.default_rng(0))
+    got = tied_reads(polish._one(start), 5, 10).reads
+    want = np.zeros((1, 2, 2, 3), np.int64)
+    want[0, 0, 1, 0] = 4
+    want[0, 1, 0, 0] = 1
+    np.testing.assert_array_equal(got, want)
+    assert _is_tied(seen[0].take(0), [3, 2])  # the episodes replayed are the tied ones
+
+
+def test_the_second_climb_of_the_blind_first_polish_meets_fresh_streams():
+    model = load_problem("dectiger")
+    domain = model.to_domain(20, DISCOUNT)
+    space = polish.Space.uniform(2, 3, 3, 2)
+    streams = []
+    inner = training.crn_returns([domain], 3)
+
+    def returns(batch, stream, episodes):
+        streams.append(stream)
+        return inner(batch, stream, episodes)
+
+    config = polish.PolishConfig(restarts=1, episodes=40, confirm_episodes=200,
+                                 max_evaluations=300)
+    out = training._climbs(space.random(np.random.default_rng(1)), space, config, True,
+                           returns=returns, reads=training.crn_reads([domain], 3))
+    first = out["blind_phase"]
+    assert first["evaluations"] > 0 and out["evaluations"] > first["evaluations"]
+    boundary = polish.POLISH_ITERATION + first["evaluations"]
+    before = [s for s in streams if s < boundary]
+    after = [s for s in streams if s >= boundary]
+    assert before and after
+    assert len(set(streams)) == len(streams)  # no stream is met twice
+    assert streams.index(after[0]) == len(before)  # the second climb starts past the first
+
+
+def test_train_after_a_fully_tied_g_dice_opens_the_observations_in_the_polish():
+    """Recycling robots, 2 nodes, G-DICE tied throughout: it can only return a blind
+    controller; the blind climb keeps to those, the second climb over every observation's
+    row then finds one that uses what it sees and beats the best blind controller."""
+    model = load_problem("recycling")
+    domain = model.to_domain(HORIZON, DISCOUNT)
+    config = gdice.GDiceConfig(n_nodes=2, iterations=8, n_samples=30, n_episodes=20,
+                               final_episodes=50, tied_iterations=8)
+    result = training.train(domain, config, polish=polish.PolishConfig(restarts=2))
+    assert result.polish["scored"] == "exact" and "blind_phase" in result.polish
+    blind_best = _recycling_best()[0]
+    assert result.polish["blind_phase"]["value_after"] <= blind_best + 1e-9
+    assert result.polish["value_after"] > blind_best + 3
+    assert not _is_tied((result.controller.action, result.controller.next,
+                         result.controller.start), [2, 2])
+    untied = training.train(domain, gdice.GDiceConfig(
+        n_nodes=2, iterations=8, n_samples=30, n_episodes=20, final_episodes=50),
+        polish=polish.PolishConfig(restarts=2))
+    assert "blind_phase" not in untied.polish

@@ -70,7 +70,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -78,7 +78,7 @@ import numpy as np
 from stratagem.controller import ControllerDistribution, SampleBatch
 from stratagem.engine.rng import Stream
 from stratagem.errors import ConfigError
-from stratagem.gdice import _is_int
+from stratagem.gdice import _is_int, real_observations, tie
 
 if TYPE_CHECKING:
     from stratagem.engine.simulate import Reads
@@ -430,6 +430,8 @@ def polish(
     scorer: Scorer | None = None,
     returns: Returns | None = None,
     reads: ReadsOf | None = None,
+    blind: bool = False,
+    first_stream: int = POLISH_ITERATION,
 ) -> PolishResult:
     """Hill-climb from ``start`` (then from random restarts); returns the best controller.
 
@@ -437,6 +439,14 @@ def polish(
     ``returns`` (black box: per-episode returns on common random numbers), and
     with ``returns`` optionally ``reads`` (the same episodes' reads: neighbours
     no screening episode tells from the incumbent are not screened).
+
+    With ``blind`` the climb stays among controllers that ignore what they see:
+    every controller is scored with observation 0's next node after every real
+    observation (``gdice.tie``), so a change of that column moves the node after
+    all of them, and the other columns are not screened; the result is tied.
+    ``first_stream`` is the black-box climb's first random stream (a second climb
+    after another gives the first one's ``evaluations`` more, so it meets fresh
+    episodes).
     """
     config = (config or PolishConfig()).validate()
     if (scorer is None) == (returns is None):
@@ -446,8 +456,11 @@ def polish(
         raise ConfigError("polish: reads= goes with returns= (the black-box screening)")
     start = _copy(start)
     space.check(start)
+    if blind:
+        scorer, returns, reads = _blind(space, scorer, returns, reads)
+        start = _tied(space, start)
     climb = (_Exact(scorer, config, space) if scorer is not None
-             else _Paired(returns, config, space, reads))
+             else _Paired(returns, config, space, reads, first_stream))
     best, best_v = start, climb.value(start)
     before = best_v
     best, best_v = climb.run(start, best_v)
@@ -463,8 +476,38 @@ def polish(
         wins, t_v = climb.better(t, t_v, best, best_v)
         if wins:
             best, best_v, from_restart = t, t_v, True
+    if blind:
+        best = _tied(space, best)
     return PolishResult(best, float(best_v), float(before), climb.evaluations, climb.steps,
                         climbs, from_restart)
+
+
+def _tied(space: Space, tables: Tables) -> Tables:
+    """``tables`` with observation 0's next node after every real observation."""
+    t = tie(_one(tables), space.mask_next)
+    return _copy(t.take(0))
+
+
+def _blind(space: Space, scorer, returns, reads):
+    """The scorer, returns and reads of ``polish(blind=True)``: every batch tied; reads
+    only in observation 0's column, counted there when any real observation was read."""
+    mask = space.mask_next
+
+    def tied_scorer(batch, iteration):
+        return scorer(tie(batch, mask), iteration)
+
+    def tied_returns(batch, stream, episodes):
+        return returns(tie(batch, mask), stream, episodes)
+
+    def tied_reads(batch, stream, episodes):
+        r = reads(tie(batch, mask), stream, episodes)
+        real = real_observations(mask)[None, :, None, :]  # (1, agents, 1, obs)
+        looked = np.zeros_like(r.reads)
+        looked[..., 0] = (r.reads * real).sum(axis=-1)
+        return replace(r, reads=looked)
+
+    return (None if scorer is None else tied_scorer, None if returns is None else tied_returns,
+            None if reads is None else tied_reads)
 
 
 class _Exact:
@@ -545,10 +588,10 @@ class _Paired:
     """Steepest ascent on common random numbers, each move confirmed by a paired test."""
 
     def __init__(self, returns: Returns, config: PolishConfig, space: Space,
-                 reads: ReadsOf | None = None):
+                 reads: ReadsOf | None = None, first_stream: int = POLISH_ITERATION):
         self.returns, self.config, self.space, self.reads = returns, config, space, reads
         self.evaluations = self.steps = 0
-        self.stream = POLISH_ITERATION
+        self.stream = first_stream
 
     def _neighbours(self, tables: Tables) -> SampleBatch:
         """The neighbours worth screening on the next stream (all, without ``reads``)."""

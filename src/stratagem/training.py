@@ -422,11 +422,15 @@ def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
 
     One tabular domain whose exact evaluation fits (``engine.exact``) is scored
     exactly at the domain's discount and horizon; anything else by simulation on
-    common random numbers with the paired test, summed over ``domains``.
+    common random numbers with the paired test, summed over ``domains``. When G-DICE
+    sampled only controllers that ignore what they see (``tied_iterations >=
+    iterations``) the polish climbs among those first and then over every
+    observation's row (``_climbs``).
     """
     t0 = time.perf_counter()
     pconfig = replace(pconfig, seed=config.seed)
     space = polishing.Space.of(state.dist)
+    blind_first = config.tied_iterations >= config.iterations  # G-DICE sampled blind ones only
     start = tuple(t.copy() for t in best.take(0))
     model, how = _exact_polish_model(domains, start), "exact"
     if model is not None:
@@ -437,7 +441,7 @@ def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
         cap = max(1, int(pconfig.max_work // cost))  # the work of one exact evaluation
         if pconfig.max_evaluations == 0 or pconfig.max_evaluations > cap:
             pconfig = replace(pconfig, max_evaluations=cap)
-        result = polishing.polish(start, space, pconfig, scorer=scorer)
+        result = _climbs(start, space, pconfig, blind_first, scorer=scorer)
     else:  # black box: episodes as G-DICE's, a budget of mc_share of its simulations
         how = "paired-mc"
         episodes = min(pconfig.episodes, config.n_episodes) if config.n_episodes > 1 else 2
@@ -446,13 +450,31 @@ def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
         pconfig = replace(pconfig, episodes=max(2, episodes),
                           confirm_episodes=min(pconfig.confirm_episodes, 5 * max(2, episodes)),
                           max_evaluations=min(pconfig.max_evaluations or cap, cap))
-        result = polishing.polish(start, space, pconfig,
-                                  returns=crn_returns(domains, config.seed, backend),
-                                  reads=crn_reads(domains, config.seed))
-    info = {**result.to_dict(), "scored": how, "seconds": time.perf_counter() - t0,
+        result = _climbs(start, space, pconfig, blind_first,
+                         returns=crn_returns(domains, config.seed, backend),
+                         reads=crn_reads(domains, config.seed))
+    info = {**result, "scored": how, "seconds": time.perf_counter() - t0,
             "config": pconfig.to_dict()}
-    a, n, s = result.tables
+    a, n, s = info.pop("tables")
     return SampleBatch(a[None], n[None], s[None]), info
+
+
+def _climbs(start, space: polishing.Space, pconfig: polishing.PolishConfig, blind_first: bool,
+            **scoring) -> dict:
+    """The polish's result (``to_dict`` and ``tables``): one climb, or with ``blind_first``
+    a blind one (``polish(blind=True)``) and then one over every observation's row from
+    its result, each within the budget, the second on fresh streams."""
+    if not blind_first:
+        r = polishing.polish(start, space, pconfig, **scoring)
+        return {**r.to_dict(), "tables": r.tables}
+    first = polishing.polish(start, space, pconfig, blind=True, **scoring)
+    second = polishing.polish(first.tables, space, replace(pconfig, seed=pconfig.seed + 1),
+                              first_stream=polishing.POLISH_ITERATION + first.evaluations,
+                              **scoring)
+    return {**second.to_dict(), "tables": second.tables, "value_before": first.value_before,
+            "evaluations": first.evaluations + second.evaluations,
+            "steps": first.steps + second.steps, "climbs": first.climbs + second.climbs,
+            "blind_phase": first.to_dict()}
 
 
 def _exact_polish_model(domains: list[Domain], start):
