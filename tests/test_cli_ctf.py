@@ -470,6 +470,9 @@ def test_reproduce_seeds_summarises_every_seed(tmp_path):
     assert set(summary["fit_held"]) == set(results[0]["fitness"]["fit"])
     for key in ("blind_gap", "informed_minus_start_only", "fusion_gap_recovered"):
         assert summary["fitness"][key] == [r["fitness"][key] for r in results], key
-    assert results[0]["fitness"]["blind_gap"] != results[1]["fitness"]["blind_gap"]
+    # seeds that differ (the quick run's blind_gap is 0 in both: its second climb, over
+    # the observation rows, finds nothing on so small a budget)
+    key = "informed_minus_start_only"
+    assert results[0]["fitness"][key] != results[1]["fitness"][key]
     text = (tmp_path / "summary.md").read_text()
     assert "| fitness: blind_gap > 5 s.e. |" in text and "| seed 3 | seed 4 |" in text

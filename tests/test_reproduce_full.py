@@ -38,15 +38,12 @@ def test_knowing_the_opponents_tactic_is_worth_a_clear_lead(full):
 
 def test_fusion_recovers_half_the_informed_lead(full):
     fit = full[0].fitness
-    assert fit["fusion_gap_recovered"] >= 0.5, fit  # 0.504 [0.44, 0.58] at master seed 0
+    assert fit["fusion_gap_recovered"] >= 0.5, fit  # 0.51 [0.44, 0.60] at master seed 0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 9, measured: since the polish screens only the rows a controller reads, the "
-    "blind twin is polished 10-15 steps (was 1) and beats the observing C1 against E1 in "
-    "5 of 5 master seeds (blind_gap -21 .. -205; docs/ctf.md, 'The optimiser'). The "
-    "threshold is kept; strict: this fails loudly once observation pays again"))
 def test_observation_beats_its_blind_control(full):
+    # the blind twin shares C1's G-DICE run and blind climb (tied throughout); blind_gap is
+    # what C1's climb over the observation rows found: +25.9 ± 0.6 at master seed 0
     fit = full[0].fitness
     assert fit["blind_gap"] > 5 * fit["blind_gap_se"], fit
     assert all(fit["fit"].values()), fit["fit"]

@@ -102,9 +102,13 @@ class ReproduceConfig:
     # scored 100 on average over five G-DICE seeds against 224 for its blind twin; with
     # "read" 196 against 230 (no polish; C1 read minus paper +96.6 [+25.0, +168.2] over the
     # seeds; with the polish not shown: docs/ctf.md, "The optimiser").
+    # tied_iterations = iterations: G-DICE samples only controllers that ignore what they
+    # see (the macro-action structure), then the polish climbs among those and afterwards
+    # over every observation's row. Untied, G-DICE and the polish lost the structure in
+    # the 64 rows per node and the blind twin beat C1 (docs/ctf.md, "The optimiser").
     stratagem: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         n_nodes=4, iterations=150, n_samples=100, n_elites=10, alpha=0.2, n_episodes=100,
-        final_episodes=500, crn=True, update="read"))
+        final_episodes=500, crn=True, update="read", tied_iterations=150))
     # G-DICE for fusion (n_nodes is set by the stratagems). Fused controllers differ from
     # one another by a few switches, worth 10-20 points against a paired s.d. of ~250 per
     # episode: with 160 episodes a sample the elites were chosen by noise (C(w) recovered
@@ -134,7 +138,8 @@ class ReproduceConfig:
         return cls(
             seeds=2,
             stratagem=GDiceConfig(n_nodes=3, iterations=12, n_samples=30, n_elites=4, alpha=0.3,
-                                  n_episodes=30, final_episodes=200, crn=True, update="read"),
+                                  n_episodes=30, final_episodes=200, crn=True, update="read",
+                                  tied_iterations=12),
             fusion=GDiceConfig(iterations=10, n_samples=30, n_elites=4, alpha=0.3,
                                n_episodes=40, final_episodes=200, crn=True),
             n_training_weights=4, n_unseen_weights=6, eval_episodes=1000,

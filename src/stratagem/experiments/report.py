@@ -101,6 +101,14 @@ def _num2(x) -> str:
     return "-" if x is None else f"{x:.2f}"
 
 
+_SHARED_TWIN = (
+    "Here G-DICE samples only controllers that ignore what they see (`tied_iterations` >= "
+    "`iterations`), so the twin's G-DICE and the polish's first, blind climb are C1's own "
+    "(the same samples, elites and moves per training seed); blind_gap is what C1's second "
+    "climb, over every observation's row, added (the twin's second climb, where every "
+    "observation reads 0, can only make blind moves). ")
+
+
 def write_report(run_dir, config, table2, table3, theory, check_stats, replay, seconds, quick,
                  fit):
     """Write ``report.md`` (fitness, checks, Tables 2-3 beside the paper's, figures, theory)."""
@@ -153,7 +161,10 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         *[f"| {a} | {b} |" for a, b in rows],
         "",
         "The blind twin is a stratagem trained against E1 with every observation replaced "
-        "by 0 (same budget), its next node then the same for every observation. The "
+        "by 0 (same budget), its next node then the same for every observation. "
+        + (_SHARED_TWIN if config.stratagem.tied_iterations >= config.stratagem.iterations
+           else "") +
+        "The "
         "informed reference team holds all four stratagems and always knows the "
         "opponents' current team tactics: it plays C_s for the tactic most opponents play "
         "(a tie: the one entered last), following C_s's own edges, and on a change enters "

@@ -46,6 +46,7 @@ GDICE_OPTIONS = {
     "entropy_floor": ("floor", "E"),
     "crn": (None, None),
     "update": ("update", "{all,read}"),
+    "tied_iterations": ("nonneg_int", "N"),
 }
 
 
