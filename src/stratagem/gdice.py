@@ -86,7 +86,7 @@ class GDiceConfig:
     stall_iterations: int = 10  # ... and no new best-ever for this many iterations
     restart_width: float = 1.0  # share of uniform mixed into the best-ever on a restart
     update: str = "all"  # all: every elite's entries count (the paper); read: only the rows its episodes read
-    tied_iterations: int = 0  # the first N iterations sample controllers that ignore what they see (>= iterations: all of them, and the polish climbs blind first)
+    tied_iterations: int = 0  # first N iterations: blind samples (>= iterations: polish blind first)
 
     def validate(self) -> GDiceConfig:
         """Raise ``ConfigError`` naming the first field out of range."""
