@@ -414,3 +414,17 @@ def test_rundir_reconcile_and_default_path(tmp_path):
     assert first == tmp_path / "solve-20240506-070809"
     first.mkdir()
     assert rundir.default_path("solve", root=tmp_path, now=now) == tmp_path / (first.name + "-2")
+
+
+def test_tied_iterations_reach_g_dice_and_the_polish(tmp_path, capsys):
+    code, out, err = run_cli(capsys, "solve", "recycling", "--nodes", "2", "--discount", "0.9",
+                             *TINY, "--tied-iterations", "3", "--quiet", "--out", tmp_path / "r")
+    assert code == 0, err
+    cfg = tomllib.loads((tmp_path / "r" / "config.toml").read_text())
+    assert cfg["gdice"]["tied_iterations"] == 3
+    result = json.loads((tmp_path / "r" / "result.json").read_text())
+    controller = json.loads((tmp_path / "r" / "controller.json").read_text())
+    assert "blind_phase" in controller["meta"]["polish"], (result, controller["meta"])
+    code, _, err = run_cli(capsys, "solve", "recycling", "--nodes", "2", *TINY,
+                           "--tied-iterations", "-1", "--out", tmp_path / "bad")
+    assert_usage_error(code, err, "--tied-iterations")

@@ -553,3 +553,42 @@ def test_train_after_a_fully_tied_g_dice_opens_the_observations_in_the_polish():
         n_nodes=2, iterations=8, n_samples=30, n_episodes=20, final_episodes=50),
         polish=polish.PolishConfig(restarts=2))
     assert "blind_phase" not in untied.polish
+
+
+def test_the_black_box_blind_climb_scores_only_tied_controllers():
+    model = load_problem("recycling")
+    domain = model.to_domain(20, DISCOUNT)
+    space = polish.Space.uniform(2, 3, 3, 2)
+    inner = training.crn_returns([domain], 2)
+    batches = []
+
+    def returns(batch, stream, episodes):
+        batches.append(batch)
+        return inner(batch, stream, episodes)
+
+    start = space.random(np.random.default_rng(5))
+    assert not _is_tied(start, [2, 2])
+    result = polish.polish(start, space, polish.PolishConfig(
+        restarts=2, episodes=40, confirm_episodes=200, max_evaluations=300), blind=True,
+        returns=returns, reads=training.crn_reads([domain], 2))
+    assert result.evaluations > 20 and _is_tied(result.tables, [2, 2])
+    assert all(_is_tied(b.take(i), [2, 2]) for b in batches for i in range(len(b)))
+
+
+def test_the_blind_first_polish_reports_the_totals_of_both_climbs():
+    model = load_problem("recycling")
+    domain = model.to_domain(20, DISCOUNT)
+    space = polish.Space.uniform(2, 2, 3, 2)
+    config = polish.PolishConfig(restarts=2, episodes=40, confirm_episodes=200,
+                                 max_evaluations=150)
+    start = space.random(np.random.default_rng(7))
+    out = training._climbs(start, space, config, True,
+                           returns=training.crn_returns([domain], 4),
+                           reads=training.crn_reads([domain], 4))
+    one, two = out["blind_phase"], out["second_phase"]
+    for key in ("evaluations", "steps", "climbs"):
+        assert out[key] == one[key] + two[key], key
+    assert out["value_before"] == one["value_before"] and out["value_after"] == two["value_after"]
+    assert out["from_restart"] == (one["from_restart"] or two["from_restart"])
+    # each climb its own cap (a confirmation started below it may pass it by 2 x 200 / 40)
+    assert 100 < one["evaluations"] <= 160 and 0 < two["evaluations"] <= 160

@@ -106,13 +106,15 @@ class PolishConfig:
 
     restarts: int = 20  # further climbs after the one from the start
     kick: int = 0  # a restart changes this many random entries of the best (0: uniform random)
-    max_evaluations: int = 20000  # controller evaluations over all climbs (0: no limit)
+    max_evaluations: int = 20000  # controller evaluations over all climbs (0: no limit; train's
+    # blind-first polish gives each of its two climbs this budget)
     max_work: float = 5e9  # exact scoring in train: evaluations x S^2 x JO x joint nodes at most
     seed: int = 0  # seeds the random restarts
     rel_tol: float = 1e-9  # deterministic scorer: smallest relative gain that counts
     episodes: int = 200  # black box: common-random-number episodes per evaluation
     confirm_episodes: int = 1000  # black box: fresh episodes of the paired confirmation
     mc_share: float = 0.25  # black box in train: at most this share of G-DICE's simulations
+    # (per climb: the blind-first polish runs two)
     z: float = 3.0  # black box: one-sided paired test threshold (mean / standard error)
     candidates: int = 3  # black box: best-looking neighbours tried per step before stopping
     sideways: int = 0  # moves to an equal-valued neighbour allowed in a row (plateaus)
@@ -442,6 +444,7 @@ def polish(
     reads: ReadsOf | None = None,
     blind: bool = False,
     first_stream: int = POLISH_ITERATION,
+    climb_key: int = 0,
 ) -> PolishResult:
     """Hill-climb from ``start`` (then from random restarts); returns the best controller.
 
@@ -454,9 +457,13 @@ def polish(
     every controller is scored with observation 0's next node after every real
     observation (``gdice.tie``), so a change of that column moves the node after
     all of them, and the other columns are not screened; the result is tied.
-    ``first_stream`` is the black-box climb's first random stream (a second climb
-    after another gives the first one's ``evaluations`` more, so it meets fresh
-    episodes).
+    The start is tied first: the result is never worse than the tied start. The exact
+    climb (``scorer``) still scores the changes of the other columns; tied, they score
+    as the incumbent and are never taken (the black-box climb does not screen them).
+    ``first_stream`` is the black-box climb's first random stream and ``climb_key`` is
+    mixed into the restarts' random generator: a second climb after another gives
+    the first one's ``evaluations`` more and its own key, so it meets fresh episodes
+    and restarts of its own (not another training seed's).
     """
     config = (config or PolishConfig()).validate()
     if (scorer is None) == (returns is None):
@@ -469,12 +476,14 @@ def polish(
     if blind:
         scorer, returns, reads = _blind(space, scorer, returns, reads)
         start = _tied(space, start)
-    climb = (_Exact(scorer, config, space) if scorer is not None
+        space.check(start)
+    key = [config.seed, 0x9011] + ([climb_key] if climb_key else [])
+    climb = (_Exact(scorer, config, space, key[2:]) if scorer is not None
              else _Paired(returns, config, space, reads, first_stream))
     best, best_v = start, climb.value(start)
     before = best_v
     best, best_v = climb.run(start, best_v)
-    rng = np.random.default_rng([config.seed, 0x9011])
+    rng = np.random.default_rng(key)
     climbs, from_restart = 1, False
     for _ in range(config.restarts):
         if climb.exhausted():
@@ -523,10 +532,11 @@ def _blind(space: Space, scorer, returns, reads):
 class _Exact:
     """Steepest ascent with a deterministic scorer."""
 
-    def __init__(self, scorer: Scorer, config: PolishConfig, space: Space):
+    def __init__(self, scorer: Scorer, config: PolishConfig, space: Space,
+                 key: list[int] | None = None):
         self.scorer, self.config, self.space = scorer, config, space
         self.evaluations = self.steps = 0
-        self.rng = np.random.default_rng([config.seed, 0x51DE])
+        self.rng = np.random.default_rng([config.seed, 0x51DE, *(key or [])])
 
     def exhausted(self) -> bool:
         return 0 < self.config.max_evaluations <= self.evaluations

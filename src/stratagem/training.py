@@ -463,18 +463,22 @@ def _climbs(start, space: polishing.Space, pconfig: polishing.PolishConfig, blin
             **scoring) -> dict:
     """The polish's result (``to_dict`` and ``tables``): one climb, or with ``blind_first``
     a blind one (``polish(blind=True)``) and then one over every observation's row from
-    its result, each within the budget, the second on fresh streams."""
+    its result, each within ``pconfig``'s budget (so up to twice it in all), the second on
+    fresh streams with restarts of its own. The totals (evaluations, steps, climbs;
+    ``from_restart``: either climb's best came from a restart) are over both; each
+    climb's own numbers are kept as ``blind_phase`` and ``second_phase``."""
     if not blind_first:
         r = polishing.polish(start, space, pconfig, **scoring)
         return {**r.to_dict(), "tables": r.tables}
     first = polishing.polish(start, space, pconfig, blind=True, **scoring)
-    second = polishing.polish(first.tables, space, replace(pconfig, seed=pconfig.seed + 1),
+    second = polishing.polish(first.tables, space, pconfig, climb_key=1,
                               first_stream=polishing.POLISH_ITERATION + first.evaluations,
                               **scoring)
     return {**second.to_dict(), "tables": second.tables, "value_before": first.value_before,
             "evaluations": first.evaluations + second.evaluations,
             "steps": first.steps + second.steps, "climbs": first.climbs + second.climbs,
-            "blind_phase": first.to_dict()}
+            "from_restart": first.from_restart or second.from_restart,
+            "blind_phase": first.to_dict(), "second_phase": second.to_dict()}
 
 
 def _exact_polish_model(domains: list[Domain], start):

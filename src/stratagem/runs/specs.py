@@ -314,7 +314,9 @@ class FuseSpec(Simulator, Prior, Game, Checkpointed):
     """``fuse``: stratagem fusion, one controller that switches between stratagems."""
 
     SECTION = "fuse"
-    GDICE = tuple(k for k in _GDICE_ALL if k != "n_nodes")  # the stratagems set the nodes
+    # the stratagems set the nodes; a fused controller's free entries are its switches,
+    # which no tied sample could leave out (tied_iterations has no meaning there)
+    GDICE = tuple(k for k in _GDICE_ALL if k not in ("n_nodes", "tied_iterations"))
     FREE = ("iterations", "checkpoint_every", "checkpoint_seconds", "compare", "name")
 
     name: str | None = opt(None, "the fused controller's name (default C(w) for known, "
