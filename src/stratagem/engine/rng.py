@@ -28,6 +28,7 @@ class Stream(IntEnum):
     FINAL = 2**31 - 1  # re-scoring a run's best controller (value_mc), its baselines, `evaluate`
     EVALUATE = 2**31 - 2  # saved controllers: evaluate-matrix cells, stratagem.evaluate, render
     SELECT = 2**31 - 3  # choosing the returned controller among candidates (training._select)
+    VALIDATE = 2**31 - 4  # choosing among training seeds on common episodes (reproduce)
     POLISH = 2**30 + 1  # the black-box polish's k-th screening or confirmation: POLISH + k
 
 

@@ -55,7 +55,8 @@ from stratagem.atomic import atomic_write_text
 from stratagem.controller import Controller
 from stratagem.controller_io import load_controller, save_controller
 from stratagem.domains.ctf import CTFConfig, make_domain
-from stratagem.engine.rng import Draw
+from stratagem.engine import simulate
+from stratagem.engine.rng import Draw, Stream
 from stratagem.evaluation import Matrix, evaluate_matrix
 from stratagem.experiments.fitness import (
     TACTIC_NAMES,
@@ -94,6 +95,7 @@ class ReproduceConfig:
     team_size: int = 3  # robots per team (3v3 as in the paper)
     horizon: int = 100  # primitive steps per episode
     seeds: int = 3  # G-DICE training seeds per learning curve (Figures 3-4), best one kept
+    select_episodes: int = 5000  # the best seed: paired over this many validation episodes
     # G-DICE for each stratagem. Common random numbers: every sample of an iteration
     # meets the same episodes, so the elites are chosen on paired differences, not
     # on which sample drew the easy games (one CTF episode's return has s.d. ~350).
@@ -142,7 +144,7 @@ class ReproduceConfig:
                                   tied_iterations=12),
             fusion=GDiceConfig(iterations=10, n_samples=30, n_elites=4, alpha=0.3,
                                n_episodes=40, final_episodes=200, crn=True),
-            n_training_weights=4, n_unseen_weights=6, eval_episodes=1000,
+            n_training_weights=4, n_unseen_weights=6, eval_episodes=1000, select_episodes=500,
         )
 
     def to_dict(self) -> dict:
@@ -200,20 +202,35 @@ def _history(d: Path) -> list[float]:
     return [row["elite_mean"] for row in read_metrics(d / "metrics.jsonl")]
 
 
-def _train_seeds(label: str, root: Path, config: ReproduceConfig, fn, progress: bool):
-    """Run ``fn(seed, run_dir, resume)`` for every seed; returns the best controller and curves."""
-    best, best_value, curves = None, -np.inf, []
+def _train_seeds(label: str, root: Path, config: ReproduceConfig, fn, progress: bool,
+                 domains: list, backend=None):
+    """Run ``fn(seed, run_dir, resume)`` for every seed; returns the best controller and curves.
+
+    The best is chosen on common episodes of the validation stream (``Stream.VALIDATE``,
+    ``select_episodes`` split over ``domains``): every seed's controller meets the same
+    episodes, which neither training nor the reported numbers use. (Each run's own
+    ``value`` is a mean over its own fresh episodes, unpaired across seeds: fusion seeds
+    that differ by 15 points were picked by noise.) ``selection.json`` keeps the values.
+    """
+    controllers, curves = [], []
     for s in range(config.seeds):
         d = root / f"seed{s}"
         if not _done(d):
             resume = (d / "state.json").exists()
             d.mkdir(parents=True, exist_ok=True)
             _finish(d, fn(config.seed * 1000 + s, d, resume, f"{label} seed {s}"))
-        value = json.loads((d / "result.json").read_text())["value"]
         curves.append(_history(d))
-        if value > best_value:
-            best, best_value = load_controller(d / "controller.json"), value
-    return best, curves
+        controllers.append(load_controller(d / "controller.json"))
+    per = max(2, config.select_episodes // len(domains))
+    values = [float(np.mean([
+        simulate(dom, c, per, seed=config.seed, iteration=int(Stream.VALIDATE), crn=True,
+                 backend=backend).returns[0].mean() for dom in domains]))
+        for c in controllers]
+    best = int(np.argmax(values))
+    atomic_write_text(root / "selection.json", json.dumps(
+        {"episodes_per_domain": per, "domains": len(domains), "values": values,
+         "chosen": f"seed{best}"}))
+    return controllers[best], curves
 
 
 def curves(run_dir: Path) -> tuple[dict[str, list[list[float]]], dict[str, list[list[float]]]]:
@@ -265,7 +282,7 @@ def _train_blind(config: ReproduceConfig, run_dir: Path, progress: bool, backend
                      backend=backend)
 
     c, curves = _train_seeds("C1 blind vs E1", run_dir / "stratagems" / "C1-blind", config, fn,
-                             progress)
+                             progress, [blind_e1], backend)
     nxt = np.repeat(c.next[:, :, :1], c.next.shape[2], axis=2)
     return Controller(action=c.action, next=np.ascontiguousarray(nxt), start=c.start,
                       agent_names=c.agent_names, action_names=c.action_names,
@@ -300,7 +317,8 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
                          label=label, backend=backend)
 
         stratagems[name], fig3[f"{name} vs {e}"] = _train_seeds(
-            f"{name} vs {e}", run_dir / "stratagems" / name, config, fn, progress)
+            f"{name} vs {e}", run_dir / "stratagems" / name, config, fn, progress,
+            [stationary[e]], backend)
     ordered = [stratagems[f"C{j + 1}"] for j in range(4)]
     blind = _train_blind(config, run_dir, progress, backend)[0] if config.blind_control else None
 
@@ -315,7 +333,7 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
                         backend=backend)
 
         fused[label], fig4[f"{label} ({key} u)"] = _train_seeds(
-            label, run_dir / "fusion" / key, config, fn, progress)
+            label, run_dir / "fusion" / key, config, fn, progress, domains, backend)
 
     # 3. tables (paired: every cell of a column sees the same episodes)
     opponents = {**{f"{e}": stationary[e] for e in TACTIC_NAMES}, "E(u)": known_domain}

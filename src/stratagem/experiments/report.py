@@ -148,8 +148,9 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         "# Reproduction of Hoang et al., ICRA 2018, on stratagem's capture the flag",
         "",
         f"{kind} Master seed {config.seed}; {config.team_size}v{config.team_size}, horizon "
-        f"{config.horizon}, {config.seeds} training seeds per controller (the best by its "
-        f"selection-stream value kept), {config.eval_episodes} episodes per cell, "
+        f"{config.horizon}, {config.seeds} training seeds per controller (the best on "
+        f"{config.select_episodes} common episodes of the validation stream kept), "
+        f"{config.eval_episodes} episodes per cell, "
         f"{config.n_unseen_weights} unseen u; {seconds:.0f} s.",
         "",
         "## Is the domain fit for the paper's experiments? (DESIGN.md §7)",
