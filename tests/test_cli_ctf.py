@@ -474,5 +474,8 @@ def test_reproduce_seeds_summarises_every_seed(tmp_path):
     # the observation rows, finds nothing on so small a budget)
     key = "informed_minus_start_only"
     assert results[0]["fitness"][key] != results[1]["fitness"][key]
+    for s, r in zip((3, 4), results, strict=True):  # the report says why the gap is 0
+        report = (tmp_path / f"seed{s}" / "report.md").read_text()
+        assert ("confirmed no move" in report) == (r["fitness"]["blind_gap"] == 0), s
     text = (tmp_path / "summary.md").read_text()
     assert "| fitness: blind_gap > 5 s.e. |" in text and "| seed 3 | seed 4 |" in text

@@ -113,6 +113,7 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
                  fit):
     """Write ``report.md`` (fitness, checks, Tables 2-3 beside the paper's, figures, theory)."""
     held = sum(bool(v["held"]) for v in check_stats.values())
+    shared = config.stratagem.tied_iterations >= config.stratagem.iterations  # twin shares G-DICE
     kind = ("Quick run (--quick): small budgets, the shapes are not expected to hold."
             if quick else "Full run.")
     fitness_lines = []
@@ -163,8 +164,7 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         "",
         "The blind twin is a stratagem trained against E1 with every observation replaced "
         "by 0 (same budget), its next node then the same for every observation. "
-        + (_SHARED_TWIN if config.stratagem.tied_iterations >= config.stratagem.iterations
-           else "") +
+        + (_SHARED_TWIN if shared else "") +
         "The "
         "informed reference team holds all four stratagems and always knows the "
         "opponents' current team tactics: it plays C_s for the tactic most opponents play "
@@ -177,12 +177,14 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         "one standard error.",
         *([] if f.get("blind_gap", 1.0) > 0 else [
             "",
-            "The blind twin is at least as good as the observing stratagem here. What each "
+            "The blind twin is at least as good as the observing stratagem here"
+            + ((": C1's second climb, over the observation rows, confirmed no move, so C1 "
+                "plays as its twin (a blind_gap of 0)") if shared and f["blind_gap"] == 0
+               else "") + ". What each "
             "observation bit is worth against E1 (a stratagem trained per bit set) is "
             "measured by `benchmarks/probe_ctf_observation.py`; the last measurements and "
-            "the diagnosis (G-DICE does not find the observing controller that beats the "
-            "best blind one, though it contains every blind one) are in `docs/ctf.md`, "
-            "\"Is the game fit?\" and \"The optimiser\"."]),
+            "the diagnosis are in `docs/ctf.md`, \"Is the game fit?\" and \"The optimiser, "
+            "third stop\"."]),
         "",
         "### Every controller against E(u) and against the same opponents without switching",
         "",
