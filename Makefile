@@ -13,7 +13,7 @@ DEMO_DIR ?= runs/demo
 help:
 	@echo "make install    create $(VENV) and install stratagem with all extras (editable)"
 	@echo "make demo       the paper's experiments, quick version (< 2 min): prints where the report is"
-	@echo "make test       the test suite (all but the long fuzz runs, the full reproduction included; ~15 min on 2 cores)"
+	@echo "make test       the test suite (all but the long fuzz runs, the full reproduction included; ~20 min on 2 cores)"
 	@echo "make test-fast  the fast tests only (~1 min)"
 	@echo "make fuzz       the long hypothesis fuzz runs (~3 min)"
 	@echo "make test-slow  only the slow tests"
@@ -42,7 +42,7 @@ demo: install
 
 # The whole suite but the long fuzz runs: the fast tests (~1 min) and the slow ones
 # that still fit (the full reproduction's fitness and shape checks, the README's shell blocks:
-# ~13 min more on 2 cores). `make test-fast` skips the slow ones.
+# ~19 min more on 2 cores). `make test-fast` skips the slow ones.
 test: install
 	$(BIN)/python -m pytest -q -m "not fuzz"
 
