@@ -85,10 +85,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stratagem.controller import ControllerDistribution, SampleBatch
+from stratagem.controller import SampleBatch
 from stratagem.engine.rng import Stream
 from stratagem.errors import ConfigError
-from stratagem.gdice import _is_int, real_observations, tie
+from stratagem.gdice import _is_int, _tied_reads, tie
+from stratagem.search_space import Space, Tables, _copy, _key, _one  # noqa: F401 (re-exported)
 
 if TYPE_CHECKING:
     from stratagem.engine.simulate import Reads
@@ -96,7 +97,6 @@ if TYPE_CHECKING:
 Scorer = Callable[[SampleBatch, int], np.ndarray]  # (batch, iteration) -> (N,) values
 Returns = Callable[[SampleBatch, int, int], np.ndarray]  # (batch, stream, episodes) -> (N, E)
 ReadsOf = Callable[[SampleBatch, int, int], "Reads"]  # (batch of one, stream, episodes) -> reads
-Tables = tuple[np.ndarray, np.ndarray, np.ndarray]  # action (k, q), next (k, q, o), start (k,)
 POLISH_ITERATION = int(Stream.POLISH)  # first random stream of the black-box polish
 
 
@@ -151,258 +151,6 @@ class PolishConfig:
 DEFAULT = PolishConfig()  # what ``training.train`` polishes with unless told otherwise
 
 
-@dataclass(frozen=True)
-class Space:
-    """Which table entries may take which values (masks of the table shapes)."""
-
-    mask_action: np.ndarray  # (agents, nodes, actions) bool
-    mask_next: np.ndarray  # (agents, nodes, obs, nodes) bool
-    mask_start: np.ndarray  # (agents, nodes) bool
-
-    @classmethod
-    def of(cls, dist: ControllerDistribution) -> Space:
-        """The entries a G-DICE distribution may sample (fusion's frozen ones stay fixed)."""
-        return cls(dist.mask_action, dist.mask_next, dist.mask_start)
-
-    @classmethod
-    def uniform(cls, n_agents: int, n_nodes: int, n_actions: int, n_obs: int,
-                action_mask: np.ndarray | None = None, obs_counts: np.ndarray | None = None,
-                learn_start: bool = False) -> Space:
-        """All controllers with ``n_nodes`` nodes (start node 0 unless ``learn_start``)."""
-        return cls.of(ControllerDistribution.uniform(n_agents, n_nodes, n_actions, n_obs,
-                                                     action_mask, obs_counts, learn_start))
-
-    def check(self, tables: Tables) -> None:
-        """Raise ``ConfigError`` unless ``tables`` is a controller of this space."""
-        action, nxt, start = tables
-        k, q, _ = self.mask_action.shape
-        if action.shape != (k, q) or nxt.shape != self.mask_next.shape[:3] or start.shape != (k,):
-            raise ConfigError(f"polish: controller tables {action.shape}, {nxt.shape}, "
-                              f"{start.shape} do not fit the space ({k} agents, {q} nodes, "
-                              f"{self.mask_next.shape[2]} observations)")
-        ok = (np.take_along_axis(self.mask_action, action[..., None], -1).all()
-              and np.take_along_axis(self.mask_next, nxt[..., None], -1).all()
-              and np.take_along_axis(self.mask_start, start[..., None], -1).all())
-        if not ok:
-            raise ConfigError("polish: the start controller uses a table entry its space "
-                              "does not allow (an unavailable action or a frozen entry)")
-
-    def random(self, rng: np.random.Generator) -> Tables:
-        """A uniform random controller of this space."""
-        dist = ControllerDistribution(
-            self.mask_action.astype(float), self.mask_next.astype(float),
-            self.mask_start.astype(float), self.mask_action, self.mask_next, self.mask_start,
-        ).normalised()
-        return dist.sample(1, rng).take(0)
-
-    def pairs(self, tables: Tables, limit: int) -> SampleBatch | None:
-        """Every controller that differs from ``tables`` in two entries (None: over ``limit``)."""
-        nb = self.neighbours(tables)
-        m = len(nb)
-        if m * (m - 1) // 2 > limit or m < 2:
-            return None
-        base = [np.asarray(t) for t in tables]
-        where = []  # per single change: (which table, flat index, new value)
-        for i in range(m):
-            for t, (new, old) in enumerate(zip(nb.take(i), base, strict=True)):
-                idx = np.flatnonzero(new.ravel() != old.ravel())
-                if idx.size:
-                    where.append((t, int(idx[0]), int(new.ravel()[idx[0]])))
-        i, j = np.triu_indices(m, 1)
-        keep = np.array([where[a][:2] != where[b][:2] for a, b in zip(i, j, strict=True)], bool)
-        i, j = i[keep], j[keep]
-        out = SampleBatch(np.repeat(base[0][None], len(i), 0), np.repeat(base[1][None], len(i), 0),
-                          np.repeat(base[2][None], len(i), 0))
-        tabs = (out.action, out.next, out.start)
-        for r, (a, b) in enumerate(zip(i, j, strict=True)):
-            for t, flat, value in (where[a], where[b]):
-                tabs[t][r].flat[flat] = value
-        return out
-
-    def reachable(self, tables: Tables) -> np.ndarray:
-        """(agents, nodes) bool: nodes each agent's controller can reach from its start node.
-
-        Every observation's edge counts (padded ones too), so this never misses a
-        reachable node; at worst it calls an unreachable one reachable.
-        """
-        action, nxt, start = tables
-        reach = np.zeros(action.shape, dtype=bool)
-        for k in range(action.shape[0]):
-            todo = [int(start[k])]
-            reach[k, todo[0]] = True
-            while todo:
-                for u in nxt[k, todo.pop()]:
-                    if not reach[k, u]:
-                        reach[k, u] = True
-                        todo.append(int(u))
-        return reach
-
-    def expansions(self, tables: Tables, agent: int, limit: int) -> list[tuple[Tables, list]]:
-        """Value-neutral node splits that make ``agent``'s unreachable nodes reachable.
-
-        A split picks a reachable edge (node q, observation o) -> p and an
-        unreachable node u, makes u a clone of p (p's macro-action and successors
-        as given, p itself if it was a clone's original) and redirects (q, o) to u:
-        the controller behaves exactly as before (an unrolling of the given one),
-        but u is now on its paths, so changing u is no longer value-neutral.
-        Returns every controller reached by one or more splits in a row (the
-        lowest unreachable node filled first; none that cuts a node off), each
-        with its list of new nodes, at most ``limit`` of them; splits the masks
-        forbid are skipped.
-        """
-        out, seen = [], {_key(tables)}
-        action, nxt, _ = tables
-        n_nodes, n_obs = self.mask_next.shape[1:3]
-        frontier = [(_copy(tables), [], list(range(n_nodes)))]  # tables, new nodes, origins
-        while frontier and len(out) < limit:
-            t, new, origin = frontier.pop(0)
-            reach = self.reachable(t)[agent]
-            lost = np.flatnonzero(~reach)
-            if lost.size == 0:
-                continue
-            u = int(lost[0])
-            for q in np.flatnonzero(reach):
-                for o in range(n_obs):
-                    p = origin[int(t[1][agent, q, o])]  # u becomes a clone of p, as given
-                    if not (self.mask_next[agent, q, o, u]
-                            and self.mask_action[agent, u, action[agent, p]]
-                            and self.mask_next[agent, u, np.arange(n_obs), nxt[agent, p]].all()):
-                        continue
-                    s = _copy(t)
-                    s[0][agent, u] = action[agent, p]
-                    s[1][agent, u] = nxt[agent, p]
-                    s[1][agent, q, o] = u
-                    s_reach = self.reachable(s)[agent]
-                    if _key(s) in seen or not s_reach[reach].all():  # a clone cut off: no gain
-                        continue
-                    seen.add(_key(s))
-                    s_origin = origin.copy()
-                    s_origin[u] = p
-                    out.append((s, new + [u]))
-                    frontier.append((s, new + [u], s_origin))
-                    if len(out) >= limit:
-                        return out
-        return out
-
-    def insertions(self, tables: Tables, limit: int, rng: np.random.Generator) -> SampleBatch | None:
-        """Node insertions: neutral splits (``expansions``), then new macro-actions on new nodes.
-
-        For every joint choice of splits (per agent: none, or a sequence from
-        ``expansions``), every controller that changes the macro-action of one or
-        two of the new nodes (of any agents). From Dec-Tiger's always-listen this
-        holds "agent 0 opens left after hearing right twice, agent 1 opens right
-        after hearing left twice", six table changes away and value-neutral until
-        the last two. Joint choices are tried in random order until ``limit``
-        controllers are gathered (None: no agent has an unreachable node).
-        """
-        k = tables[0].shape[0]
-        per_agent = [[(None, [])] + self.expansions(tables, a, limit) for a in range(k)]
-        if all(len(e) == 1 for e in per_agent):
-            return None
-        sizes = [len(e) for e in per_agent]
-        total = math.prod(sizes)
-        order = (rng.permutation(total) if total <= 4 * limit
-                 else rng.integers(total, size=4 * limit))
-        rows: list[Tables] = []
-        for flat in order:
-            pick = np.unravel_index(int(flat), sizes)
-            if all(int(i) == 0 for i in pick):
-                continue
-            base = _copy(tables)
-            changes = []  # (agent, node, new action) for every new node
-            for a, i in enumerate(pick):
-                t, new = per_agent[a][int(i)]
-                if t is None:
-                    continue
-                base[0][a], base[1][a] = t[0][a], t[1][a]
-                for u in new:
-                    changes += [(a, u, int(b)) for b in np.flatnonzero(self.mask_action[a, u])
-                                if b != base[0][a, u]]
-            for x in range(len(changes)):
-                for y in range(x, len(changes)):
-                    (a1, u1, b1), (a2, u2, b2) = changes[x], changes[y]
-                    if y > x and (a1, u1) == (a2, u2):
-                        continue
-                    t = _copy(base)
-                    t[0][a1, u1] = b1
-                    t[0][a2, u2] = b2
-                    rows.append(t)
-            if len(rows) >= limit:
-                break
-        if not rows:
-            return None
-        rows = rows[:limit]
-        return SampleBatch(np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows]),
-                           np.stack([r[2] for r in rows]))
-
-    def kicked(self, tables: Tables, n: int, rng: np.random.Generator) -> Tables:
-        """``tables`` after ``n`` random single-entry changes (each to a random neighbour)."""
-        for _ in range(n):
-            nb = self.neighbours(tables)
-            if len(nb) == 0:
-                break
-            tables = _copy(nb.take(int(rng.integers(len(nb)))))
-        return tables
-
-    def neighbours(self, tables: Tables, read: tuple[np.ndarray, np.ndarray] | None = None,
-                   groups: bool = False) -> SampleBatch:
-        """Every controller that differs from ``tables`` in exactly one allowed entry.
-
-        ``read`` = (entered (agents, nodes), looked up (agents, nodes, obs)) keeps only the
-        changes of a macro-action of an entered node or a next node of a looked-up row.
-        ``groups`` adds ``node_moves`` after them.
-        """
-        action, nxt, start = tables
-        alt_a = self.mask_action.copy()
-        np.put_along_axis(alt_a, action[..., None], False, -1)
-        alt_n = self.mask_next.copy()
-        np.put_along_axis(alt_n, nxt[..., None], False, -1)
-        if read is not None:
-            alt_a &= np.asarray(read[0], dtype=bool)[..., None]
-            alt_n &= np.asarray(read[1], dtype=bool)[..., None]
-        alt_s = self.mask_start.copy()
-        np.put_along_axis(alt_s, start[..., None], False, -1)
-        ia, inn, ist = np.argwhere(alt_a), np.argwhere(alt_n), np.argwhere(alt_s)
-        m = len(ia) + len(inn) + len(ist)
-        out = SampleBatch(np.repeat(action[None], m, 0), np.repeat(nxt[None], m, 0),
-                          np.repeat(start[None], m, 0))
-        rows = np.arange(m)
-        r = rows[:len(ia)]
-        out.action[r, ia[:, 0], ia[:, 1]] = ia[:, 2]
-        r = rows[len(ia):len(ia) + len(inn)]
-        out.next[r, inn[:, 0], inn[:, 1], inn[:, 2]] = inn[:, 3]
-        r = rows[len(ia) + len(inn):]
-        out.start[r, ist[:, 0]] = ist[:, 1]
-        if not groups:
-            return out
-        group = self.node_moves(tables, None if read is None else read[1])
-        return SampleBatch(*(np.concatenate([a, b]) for a, b in zip(
-            (out.action, out.next, out.start), (group.action, group.next, group.start),
-            strict=True)))
-
-    def node_moves(self, tables: Tables, looked_up: np.ndarray | None = None) -> SampleBatch:
-        """Every controller in which one node of one agent goes to one node q' after all
-        its real observations (the move of a controller that ignores what it sees).
-
-        Only those that change at least two (looked-up, if given) rows: one row is a
-        single change, and unread rows play no screening episode differently.
-        """
-        action, nxt, start = tables
-        real = self.mask_next.all(axis=-1)  # (agents, nodes, obs): padding allows one node
-        counted = real if looked_up is None else real & np.asarray(looked_up, dtype=bool)
-        moves = []
-        for k, q in np.argwhere(real.any(axis=-1)):
-            for target in range(nxt.shape[1]):
-                if np.count_nonzero(counted[k, q] & (nxt[k, q] != target)) >= 2:
-                    moves.append((k, q, target))
-        m = len(moves)
-        out = SampleBatch(np.repeat(action[None], m, 0), np.repeat(nxt[None], m, 0),
-                          np.repeat(start[None], m, 0))
-        for i, (k, q, target) in enumerate(moves):
-            out.next[i, k, q, real[k, q]] = target
-        return out
-
-
 @dataclass
 class PolishResult:
     """The outcome of ``polish``."""
@@ -420,18 +168,6 @@ class PolishResult:
         return {"value_before": self.value_before, "value_after": self.value,
                 "evaluations": self.evaluations, "steps": self.steps, "climbs": self.climbs,
                 "from_restart": self.from_restart}
-
-
-def _copy(tables: Tables) -> Tables:
-    return tuple(np.array(t, dtype=np.int64, copy=True) for t in tables)
-
-
-def _key(tables: Tables) -> bytes:
-    return b"".join(np.ascontiguousarray(t, dtype=np.int64).tobytes() for t in tables)
-
-
-def _one(tables: Tables) -> SampleBatch:
-    return SampleBatch(tables[0][None], tables[1][None], tables[2][None])
 
 
 def polish(
@@ -520,9 +256,8 @@ def _blind(space: Space, scorer, returns, reads):
 
     def tied_reads(batch, stream, episodes):
         r = reads(tie(batch, mask), stream, episodes)
-        real = real_observations(mask)[None, :, None, :]  # (1, agents, 1, obs)
         looked = np.zeros_like(r.reads)
-        looked[..., 0] = (r.reads * real).sum(axis=-1)
+        looked[..., 0] = _tied_reads(r, mask).reads[..., 0]  # any real observation's reads
         return replace(r, reads=looked)
 
     return (None if scorer is None else tied_scorer, None if returns is None else tied_returns,
