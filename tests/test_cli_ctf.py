@@ -468,8 +468,12 @@ def test_reproduce_seeds_summarises_every_seed(tmp_path):
     for name, held in summary["fit_held"].items():
         assert held == sum(bool(r["fitness"]["fit"][name]) for r in results), name
     assert set(summary["fit_held"]) == set(results[0]["fitness"]["fit"])
-    for key in ("blind_gap", "informed_minus_start_only", "fusion_gap_recovered"):
+    for key in ("blind_gap", "informed_minus_start_only", "learned_answers_minus_start_only",
+                "fusion_gap_recovered"):
         assert summary["fitness"][key] == [r["fitness"][key] for r in results], key
+    for r in results:  # the learned answers never lose to the tables they start from
+        tr = r["fitness"]["learned_answers_training"]
+        assert tr["learned"] >= max(tr["stay"], tr["start"]) and tr["evaluations"] > 2
     # seeds that differ (the quick run's blind_gap is 0 in both: its second climb, over
     # the observation rows, finds nothing on so small a budget)
     key = "informed_minus_start_only"
@@ -477,5 +481,6 @@ def test_reproduce_seeds_summarises_every_seed(tmp_path):
     for s, r in zip((3, 4), results, strict=True):  # the report says why the gap is 0
         report = (tmp_path / f"seed{s}" / "report.md").read_text()
         assert ("confirmed no move" in report) == (r["fitness"]["blind_gap"] == 0), s
+        assert "with learned answers, minus told-only-the-start" in report
     text = (tmp_path / "summary.md").read_text()
     assert "| fitness: blind_gap > 5 s.e. |" in text and "| seed 3 | seed 4 |" in text

@@ -29,6 +29,7 @@ class Stream(IntEnum):
     EVALUATE = 2**31 - 2  # saved controllers: evaluate-matrix cells, stratagem.evaluate, render
     SELECT = 2**31 - 3  # choosing the returned controller among candidates (training._select)
     VALIDATE = 2**31 - 4  # choosing among training seeds on common episodes (reproduce)
+    ANSWERS = 2**31 - 5  # learning the informed team's answers to switches (reproduce's fitness)
     POLISH = 2**30 + 1  # the black-box polish's k-th screening or confirmation: POLISH + k
 
 

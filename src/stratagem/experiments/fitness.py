@@ -4,7 +4,8 @@ Used by ``stratagem.experiments.paper.reproduce``: ``paired`` differences over t
 same episodes (common random numbers) with their 95% intervals, the one-sided tests
 of the paper's Tables 2 and 3 (``shape_checks``), the Theorem 1 check, the learning
 curve shape of Figures 3 and 4, and ``fitness`` (DESIGN.md §7): the blind twin, switch
-timing, the informed reference team, the no-switching control and detection delays.
+timing, the informed reference team (and its learned answers: what answering a switch
+is worth), the no-switching control and detection delays.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stratagem.domains.ctf import with_switching
-from stratagem.engine.rng import Draw
+from stratagem.engine.rng import Draw, Stream
 from stratagem.evaluation import EVAL_ITERATION, Matrix
 
 if TYPE_CHECKING:
@@ -141,6 +142,7 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
 
     Every number is over ``eval_episodes`` episodes of the evaluation stream, paired
     with Table 2's (the same episodes: common random numbers)."""
+    from stratagem.domains.ctf.answers import learn_answers
     from stratagem.domains.ctf.measure import measure, measure_informed
     from stratagem.engine import simulate
 
@@ -189,6 +191,26 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
                informed_minus_start_only=st_follow["estimate"],
                informed_minus_start_only_se=st_follow["se"],
                informed_minus_start_only_interval=st_follow["interval"])
+    # what answering switches is worth at best found: the informed team with answers
+    # learned on a stream of their own (stratagem.domains.ctf.answers), against the same
+    # team told only the start, on the evaluation episodes
+    learned = learn_answers(known_domain, ordered, config.answer_episodes, seed,
+                            int(Stream.ANSWERS))
+    m_ans = measure_informed(known_domain, ordered, n, seed, it, answers=learned.answers)
+    st_ans = paired(m_ans.returns, start_only)
+    st_ans_best = paired(m_ans.returns, best_r)
+    out.update(learned_answers_mean=float(m_ans.returns.mean()),
+               learned_answers_minus_start_only=st_ans["estimate"],
+               learned_answers_minus_start_only_se=st_ans["se"],
+               learned_answers_minus_start_only_interval=st_ans["interval"],
+               learned_answers_minus_best_stratagem=st_ans_best["estimate"],
+               learned_answers_minus_best_stratagem_se=st_ans_best["se"],
+               learned_answers_entries=learned.n_answering,
+               learned_answers_training={"episodes": config.answer_episodes,
+                                         "learned": learned.value, "stay": learned.stay_value,
+                                         "start": learned.start_value,
+                                         "moves": len(learned.history) - 1,
+                                         "evaluations": learned.evaluations})
     # fusion: the share of that gap C(w) recovers
     cw = table2.returns[4, col_u]
     gap = float(m_inf.returns.mean() - best_r.mean())

@@ -130,6 +130,8 @@ class ReproduceConfig:
     eval_episodes: int = 20000  # episodes per table cell and per fitness measurement: a paired
     # difference of CTF returns has s.d. ~500 (wins and losses are +-500), so 20000 resolve an
     # effect of 18 points at 5 s.e. (5000: 35 points)
+    answer_episodes: int = 4000  # paired episodes of the answers stream on which the informed
+    # team's answers to switches are learned (fitness: what answering is worth)
     delta: float = 0.1  # failure probability of Theorem 1
     seed: int = 0  # master seed: switching weights, G-DICE seeds, evaluation
     blind_control: bool = True  # train the blind stratagem of the fitness check
@@ -145,6 +147,7 @@ class ReproduceConfig:
             fusion=GDiceConfig(iterations=10, n_samples=30, n_elites=4, alpha=0.3,
                                n_episodes=40, final_episodes=200, crn=True),
             n_training_weights=4, n_unseen_weights=6, eval_episodes=1000, select_episodes=500,
+            answer_episodes=300,
         )
 
     def to_dict(self) -> dict:
@@ -443,7 +446,9 @@ def reproduce_seeds(config: ReproduceConfig, run_dir: Path, n_seeds: int, progre
                               "informed_minus_best_stratagem",
                               "informed_minus_best_stratagem_se",
                               "start_only_minus_best_stratagem", "informed_minus_start_only",
-                              "informed_minus_start_only_se", "fusion_gap_recovered")},
+                              "informed_minus_start_only_se",
+                              "learned_answers_minus_start_only",
+                              "learned_answers_minus_start_only_se", "fusion_gap_recovered")},
         "fit": [r.fitness.get("fit") for r in results],
         "fit_held": {n: int(sum(bool((r.fitness.get("fit") or {}).get(n)) for r in results))
                      for n in (results[0].fitness.get("fit") or {})},

@@ -138,6 +138,12 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
            ("informed minus told-only-the-start (what answering switches is worth)",
             f"{f['informed_minus_start_only']:+.1f} ± {f['informed_minus_start_only_se']:.1f}")]
           if "informed_minus_start_only" in f else []),
+        *([("the informed team with learned answers, minus told-only-the-start (what "
+            "answering switches is worth, at best found)",
+            f"{f['learned_answers_minus_start_only']:+.1f} ± "
+            f"{f['learned_answers_minus_start_only_se']:.1f} "
+            f"({f['learned_answers_entries']} answering entries)")]
+          if "learned_answers_minus_start_only" in f else []),
         ("fusion_gap_recovered: (C(w) - best) / (informed - best)",
          "n/a" if f["fusion_gap_recovered"] is None else
          f"{f['fusion_gap_recovered']:+.3f} [{f['fusion_gap_recovered_interval'][0]:+.3f}, "
@@ -173,6 +179,10 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         "Told only the starting tactic, the same team plays C_s for the opponents' "
         "starting E_s to the end, so the informed lead splits into knowing the start and "
         "answering the switches. "
+        "With *learned answers* the informed team, on a change, enters the node of the new "
+        "stratagem (or stays in its own) that a coordinate search over those choices found "
+        "best on episodes of a stream of its own (`stratagem.domains.ctf.answers`): what "
+        "perfect detection is worth when answered well, the ceiling of fusion's switches. "
         "All differences are paired over the same episodes (common random numbers); ± is "
         "one standard error.",
         *([] if f.get("blind_gap", 1.0) > 0 else [

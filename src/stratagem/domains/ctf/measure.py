@@ -19,7 +19,8 @@ the matching stratagem, else it *enters the matching stratagem's start node* (it
 own start node in that stratagem). At the start it is in the start node of the
 stratagem matching the opponents' starting tactic. It is a reference, not a
 controller: no finite-state controller over our observations can read the
-opponents' tactic.
+opponents' tactic. (What it does on a change is an *answer table*, by default the
+start node; ``stratagem.domains.ctf.answers`` learns better ones.)
 
 **Switch timing.** Per episode: its length, the step of the first opponent switch
 (any opponent's team tactic changes; -1: none before the end) and the number of
@@ -64,7 +65,7 @@ def _matching(ist, n_blue, n_red, n_s, last_entry):
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def _run(params, action, nxt, start, owner, entry, match, informed, n_episodes, horizon,
+def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_episodes, horizon,
          discount, seed, iteration):
     n_agents = action.shape[0]
     pi = params[1]
@@ -144,8 +145,9 @@ def _run(params, action, nxt, start, owner, entry, match, informed, n_episodes, 
                 target = match[_matching(ist, n_blue, n_red, n_s, last_entry)]
             for k in range(n_agents):
                 if done[k]:
-                    if informed and owner[k, node[k]] != target:
-                        node[k] = entry[target, k]
+                    if (informed and owner[k, node[k]] != target
+                            and answer[k, node[k], target] >= 0):
+                        node[k] = answer[k, node[k], target]
                     else:
                         node[k] = nxt[k, node[k], obs[k]]
                     act[k] = action[k, node[k]]
@@ -215,8 +217,9 @@ def measure(domain: Domain, controller: Controller, n_episodes: int, seed: int,
     owner = (np.zeros(controller.action.shape, dtype=np.int64) if controller.node_owner is None
              else np.asarray(controller.node_owner, dtype=np.int64))
     entry = np.zeros((max(int(m.max()) + 1, 1), controller.n_agents), dtype=np.int64)
+    answer = np.full((controller.n_agents, controller.n_nodes, entry.shape[0]), -1, dtype=np.int64)
     return _measure(domain, controller.action, controller.next, controller.start, owner, entry,
-                    m, False, n_episodes, seed, iteration)
+                    answer, m, False, n_episodes, seed, iteration)
 
 
 def informed_tables(stratagems: Sequence[Controller]):
@@ -239,22 +242,37 @@ def informed_tables(stratagems: Sequence[Controller]):
     return action, nxt, owner, entry
 
 
-def measure_informed(domain: Domain, stratagems: Sequence[Controller], n_episodes: int,
-                     seed: int, iteration: int, match: Sequence[int] | None = None) -> Measured:
-    """The informed reference team built from ``stratagems`` (see the module docstring)."""
-    _check(domain)
+def _matches(domain: Domain, stratagems: Sequence[Controller],
+             match: Sequence[int] | None) -> np.ndarray:
+    """``match`` checked against the domain's team tactics (default: C_s answers E_s)."""
     n_s = len(domain.info["team_tactics"])
     m = np.arange(n_s, dtype=np.int64) if match is None else np.asarray(match, dtype=np.int64)
     if m.shape != (n_s,) or m.min() < 0 or m.max() >= len(stratagems):
         raise ValidationError(f"match must give a stratagem index in [0, {len(stratagems)}) "
                               f"for each of the {n_s} team tactics, got {m.tolist()}")
+    return m
+
+
+def measure_informed(domain: Domain, stratagems: Sequence[Controller], n_episodes: int,
+                     seed: int, iteration: int, match: Sequence[int] | None = None,
+                     answers: np.ndarray | None = None) -> Measured:
+    """The informed reference team built from ``stratagems`` (see the module docstring).
+
+    ``answers`` (``stratagem.domains.ctf.answers``): what a robot does when the matching
+    stratagem changes; default: it enters the new stratagem's start node."""
+    from stratagem.domains.ctf.answers import check_answers, start_answers
+
+    _check(domain)
+    m = _matches(domain, stratagems, match)
+    table = (start_answers(stratagems) if answers is None
+             else check_answers(answers, stratagems))
     action, nxt, owner, entry = informed_tables(stratagems)
-    return _measure(domain, action, nxt, entry[0], owner, entry, m, True, n_episodes, seed,
-                    iteration)
+    return _measure(domain, action, nxt, entry[0], owner, entry, table, m, True, n_episodes,
+                    seed, iteration)
 
 
-def _measure(domain, action, nxt, start, owner, entry, match, informed, n_episodes, seed,
-             iteration) -> Measured:
+def _measure(domain, action, nxt, start, owner, entry, answer, match, informed, n_episodes,
+             seed, iteration) -> Measured:
     if n_episodes < 1:
         raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
     out = _run(domain.params, np.ascontiguousarray(action, dtype=np.int64),
@@ -262,6 +280,7 @@ def _measure(domain, action, nxt, start, owner, entry, match, informed, n_episod
                np.ascontiguousarray(start, dtype=np.int64),
                np.ascontiguousarray(owner, dtype=np.int64),
                np.ascontiguousarray(entry, dtype=np.int64),
+               np.ascontiguousarray(answer, dtype=np.int64),
                np.ascontiguousarray(match, dtype=np.int64), bool(informed), int(n_episodes),
                int(domain.horizon), float(domain.discount), int(seed), int(iteration))
     return Measured(*out)
