@@ -474,6 +474,10 @@ def test_reproduce_seeds_summarises_every_seed(tmp_path):
     for r in results:  # the learned answers never lose to the tables they start from
         tr = r["fitness"]["learned_answers_training"]
         assert tr["learned"] >= max(tr["stay"], tr["start"]) and tr["evaluations"] > 2
+        f = r["fitness"]  # both shares are of the same C(w) lead over the best stratagem
+        if f["fusion_gap_recovered"] is not None and f["fusion_learned_gap_recovered"] is not None:
+            assert f["fusion_learned_gap_recovered"] * f["learned_answers_minus_best_stratagem"] \
+                == pytest.approx(f["fusion_gap_recovered"] * f["informed_minus_best_stratagem"])
     # seeds that differ (the quick run's blind_gap is 0 in both: its second climb, over
     # the observation rows, finds nothing on so small a budget)
     key = "informed_minus_start_only"

@@ -448,7 +448,8 @@ def reproduce_seeds(config: ReproduceConfig, run_dir: Path, n_seeds: int, progre
                               "start_only_minus_best_stratagem", "informed_minus_start_only",
                               "informed_minus_start_only_se",
                               "learned_answers_minus_start_only",
-                              "learned_answers_minus_start_only_se", "fusion_gap_recovered")},
+                              "learned_answers_minus_start_only_se", "fusion_gap_recovered",
+                              "fusion_learned_gap_recovered")},
         "fit": [r.fitness.get("fit") for r in results],
         "fit_held": {n: int(sum(bool((r.fitness.get("fit") or {}).get(n)) for r in results))
                      for n in (results[0].fitness.get("fit") or {})},

@@ -148,6 +148,12 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
          "n/a" if f["fusion_gap_recovered"] is None else
          f"{f['fusion_gap_recovered']:+.3f} [{f['fusion_gap_recovered_interval'][0]:+.3f}, "
          f"{f['fusion_gap_recovered_interval'][1]:+.3f}]"),
+        *([("the same share of the lead of the informed team with learned answers",
+            "n/a" if f["fusion_learned_gap_recovered"] is None else
+            f"{f['fusion_learned_gap_recovered']:+.3f} "
+            f"[{f['fusion_learned_gap_recovered_interval'][0]:+.3f}, "
+            f"{f['fusion_learned_gap_recovered_interval'][1]:+.3f}]")]
+          if "fusion_learned_gap_recovered" in f else []),
     ]
     control = f["no_switch_control"]
     det = f["detection"]
