@@ -169,8 +169,8 @@ LONG_SIMULATION = textwrap.dedent("""
     domain = model.to_domain(1000)
     batch = ControllerDistribution.uniform(2, 3, 3, 2).sample(20000, np.random.default_rng(0))
     simulate(domain, batch, 4, seed=0)  # compile, small
-    print("started", flush=True)
-    try:
+    try:  # "started" inside: a Ctrl-C that lands as it is printed is still caught
+        print("started", flush=True)
         simulate(domain, batch, 1000, seed=0)  # 2e10 steps: many minutes in one kernel call
     except KeyboardInterrupt:
         print("stopped", flush=True)
