@@ -44,7 +44,10 @@ def test_the_start_table_is_the_default_reference(game):
     d, teams = game
     table = A.start_answers(teams)
     assert table.shape == (3, 10 + 1 + 1 + 1, 4)
-    assert (table[:, :, 0] == 0).all() and (table[:, :, 2] == 11).all()  # C1 at 0, C3 at 11
+    # C1's nodes are 0-9, C3's node 11; an answer toward a robot's own stratagem is unused
+    assert (table[:, 10:, 0] == 0).all() and (table[:, :11, 2] == 11).all()
+    assert (table[:, :10, 0] == -1).all() and (table[:, 11, 2] == -1).all()
+    assert A.start_answers(teams).tolist() == A.check_answers(table, teams).tolist()
     a = M.measure_informed(d, teams, 400, seed=5, iteration=1, answers=table)
     b = M.measure_informed(d, teams, 400, seed=5, iteration=1)
     np.testing.assert_array_equal(a.returns, b.returns)

@@ -46,10 +46,13 @@ def stay_answers(stratagems: Sequence[Controller]) -> np.ndarray:
 
 
 def start_answers(stratagems: Sequence[Controller]) -> np.ndarray:
-    """``(agents, nodes, r)``: every answer enters the new stratagem's start node."""
-    _, _, _, entry = informed_tables(stratagems)
+    """``(agents, nodes, r)``: every answer enters the new stratagem's start node.
+
+    (Entries ``[k, q, t]`` with q a node of C_t are never read: they stay -1.)"""
+    _, _, owner, entry = informed_tables(stratagems)
     table = stay_answers(stratagems)
     table[:, :, :] = entry.T[:, None, :]
+    table[owner[:, :, None] == np.arange(len(stratagems))] = STAY
     return table
 
 
@@ -87,7 +90,7 @@ class LearnedAnswers:
 
     @property
     def n_answering(self) -> int:
-        """Entries that answer (enter a node) rather than stay."""
+        """Entries that answer (enter a node) rather than stay (of agents x nodes x (r - 1))."""
         return int((self.answers != STAY).sum())
 
 
