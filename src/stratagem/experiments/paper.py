@@ -116,9 +116,14 @@ class ReproduceConfig:
     # episode: with 160 episodes a sample the elites were chosen by noise (C(w) recovered
     # 0.08 of the informed gap at master seed 0); with 640, 0.60 / 0.66 / 0.40 over three
     # fusion seeds of the same stratagems.
+    # restart=False: fusion's prior (0.9 on the own edge) starts below G-DICE's collapse
+    # entropy (share 0.22 < 0.5), so any 10-iteration stall restarted it from the uniform
+    # distribution, the prior lost, and the rest of the budget went to random switches
+    # (C(w) without minus with restarts, paired per fusion seed at master seeds 0-3: +0.0
+    # to +67.1, never below 0; docs/ctf.md, "Fusion without restarts").
     fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=640,
-        final_episodes=500, crn=True))
+        final_episodes=500, crn=True, restart=False))
     switch_prior: float = 0.1  # prior mass on inter-controller transitions
     n_training_weights: int = 32  # m: u(1..m) drawn from pi(u) for C(w-hat) (Theorem 1's
     # eps = 0 gap is below 1 from m = 23 on, so its check can fail)
@@ -145,7 +150,7 @@ class ReproduceConfig:
                                   n_episodes=30, final_episodes=200, crn=True, update="read",
                                   tied_iterations=12),
             fusion=GDiceConfig(iterations=10, n_samples=30, n_elites=4, alpha=0.3,
-                               n_episodes=40, final_episodes=200, crn=True),
+                               n_episodes=40, final_episodes=200, crn=True, restart=False),
             n_training_weights=4, n_unseen_weights=6, eval_episodes=1000, select_episodes=500,
             answer_episodes=300,
         )
