@@ -119,8 +119,9 @@ class ReproduceConfig:
     # restart=False: fusion's prior (0.9 on the own edge) starts below G-DICE's collapse
     # entropy (share 0.22 < 0.5), so any 10-iteration stall restarted it from the uniform
     # distribution, the prior lost, and the rest of the budget went to random switches
-    # (C(w) without minus with restarts, paired per fusion seed at master seeds 0-3: +0.0
-    # to +67.1, never below 0; docs/ctf.md, "Fusion without restarts").
+    # (C(w) without minus with restarts, paired, 20000 episodes: +0.0 to +67.1 per fusion
+    # seed, never below 0; +14.7 [+5.2, +24.2] over master seeds 0-4; docs/ctf.md,
+    # "Fusion without restarts").
     fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=640,
         final_episodes=500, crn=True, restart=False))
