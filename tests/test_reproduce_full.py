@@ -38,7 +38,7 @@ def test_knowing_the_opponents_tactic_is_worth_a_clear_lead(full):
 
 def test_fusion_recovers_half_the_informed_lead(full):
     fit = full[0].fitness
-    assert fit["fusion_gap_recovered"] >= 0.5, fit  # 0.76 [0.68, 0.85] at master seed 0
+    assert fit["fusion_gap_recovered"] >= 0.5, fit  # 0.60 [0.52, 0.68] at master seed 0
 
 
 def test_observation_beats_its_blind_control(full):
