@@ -1,14 +1,25 @@
-"""Shared fixtures: the benchmark problems, loaded once per session."""
+"""Shared fixtures: the benchmark problems, loaded once per session.
+
+Also: a suite started in the background by a shell without job control (``make test &``
+in a script, ``nohup``) runs with SIGINT ignored, and every child it starts inherits
+that, so the Ctrl-C tests' children could not be interrupted at all (two fresh-clone
+runs failed so). The suite's own process gets Python's default handler back here; a
+user's ``nohup stratagem ...`` still ignores Ctrl-C, as it should.
+"""
 
 from __future__ import annotations
 
 import functools
+import signal
 from pathlib import Path
 
 import pytest
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 PROBLEMS = SHARED / "problems" / "dpomdp"
+
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @functools.cache
