@@ -188,7 +188,8 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         "With *learned answers* the informed team, on a change, enters the node of the new "
         "stratagem (or stays in its own) that a coordinate search over those choices found "
         "best on episodes of a stream of its own (`stratagem.domains.ctf.answers`): what "
-        "perfect detection is worth when answered well, the ceiling of fusion's switches. "
+        "perfect detection is worth when answered well: a reference for fusion's switches, "
+        "not a bound on them (they act on what the robots see, anywhere in a game). "
         "All differences are paired over the same episodes (common random numbers); ± is "
         "one standard error.",
         *([] if f.get("blind_gap", 1.0) > 0 else [

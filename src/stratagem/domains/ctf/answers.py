@@ -20,8 +20,9 @@ of C_s at once: stay, C_t's start node, or C_t's j-th node, so that robots answe
 together) and then single entries (one robot, one node, one target: stay or any node
 of C_t). Evaluated on other episodes, the learned team minus the team told only the
 start is a lower bound on what perfect detection, answered well, is worth with these
-stratagems: the ceiling fusion's switches work under. It is a reference, like the
-informed team: no finite-state controller over our observations reads the tactic.
+stratagems. It is a reference, like the informed team, not a bound on fusion: no
+finite-state controller over our observations reads the tactic, but a fused one may
+switch on what it sees anywhere in a game, where an answer table acts only on a change.
 """
 
 from __future__ import annotations
