@@ -61,9 +61,13 @@ def check_answers(answers: np.ndarray, stratagems: Sequence[Controller]) -> np.n
     """The table as int64, or ``ValidationError`` naming the shape or the first bad entry.
 
     An entry must be -1 or a node of the target stratagem."""
-    _, _, owner, _ = informed_tables(stratagems)
+    return _checked(answers, informed_tables(stratagems)[2], len(stratagems))
+
+
+def _checked(answers: np.ndarray, owner: np.ndarray, r: int) -> np.ndarray:
+    """``check_answers`` with the node owners already built."""
     a = np.asarray(answers)
-    want = (*owner.shape, len(stratagems))
+    want = (*owner.shape, r)
     if a.shape != want:
         raise ValidationError(f"answers must have shape (agents, nodes, stratagems) = {want}, "
                               f"got {a.shape}")

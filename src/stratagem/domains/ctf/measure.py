@@ -260,13 +260,13 @@ def measure_informed(domain: Domain, stratagems: Sequence[Controller], n_episode
 
     ``answers`` (``stratagem.domains.ctf.answers``): what a robot does when the matching
     stratagem changes; default: it enters the new stratagem's start node."""
-    from stratagem.domains.ctf.answers import check_answers, start_answers
+    from stratagem.domains.ctf.answers import _checked, start_answers
 
     _check(domain)
     m = _matches(domain, stratagems, match)
-    table = (start_answers(stratagems) if answers is None
-             else check_answers(answers, stratagems))
     action, nxt, owner, entry = informed_tables(stratagems)
+    table = (start_answers(stratagems) if answers is None
+             else _checked(answers, owner, len(stratagems)))
     return _measure(domain, action, nxt, entry[0], owner, entry, table, m, True, n_episodes,
                     seed, iteration)
 
