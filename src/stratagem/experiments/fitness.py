@@ -212,17 +212,13 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
                                          "moves": len(learned.history) - 1,
                                          "evaluations": learned.evaluations})
     # fusion: the share of that gap C(w) recovers
+    # (and of the lead of the informed team with learned answers)
     cw = table2.returns[4, col_u]
-    gap = float(m_inf.returns.mean() - best_r.mean())
-    out["fusion_gap_recovered"] = float((cw.mean() - best_r.mean()) / gap) if gap else None
-    out["fusion_gap_recovered_interval"] = _bootstrap_ratio(cw - best_r, m_inf.returns - best_r,
-                                                            seed)
-    # and of the lead of the informed team with learned answers (the stronger reference)
-    gap_ans = float(m_ans.returns.mean() - best_r.mean())
-    out["fusion_learned_gap_recovered"] = (float((cw.mean() - best_r.mean()) / gap_ans)
-                                           if gap_ans else None)
-    out["fusion_learned_gap_recovered_interval"] = _bootstrap_ratio(
-        cw - best_r, m_ans.returns - best_r, seed)
+    for key, ref in (("fusion_gap_recovered", m_inf.returns),
+                     ("fusion_learned_gap_recovered", m_ans.returns)):
+        gap = float(ref.mean() - best_r.mean())
+        out[key] = float((cw.mean() - best_r.mean()) / gap) if gap else None
+        out[f"{key}_interval"] = _bootstrap_ratio(cw - best_r, ref - best_r, seed)
     # no switching: the same starts, identity u
     no_switch = with_switching(known_domain, None, -1)
     control = {}
