@@ -72,7 +72,8 @@ def test_train_writes_a_stratagem_run_directory(runs):
         assert (run / name).is_file(), name
     res = json.loads((run / "result.json").read_text())
     assert res["command"] == "train" and res["name"] == "C1" and res["opponent"] == "E1"
-    assert res["iterations"] == 3 and res["stderr_mc"] > 0
+    # (three iterations against three defenders may score no flag: every return the same)
+    assert res["iterations"] == 3 and 0 <= res["stderr_mc"] < 100
     assert set(res["compare"]) == {"scripted middle-flag", "scripted sweep",
                                    "random (20 controllers)"}
     assert len((run / "metrics.jsonl").read_text().splitlines()) == 3
@@ -485,6 +486,8 @@ def test_reproduce_seeds_summarises_every_seed(tmp_path):
     for s, r in zip((3, 4), results, strict=True):  # the report says why the gap is 0
         report = (tmp_path / f"seed{s}" / "report.md").read_text()
         assert ("confirmed no move" in report) == (r["fitness"]["blind_gap"] == 0), s
-        assert "with learned answers, minus told-only-the-start" in report
+        assert "learned_answers_minus_start_only (what answering a switch is worth)" in report
+        assert "### Detection against a placebo" in report
     text = (tmp_path / "summary.md").read_text()
-    assert "| fitness: blind_gap > 5 s.e. |" in text and "| seed 3 | seed 4 |" in text
+    assert "| fitness: looking is worth points: blind_gap > 5 s.e. |" in text
+    assert "| seed 3 | seed 4 |" in text and "| detection_minus_placebo |" in text

@@ -65,7 +65,7 @@ def test_an_answer_toward_one_stratagem_only_changes_the_games_that_reach_it(gam
     n = 600
     m = M.measure_informed(d, teams, n, seed=3, iteration=2, answers=table)
     start_only = _start_only(d, teams, n, 3, 2, m.start_tactic)
-    untouched = (m.start_tactic != 0) & ~(m.switch_to == 0).any(axis=1)
+    untouched = (m.start_tactic != 0) & ~(m.team_switch_to == 0).any(axis=1)
     assert 50 < untouched.sum() < n
     np.testing.assert_array_equal(m.returns[untouched], start_only[untouched])
     assert (m.returns[~untouched] != start_only[~untouched]).any()

@@ -31,13 +31,14 @@ def test_domain_record():
     d = domain()
     assert d.module == ctf.MODULE == "stratagem.domains.ctf.sim"
     assert d.agent_names == ("blue1", "blue2", "blue3")
-    assert d.n_actions == 29 and d.n_obs == 64 and d.horizon == 100 and d.discount == 1.0
+    assert d.n_actions == 29 and d.n_obs == 128 and d.horizon == 100 and d.discount == 1.0
+    assert ctf.make_domain(ctf.version2()).n_obs == 64  # the touch rule: the paper's six bits
     names = d.action_names[0]
     assert names[:3] == ("Move(bF1)", "Move(bF2)", "Move(bF3)") and names[19] == "Move(rB3)"
     assert names[20:25] == tuple(f"Sentry({s})" for s in
                                  ("left", "right", "centre", "front", "back"))
     assert names[25:] == ("Pincer(rB1)", "Pincer(rB2)", "Pincer(rB3)", "Tag")
-    assert d.obs_names[0][0b010011] == "a1b1c0d0e1f0"
+    assert d.obs_names[0][0b1010011] == "a1b1c0d0e1f0g1"
     assert d.info["config"] == ctf.CTFConfig()
     assert d.info["tactics"] == ("DL", "DR", "DC", "AS", "AA")
     assert d.info["team_tactics"] == ("E1", "E2", "E3", "E4")
@@ -102,8 +103,12 @@ def test_reward_range_is_tight_where_it_should_be():
     tags = 1 + (100 - cfg.reentry_steps()) // (cfg.out_steps + cfg.reentry_steps())
     assert lo == -500 - 10 * 3 * tags - 300
     assert hi == 500 + 10 * 3 * tags - 3 * cfg.min_capture_steps()
-    # home (3, -5) to red's F2 (3, 1) is 6, less the capture range 0.5: 6 steps
-    assert cfg.min_capture_steps() == 6 and cfg.reentry_steps() == 6
+    # home (4, -9) to red's F2 (3, 2) is hypot(1, 11) = 11.05, less the capture range 0.5:
+    # 11 steps; then back from at least 2 - 0.5 = 1.5 deep to strictly past y = 0: 2 steps
+    assert cfg.min_capture_steps() == 13 and cfg.reentry_steps() == 10
+    # the touch rule on the version-2 field: home (3, -5) to red's F2 (3, 1), 6 steps
+    v2 = ctf.version2()
+    assert v2.min_capture_steps() == 6 and v2.reentry_steps() == 6
     d = domain("E1")
     idle = simulate(d, ctf.scripted_controller(d, "idle"), 5).returns
     assert idle.min() == pytest.approx(-300.0)  # the cost part of the bound is reached
@@ -130,11 +135,11 @@ def test_the_domain_gives_a_learnable_signal():
     """Against E1 a sensible team does better than a random one; a fixed tour that does not
     look is punished by defenders whose tags reach as far as bit c warns (tag_range =
     close_range), and captures when they reach less (the fitness of DESIGN.md §7)."""
-    d = domain("E1")
+    d = ctf.make_domain(ctf.version2(), opponent="E1")  # the touch rule: a tour captures
     sweep = simulate(d, ctf.scripted_controller(d, "sweep"), 300, seed=1)
     middle = simulate(d, ctf.scripted_controller(d, "middle-flag"), 300, seed=1)
     rand = simulate(d, random_batch(d, n=50, seed=9), 60, seed=1)
-    short = ctf.make_domain(ctf.CTFConfig(tag_range=1.0), opponent="E1")
+    short = ctf.make_domain(ctf.version2(tag_range=1.0), opponent="E1")
     short_sweep = simulate(short, ctf.scripted_controller(short, "sweep"), 300, seed=1)
     assert short_sweep.mean[0] > 50  # touring every candidate finds the flag past slow taggers
     assert sweep.mean[0] < short_sweep.mean[0] - 100  # taggers in reach of the route
@@ -157,7 +162,8 @@ def test_any_team_sizes(n_blue, n_red):
     assert len(snap.tactic) == n_red
     home = d.info["config"].home_positions()
     np.testing.assert_allclose(snap.pos, home)
-    assert (home[:n_blue, 1] == -5).all() and (home[n_blue:, 1] == 5).all()
+    depth = d.info["config"].home_depth
+    assert (home[:n_blue, 1] == -depth).all() and (home[n_blue:, 1] == depth).all()
 
 
 def test_decoded_snapshots_hold_the_state():
@@ -180,7 +186,7 @@ def test_scripted_controllers_are_valid():
     d = domain()
     for kind in ("middle-flag", "sweep", "idle"):
         c = ctf.scripted_controller(d, kind).check(d.n_actions)
-        assert c.n_agents == 3 and c.next.shape[2] == 64
+        assert c.n_agents == 3 and c.next.shape[2] == d.n_obs == 128
     assert ctf.scripted_controller(d).action[0, 0] == d.action_names[0].index("Move(rB2)")
     with pytest.raises(ConfigError, match="kind"):
         ctf.scripted_controller(d, "dance")
@@ -191,7 +197,7 @@ def test_scripted_controllers_are_valid():
     [({"noise": 0.7}, "noise"), ({"n_blue": 0}, "n_blue"), ({"speed": 0.0}, "speed"),
      ({"sentry_loops": (("F1", "F2", "Q9"),) * 5}, "sentry_loops"),
      ({"discount": 1.5}, "discount"), ({"n_red": 9}, "n_red"), ({"tag_steps": 10**6}, "tag_steps"),
-     ({"out_steps": -1}, "out_steps"), ({"retreat_depth": 6.0}, "retreat_depth"),
+     ({"out_steps": -1}, "out_steps"), ({"retreat_depth": 10.0}, "retreat_depth"),
      ({"right_flank_x": 11.0}, "right_flank_x"), ({"front_x": [1.0, "3"]}, "front_x"),
      ({"pincer_routes": (("F1", "F2"), 3, None)}, "pincer_routes"),
      ({"far_range": 1e300}, "far_range"), ({"n_blue": True}, "n_blue")],

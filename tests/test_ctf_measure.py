@@ -31,13 +31,20 @@ def test_measure_runs_the_engines_episodes():
     r = simulate(d, c, 300, seed=4, iteration=9, crn=True)
     np.testing.assert_array_equal(m.returns, r.returns[0])
     np.testing.assert_array_equal(m.lengths, r.lengths[0])
-    # switch timing agrees with the traced episodes
-    for e in range(20):
+    # switch timing agrees with the traced episodes: a switch changes an opponent's own
+    # tactic (a new team index alone, E1 -> E2 for R1 on DL, is not counted)
+    index_only = 0
+    for e in range(40):
         tr = trace(d, c, seed=4, episode=e, iteration=9)
-        tac = np.array([ctf.decode_snapshot(d, row).team_tactic for row in tr.snapshots])
-        changed = np.flatnonzero((tac[1:] != tac[:-1]).any(axis=1))
+        snaps = [ctf.decode_snapshot(d, row) for row in tr.snapshots]
+        team = np.array([s.team_tactic for s in snaps])
+        own = np.array([s.tactic for s in snaps])
+        switched = own[1:] != own[:-1]
+        index_only += int(((team[1:] != team[:-1]) & ~switched).sum())
+        changed = np.flatnonzero(switched.any(axis=1))
         assert m.first_switch[e] == (changed[0] + 1 if changed.size else -1)
-        assert m.n_switches[e] == int((tac[1:] != tac[:-1]).sum())
+        assert m.n_switches[e] == int(switched.sum())
+    assert index_only > 0  # the rule was exercised
 
 
 def test_the_start_tactic_is_the_traced_one_and_the_same_for_every_team():
@@ -58,12 +65,14 @@ def test_told_only_the_start_is_the_informed_team_until_the_first_switch():
     the informed team in every episode whose opponents never switch."""
     d = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
     teams = _teams(d)
-    inf = M.measure_informed(d, teams, 600, seed=3, iteration=5)
-    rets = np.stack([simulate(d, c, 600, seed=3, iteration=5, crn=True).returns[0]
+    n = 3000  # the games are long: few see no change of team index
+    inf = M.measure_informed(d, teams, n, seed=3, iteration=5)
+    rets = np.stack([simulate(d, c, n, seed=3, iteration=5, crn=True).returns[0]
                      for c in teams])
-    start_only = rets[inf.start_tactic, np.arange(600)]
-    calm = inf.first_switch < 0
-    assert 50 < calm.sum() < 600
+    start_only = rets[inf.start_tactic, np.arange(n)]
+    calm = inf.index_changes == 0  # no team index changed (the informed team reads those)
+    assert 50 < calm.sum() < n
+    assert (inf.first_switch[calm] < 0).all()
     np.testing.assert_array_equal(inf.returns[calm], start_only[calm])
     assert (inf.returns[~calm] != start_only[~calm]).any()  # switches change the game
 
@@ -128,14 +137,35 @@ def test_a_blind_domain_observes_nothing():
     assert n_seen > 0
 
 
-def test_fitness_thresholds_and_the_theorem_1_check_can_fail():
-    fit = {"blind_gap": 60.0, "blind_gap_se": 10.0, "switch_before_end_fraction": 0.6,
-           "informed_minus_best_stratagem": 40.0, "informed_minus_best_stratagem_se": 7.9}
-    assert all(paper.fitness_holds(fit).values())
-    for key, bad in (("blind_gap", 49.0), ("switch_before_end_fraction", 0.59),
-                     ("informed_minus_best_stratagem", 39.4)):
-        worse = {**fit, key: bad}
-        assert not all(paper.fitness_holds(worse).values()), key
+FIT = {"median_game_steps": 20.0, "fastest_capture_steps": 12,
+       "own_tactic_switch_before_end_fraction": 0.6,
+       "learned_answers_minus_start_only": 35.1, "learned_answers_minus_start_only_se": 2.0,
+       "blind_gap": 51.0, "blind_gap_se": 10.0, "diagonal_positive": True, "all_lose": True,
+       "detection_minus_placebo": 0.2, "detection_minus_placebo_se": 0.01,
+       "cw_minus_no_switch": 10.1, "cw_minus_no_switch_se": 2.0,
+       "fusion_learned_gap_recovered_interval": [0.5, 0.9]}
+
+
+@pytest.mark.parametrize("change", [
+    {"median_game_steps": 19.5}, {"fastest_capture_steps": 11},
+    {"own_tactic_switch_before_end_fraction": 0.59},
+    {"learned_answers_minus_start_only": 34.9},  # +25 at 5 s.e. needs 25 + 5 * 2
+    {"learned_answers_minus_start_only_se": 2.1}, {"blind_gap": 49.9}, {"blind_gap_se": 10.3},
+    {"diagonal_positive": False}, {"all_lose": False},
+    {"detection_minus_placebo": 0.099, "detection_minus_placebo_se": 0.001},  # below 0.10
+    {"detection_minus_placebo_se": 0.041},  # 0.2 is not 5 s.e. of 0.041
+    {"cw_minus_no_switch": 9.9}, {"cw_minus_no_switch": float("nan")},
+    {"fusion_learned_gap_recovered_interval": [0.49, 0.9]},
+    {"fusion_learned_gap_recovered_interval": [None, None]},
+])
+def test_each_fitness_threshold_fails_alone_just_past_its_edge(change):
+    held = paper.fitness_holds(FIT)
+    assert all(held.values()) and len(held) == 8
+    worse = paper.fitness_holds({**FIT, **change})
+    assert sum(not v for v in worse.values()) == 1, worse
+
+
+def test_the_theorem_1_check_can_fail():
     hat = {"interval": [0.40, 0.45]}
     assert paper.theorem1_check(hat, 0.60, gap=0.25)
     assert not paper.theorem1_check(hat, 0.70, gap=0.25)
@@ -167,7 +197,7 @@ def test_observed_bits_keep_exactly_those_bits_of_the_same_game(bits):
 
 
 def test_observed_bits_are_checked():
-    with pytest.raises(ConfigError, match="letters of 'abcdef'"):
+    with pytest.raises(ConfigError, match="letters of 'abcdefg'"):
         ctf.make_domain(None, "E1", observed_bits="abz")
     with pytest.raises(ConfigError, match="blind=True keeps no observation bit"):
         ctf.make_domain(None, "E1", blind=True, observed_bits="a")

@@ -17,7 +17,7 @@ from stratagem.domains.ctf import sim
 from stratagem.domains.ctf.scenario import Scenario
 from stratagem.engine import trace
 
-QUIET = ctf.CTFConfig(noise=0.0)
+QUIET = ctf.version2(noise=0.0)  # the version-2 game: the touch rule (the carry rule: test_ctf_carry.py)
 
 
 @functools.cache
@@ -65,7 +65,7 @@ def test_move_takes_ceil_distance_over_speed_steps(start, target):
 
 
 def test_move_time_scales_with_speed():
-    cfg = ctf.CTFConfig(noise=0.0, speed=0.7)
+    cfg = ctf.version2(noise=0.0, speed=0.7)
     sc = frozen(cfg)
     sc.place("blue1", 1.0, -4.0)
     n, _ = steps_until_done(sc, "blue1", "Move(bF5)")
@@ -166,7 +166,7 @@ def test_tag_pursues_until_in_range_and_stops_at_its_time_limit():
     results = sc.run({"blue1": "Tag"})
     assert len(results) == 3 and sc.snapshot().tags[0] == 1
     assert sum(r.reward for r in results) == pytest.approx(QUIET.tag_reward - 9 * QUIET.step_cost)
-    short = ctf.CTFConfig(noise=0.0, tag_steps=2)
+    short = ctf.version2(noise=0.0, tag_steps=2)
     sc = frozen(short)
     sc.place("blue1", 5.0, -4.4)
     sc.place("red1", 5.0, -0.5)
@@ -234,7 +234,7 @@ def test_losing_the_flag_ends_the_game_with_minus_500():
 
 def test_per_step_costs_add_up():
     for n_blue in (3, 2):
-        cfg = ctf.CTFConfig(noise=0.0, n_blue=n_blue, horizon=40)
+        cfg = ctf.version2(noise=0.0, n_blue=n_blue, horizon=40)
         d = ctf.make_domain(cfg, opponent="E1")  # defenders never leave their territory
         idle = ctf.scripted_controller(d, "idle")
         for episode in range(3):
@@ -285,7 +285,7 @@ def test_bit_e_ally_in_the_vicinity_and_quiet_bits():
     sc.place("blue3", 9.0, -1.0)  # allies far away, nobody near
     _, res = steps_until_done(sc, "blue1", "Move(bB1)")
     assert res[-1].obs[0] == 0
-    assert ctf.obs_names()[res[-1].obs[0]] == "a0b0c0d0e0f0"
+    assert ctf.obs_names(QUIET)[res[-1].obs[0]] == "a0b0c0d0e0f0"
     sc = frozen()
     sc.place("blue2", 2.5, -4.0)
     sc.place("blue3", 9.0, -1.0)
@@ -301,21 +301,23 @@ def test_bit_f_ally_executing_a_pincer():
     assert res.done[0] and res.bits(0)["f"]
 
 
-def test_observation_names_spell_the_bits():
-    names = ctf.obs_names()
-    assert len(names) == 64 and len(set(names)) == 64
-    for o in (0, 1, 2, 37, 63):
-        bits = ctf.obs_bits(o)
-        assert names[o] == "".join(f"{c}{int(bits[c])}" for c in "abcdef")
-        assert sum(int(bits[c]) << j for j, c in enumerate("abcdef")) == o
+@pytest.mark.parametrize("config, letters", [(QUIET, "abcdef"), (ctf.CTFConfig(), "abcdefg")])
+def test_observation_names_spell_the_bits(config, letters):
+    names = ctf.obs_names(config)
+    n = 1 << len(letters)
+    assert len(names) == n and len(set(names)) == n
+    for o in (0, 1, 2, 37, n - 1):
+        bits = ctf.obs_bits(o, config)
+        assert names[o] == "".join(f"{c}{int(bits[c])}" for c in letters)
+        assert sum(int(bits[c]) << j for j, c in enumerate(letters)) == o
 
 
 def test_noise_flips_bits_b_to_f_at_the_configured_rate():
     """Same seed with and without noise: same game (noise draws are always made), so the
     XOR of the two observation streams is exactly the flips."""
     rate = 0.05
-    clean = ctf.make_domain(ctf.CTFConfig(noise=0.0), opponent="E1")
-    noisy = ctf.make_domain(ctf.CTFConfig(noise=rate), opponent="E1")
+    clean = ctf.make_domain(ctf.version2(noise=0.0), opponent="E1")
+    noisy = ctf.make_domain(ctf.version2(noise=rate), opponent="E1")
     team = ctf.scripted_controller(clean, "middle-flag")
     flips = np.zeros(6)
     count = 0

@@ -21,8 +21,9 @@ TABLE_1 = {"E1": ("DL", "DC", "DR"), "E2": ("DL", "AS", "DR"), "E3": ("AA", "DC"
 
 
 @functools.cache
-def domain(opponent: str = "E1", n_red: int = 3) -> ctf.Domain:
-    return ctf.make_domain(ctf.CTFConfig(n_red=n_red), opponent=opponent)
+def domain(opponent: str = "E1", n_red: int = 3, carry: bool = True) -> ctf.Domain:
+    config = ctf.CTFConfig(n_red=n_red) if carry else ctf.version2(n_red=n_red)
+    return ctf.make_domain(config, opponent=opponent)
 
 
 def constant_team(d, action: str) -> Controller:
@@ -79,7 +80,9 @@ def test_a_single_tactic_name_plays_it_for_every_opponent():
 
 
 def test_defenders_never_leave_their_flank():
-    d = domain("E1")
+    # the touch rule: no carrier to chase (under the carry rule a defender chases a carrier
+    # of its flag anywhere in its territory: test_ctf_carry.py)
+    d = domain("E1", carry=False)
     cfg = d.info["config"]
     teams = random_teams(d, 40, seed=3) + [ctf.scripted_controller(d, k)
                                            for k in ("sweep", "middle-flag")]
@@ -146,7 +149,8 @@ def test_attackers_look_then_attack_the_flag_they_found():
         if "attack" in states:
             attacked += 1
             first = states.index("attack")
-            assert all(state == "attack" for state in states[first:])  # AS never gives up
+            # AS never gives up: it attacks, then carries the flag home
+            assert all(state in ("attack", "return") for state in states[first:])
             assert snaps[first - 1].action_name[3 + k].startswith("Move(b")  # was looking
     assert attacked >= 1
 

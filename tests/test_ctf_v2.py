@@ -15,7 +15,7 @@ from stratagem.domains.ctf.scenario import Scenario
 from stratagem.engine import trace
 from stratagem.errors import ConfigError
 
-QUIET = ctf.CTFConfig(noise=0.0)
+QUIET = ctf.version2(noise=0.0)  # the version-2 game: the touch rule (the carry rule: test_ctf_carry.py)
 
 # opponent 0 cycles E1 -> E2 -> E3 -> E4 -> E1, opponent 1 the other way round, opponent 2
 # only ever goes E1 -> E3 and E3 -> E1: a transposed table (u[k, s', s]) breaks all three
@@ -38,7 +38,7 @@ def _tactics_over_time(d, episodes: int, seed: int = 0) -> list[np.ndarray]:
 
 def test_flags_lie_on_every_vantage_point_with_the_configured_weights():
     weights = tuple(float(i + 1) for i in range(10))  # point i has weight i + 1
-    d = ctf.make_domain(ctf.CTFConfig(flag_weights=weights, horizon=1), opponent="E1")
+    d = ctf.make_domain(ctf.version2(flag_weights=weights, horizon=1), opponent="E1")
     idle = ctf.scripted_controller(d, "idle")
     n = 4000
     counts = np.zeros((2, 10))
@@ -57,9 +57,9 @@ def test_flags_lie_on_every_vantage_point_with_the_configured_weights():
 def test_uniform_flags_by_default_and_bad_weights_are_refused():
     assert np.allclose(QUIET.flag_distribution(), 0.1)
     with pytest.raises(ConfigError, match="flag_weights"):
-        ctf.CTFConfig(flag_weights=(1.0, 2.0))
+        ctf.version2(flag_weights=(1.0, 2.0))
     with pytest.raises(ConfigError, match="flag_weights"):
-        ctf.CTFConfig(flag_weights=(0.0,) * 10)
+        ctf.version2(flag_weights=(0.0,) * 10)
 
 
 def test_home_bases_lie_behind_the_back_row_and_mirror_no_flag_candidate():
@@ -90,7 +90,7 @@ def test_a_capture_by_both_teams_in_one_step_is_a_draw():
 def test_an_e_u_team_starts_together_from_the_start_distribution():
     u = np.repeat(np.eye(4)[None], 3, axis=0)
     start = [0.1, 0.6, 0.1, 0.2]
-    d = ctf.make_domain(ctf.CTFConfig(horizon=1), "E1", switching=u, initial_tactic=-1,
+    d = ctf.make_domain(ctf.version2(horizon=1), "E1", switching=u, initial_tactic=-1,
                         start_weights=start)
     first = np.array([t[0] for t in _tactics_over_time(d, 2000, seed=4)])
     assert (first == first[:, :1]).all()  # one team tactic for the whole team
@@ -104,7 +104,7 @@ def test_opponents_reconsider_within_reconsider_steps_even_inside_long_macro_act
     for every in (1, 3, 7):
         nxt = np.roll(np.eye(4), 1, axis=1)  # always move on to the next team tactic
         u = np.repeat(nxt[None], 3, axis=0)
-        cfg = ctf.CTFConfig(reconsider_steps=every, horizon=30)
+        cfg = ctf.version2(reconsider_steps=every, horizon=30)
         d = ctf.make_domain(cfg, "E1", switching=u, initial_tactic=0)
         for tac in _tactics_over_time(d, 5):
             for k in range(3):
@@ -116,7 +116,7 @@ def test_opponents_reconsider_within_reconsider_steps_even_inside_long_macro_act
 
 
 def test_switches_follow_u_k_s_s_prime_not_its_transpose():
-    cfg = ctf.CTFConfig(horizon=60, noise=0.0)
+    cfg = ctf.version2(horizon=60, noise=0.0)
     d = ctf.make_domain(cfg, "E1", switching=ASYMMETRIC, initial_tactic=-1)
     seen = np.zeros((3, 4, 4))
     for tac in _tactics_over_time(d, 150, seed=7):

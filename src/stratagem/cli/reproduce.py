@@ -32,11 +32,15 @@ def show(out: dict[str, Any]) -> None:
     if fit:
         ok = fit.get("fit")
         ok = all(ok.values()) if isinstance(ok, dict) else bool(ok)
-        print(f"domain fit for the paper's claim: {'yes' if ok else 'no'} "
-              f"(blind gap {_num(fit.get('blind_gap'))} ± {_num(fit.get('blind_gap_se'))}, "
-              f"switch before the end {_num(fit.get('switch_before_end_fraction'))}, informed "
-              f"minus best stratagem {_num(fit.get('informed_minus_best_stratagem'))} ± "
-              f"{_num(fit.get('informed_minus_best_stratagem_se'))}; see the report)")
+        held = fit.get("fit") or {}
+        print(f"game fit for the paper's claim: {'yes' if ok else 'no'} "
+              f"({sum(map(bool, held.values()))} of {len(held)} thresholds; median game "
+              f"{_num(fit.get('median_game_steps'))} steps, fastest capture-and-return "
+              f"{_num(fit.get('fastest_capture_steps'))}, answering worth "
+              f"{_num(fit.get('learned_answers_minus_start_only'))}, blind gap "
+              f"{_num(fit.get('blind_gap'))} ± {_num(fit.get('blind_gap_se'))}, detection "
+              f"minus placebo {_num(fit.get('detection_minus_placebo'))}, C(w) minus no-switch "
+              f"{_num(fit.get('cw_minus_no_switch'))}; see the report)")
     print(f"report: {out['report']}")
 
 

@@ -136,6 +136,30 @@ def _delay_summary(measured) -> dict:
             "detected": int(d.size), "censored_fraction": measured.censored_fraction()}
 
 
+def _diagonal(table2: Matrix) -> dict:
+    """Each C_j against its own E_j, and whether each loses to another stratagem somewhere.
+
+    ``diagonal_min``: the smallest mean of C_j against E_j (its s.e. beside it);
+    ``diagonal_positive``: every C_j's mean there is above 0 by 5 s.e.; ``all_lose``:
+    for every C_j some other stratagem beats it against some tactic by 5 s.e. (paired):
+    the stratagems are specialised, as the paper's Table 2."""
+    n_c = len(TACTIC_NAMES)
+    means = [float(table2.returns[j, j].mean()) for j in range(n_c)]
+    ses = [float(table2.returns[j, j].std(ddof=1) / np.sqrt(table2.returns[j, j].size))
+           for j in range(n_c)]
+    low = int(np.argmin(means))
+    loses = []
+    for i in range(n_c):
+        best = max((paired(table2.returns[i2, j], table2.returns[i, j])
+                    for j in range(n_c) for i2 in range(n_c) if i2 != i),
+                   key=lambda st: st["estimate"] - 5 * st["se"])
+        loses.append(bool(best["estimate"] > 5 * best["se"]))
+    return {"diagonal": means, "diagonal_se": ses, "diagonal_min": means[low],
+            "diagonal_min_se": ses[low], "diagonal_min_stratagem": f"C{low + 1}",
+            "diagonal_positive": bool(all(m > 5 * e for m, e in zip(means, ses, strict=True))),
+            "stratagems_losing_somewhere": loses, "all_lose": bool(all(loses))}
+
+
 def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused, blind,
             table2: Matrix, backend=None) -> tuple[dict, dict]:
     """The domain's fitness measurements (DESIGN.md §7) and the raw data of the figures.
@@ -143,6 +167,7 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
     Every number is over ``eval_episodes`` episodes of the evaluation stream, paired
     with Table 2's (the same episodes: common random numbers)."""
     from stratagem.domains.ctf.answers import learn_answers
+    from stratagem.domains.ctf.detection import detection, no_switch_control
     from stratagem.domains.ctf.measure import measure, measure_informed
     from stratagem.engine import simulate
 
@@ -157,20 +182,26 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
         st = paired(c1, b)
         out.update(blind_gap=st["estimate"], blind_gap_se=st["se"],
                    blind_gap_interval=st["interval"], blind_mean=float(b.mean()))
-    # switches against E(u), played by C(w)
-    m_w = measure(known_domain, fused["C(w)"], n, seed, it)
+    # the game's length and its switches against E(u), played by C(w); a switch is an
+    # opponent's change of team tactic that changes its own tactic
+    m_w = measure(known_domain, fused["C(w)"], n, seed, it, trace=True)
     if not np.allclose(m_w.returns, table2.returns[4, col_u]):
         raise RuntimeError("measure() and the engine disagree on C(w)'s E(u) episodes")
-    switched = m_w.first_switch >= 0
+    switched = (m_w.first_switch >= 0) & (m_w.first_switch < m_w.lengths)  # game still open
     out.update(
+        median_game_steps=float(np.median(m_w.lengths)),
+        p90_game_steps=float(np.quantile(m_w.lengths, 0.9)),
+        fastest_capture_steps=int(known_domain.info.config.min_capture_steps()),
+        own_tactic_switch_before_end_fraction=float(switched.mean()),
         switch_before_end_fraction=float(switched.mean()),
         median_first_switch_step=float(np.median(m_w.first_switch[switched]))
         if switched.any() else None,
         median_episode_steps=float(np.median(m_w.lengths)),
         mean_switches_per_episode=float(m_w.n_switches.mean()))
+    out.update(_diagonal(table2))
     # the informed reference team against the best single stratagem
     ordered = [stratagems[f"C{j + 1}"] for j in range(4)]
-    m_inf = measure_informed(known_domain, ordered, n, seed, it)
+    m_inf = measure_informed(known_domain, ordered, n, seed, it, trace=True)
     best = max(range(4), key=lambda i: table2.mean[i, col_u])
     best_r = table2.returns[best, col_u]
     st = paired(m_inf.returns, best_r)
@@ -196,7 +227,8 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
     # team told only the start, on the evaluation episodes
     learned = learn_answers(known_domain, ordered, config.answer_episodes, seed,
                             int(Stream.ANSWERS))
-    m_ans = measure_informed(known_domain, ordered, n, seed, it, answers=learned.answers)
+    m_ans = measure_informed(known_domain, ordered, n, seed, it, answers=learned.answers,
+                             trace=True)
     st_ans = paired(m_ans.returns, start_only)
     st_ans_best = paired(m_ans.returns, best_r)
     out.update(learned_answers_mean=float(m_ans.returns.mean()),
@@ -219,7 +251,21 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
         gap = float(ref.mean() - best_r.mean())
         out[key] = float((cw.mean() - best_r.mean()) / gap) if gap else None
         out[f"{key}_interval"] = _bootstrap_ratio(cw - best_r, ref - best_r, seed)
-    # no switching: the same starts, identity u
+    # fusion's lead from switching, or from a fixed mix of roles? C(w) against the same
+    # controller with its inter-controller transitions disabled after the start
+    for key, name in (("cw", "C(w)"), ("cw_hat", "C(w-hat)")):
+        frozen = no_switch_control(fused[name], ordered)
+        r_frozen = simulate(known_domain, frozen, n, seed=seed, iteration=it, crn=True,
+                            backend=backend).returns[0]
+        r_own = (table2.returns[4, col_u] if name == "C(w)" else
+                 simulate(known_domain, fused[name], n, seed=seed, iteration=it, crn=True,
+                          backend=backend).returns[0])
+        st = paired(r_own, r_frozen)
+        out.update({f"{key}_minus_no_switch": st["estimate"],
+                    f"{key}_minus_no_switch_se": st["se"],
+                    f"{key}_minus_no_switch_interval": st["interval"],
+                    f"{key}_no_switch_mean": float(r_frozen.mean())})
+    # no switching opponents: the same starts, identity u
     no_switch = with_switching(known_domain, None, -1)
     control = {}
     teams = {**stratagems, **fused}
@@ -235,25 +281,69 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
     control["informed"] = {"E(u)": float(m_inf.returns.mean()), "no switch": float(r.mean()),
                            "E(u) se": float(m_inf.returns.std(ddof=1) / np.sqrt(n)),
                            "no switch se": float(r.std(ddof=1) / np.sqrt(n))}
-    out["no_switch_control"] = control
-    # detection: steps from an opponent's switch to E_s' until each robot is in C_s'
-    m_hat = measure(known_domain, fused["C(w-hat)"], n, seed, it)
-    detection = {"C(w)": _delay_summary(m_w), "C(w-hat)": _delay_summary(m_hat),
-                 "informed": _delay_summary(m_inf)}
-    out["detection"] = detection
-    out["detection_median_steps"] = {k: v["median"] for k, v in detection.items()}
+    out["no_switching_opponent"] = control
+    # detection against a placebo (stratagem.domains.ctf.detection): of the robots not in
+    # the matching stratagem when a switch comes, the share that enters it within the
+    # window, minus the same share for another episode's switch times and tactics
+    m_hat = measure(known_domain, fused["C(w-hat)"], n, seed, it, trace=True)
+    placebo = {"C(w)": detection(m_w), "C(w-hat)": detection(m_hat),
+               "informed, start-node answers": detection(m_inf),
+               "informed, learned answers": detection(m_ans)}
+    d_w = placebo["C(w)"]
+    out.update(detection_minus_placebo=d_w.difference, detection_minus_placebo_se=d_w.se,
+               detection_minus_placebo_interval=list(d_w.interval),
+               detection_share=d_w.share, detection_placebo_share=d_w.placebo_share,
+               detection_window=d_w.window, detection_median_delay=d_w.median_delay,
+               detection_never_fraction=d_w.never_fraction,
+               detection_placebo={k: v.as_dict() for k, v in placebo.items()})
+    # the delays of every (switch, robot) pair, robots already in C_s' counted as 0
+    delays = {"C(w)": _delay_summary(m_w), "C(w-hat)": _delay_summary(m_hat),
+              "informed": _delay_summary(m_inf)}
+    out["detection"] = delays
+    out["detection_median_steps"] = {k: v["median"] for k, v in delays.items()}
     out["fit"] = fitness_holds(out)
-    raw = {"C(w)": m_w.detected_delays(), "C(w-hat)": m_hat.detected_delays(),
-           "informed": m_inf.detected_delays()}
+    raw = {}
+    for name, m in (("C(w)", m_w), ("C(w-hat)", m_hat), ("informed, learned answers", m_ans)):
+        from stratagem.domains.ctf.detection import pair_delays
+
+        d = pair_delays(m)
+        raw[name] = d[d >= 1]
     return out, raw
 
 
+FIT_Z = 5.0  # a threshold holds when its one-sided paired test passes at 5 s.e.
+
+
+def _clears(f: dict, key: str, threshold: float = 0.0) -> bool:
+    """``f[key]`` above ``threshold`` by ``FIT_Z`` standard errors (its ``_se``)."""
+    est, se = f.get(key), f.get(f"{key}_se")
+    if est is None or se is None or not math.isfinite(est) or not math.isfinite(se):
+        return False
+    return bool(est - FIT_Z * se > threshold)
+
+
 def fitness_holds(f: dict) -> dict[str, bool]:
-    """The three conditions of DESIGN.md §7 (the thresholds of issue 9)."""
-    held = {}
+    """What makes the game fit for the paper's claim (DESIGN.md §7, version 3).
+
+    Each difference holds when it clears its threshold at 5 s.e. (one-sided, paired);
+    fusion's share holds when the low end of its 95% bootstrap interval is a half."""
+    held = {
+        "median game >= 20 steps and fastest capture-and-return >= 12": bool(
+            f["median_game_steps"] >= 20 and f["fastest_capture_steps"] >= 12),
+        "an opponent's own tactic changes while the game is open in >= 60% of E(u) episodes":
+            bool(f["own_tactic_switch_before_end_fraction"] >= 0.6),
+        "answering is worth points: learned answers minus told-only-the-start >= +25":
+            _clears(f, "learned_answers_minus_start_only", 25.0),
+    }
     if "blind_gap" in f:
-        held["blind_gap > 5 s.e."] = bool(f["blind_gap"] > 5 * f["blind_gap_se"])
-    held["switch_before_end_fraction >= 0.6"] = bool(f["switch_before_end_fraction"] >= 0.6)
-    held["informed_minus_best_stratagem > 5 s.e."] = bool(
-        f["informed_minus_best_stratagem"] > 5 * f["informed_minus_best_stratagem_se"])
+        held["looking is worth points: blind_gap > 5 s.e."] = _clears(f, "blind_gap")
+    held["every C_j beats 0 against its own E_j and loses to another stratagem somewhere"] = (
+        bool(f["diagonal_positive"] and f["all_lose"]))
+    held["fusion detects: detection minus placebo >= 0.10 and > 5 s.e."] = bool(
+        _clears(f, "detection_minus_placebo") and f["detection_minus_placebo"] >= 0.10)
+    held["fusion's lead comes from switching: C(w) minus its no-switch control > 5 s.e."] = (
+        _clears(f, "cw_minus_no_switch"))
+    low = (f.get("fusion_learned_gap_recovered_interval") or [None])[0]
+    held["fusion recovers >= half of the learned-answers lead (95% interval)"] = bool(
+        low is not None and math.isfinite(low) and low >= 0.5)
     return held

@@ -88,11 +88,27 @@ __all__ = [
 
 
 
+# the fitness numbers the --seeds summary lists per master seed (each difference with its s.e.)
+SUMMARY_KEYS = (
+    "median_game_steps", "fastest_capture_steps", "own_tactic_switch_before_end_fraction",
+    "learned_answers_minus_start_only", "learned_answers_minus_start_only_se",
+    "blind_gap", "blind_gap_se", "diagonal_min", "diagonal_min_se",
+    "detection_minus_placebo", "detection_minus_placebo_se",
+    "cw_minus_no_switch", "cw_minus_no_switch_se",
+    "fusion_learned_gap_recovered", "fusion_learned_gap_recovered_interval",
+    "informed_minus_best_stratagem", "informed_minus_best_stratagem_se",
+    "informed_minus_start_only", "informed_minus_start_only_se", "fusion_gap_recovered",
+    "median_first_switch_step", "switch_before_end_fraction", "median_episode_steps",
+)
+
+
 @dataclass(frozen=True)
 class ReproduceConfig:
     """Settings of the paper's experiments (defaults: the full run, < 10 min on 2 free cores)."""
 
-    team_size: int = 3  # robots per team (3v3 as in the paper)
+    team_size: int = 3  # robots per team (3v3 as in the paper); sets the game's n_blue, n_red
+    game: CTFConfig = field(default_factory=CTFConfig)  # the capture-the-flag game (today's:
+    # the flag carried home; ``version2()`` / ctf-v2.toml: the old touch rule, to compare)
     horizon: int = 100  # primitive steps per episode
     seeds: int = 3  # G-DICE training seeds per learning curve (Figures 3-4), best one kept
     select_episodes: int = 5000  # the best seed: paired over this many validation episodes
@@ -156,6 +172,10 @@ class ReproduceConfig:
             answer_episodes=300,
         )
 
+    def ctf(self) -> CTFConfig:
+        """The game played: ``game`` with ``team_size`` robots a side."""
+        return replace(self.game, n_blue=self.team_size, n_red=self.team_size)
+
     def to_dict(self) -> dict:
         """Plain nested dict (TOML-able)."""
         return asdict(self)
@@ -184,7 +204,7 @@ def _u_weights(config: ReproduceConfig) -> tuple[np.ndarray, list[np.ndarray], l
 
 
 def _domains(config: ReproduceConfig):
-    ctf = CTFConfig(n_blue=config.team_size, n_red=config.team_size)
+    ctf = config.ctf()
     stationary = {e: make_domain(ctf, e, horizon=config.horizon) for e in TACTIC_NAMES}
     known, training, unseen = _u_weights(config)
 
@@ -282,7 +302,7 @@ def figures(run_dir: Path, out: Path | None = None) -> list[Path]:
 def _train_blind(config: ReproduceConfig, run_dir: Path, progress: bool, backend):
     """C1's blind twin: trained against E1 with every observation 0, the same budget; its
     next-node table then ignores the observation (column 0 copied to all)."""
-    ctf = CTFConfig(n_blue=config.team_size, n_red=config.team_size)
+    ctf = config.ctf()
     blind_e1 = make_domain(ctf, "E1", horizon=config.horizon, blind=True)
 
     def fn(seed, d, resume, label):
@@ -447,15 +467,7 @@ def reproduce_seeds(config: ReproduceConfig, run_dir: Path, n_seeds: int, progre
         "check_estimates": {n: [r.check_stats[n].get("estimate") for r in results]
                             for n in names},
         "fitness": {k: [r.fitness.get(k) for r in results]
-                    for k in ("blind_gap", "blind_gap_se", "switch_before_end_fraction",
-                              "median_first_switch_step", "median_episode_steps",
-                              "informed_minus_best_stratagem",
-                              "informed_minus_best_stratagem_se",
-                              "start_only_minus_best_stratagem", "informed_minus_start_only",
-                              "informed_minus_start_only_se",
-                              "learned_answers_minus_start_only",
-                              "learned_answers_minus_start_only_se", "fusion_gap_recovered",
-                              "fusion_learned_gap_recovered")},
+                    for k in SUMMARY_KEYS},
         "fit": [r.fitness.get("fit") for r in results],
         "fit_held": {n: int(sum(bool((r.fitness.get("fit") or {}).get(n)) for r in results))
                      for n in (results[0].fitness.get("fit") or {})},
@@ -469,10 +481,18 @@ def reproduce_seeds(config: ReproduceConfig, run_dir: Path, n_seeds: int, progre
     lines += ["", "| fitness | " + " | ".join(f"seed {s}" for s in summary["seeds"]) + " |",
               "|---|" + "---|" * n_seeds]
     for k, vals in summary["fitness"].items():
-        lines.append(f"| {k} | " + " | ".join("-" if v is None else f"{v:.3g}" for v in vals)
-                     + " |")
+        lines.append(f"| {k} | " + " | ".join(_cell(v) for v in vals) + " |")
     atomic_write_text(run_dir / "summary.md", "\n".join(lines) + "\n")
     return summary
+
+
+def _cell(v) -> str:
+    """One summary cell: a number, an interval ``[lo, hi]`` or '-'."""
+    if v is None:
+        return "-"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_cell(x) for x in v) + "]"
+    return f"{v:.3g}"
 
 
 def _replay(controller: Controller, domain, run_dir: Path, config: ReproduceConfig) -> dict:

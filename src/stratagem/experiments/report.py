@@ -47,7 +47,8 @@ def to_plain(x):
 
 
 def detection_figure(delays: dict[str, np.ndarray], path: Path) -> Path:
-    """Histogram of the detection delays of each team (steps to a C_s' node)."""
+    """Histogram of the detection delays of each team over the pairs whose robot was not
+    in the matching stratagem when the switch came (steps until it plays one of its nodes)."""
     from matplotlib.figure import Figure
 
     from stratagem.atomic import save_figure
@@ -60,9 +61,11 @@ def detection_figure(delays: dict[str, np.ndarray], path: Path) -> Path:
         if d.size:
             ax.hist(np.minimum(d, bins[-1] - 0.5), bins=bins, density=True, histtype="step",
                     linewidth=1.8, label=f"{name} (median {np.median(d):.0f}, n = {d.size})")
-    ax.set_xlabel("primitive steps from an opponent's switch to E_s' until our robot is in C_s'")
-    ax.set_ylabel("share of (switch, robot) pairs")
-    ax.set_title("Detection delay against E(u) (switches the robot never answered: not shown)")
+    ax.set_xlabel("primitive steps from an opponent's switch to E_s' until our robot plays C_s'")
+    ax.set_ylabel("share of the pairs that enter C_s'")
+    ax.set_title("Detection delay against E(u): robots not already in C_s' when the opponent "
+                 "switched\n(pairs that never enter before the game ends: not shown; see the "
+                 "report's placebo table)", fontsize=9)
     ax.legend()
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
@@ -109,6 +112,64 @@ _SHARED_TWIN = (
     "observation reads 0, can only make blind moves). ")
 
 
+def _pm(f: dict, key: str, digits: int = 1) -> str:
+    """``f[key] ± f[key_se]`` (or '-' where it was not measured)."""
+    est, se = f.get(key), f.get(f"{key}_se")
+    if est is None:
+        return "-"
+    return f"{est:+.{digits}f} ± {se:.{digits}f}" if se is not None else f"{est:+.{digits}f}"
+
+
+def _share(f: dict, key: str) -> str:
+    est, iv = f.get(key), f.get(f"{key}_interval")
+    if est is None:
+        return "n/a"
+    return f"{est:+.3f} [{iv[0]:+.3f}, {iv[1]:+.3f}]" if iv else f"{est:+.3f}"
+
+
+def _fitness_rows(f: dict) -> list[tuple[str, str]]:
+    """The fitness table: each measurement and its value (± s.e. or [95% interval])."""
+    diag = ", ".join(f"C{j + 1} {m:.1f} ± {e:.1f}"
+                     for j, (m, e) in enumerate(zip(f["diagonal"], f["diagonal_se"],
+                                                    strict=True)))
+    return [
+        ("median_game_steps (C(w) against E(u); 90th percentile)",
+         f"{f['median_game_steps']:.0f} ({f['p90_game_steps']:.0f})"),
+        ("fastest_capture_steps (capture and return, from the geometry)",
+         f"{f['fastest_capture_steps']}"),
+        ("own_tactic_switch_before_end_fraction (E(u), played by C(w))",
+         f"{f['own_tactic_switch_before_end_fraction']:.3f}"),
+        ("median_first_switch_step", f"{f['median_first_switch_step']}"),
+        ("mean opponent switches per episode", f"{f['mean_switches_per_episode']:.2f}"),
+        ("learned_answers_minus_start_only (what answering a switch is worth)",
+         _pm(f, "learned_answers_minus_start_only") + f" ({f['learned_answers_entries']} "
+         "answering entries)"),
+        ("informed (start-node answers) minus told-only-the-start",
+         _pm(f, "informed_minus_start_only")),
+        (f"informed_minus_best_stratagem (best: {f['best_stratagem']})",
+         _pm(f, "informed_minus_best_stratagem")),
+        ("blind_gap (C1 - its blind twin, on E1)",
+         _pm(f, "blind_gap") if "blind_gap" in f else "not run"),
+        (f"diagonal_min (C_j against its own E_j; smallest: {f['diagonal_min_stratagem']})",
+         f"{f['diagonal_min']:+.1f} ± {f['diagonal_min_se']:.1f} ({diag})"),
+        ("every C_j beaten by another stratagem against some tactic (5 s.e.)",
+         ", ".join(f"C{j + 1} {'yes' if b else 'no'}"
+                   for j, b in enumerate(f["stratagems_losing_somewhere"]))),
+        (f"detection_minus_placebo (C(w), within {f['detection_window']} steps)",
+         _pm(f, "detection_minus_placebo", 3)
+         + f" (share {f['detection_share']:.3f}, placebo {f['detection_placebo_share']:.3f})"),
+        ("detection delay of C(w) over those pairs: median; never before the end",
+         f"{_num(f['detection_median_delay'])}; {_num2(f['detection_never_fraction'])}"),
+        ("cw_minus_no_switch (C(w) minus its no-switch control, E(u))",
+         _pm(f, "cw_minus_no_switch")),
+        ("the same for C(w-hat)", _pm(f, "cw_hat_minus_no_switch")),
+        ("fusion_learned_gap_recovered: (C(w) - best) / (learned answers - best)",
+         _share(f, "fusion_learned_gap_recovered")),
+        ("fusion_gap_recovered: the same share of the informed (start-node) team's lead",
+         _share(f, "fusion_gap_recovered")),
+    ]
+
+
 def write_report(run_dir, config, table2, table3, theory, check_stats, replay, seconds, quick,
                  fit):
     """Write ``report.md`` (fitness, checks, Tables 2-3 beside the paper's, figures, theory)."""
@@ -116,47 +177,12 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
     shared = config.stratagem.tied_iterations >= config.stratagem.iterations  # twin shares G-DICE
     kind = ("Quick run (--quick): small budgets, the shapes are not expected to hold."
             if quick else "Full run.")
-    fitness_lines = []
-    for name, ok in fit["fit"].items():
-        fitness_lines.append(f"- [{'x' if ok else ' '}] {name}")
     f = fit
-    rows = [
-        ("blind_gap (C1 - its blind twin, on E1)",
-         f"{f['blind_gap']:+.1f} ± {f['blind_gap_se']:.1f}" if "blind_gap" in f else "not run"),
-        ("switch_before_end_fraction (E(u), played by C(w))",
-         f"{f['switch_before_end_fraction']:.3f}"),
-        ("median_first_switch_step", f"{f['median_first_switch_step']}"),
-        ("median_episode_steps", f"{f['median_episode_steps']}"),
-        ("mean opponent switches per episode", f"{f['mean_switches_per_episode']:.2f}"),
-        (f"informed_minus_best_stratagem (best: {f['best_stratagem']})",
-         f"{f['informed_minus_best_stratagem']:+.1f} ± "
-         f"{f['informed_minus_best_stratagem_se']:.1f}"),
-        ("informed reference team on E(u)", f"{f['informed_mean']:.1f}"),
-        *([("the same team told only the starting tactic, minus the best stratagem",
-            f"{f['start_only_minus_best_stratagem']:+.1f} ± "
-            f"{f['start_only_minus_best_stratagem_se']:.1f}"),
-           ("informed minus told-only-the-start (what answering switches is worth)",
-            f"{f['informed_minus_start_only']:+.1f} ± {f['informed_minus_start_only_se']:.1f}")]
-          if "informed_minus_start_only" in f else []),
-        *([("the informed team with learned answers, minus told-only-the-start (what "
-            "answering switches is worth, at best found)",
-            f"{f['learned_answers_minus_start_only']:+.1f} ± "
-            f"{f['learned_answers_minus_start_only_se']:.1f} "
-            f"({f['learned_answers_entries']} answering entries)")]
-          if "learned_answers_minus_start_only" in f else []),
-        ("fusion_gap_recovered: (C(w) - best) / (informed - best)",
-         "n/a" if f["fusion_gap_recovered"] is None else
-         f"{f['fusion_gap_recovered']:+.3f} [{f['fusion_gap_recovered_interval'][0]:+.3f}, "
-         f"{f['fusion_gap_recovered_interval'][1]:+.3f}]"),
-        *([("the same share of the lead of the informed team with learned answers",
-            "n/a" if f["fusion_learned_gap_recovered"] is None else
-            f"{f['fusion_learned_gap_recovered']:+.3f} "
-            f"[{f['fusion_learned_gap_recovered_interval'][0]:+.3f}, "
-            f"{f['fusion_learned_gap_recovered_interval'][1]:+.3f}]")]
-          if "fusion_learned_gap_recovered" in f else []),
-    ]
-    control = f["no_switch_control"]
+    fitness_lines = [f"- [{'x' if ok else ' '}] {name}" for name, ok in f["fit"].items()]
+    rows = _fitness_rows(f)
+    control = f["no_switching_opponent"]
     det = f["detection"]
+    placebo = f["detection_placebo"]
     lines = [
         "# Reproduction of Hoang et al., ICRA 2018, on stratagem's capture the flag",
         "",
@@ -164,9 +190,15 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         f"{config.horizon}, {config.seeds} training seeds per controller (the best on "
         f"{config.select_episodes} common episodes of the validation stream kept), "
         f"{config.eval_episodes} episodes per cell, "
-        f"{config.n_unseen_weights} unseen u; {seconds:.0f} s.",
+        f"{config.n_unseen_weights} unseen u; {seconds:.0f} s. The game: "
+        + ("the flag carried home (version 3)." if config.game.carry_home else
+           "the flag captured by touching it (version 2)."),
         "",
-        "## Is the domain fit for the paper's experiments? (DESIGN.md §7)",
+        "## Is the game fit for the paper's claim? (DESIGN.md §7)",
+        "",
+        "Each difference holds when it clears its threshold by 5 standard errors (one-sided, "
+        "paired over the same episodes); fusion's share when the low end of its 95% "
+        "bootstrap interval is a half.",
         "",
         *fitness_lines,
         "",
@@ -177,31 +209,41 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         "The blind twin is a stratagem trained against E1 with every observation replaced "
         "by 0 (same budget), its next node then the same for every observation. "
         + (_SHARED_TWIN if shared else "") +
-        "The "
-        "informed reference team holds all four stratagems and always knows the "
+        "The informed reference team holds all four stratagems and always knows the "
         "opponents' current team tactics: it plays C_s for the tactic most opponents play "
-        "(a tie: the one entered last), following C_s's own edges, and on a change enters "
-        "C_s's start node at its next decision point (`stratagem.domains.ctf.measure`). "
-        "Told only the starting tactic, the same team plays C_s for the opponents' "
-        "starting E_s to the end, so the informed lead splits into knowing the start and "
-        "answering the switches. "
-        "With *learned answers* the informed team, on a change, enters the node of the new "
+        "(a tie: the one entered last), following C_s's own edges; told only the starting "
+        "tactic, the same team plays C_s for the opponents' starting E_s to the end. With "
+        "*learned answers* the informed team, on a change, enters the node of the new "
         "stratagem (or stays in its own) that a coordinate search over those choices found "
         "best on episodes of a stream of its own (`stratagem.domains.ctf.answers`): what "
-        "perfect detection is worth when answered well: a reference for fusion's switches, "
-        "not a bound on them (they act on what the robots see, anywhere in a game). "
-        "All differences are paired over the same episodes (common random numbers); ± is "
-        "one standard error.",
+        "answering a switch is worth when it is detected at once and answered well, a "
+        "reference for fusion, not a bound on it. The no-switch control is C(w) with every "
+        "edge into another stratagem replaced by the stratagem's own edge: each robot stays "
+        "in the stratagem it starts in. Detection (`stratagem.domains.ctf.detection`): of "
+        "the (robot, switch) pairs whose robot is not in the stratagem answering the "
+        "opponent's new tactic when it switches, the share that enters it within "
+        f"{f['detection_window']} steps, minus the same share for the switch times and "
+        "tactics of another episode (a placebo); a switch is a change of the opponents' "
+        "team tactic (the one most of them play) at a step where some opponent's own "
+        "tactic changed. ± is one standard error.",
         *([] if f.get("blind_gap", 1.0) > 0 else [
             "",
             "The blind twin is at least as good as the observing stratagem here"
             + ((": C1's second climb, over the observation rows, confirmed no move, so C1 "
                 "plays as its twin (a blind_gap of 0)") if shared and f["blind_gap"] == 0
-               else "") + ". What each "
-            "observation bit is worth against E1 (a stratagem trained per bit set) is "
-            "measured by `benchmarks/probe_ctf_observation.py`; the last measurements and "
-            "the diagnosis are in `docs/ctf.md`, \"Is the game fit?\" and \"The optimiser, "
-            "third stop\"."]),
+               else "") + ". What each observation bit is worth against E1 (a stratagem "
+            "trained per bit set) is measured by `benchmarks/probe_ctf_observation.py`."]),
+        "",
+        "### Detection against a placebo",
+        "",
+        "| team | share within the window | placebo share | difference | pairs | median "
+        "delay (steps) | never before the end |",
+        "|---|---|---|---|---|---|---|",
+        *[f"| {k} | {v['share']:.3f} | {v['placebo_share']:.3f} | {v['difference']:+.3f} ± "
+          f"{v['se']:.3f} | {v['pairs']} | {_num(v['median_delay'])} | "
+          f"{_num2(v['never_fraction'])} |" for k, v in placebo.items()],
+        "",
+        "![detection](detection.png)",
         "",
         "### Every controller against E(u) and against the same opponents without switching",
         "",
@@ -212,16 +254,14 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         *[f"| {k} | {v['E(u)']:.1f} ± {v['E(u) se']:.1f} | {v['no switch']:.1f} ± "
           f"{v['no switch se']:.1f} |" for k, v in control.items()],
         "",
-        "### Detection: steps from an opponent's switch to E_s' until our robot is in C_s'",
+        "Delays counted over every (switch, robot) pair, robots already in C_s' as 0:",
         "",
-        "| team | median | mean | median when not already in C_s' | (switch, robot) pairs "
-        "answered | of them already in C_s' | never answered |",
+        "| team | median | mean | median when not already in C_s' | pairs answered | of "
+        "them already in C_s' | never answered |",
         "|---|---|---|---|---|---|---|",
         *[f"| {k} | {v['median']} | {_num(v['mean'])} | {_num(v['median_when_not_already'])}"
           f" | {v['detected']} | {_num2(v['already_fraction'])} | "
           f"{v['censored_fraction']:.2f} |" for k, v in det.items()],
-        "",
-        "![detection](detection.png)",
         "",
         "## Which of the paper's result shapes held in this run",
         "",

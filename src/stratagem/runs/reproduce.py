@@ -15,16 +15,47 @@ from stratagem.runs.tabular import as_given
 
 
 def _stored_config(doc: Any, where: str):
-    """A ``ReproduceConfig`` back from its stored table."""
+    """A ``ReproduceConfig`` back from its stored table.
+
+    A table without ``game`` was written before the game was a setting, when the only
+    game was version 2 (the touch rule): it resumes as that game."""
+    from stratagem.domains.ctf.config import VERSION2
     from stratagem.experiments.paper import ReproduceConfig
     from stratagem.gdice import GDiceConfig
 
     try:
         d = dict(doc)
+        game = _game(d["game"]) if "game" in d else _game(VERSION2)
         return ReproduceConfig(**{**d, "stratagem": GDiceConfig(**d["stratagem"]),
-                                  "fusion": GDiceConfig(**d["fusion"])})
-    except (TypeError, KeyError, ValueError) as exc:
+                                  "fusion": GDiceConfig(**d["fusion"]), "game": game})
+    except (TypeError, KeyError, ValueError, ConfigError) as exc:
         raise StratagemError(f"{where}: not a reproduce configuration ({exc})") from None
+
+
+def _game(table: Mapping[str, Any]):
+    """A ``CTFConfig`` from a stored table (TOML lists back as the fields' tuples)."""
+    from stratagem.domains.ctf import CTFConfig
+
+    def tup(v):
+        return tuple(tup(x) for x in v) if isinstance(v, list | tuple) else v
+
+    return CTFConfig(**{k: tup(v) for k, v in dict(table).items()})
+
+
+def _file_game(path: str):
+    """The game of a ``--config`` file: its ``[ctf]`` table (reproduce plays E1..E4)."""
+    from stratagem.domains.ctf.configfile import load_domain_config
+
+    spec = load_domain_config(path)
+    extra = [name for name, given in (("[tactics]", spec.tactics),
+                                      ("[team_tactics]", spec.team_tactics),
+                                      ("[switching]", spec.weights is not None))
+             if given]
+    if extra:
+        raise ConfigError(f"{spec.source}: reproduce plays the paper's team tactics E1..E4 and "
+                          f"draws its own switching weights; the file's {', '.join(extra)} "
+                          f"would be ignored: give a file with a [ctf] table only")
+    return spec.ctf
 
 
 def reproduce(given: Mapping[str, Any] | ReproduceSpec,
@@ -51,6 +82,8 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
         quick = bool(settings["quick"])
         config = paper.ReproduceConfig.quick() if quick else paper.ReproduceConfig()
         config = replace(config, seed=int(settings["seed"]))
+        if settings.get("config"):
+            config = replace(config, game=_file_game(settings["config"]))
         n_seeds = int(settings["seeds"])
     threads = session.set_threads(sim.threads)
     with session.open_backend(sim) as backend:

@@ -402,6 +402,9 @@ class ReproduceSpec(Session):
                       "(the paper's result shapes are then not expected to hold)")
     seed: int = opt(0, "master seed: the switching weights, the G-DICE training seeds and the "
                     "evaluation streams all derive from it", parse="seed", metavar="S")
+    config: str | None = opt(None, "the capture-the-flag game: a domain config file with a [ctf] "
+                             "table only (default: today's game; ctf-v2.toml is the old touch "
+                             "rule, to compare)", metavar="FILE.toml", key="config_file")
     seeds: int = opt(1, "run master seeds S .. S+N-1, each in its own seedS/ sub-directory, and "
                      "summarise them (summary.md, summary.json: per check the seeds where it "
                      "held, per fitness number its value in each seed)", parse="positive_int",

@@ -36,15 +36,18 @@ class CTFConfig:
     """Capture the flag, made concrete (DESIGN.md §7). Distances in field units."""
 
     width: float = 10.0  # the field spans x in [0, width]
-    half_depth: float = 5.0  # the field spans y in [-half_depth, half_depth]; boundary y = 0
+    half_depth: float = 9.0  # the field spans y in [-half_depth, half_depth]; boundary y = 0
     front_x: tuple[float, ...] = (1.0, 3.0, 5.0, 7.0, 9.0)  # x of the front-row points F1..
-    front_depth: float = 1.0  # |y| of the front row
+    front_depth: float = 2.0  # |y| of the front row
     middle_x: tuple[float, ...] = (2.0, 8.0)  # x of the middle-row points M1..
-    middle_depth: float = 2.5  # |y| of the middle row
+    middle_depth: float = 4.5  # |y| of the middle row
     back_x: tuple[float, ...] = (1.0, 5.0, 9.0)  # x of the back-row points B1.. (Pincer targets)
-    back_depth: float = 4.0  # |y| of the back row
-    home_depth: float = 5.0  # |y| of the home bases (robots start and respawn there)
-    home_x: tuple[float, ...] = (3.0, 5.0, 7.0)  # x of the home bases, robot i at home_x[i % n]
+    back_depth: float = 7.0  # |y| of the back row
+    home_depth: float = 9.0  # |y| of the home bases (robots start and respawn there)
+    home_x: tuple[float, ...] = (4.0, 6.0, 0.0)  # x of the home bases, robot i at home_x[i % n]
+    # (no home base shares an x with a vantage point: no robot runs straight up a row's line)
+    carry_home: bool = True  # a capture is the enemy flag carried back into the own territory
+    # (version 3, RoboFlag's rule); False: touching it scores (version 2, ctf-v2.toml)
     flag_weights: tuple[float, ...] = ()  # weight of each vantage point as the flag's place,
     # in point order F1.., M1.., B1..; () draws it uniformly over all points
     left_flank_x: float = 3.0  # the left flank is x <= this
@@ -264,11 +267,22 @@ class CTFConfig:
         return lo, hi
 
     def min_capture_steps(self) -> int:
-        """Fewest primitive steps from a home base to within capture range of an enemy flag."""
+        """Fewest primitive steps from the start to a score, for either team.
+
+        The touch rule: from a home base to within ``capture_range`` of an enemy flag
+        candidate. The carry rule: that, plus the way back from the pick-up (at least
+        the candidate's depth less ``capture_range``) to strictly past the boundary; a
+        lower bound whatever the route, printed by ``reproduce`` as the fastest
+        capture-and-return."""
         homes = self.home_positions()[: self.n_blue]  # the field is mirrored
         cand = self.points()[self.n_points:][self.flag_distribution() > 0]
-        d = np.linalg.norm(homes[:, None, :] - cand[None, :, :], axis=2).min()
-        return max(1, math.ceil((d - self.capture_range) / self.speed - 1e-9))
+        d = np.linalg.norm(homes[:, None, :] - cand[None, :, :], axis=2)
+        reach = np.maximum(1, np.ceil((d - self.capture_range) / self.speed - 1e-9))
+        if self.carry_home:
+            back = np.floor(np.maximum(cand[:, 1] - self.capture_range, 0.0) / self.speed
+                            + 1e-9) + 1
+            reach = reach + back[None, :]
+        return int(reach.min())
 
     def reentry_steps(self) -> int:
         """Fewest steps from a home base back into enemy territory (strictly past y = 0)."""
@@ -277,6 +291,20 @@ class CTFConfig:
     def as_dict(self) -> dict:
         """The fields as plain values (for run directories and reports)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+# The fields by which version 2 of the game differs from today's (DESIGN.md §7): flags
+# captured by touching them, a shallow field, home bases right behind the front row.
+# ``stratagem/data/configs/ctf-v2.toml`` holds the same values.
+VERSION2 = {
+    "half_depth": 5.0, "front_depth": 1.0, "middle_depth": 2.5, "back_depth": 4.0,
+    "home_depth": 5.0, "home_x": (3.0, 5.0, 7.0), "carry_home": False,
+}
+
+
+def version2(**changes) -> CTFConfig:
+    """The version-2 game (a touch captures; the old field), with ``changes`` on top."""
+    return CTFConfig(**{**VERSION2, **changes})
 
 
 def _is_finite_real(value) -> bool:
@@ -292,7 +320,10 @@ def _is_finite_real(value) -> bool:
 
 def _check_type(name: str, value, default) -> None:
     """Raise ``ConfigError`` unless ``value`` is of the kind of the field's ``default``."""
-    if isinstance(default, int):
+    if isinstance(default, bool):
+        if not isinstance(value, bool | np.bool_):
+            raise ConfigError(f"CTFConfig.{name} must be true or false, got {value!r}")
+    elif isinstance(default, int):
         if not isinstance(value, int | np.integer) or isinstance(value, bool | np.bool_):
             raise ConfigError(f"CTFConfig.{name} must be an integer, got {value!r}")
     elif isinstance(default, float):

@@ -29,7 +29,8 @@ from stratagem.engine.domain import Domain
 from stratagem.errors import ConfigError, ValidationError
 
 MODULE = "stratagem.domains.ctf.sim"
-OBS_BITS = ("a", "b", "c", "d", "e", "f")  # bit j of an observation index is OBS_BITS[j]
+OBS_BITS = ("a", "b", "c", "d", "e", "f")  # the paper's six: bit j of an index is OBS_BITS[j]
+CARRY_BIT = "g"  # the seventh bit, under the carry rule only: "I carry the enemy flag"
 OBS_BIT_MEANINGS = (
     "in the opposition's territory (at the end)",
     "enemy flag in sight",
@@ -37,19 +38,33 @@ OBS_BIT_MEANINGS = (
     "opposing robot further away",
     "allied robot in the vicinity",
     "an ally is executing a Pincer",
+    "carrying the enemy flag (at the end; carry rule only)",
 )
 
 
-def obs_names() -> tuple[str, ...]:
-    """The 64 macro-observation names: index o is ``a{o>>0&1}b{o>>1&1}...f{o>>5&1}``."""
+def obs_letters(config: CTFConfig | None = None) -> tuple[str, ...]:
+    """The observation bits of ``config``'s game, in bit order (default: today's game).
+
+    Under the carry rule a robot must know whether it holds the flag: a robot that sees
+    it from ``sight_range`` and one standing on it read the same six bits, and only the
+    carrier should head home. So the carry rule adds bit g (noise-free, as bit a: a
+    robot knows what it holds); the touch rule keeps the paper's six."""
+    cfg = config if config is not None else CTFConfig()
+    return OBS_BITS + ((CARRY_BIT,) if cfg.carry_home else ())
+
+
+def obs_names(config: CTFConfig | None = None) -> tuple[str, ...]:
+    """The macro-observation names: index o is ``a{o>>0&1}b{o>>1&1}...`` (64 or 128)."""
+    letters = obs_letters(config)
     return tuple(
-        "".join(f"{c}{(o >> j) & 1}" for j, c in enumerate(OBS_BITS)) for o in range(64)
+        "".join(f"{c}{(o >> j) & 1}" for j, c in enumerate(letters))
+        for o in range(1 << len(letters))
     )
 
 
-def obs_bits(o: int) -> dict[str, bool]:
-    """The six bits of observation index ``o`` by letter."""
-    return {c: bool((int(o) >> j) & 1) for j, c in enumerate(OBS_BITS)}
+def obs_bits(o: int, config: CTFConfig | None = None) -> dict[str, bool]:
+    """The bits of observation index ``o`` by letter."""
+    return {c: bool((int(o) >> j) & 1) for j, c in enumerate(obs_letters(config))}
 
 
 def robot_names(config: CTFConfig) -> tuple[str, ...]:
@@ -106,10 +121,12 @@ def _lookouts(config: CTFConfig) -> np.ndarray:
 
 
 def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
-                 initial: np.ndarray, start: np.ndarray | None = None, obs_mask: int = 63
-                 ) -> tuple[np.ndarray, np.ndarray]:
+                 initial: np.ndarray, start: np.ndarray | None = None,
+                 obs_mask: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The params ``(pf, pi)`` of ``sim.py``: two flat arrays, blocks located by ``pi``."""
     cfg = config
+    if obs_mask is None:  # every bit of the game
+        obs_mask = (1 << len(obs_letters(cfg))) - 1
     k = cfg.n_points
     labels = cfg.point_labels()
     back = cfg.back_indices()
@@ -151,6 +168,7 @@ def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
         sim.PI_RECONSIDER: cfg.reconsider_steps,
         sim.PI_CAND_MASK: int(sum(1 << i for i, w in enumerate(flags) if w > 0)),
         sim.PI_OBS_MASK: int(obs_mask),
+        sim.PI_CARRY: int(bool(cfg.carry_home)),
     }
     for key, value in sizes.items():
         pi_head[key] = value
@@ -336,8 +354,9 @@ def make_domain(
         raise ConfigError(f"horizon must be an integer in [1, {MAX_STEPS}], got {h!r}")
     h = int(h)
     start_dist = validate_start(start_weights, n_s)
-    bits = _observed_bits(observed_bits, blind)
-    mask = sum(1 << OBS_BITS.index(b) for b in bits)
+    letters = obs_letters(cfg)
+    bits = _observed_bits(observed_bits, blind, letters)
+    mask = sum(1 << letters.index(b) for b in bits)
     params = build_params(cfg, compiled, u, init, start_dist, mask)
     n_robots = cfg.n_blue + cfg.n_red
     actions = macro_action_names(cfg, 0)
@@ -349,17 +368,17 @@ def make_domain(
         team_members=compiled.members, tactic_library=lib, robots=robot_names(cfg),
         teams=TEAMS, point_names=cfg.point_names(), points=cfg.points(),
         red_action_names=macro_action_names(cfg, 1),
-        relative_action_names=macro_action_names(cfg), obs_bits=OBS_BITS,
-        obs_bit_meanings=OBS_BIT_MEANINGS)
+        relative_action_names=macro_action_names(cfg), obs_bits=letters,
+        obs_bit_meanings=OBS_BIT_MEANINGS[:len(letters)])
     name = (f"ctf-{cfg.n_blue}v{cfg.n_red}-{opponent}" + ("" if switching is None else "-switching")
-            + ("-blind" if not bits else "" if bits == "".join(OBS_BITS) else f"-sees-{bits}"))
+            + ("-blind" if not bits else "" if bits == "".join(letters) else f"-sees-{bits}"))
     return Domain(
         name=name,
         module=MODULE,
         params=params,
         agent_names=robot_names(cfg)[: cfg.n_blue],
         action_names=(actions,) * cfg.n_blue,
-        obs_names=(obs_names(),) * cfg.n_blue,
+        obs_names=(obs_names(cfg),) * cfg.n_blue,
         horizon=h,
         discount=float(cfg.discount),
         snapshot_size=sim.SNAP_HEADER + sim.SNAP_ROBOT * n_robots,
@@ -368,9 +387,10 @@ def make_domain(
     )
 
 
-def _observed_bits(observed_bits: str | None, blind: bool) -> str:
+def _observed_bits(observed_bits: str | None, blind: bool,
+                   letters: tuple[str, ...] = OBS_BITS) -> str:
     """The observation letters kept, in bit order; checks ``observed_bits``."""
-    every = "".join(OBS_BITS)
+    every = "".join(letters)
     if observed_bits is None:
         return "" if blind else every
     if not isinstance(observed_bits, str) or set(observed_bits) - set(every):
@@ -449,7 +469,8 @@ class CTFSnapshot:
 
     t: int  # primitive steps taken
     flags: np.ndarray  # (2,) int own point index (0..K-1) of blue's and red's flag
-    flag_pos: np.ndarray  # (2, 2) position of blue's and red's flag
+    flag_pos: np.ndarray  # (2, 2) position of blue's and red's flag (its carrier's, if carried)
+    carrier: np.ndarray  # (2,) int robot carrying blue's / red's flag, -1: none (carry rule)
     captured: np.ndarray  # (2,) bool: blue captured red's flag / red captured blue's, last step
     tags: np.ndarray  # (2,) int tags made by blue / by red in the last step
     team: np.ndarray  # (R,) int 0 blue, 1 red
@@ -474,6 +495,10 @@ def decode_snapshot(domain: Domain, row: np.ndarray) -> CTFSnapshot:
     pts = cfg.points()
     k = cfg.n_points
     flag_pos = np.stack([pts[flags[0]], pts[k + flags[1]]])
+    carrier = row[[sim.G_HOLD_BLUE, sim.G_HOLD_RED]].astype(np.int64)
+    for team in (0, 1):
+        if carrier[team] >= 0:
+            flag_pos[team] = per[carrier[team], :2]
     act = per[:, 2].astype(np.int64)
     names = (domain.action_names[0], domain.info.red_action_names)
     team = np.array([0] * n + [1] * m)
@@ -485,6 +510,7 @@ def decode_snapshot(domain: Domain, row: np.ndarray) -> CTFSnapshot:
         t=int(row[sim.G_T]),
         flags=flags,
         flag_pos=flag_pos,
+        carrier=carrier,
         captured=row[[sim.G_CAP_BLUE, sim.G_CAP_RED]] > 0,
         tags=row[[sim.G_TAGS_BLUE, sim.G_TAGS_RED]].astype(np.int64),
         team=team,

@@ -23,10 +23,16 @@ opponents' tactic. (What it does on a change is an *answer table*, by default th
 start node; ``stratagem.domains.ctf.answers`` learns better ones.)
 
 **Switch timing.** Per episode: its length, the step of the first opponent switch
-(any opponent's team tactic changes; -1: none before the end) and the number of
-switches.
+(an opponent's team tactic changes *and with it its own tactic*: E1 -> E2 keeps R1 on
+DL, which changes nothing on the field and is not counted; -1: none) and the number of
+switches; and the changes of the opponents' team tactic (the plurality, as the
+informed team reads it), with the tactic after each and whether some opponent's own
+tactic changed with it (a *team switch*) (``stratagem.domains.ctf.detection`` measures
+detection on these against a placebo).
 
-**Detection delay.** After opponent j switches from E_s to E_s' at step t, the
+**Detection delay** (every pair, robots already there counted as 0; the placebo
+measure of ``detection`` counts only the others). After opponent j switches from E_s
+to E_s' at step t, the
 steps until each of our robots is in a node of C_s' (``owner[k, node] ==
 match[s']``): 0 if it already is; -1 (censored) if the game ends first or
 opponent j switches again first. At most ``MAX_EVENTS`` switches per episode are
@@ -66,7 +72,7 @@ def _matching(ist, n_blue, n_red, n_s, last_entry):
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_episodes, horizon,
-         discount, seed, iteration):
+         discount, seed, iteration, trace):
     n_agents = action.shape[0]
     pi = params[1]
     n_blue = pi[sim.PI_N_BLUE]
@@ -76,10 +82,18 @@ def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_ep
     lengths = np.empty(n_episodes, dtype=np.int64)
     first = np.full(n_episodes, -1, dtype=np.int64)
     n_switch = np.zeros(n_episodes, dtype=np.int64)
+    n_index = np.zeros(n_episodes, dtype=np.int64)  # team-index changes, own tactic or not
     delays = np.full((n_episodes, MAX_EVENTS, n_agents), -2, dtype=np.int64)
     ev_from = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
     ev_to = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    ev_step = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    team_step = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    team_to = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    team_own = np.zeros((n_episodes, MAX_EVENTS), dtype=np.bool_)
     start_tactic = np.empty(n_episodes, dtype=np.int64)
+    # owner of each robot's node after the decisions of step t (t = 0: the start); -1 after
+    # the end. Only when ``trace`` (the placebo detection measure needs it)
+    owners = np.full((n_episodes if trace else 1, horizon + 1, n_agents), -1, dtype=np.int8)
     for e in prange(n_episodes):
         rng = np.empty(1, dtype=np.uint64)
         rng[0] = stream_key(seed, iteration, 0, e)
@@ -92,14 +106,20 @@ def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_ep
         obs = np.zeros(n_agents, dtype=np.int64)
         done = np.zeros(n_agents, dtype=np.bool_)
         prev = np.empty(n_red, dtype=np.int64)
+        prev_tac = np.empty(n_red, dtype=np.int64)
         last_entry = np.full(n_s, -1, dtype=np.int64)
         for j in range(n_red):
             prev[j] = ist[n_blue + j, sim.I_TEAMTAC]
+            prev_tac[j] = ist[n_blue + j, sim.I_TACTIC]
         start_tactic[e] = _matching(ist, n_blue, n_red, n_s, last_entry)
+        playing = start_tactic[e]  # the opponents' team tactic (the plurality) now
+        n_team = 0
         target = match[start_tactic[e]]
         for k in range(n_agents):
             node[k] = entry[target, k] if informed else start[k]
             act[k] = action[k, node[k]]
+            if trace:
+                owners[e, 0, k] = owner[k, node[k]]
         # open detection events: (event slot, opponent, target stratagem, step)
         ev_open = np.zeros(MAX_EVENTS, dtype=np.bool_)
         ev_opp = np.zeros(MAX_EVENTS, dtype=np.int64)
@@ -114,13 +134,21 @@ def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_ep
             total += weight * reward
             weight *= discount
             t += 1
+            own_changed = False
             for j in range(n_red):
                 s_now = ist[n_blue + j, sim.I_TEAMTAC]
                 if s_now != prev[j]:
+                    last_entry[s_now] = t
+                    n_index[e] += 1
+                    tac_now = ist[n_blue + j, sim.I_TACTIC]
+                    if tac_now == prev_tac[j]:  # a new team index, the same own tactic:
+                        prev[j] = s_now  # nothing changed on the field, no switch counted
+                        continue
+                    prev_tac[j] = tac_now
+                    own_changed = True
                     if first[e] < 0:
                         first[e] = t
                     n_switch[e] += 1
-                    last_entry[s_now] = t
                     for v in range(n_ev):  # opponent j switched again: censor its open events
                         if ev_open[v] and ev_opp[v] == j:
                             ev_open[v] = False
@@ -134,15 +162,24 @@ def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_ep
                         ev_t[n_ev] = t
                         ev_from[e, n_ev] = prev[j]
                         ev_to[e, n_ev] = s_now
+                        ev_step[e, n_ev] = t
                         for k in range(n_agents):  # already there
                             if owner[k, node[k]] == ev_tgt[n_ev]:
                                 delays[e, n_ev, k] = 0
                         n_ev += 1
                     prev[j] = s_now
+            now = _matching(ist, n_blue, n_red, n_s, last_entry)
+            if now != playing:  # the opponents' team tactic changed (a team switch where
+                if n_team < MAX_EVENTS:  # some opponent's own tactic changed with it)
+                    team_step[e, n_team] = t
+                    team_to[e, n_team] = now
+                    team_own[e, n_team] = own_changed
+                    n_team += 1
+                playing = now
             if terminal:
                 break
             if informed:
-                target = match[_matching(ist, n_blue, n_red, n_s, last_entry)]
+                target = match[now]
             for k in range(n_agents):
                 if done[k]:
                     if (informed and owner[k, node[k]] != target
@@ -154,6 +191,8 @@ def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_ep
                     started[k] = True
                 else:
                     started[k] = False
+                if trace:
+                    owners[e, t, k] = owner[k, node[k]]
             for v in range(n_ev):
                 if ev_open[v]:
                     still = False
@@ -170,7 +209,8 @@ def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_ep
                     delays[e, v, k] = -1
         returns[e] = total
         lengths[e] = t
-    return returns, lengths, first, n_switch, delays, ev_from, ev_to, start_tactic
+    return (returns, lengths, first, n_switch, delays, ev_from, ev_to, start_tactic, ev_step,
+            team_step, team_to, team_own, owners, n_index)
 
 
 @dataclass
@@ -185,6 +225,16 @@ class Measured:
     switch_from: np.ndarray  # (E, MAX_EVENTS) team tactic before each followed switch (-1 none)
     switch_to: np.ndarray  # (E, MAX_EVENTS) team tactic after it
     start_tactic: np.ndarray  # (E,) the opponents' team tactic at the start (the plurality)
+    switch_step: np.ndarray  # (E, MAX_EVENTS) step of each followed switch (-1 none)
+    team_switch_step: np.ndarray  # (E, MAX_EVENTS) steps where the opponents' team tactic
+    # (the plurality, as the informed team reads it) changed, -1 none
+    team_switch_to: np.ndarray  # (E, MAX_EVENTS) the team tactic after each (-1 none)
+    team_switch_own: np.ndarray  # (E, MAX_EVENTS) bool: some opponent's own tactic changed
+    # with it (a team switch, as detection counts them)
+    owners: np.ndarray  # (E, H + 1, agents) int8 stratagem of each robot's node after the
+    # decisions of step t (0: the start), -1 after the end; (1, H + 1, agents) unless traced
+    index_changes: np.ndarray  # (E,) changes of an opponent's team index, own tactic or not
+    match: np.ndarray | None = None  # (S,) the stratagem answering each team tactic
 
     def detected_delays(self) -> np.ndarray:
         """Every uncensored delay (one per followed switch and robot)."""
@@ -205,12 +255,14 @@ def _check(domain: Domain) -> None:
 
 
 def measure(domain: Domain, controller: Controller, n_episodes: int, seed: int,
-            iteration: int, match: Sequence[int] | None = None) -> Measured:
+            iteration: int, match: Sequence[int] | None = None,
+            trace: bool = False) -> Measured:
     """Run ``controller`` against ``domain``: returns, switch timing, detection delays.
 
     ``controller`` may be fused (its ``node_owner`` says which stratagem each node is
     in); all nodes of a plain controller count as stratagem 0. ``match[s]``: the
-    stratagem answering team tactic s (default s)."""
+    stratagem answering team tactic s (default s). ``trace``: keep every robot's
+    stratagem at every step (``Measured.owners``, for ``detection``)."""
     _check(domain)
     n_s = len(domain.info["team_tactics"])
     m = np.arange(n_s, dtype=np.int64) if match is None else np.asarray(match, dtype=np.int64)
@@ -219,7 +271,7 @@ def measure(domain: Domain, controller: Controller, n_episodes: int, seed: int,
     entry = np.zeros((max(int(m.max()) + 1, 1), controller.n_agents), dtype=np.int64)
     answer = np.full((controller.n_agents, controller.n_nodes, entry.shape[0]), -1, dtype=np.int64)
     return _measure(domain, controller.action, controller.next, controller.start, owner, entry,
-                    answer, m, False, n_episodes, seed, iteration)
+                    answer, m, False, n_episodes, seed, iteration, trace)
 
 
 def informed_tables(stratagems: Sequence[Controller]):
@@ -255,7 +307,7 @@ def _matches(domain: Domain, stratagems: Sequence[Controller],
 
 def measure_informed(domain: Domain, stratagems: Sequence[Controller], n_episodes: int,
                      seed: int, iteration: int, match: Sequence[int] | None = None,
-                     answers: np.ndarray | None = None) -> Measured:
+                     answers: np.ndarray | None = None, trace: bool = False) -> Measured:
     """The informed reference team built from ``stratagems`` (see the module docstring).
 
     ``answers`` (``stratagem.domains.ctf.answers``): what a robot does when the matching
@@ -268,11 +320,11 @@ def measure_informed(domain: Domain, stratagems: Sequence[Controller], n_episode
     table = (start_answers(stratagems) if answers is None
              else _checked(answers, owner, len(stratagems)))
     return _measure(domain, action, nxt, entry[0], owner, entry, table, m, True, n_episodes,
-                    seed, iteration)
+                    seed, iteration, trace)
 
 
 def _measure(domain, action, nxt, start, owner, entry, answer, match, informed, n_episodes,
-             seed, iteration) -> Measured:
+             seed, iteration, trace=False) -> Measured:
     if n_episodes < 1:
         raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
     out = _run(domain.params, np.ascontiguousarray(action, dtype=np.int64),
@@ -282,5 +334,6 @@ def _measure(domain, action, nxt, start, owner, entry, answer, match, informed, 
                np.ascontiguousarray(entry, dtype=np.int64),
                np.ascontiguousarray(answer, dtype=np.int64),
                np.ascontiguousarray(match, dtype=np.int64), bool(informed), int(n_episodes),
-               int(domain.horizon), float(domain.discount), int(seed), int(iteration))
-    return Measured(*out)
+               int(domain.horizon), float(domain.discount), int(seed), int(iteration),
+               bool(trace))
+    return Measured(*out, match=np.asarray(match, dtype=np.int64))

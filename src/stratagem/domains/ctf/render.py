@@ -119,6 +119,12 @@ def render_still(domain: Domain, trace: Trace, path: str | Path, title: str | No
         for b in breaks:
             tx, ty = snaps[b].tag_pos[r]
             ax.scatter([tx], [ty], marker="x", s=90, c=colour, lw=2.2, zorder=7)
+    for prev, s in zip(snaps, snaps[1:], strict=False):  # pick-ups (the carry rule)
+        for team in (0, 1):
+            r = s.carrier[1 - team]
+            if r >= 0 and prev.carrier[1 - team] != r:
+                ax.scatter([s.pos[r, 0]], [s.pos[r, 1]], marker="^", s=110, c="gold",
+                           edgecolors="black", lw=0.8, zorder=8)
     for s in snaps:
         for team in (0, 1):
             if s.captured[team]:
@@ -128,7 +134,8 @@ def render_still(domain: Domain, trace: Trace, path: str | Path, title: str | No
     n_tags = [int(sum(s.tags[t] for s in snaps)) for t in (0, 1)]
     head = title or f"{domain.name}: {_outcome(snaps)}"
     ax.set_title(f"{head}\nreturn {trace.total:.0f} in {len(trace.rewards)} steps; tags by "
-                 f"blue {n_tags[0]}, by red {n_tags[1]}  (o start, x tagged, * capture)",
+                 f"blue {n_tags[0]}, by red {n_tags[1]}  (o start, x tagged, ^ flag picked "
+                 f"up, * capture)",
                  fontsize=8.5)
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
     fig.tight_layout()
@@ -160,10 +167,12 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
     texts = [ax.text(0, 0, "", fontsize=6.5, zorder=7, color=c) for c in colours]
     tag_marks = ax.scatter([], [], marker="x", s=140, c="black", lw=2.5, zorder=8)
     cap_mark = ax.scatter([], [], marker="*", s=600, c="gold", edgecolors="black", zorder=5)
+    carried = ax.scatter([], [], marker="^", s=150, c="gold", edgecolors="black", zorder=7)
     header = fig.text(0.02, 0.965, "", fontsize=9, va="top", family="monospace")
     switch_line = fig.text(0.02, 0.935, "", fontsize=8, va="top", family="monospace")
     fig.text(0.02, 0.905, "legend: label = robot: macro-action; red [E_s:tactic] = its team "
-             "tactic and role; grey = out of action; x = tag; * = capture; the switch line names "
+             "tactic and role; grey = out of action; ^ [FLAG] = carries the enemy flag; x = tag; * = "
+             "capture; the switch line names "
              "each opponent switch", fontsize=6.5, va="top", wrap=True)
     frames = []
     horizon = domain.horizon
@@ -182,6 +191,8 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
                 label += f" [{team_names[s.team_tactic[j]]}:{s.tactic[j]}]"
             if s.out[r] > 0:
                 label += f" (out {s.out[r]})"
+            if r in s.carrier:
+                label += " [FLAG]"
             lx, ly = x + 0.18, y + 0.18
             while any(abs(lx - px) < 2.8 and abs(ly - py) < 0.34 for px, py in placed):
                 ly += 0.36  # keep labels from overlapping
@@ -196,6 +207,8 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
         tag_marks.set_offsets(tags if len(tags) else np.empty((0, 2)))
         caps = [s.flag_pos[1 - team] for team in (0, 1) if s.captured[team]]
         cap_mark.set_offsets(np.array(caps) if caps else np.empty((0, 2)))
+        held = [s.pos[r] for r in s.carrier if r >= 0]
+        carried.set_offsets(np.array(held) if held else np.empty((0, 2)))
         event = ""
         switched = [f"red{j + 1} {team_names[snaps[t - 1].team_tactic[j]]}->"
                     f"{team_names[s.team_tactic[j]]}" for j in range(len(s.team_tactic))

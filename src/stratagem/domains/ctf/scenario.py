@@ -39,9 +39,11 @@ class StepResult:
     done: np.ndarray  # (agents,) bool: our macro-action ended
     obs: np.ndarray  # (agents,) int: our macro-observation (valid where done)
 
+    config: object = None  # the game's CTFConfig (which bits its observations have)
+
     def bits(self, agent: int) -> dict[str, bool]:
-        """The six observation bits of ``agent`` by letter."""
-        return obs_bits(int(self.obs[agent]))
+        """The observation bits of ``agent`` by letter (six, or seven under the carry rule)."""
+        return obs_bits(int(self.obs[agent]), self.config)
 
 
 class Scenario:
@@ -130,6 +132,13 @@ class Scenario:
             g[key] = int(value)
         self._resense()
 
+    def give_flag(self, who: int | str) -> None:
+        """Make a robot the carrier of the enemy flag (the carry rule; it stays where it is)."""
+        r = self.robot(who)
+        key = sim.G_HOLD_RED if r < self.domain.n_agents else sim.G_HOLD_BLUE
+        self.state[2][key] = r
+        self._resense()
+
     def force(self, who: int | str, action: str) -> None:
         """Make a robot run ``action`` now (an opponent keeps its tactic state)."""
         r = self.robot(who)
@@ -160,7 +169,8 @@ class Scenario:
         reward, terminal = sim.step(self.params, self.state, self.actions, self.started,
                                     self.obs, self.done, self.rng)
         self.t += 1
-        return StepResult(float(reward), bool(terminal), self.done.copy(), self.obs.copy())
+        return StepResult(float(reward), bool(terminal), self.done.copy(), self.obs.copy(),
+                          self.domain.info["config"])
 
     def run(self, actions: Mapping[str | int, str], max_steps: int = 200,
             until: str = "done") -> list[StepResult]:

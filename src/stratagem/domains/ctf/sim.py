@@ -24,12 +24,22 @@ One primitive step, in order:
 5. catches: a Tag whose target is now within ``tag_range`` and still in the
    tagger's territory tags it: the victim respawns at its start, is out of
    action for ``out_steps`` steps and its macro-action ends, as does the Tag;
-   Tags also end after ``tag_steps`` steps;
-6. captures: a robot within ``capture_range`` of the enemy flag ends the game
-   (both teams in the same step: a draw, no flag reward);
+   a tagged carrier drops the flag, which goes back to its point; Tags also
+   end after ``tag_steps`` steps;
+6. captures. The carry rule (``carry_home``, version 3, RoboFlag's): a robot
+   within ``capture_range`` of the enemy flag lying at its point picks it up
+   (one carrier per flag, the lowest index first), and the team scores when its
+   carrier is inside its own territory. The touch rule (version 2): a robot
+   within ``capture_range`` of the enemy flag scores. A score ends the game; both
+   teams scoring in the same step is a draw, no flag reward;
 7. sensing: condition bits for every robot (bits b-f of our macro-observations
    are OR-ed over the macro-action: the state it starts in and the state after
-   each of its steps), and the opponents' flag knowledge.
+   each of its steps; bit g, carrying the enemy flag, is read at the end), and the
+   opponents' flag knowledge.
+
+A Tag pursues the robot that carries the tagger's own flag first, wherever it is
+in the tagger's territory; otherwise the nearest intruder as in step 3. A carried
+flag is where its carrier is (for sight).
 
 Rewards (our team): ``-step_cost`` per robot of ours per step, ``+tag_reward``
 per enemy we tag, ``-tagged_penalty`` per robot of ours tagged,
@@ -106,6 +116,8 @@ def reset(params, state, rng):
     ist[:, :] = 0
     fst[:, :] = 0.0
     g[:] = 0
+    g[G_HOLD_RED] = -1
+    g[G_HOLD_BLUE] = -1
     g[G_FLAG_BLUE] = _draw_cdf(rng, pf, pi[PO_FLAGCDF], k)
     g[G_FLAG_RED] = _draw_cdf(rng, pf, pi[PO_FLAGCDF], k)
     o_home = pi[PO_HOME]
@@ -238,13 +250,17 @@ def step(params, state, actions, started, obs, done, rng):
             o_lo, o_hi = 0, n_blue
         best = -1
         best_d2 = far2
-        for o in range(o_lo, o_hi):
-            oy = fst[o, F_Y]
-            if ((oy < 0) if blue else (oy > 0)) and zlo <= fst[o, F_X] <= zhi:
-                d2 = fst[r, N_F + o - o_lo]
-                if d2 <= best_d2:
-                    best_d2 = d2
-                    best = o
+        thief = g[G_HOLD_BLUE] if blue else g[G_HOLD_RED]  # carries the tagger's own flag
+        if thief >= 0:
+            best = thief  # a carrier is chased first, wherever it is in the own territory
+        else:
+            for o in range(o_lo, o_hi):
+                oy = fst[o, F_Y]
+                if ((oy < 0) if blue else (oy > 0)) and zlo <= fst[o, F_X] <= zhi:
+                    d2 = fst[r, N_F + o - o_lo]
+                    if d2 <= best_d2:
+                        best_d2 = d2
+                        best = o
         ist[r, I_TGT] = best
         if best < 0:
             ist[r, I_DONE] = 1  # no intruder left
@@ -276,6 +292,10 @@ def step(params, state, actions, started, obs, done, rng):
         ist[v, I_OUT] = pi[PI_OUT_STEPS]
         fst[v, F_TAGX] = fst[v, F_X]
         fst[v, F_TAGY] = vy
+        if g[G_HOLD_RED] == v:  # a tagged carrier drops the flag: it goes back to its point
+            g[G_HOLD_RED] = -1
+        elif g[G_HOLD_BLUE] == v:
+            g[G_HOLD_BLUE] = -1
         fst[v, F_X] = pf[o_home + 2 * v]
         fst[v, F_Y] = pf[o_home + 2 * v + 1]
         ist[r, I_DONE] = 1
@@ -291,6 +311,7 @@ def step(params, state, actions, started, obs, done, rng):
     k = pi[PI_K]
     flag_of_red = k + g[G_FLAG_RED]  # team-relative for blue
     flag_of_blue = k + g[G_FLAG_BLUE]  # team-relative for red
+    carry = pi[PI_CARRY] != 0
     for r in range(n_robots):
         if ist[r, I_FROZEN] or ist[r, I_TAGGED]:
             continue
@@ -298,9 +319,24 @@ def step(params, state, actions, started, obs, done, rng):
         if ist[r, I_ACT] == tag_act and ist[r, I_ELAPSED] >= tag_steps:
             ist[r, I_DONE] = 1
         if r < n_blue:
-            if _d2_to(pf, pi, 0, flag_of_red, fst[r, F_X], fst[r, F_Y]) <= cap2:
-                g[G_CAP_BLUE] = 1
-        elif _d2_to(pf, pi, 1, flag_of_blue, fst[r, F_X], fst[r, F_Y]) <= cap2:
+            if (g[G_HOLD_RED] < 0
+                    and _d2_to(pf, pi, 0, flag_of_red, fst[r, F_X], fst[r, F_Y]) <= cap2):
+                if carry:
+                    g[G_HOLD_RED] = r  # picked up: it scores once it is carried home
+                else:
+                    g[G_CAP_BLUE] = 1
+        elif (g[G_HOLD_BLUE] < 0
+              and _d2_to(pf, pi, 1, flag_of_blue, fst[r, F_X], fst[r, F_Y]) <= cap2):
+            if carry:
+                g[G_HOLD_BLUE] = r
+            else:
+                g[G_CAP_RED] = 1
+    if carry:  # a carrier inside its own territory scores
+        h = g[G_HOLD_RED]
+        if h >= 0 and fst[h, F_Y] < 0:
+            g[G_CAP_BLUE] = 1
+        h = g[G_HOLD_BLUE]
+        if h >= 0 and fst[h, F_Y] > 0:
             g[G_CAP_RED] = 1
     terminal = False
     if g[G_CAP_BLUE] and g[G_CAP_RED]:
@@ -326,6 +362,8 @@ def step(params, state, actions, started, obs, done, rng):
                 if uniform(rng) < noise:
                     v ^= 1
                 o |= v << bit
+            if g[G_HOLD_RED] == r:
+                o |= 1 << OBS_G  # carrying (only ever set under the carry rule)
             obs[r] = o & pi[PI_OBS_MASK]
     for r in range(n_blue, n_robots):
         if ist[r, I_DONE]:

@@ -65,8 +65,9 @@ PI_RECONSIDER = 32  # an opponent reconsiders its team tactic at least every thi
 PO_FLAGCDF = 33  # pf block (K,): cumulative distribution of the flag's own point
 PO_SCDF = 34  # pf block (S,): cumulative start distribution of the team tactic (shared draw)
 PI_CAND_MASK = 35  # bit mask of the own points that may hold a flag (positive weight)
-PI_OBS_MASK = 36  # bits of our macro-observations kept (63: all; 0: blind, the control)
-N_PI = 37
+PI_OBS_MASK = 36  # bits of our macro-observations kept (63 or 127: all; 0: blind, the control)
+PI_CARRY = 37  # 1: a capture is the enemy flag carried home (version 3); 0: touching it (v2)
+N_PI = 38
 
 # --- state = (ist, fst, g) -----------------------------------------------------------------
 # ist (R, N_I) int64 per robot:
@@ -104,7 +105,9 @@ G_CAP_BLUE = 3  # blue captured red's flag this step
 G_CAP_RED = 4  # red captured blue's flag this step
 G_TAGS_BLUE = 5  # tags made by blue this step
 G_TAGS_RED = 6  # tags made by red this step
-N_G = 7
+G_HOLD_RED = 7  # the blue robot carrying red's flag, or -1 (carry rule only)
+G_HOLD_BLUE = 8  # the red robot carrying blue's flag, or -1
+N_G = 9
 
 # --- snapshot layout -----------------------------------------------------------------------
 SNAP_HEADER = N_G  # the globals G_*
@@ -124,7 +127,9 @@ C_ALLY_NEAR = 9  # an allied robot within ally_range
 C_ALLY_PINCER = 10  # an allied robot is executing a Pincer
 C_THREATENED = 11  # in enemy territory with an opposing robot within close_range
 C_OUT = 12  # out of action (just tagged)
-N_COND = 13
+C_CARRYING = 13  # the robot carries the enemy flag
+C_FLAG_TAKEN = 14  # an opposing robot carries the own flag
+N_COND = 15
 
 # --- selectors: tactic choices resolved at run time ---------------------------------------
 SEL_LOOKOUT = 0  # Move to the lookout point of the nearest candidate not yet ruled out
@@ -140,6 +145,7 @@ OBS_C = 2  # opposing robot within close_range
 OBS_D = 3  # opposing robot within far_range
 OBS_E = 4  # allied robot within ally_range
 OBS_F = 5  # an ally executing a Pincer
-N_OBS_BITS = 6
+OBS_G = 6  # carrying the enemy flag at the end (noise-free; the carry rule only)
+N_OBS_BITS = 6  # bits a-f: the paper's six, the noisy ones b-f
 
 _EPS = 1e-9

@@ -269,8 +269,18 @@ def _sense(pf, pi, ist, fst, g):
         if own_y < 0 and (bits >> C_ENEMY_CLOSE) & 1:
             bits |= 1 << C_THREATENED
         enemy_flag = g[G_FLAG_RED] if blue else g[G_FLAG_BLUE]
-        if _d2_to(pf, pi, team, k + enemy_flag, x, y) <= sight2 + _EPS:
+        holder = g[G_HOLD_RED] if blue else g[G_HOLD_BLUE]  # carries the enemy flag, or -1
+        if holder >= 0:  # a carried flag is where its carrier is
+            dx = fst[holder, F_X] - x
+            dy = fst[holder, F_Y] - y
+            if dx * dx + dy * dy <= sight2 + _EPS:
+                bits |= 1 << C_FLAG_SEEN
+            if holder == r:
+                bits |= 1 << C_CARRYING
+        elif _d2_to(pf, pi, team, k + enemy_flag, x, y) <= sight2 + _EPS:
             bits |= 1 << C_FLAG_SEEN
+        if (g[G_HOLD_BLUE] if blue else g[G_HOLD_RED]) >= 0:
+            bits |= 1 << C_FLAG_TAKEN
         if not blue and ist[r, I_KNOWN] < 0:  # the opponents remember what they have seen
             cand = ist[r, I_CAND]
             for c in range(k):

@@ -17,7 +17,9 @@ tactic is a few lines of Python and needs no change to any jitted code:
 Conditions (prefix ``"not "`` to negate) are the robot's own exact sensing:
 ``always``, ``flag_known``, ``flag_seen``, ``enemy_close``, ``enemy_near``,
 ``intruder``, ``intruder_in_zone``, ``in_enemy_territory``, ``in_own_territory``,
-``ally_near``, ``ally_pincer``, ``threatened``, ``out_of_action``. A tactic's
+``ally_near``, ``ally_pincer``, ``threatened``, ``out_of_action``, ``carrying`` (the
+robot holds the enemy flag) and ``flag_taken`` (an opponent holds the own flag; both
+only ever hold under the carry rule, ``CTFConfig.carry_home``). A tactic's
 ``zone`` (an x-interval: ``"left"``, ``"centre"``, ``"right"``, ``"all"`` or
 ``(x_lo, x_hi)``) bounds ``intruder_in_zone`` and whom its Tags pursue.
 
@@ -50,6 +52,8 @@ CONDITIONS = {
     "ally_pincer": sim.C_ALLY_PINCER,
     "threatened": sim.C_THREATENED,
     "out_of_action": sim.C_OUT,
+    "carrying": sim.C_CARRYING,
+    "flag_taken": sim.C_FLAG_TAKEN,
 }
 SELECTORS = {
     "lookout": sim.SEL_LOOKOUT,  # Move to the nearest flag candidate not yet ruled out
@@ -83,47 +87,63 @@ TACTICS: dict[str, Tactic] = {
     "DL": Tactic(
         "DL",
         (
-            TacticState("patrol", "Sentry(left)", interrupts=(("intruder_in_zone", "tag"),)),
+            TacticState("patrol", "Sentry(left)",
+                        interrupts=(("flag_taken", "tag"), ("intruder_in_zone", "tag"))),
             TacticState("tag", "Tag", on_end=(("always", "patrol"),)),
         ),
         zone="left",
-        description="defend the left flank: Sentry(left), Tag any intruder in the flank",
+        description="defend the left flank: Sentry(left), Tag any intruder in the flank, chase a "
+                    "carrier of the own flag",
     ),
     "DR": Tactic(
         "DR",
         (
-            TacticState("patrol", "Sentry(right)", interrupts=(("intruder_in_zone", "tag"),)),
+            TacticState("patrol", "Sentry(right)",
+                        interrupts=(("flag_taken", "tag"), ("intruder_in_zone", "tag"))),
             TacticState("tag", "Tag", on_end=(("always", "patrol"),)),
         ),
         zone="right",
-        description="defend the right flank: Sentry(right), Tag any intruder in the flank",
+        description="defend the right flank: Sentry(right), Tag any intruder in the flank, chase "
+                    "a carrier of the own flag",
     ),
     "DC": Tactic(
         "DC",
         (
-            TacticState("patrol", "Sentry(centre)", interrupts=(("intruder_in_zone", "tag"),)),
+            TacticState("patrol", "Sentry(centre)",
+                        interrupts=(("flag_taken", "tag"), ("intruder_in_zone", "tag"))),
             TacticState("tag", "Tag", on_end=(("always", "patrol"),)),
         ),
         zone="centre",
-        description="defend the middle front: Sentry(centre), Tag any intruder in the centre",
+        description="defend the middle front: Sentry(centre), Tag any intruder in the centre, "
+                    "chase a carrier of the own flag",
     ),
     "AS": Tactic(
         "AS",
         (
             TacticState("look", "lookout", on_end=(("flag_known", "attack"),),
-                        interrupts=(("flag_known", "attack"),)),
-            TacticState("attack", "attack"),
+                        interrupts=(("carrying", "return"), ("flag_known", "attack"))),
+            TacticState("attack", "attack", interrupts=(("carrying", "return"),)),
+            TacticState("return", "hold",
+                        on_end=(("carrying", "return"), ("flag_known", "attack"),
+                                ("always", "look"))),
         ),
-        description="look from enemy vantage points until the flag is found, then go for it",
+        description="look from enemy vantage points until the flag is found, go for it, carry "
+                    "it home",
     ),
     "AA": Tactic(
         "AA",
         (
             TacticState("look", "lookout", on_end=(("flag_known", "attack"),),
-                        interrupts=(("threatened", "retreat"), ("flag_known", "attack"))),
-            TacticState("attack", "attack", interrupts=(("threatened", "retreat"),)),
+                        interrupts=(("threatened", "retreat"), ("carrying", "return"),
+                                    ("flag_known", "attack"))),
+            TacticState("attack", "attack",
+                        interrupts=(("threatened", "retreat"), ("carrying", "return"))),
             TacticState("retreat", "retreat",
-                        on_end=(("flag_known", "attack"), ("always", "look"))),
+                        on_end=(("carrying", "return"), ("flag_known", "attack"),
+                                ("always", "look"))),
+            TacticState("return", "hold",
+                        on_end=(("carrying", "return"), ("flag_known", "attack"),
+                                ("always", "look"))),
         ),
         description="as AS, but retreat to a safe own point when an opponent is close, then resume",
     ),
