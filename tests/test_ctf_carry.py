@@ -93,24 +93,46 @@ def test_a_tagged_carrier_drops_the_flag_and_it_goes_back_to_its_point():
     assert not res.terminal
 
 
-def test_defenders_chase_a_carrier_of_their_flag_outside_their_zone():
-    sc = Scenario(domain("E1"))
+def _chase(place, config=QUIET) -> tuple[Scenario, float]:
+    """Only red1 (DL: the left flank) plays; blue1 stands still at ``place`` with red's flag."""
+    sc = Scenario(ctf.make_domain(config, opponent="E1"))
     sc.set_flags(blue="B1", red="B3")
     for j in (1, 2):
-        sc.freeze(3 + j)  # only red1 (DL: the left flank) plays
-    sc.place("blue1", 8.5, 6.0)  # right flank, far from DL's patrol
+        sc.freeze(3 + j)
     for r in (1, 2):
         sc.freeze(r)
+    sc.place("blue1", *place)
     sc.give_flag("blue1")
-    sc.freeze("blue1")  # the carrier stands still
-    start = np.linalg.norm(sc.position("red1") - sc.position("blue1"))
-    for _ in range(3):
-        sc.step()
+    sc.freeze("blue1")
+    return sc, float(np.linalg.norm(sc.position("red1") - sc.position("blue1")))
+
+
+def test_defenders_chase_a_carrier_of_their_flag_in_range_outside_their_zone():
+    sc, start = _chase((6.5, 7.0))  # right of DL's flank, 3.2 from its base at (4, 9)
+    assert start <= QUIET.chase_range
+    sc.step()
     snap = sc.snapshot()
     assert snap.tactic_state[0] == "tag" and snap.action_name[3] == "Tag"
-    closer = np.linalg.norm(sc.position("red1") - sc.position("blue1"))
-    assert closer <= start - 3 * QUIET.speed + 1e-6  # straight at it, outside its zone
+    steps = 1
+    while not sc.snapshot().tagged[0]:
+        assert steps < 5, "the carrier was not caught"
+        sc.step()
+        steps += 1
+    # caught from within tag_range, straight on: (3.2 - 1.5) / speed steps, outside DL's zone
+    assert steps == int(np.ceil((start - QUIET.tag_range) / QUIET.speed))
     assert sc.position("red1")[0] > QUIET.left_flank_x
+    assert sc.snapshot().carrier[1] == -1
+
+
+def test_a_carrier_out_of_chase_range_is_not_chased_unless_the_range_reaches():
+    sc, start = _chase((8.5, 3.0))  # 7.8 from DL's base
+    assert start > QUIET.chase_range
+    sc.step()
+    assert sc.snapshot().tactic_state[0] == "patrol"
+    wide = ctf.CTFConfig(noise=0.0, chase_range=20.0)
+    sc, _ = _chase((8.5, 3.0), wide)
+    sc.step()
+    assert sc.snapshot().tactic_state[0] == "tag"
 
 
 def test_without_a_carrier_a_defender_stays_in_its_zone():

@@ -71,6 +71,8 @@ class CTFConfig:
     # bit c, "opponent in close proximity", is the warning that a tagger is in reach)
     tag_steps: int = 5  # longest Tag pursuit, in primitive steps
     far_range: float = 4.0  # "opponent further away" bit, and how far a tagger sees intruders
+    chase_range: float = 4.0  # a Tag pursues the carrier of its own flag within this distance,
+    # in any zone of its territory (the carry rule; a large value: anywhere)
     close_range: float = 1.5  # "opponent in close proximity" bit
     ally_range: float = 3.0  # "allied robot in the vicinity" bit
     sight_range: float = 3.0  # the enemy flag is in sight within this distance
@@ -95,8 +97,8 @@ class CTFConfig:
         """Raise ``ConfigError`` naming the first field of the wrong type or out of its range."""
         for f in fields(self):
             _check_type(f.name, getattr(self, f.name), f.default)
-        lengths = ("width", "half_depth", "speed", "tag_range", "far_range", "close_range",
-                   "ally_range", "sight_range", "capture_range")
+        lengths = ("width", "half_depth", "speed", "tag_range", "far_range", "chase_range",
+                   "close_range", "ally_range", "sight_range", "capture_range")
         for name in lengths:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"CTFConfig.{name} must be > 0, got {getattr(self, name)}")

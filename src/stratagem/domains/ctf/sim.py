@@ -37,8 +37,9 @@ One primitive step, in order:
    each of its steps; bit g, carrying the enemy flag, is read at the end), and the
    opponents' flag knowledge.
 
-A Tag pursues the robot that carries the tagger's own flag first, wherever it is
-in the tagger's territory; otherwise the nearest intruder as in step 3. A carried
+A Tag pursues the robot that carries the tagger's own flag first when it is within
+``chase_range``, in any zone of the tagger's territory; otherwise the nearest
+intruder as in step 3. A carried
 flag is where its carrier is (for sight).
 
 Rewards (our team): ``-step_cost`` per robot of ours per step, ``+tag_reward``
@@ -251,8 +252,8 @@ def step(params, state, actions, started, obs, done, rng):
         best = -1
         best_d2 = far2
         thief = g[G_HOLD_BLUE] if blue else g[G_HOLD_RED]  # carries the tagger's own flag
-        if thief >= 0:
-            best = thief  # a carrier is chased first, wherever it is in the own territory
+        if thief >= 0 and fst[r, N_F + thief - o_lo] <= pf[PF_CHASE2] + _EPS:
+            best = thief  # a carrier in chase range is chased first, whatever the zone
         else:
             for o in range(o_lo, o_hi):
                 oy = fst[o, F_Y]

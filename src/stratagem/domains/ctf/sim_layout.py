@@ -27,7 +27,8 @@ PF_TAG_REWARD = 9
 PF_TAGGED_PENALTY = 10
 PF_CAPTURE_REWARD = 11
 PF_CAPTURED_PENALTY = 12
-N_PF = 13
+PF_CHASE2 = 13  # squared range within which a Tag pursues the carrier of its own flag
+N_PF = 14
 # pi (int64) header: sizes, then the offsets of the blocks (shapes use the sizes).
 PI_N_BLUE = 0  # n: our robots (robots 0..n-1)
 PI_N_RED = 1  # m: opponents (robots n..n+m-1)
@@ -129,7 +130,8 @@ C_THREATENED = 11  # in enemy territory with an opposing robot within close_rang
 C_OUT = 12  # out of action (just tagged)
 C_CARRYING = 13  # the robot carries the enemy flag
 C_FLAG_TAKEN = 14  # an opposing robot carries the own flag
-N_COND = 15
+C_CARRIER_NEAR = 15  # ... within chase_range
+N_COND = 16
 
 # --- selectors: tactic choices resolved at run time ---------------------------------------
 SEL_LOOKOUT = 0  # Move to the lookout point of the nearest candidate not yet ruled out

@@ -279,8 +279,11 @@ def _sense(pf, pi, ist, fst, g):
                 bits |= 1 << C_CARRYING
         elif _d2_to(pf, pi, team, k + enemy_flag, x, y) <= sight2 + _EPS:
             bits |= 1 << C_FLAG_SEEN
-        if (g[G_HOLD_BLUE] if blue else g[G_HOLD_RED]) >= 0:
+        thief = g[G_HOLD_BLUE] if blue else g[G_HOLD_RED]  # carries the own flag, or -1
+        if thief >= 0:
             bits |= 1 << C_FLAG_TAKEN
+            if fst[r, N_F + thief - o_lo] <= pf[PF_CHASE2] + _EPS:
+                bits |= 1 << C_CARRIER_NEAR
         if not blue and ist[r, I_KNOWN] < 0:  # the opponents remember what they have seen
             cand = ist[r, I_CAND]
             for c in range(k):

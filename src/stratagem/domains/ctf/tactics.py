@@ -18,8 +18,9 @@ Conditions (prefix ``"not "`` to negate) are the robot's own exact sensing:
 ``always``, ``flag_known``, ``flag_seen``, ``enemy_close``, ``enemy_near``,
 ``intruder``, ``intruder_in_zone``, ``in_enemy_territory``, ``in_own_territory``,
 ``ally_near``, ``ally_pincer``, ``threatened``, ``out_of_action``, ``carrying`` (the
-robot holds the enemy flag) and ``flag_taken`` (an opponent holds the own flag; both
-only ever hold under the carry rule, ``CTFConfig.carry_home``). A tactic's
+robot holds the enemy flag), ``flag_taken`` (an opponent holds the own flag) and
+``carrier_near`` (that opponent within ``chase_range``; all three only ever hold under
+the carry rule, ``CTFConfig.carry_home``). A tactic's
 ``zone`` (an x-interval: ``"left"``, ``"centre"``, ``"right"``, ``"all"`` or
 ``(x_lo, x_hi)``) bounds ``intruder_in_zone`` and whom its Tags pursue.
 
@@ -54,6 +55,7 @@ CONDITIONS = {
     "out_of_action": sim.C_OUT,
     "carrying": sim.C_CARRYING,
     "flag_taken": sim.C_FLAG_TAKEN,
+    "carrier_near": sim.C_CARRIER_NEAR,
 }
 SELECTORS = {
     "lookout": sim.SEL_LOOKOUT,  # Move to the nearest flag candidate not yet ruled out
@@ -88,34 +90,34 @@ TACTICS: dict[str, Tactic] = {
         "DL",
         (
             TacticState("patrol", "Sentry(left)",
-                        interrupts=(("flag_taken", "tag"), ("intruder_in_zone", "tag"))),
+                        interrupts=(("carrier_near", "tag"), ("intruder_in_zone", "tag"))),
             TacticState("tag", "Tag", on_end=(("always", "patrol"),)),
         ),
         zone="left",
         description="defend the left flank: Sentry(left), Tag any intruder in the flank, chase a "
-                    "carrier of the own flag",
+                    "carrier of the own flag in sight",
     ),
     "DR": Tactic(
         "DR",
         (
             TacticState("patrol", "Sentry(right)",
-                        interrupts=(("flag_taken", "tag"), ("intruder_in_zone", "tag"))),
+                        interrupts=(("carrier_near", "tag"), ("intruder_in_zone", "tag"))),
             TacticState("tag", "Tag", on_end=(("always", "patrol"),)),
         ),
         zone="right",
         description="defend the right flank: Sentry(right), Tag any intruder in the flank, chase "
-                    "a carrier of the own flag",
+                    "a carrier of the own flag in sight",
     ),
     "DC": Tactic(
         "DC",
         (
             TacticState("patrol", "Sentry(centre)",
-                        interrupts=(("flag_taken", "tag"), ("intruder_in_zone", "tag"))),
+                        interrupts=(("carrier_near", "tag"), ("intruder_in_zone", "tag"))),
             TacticState("tag", "Tag", on_end=(("always", "patrol"),)),
         ),
         zone="centre",
         description="defend the middle front: Sentry(centre), Tag any intruder in the centre, "
-                    "chase a carrier of the own flag",
+                    "chase a carrier of the own flag in sight",
     ),
     "AS": Tactic(
         "AS",
