@@ -13,7 +13,7 @@ can detect (with stay = 14 and concentration = 1 over four tactics, an opponent
 keeps its tactic with probability 15 / 18 = 0.83 on average at each decision point).
 The default 14 is the capture-the-flag experiment's (``stratagem.experiments.paper``):
 with 8, opponents reconsidering every 3 steps switched so often that knowing their
-current tactic was worth nothing to the informed reference team (docs/ctf.md).
+current tactic was worth nothing to the informed reference team (docs/experiments/2026-12-ctf-version-2.md).
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ can make. That is a single change of a controller that ignores what it sees, and
 one that no single-entry climb of an observing controller makes. Off by default
 (not shown to pay): on capture the flag a stratagem whose G-DICE ran tied
 (``GDiceConfig.tied_iterations = 100`` of 150) and was polished with node moves beat
-its blind twin on 2 of 5 seeds, by -28.6 on average (docs/ctf.md).
+its blind twin on 2 of 5 seeds, by -28.6 on average (docs/experiments/2026-12-ctf-version-2.md).
 
 With ``blind=True`` the climb keeps to the controllers that ignore what they see:
 every controller is scored as its tied version (``gdice.tie``: observation 0's next
@@ -64,8 +64,8 @@ node after every real observation), observation 0's column is the only one scree
 move, and the result is tied. ``training.train`` climbs this way first when G-DICE
 itself sampled only such controllers (``GDiceConfig.tied_iterations >= iterations``),
 then climbs over every observation's row from the result. On capture the flag that
-order found the observing stratagems G-DICE and one untied climb did not (docs/ctf.md,
-"The optimiser").
+order found the observing stratagems G-DICE and one untied climb did not
+(docs/experiments/2026-12-ctf-version-2.md, "The optimiser").
 
 Random restarts (``restarts``; each starts from the best so far with ``kick``
 random entries changed, an iterated local search, or with ``kick=0`` from a

@@ -119,11 +119,12 @@ class ReproduceConfig:
     # paper's update the untested rows drifted onto chance choices, and the observing C1
     # scored 100 on average over five G-DICE seeds against 224 for its blind twin; with
     # "read" 196 against 230 (no polish; C1 read minus paper +96.6 [+25.0, +168.2] over the
-    # seeds; with the polish not shown: docs/ctf.md, "The optimiser").
+    # seeds; with the polish not shown: docs/experiments/2026-12-ctf-version-2.md, "The optimiser").
     # tied_iterations = iterations: G-DICE samples only controllers that ignore what they
     # see (the macro-action structure), then the polish climbs among those and afterwards
     # over every observation's row. Untied, G-DICE and the polish lost the structure in
-    # the 64 rows per node and the blind twin beat C1 (docs/ctf.md, "The optimiser").
+    # the 64 rows per node and the blind twin beat C1
+    # (docs/experiments/2026-12-ctf-version-2.md, "The optimiser").
     stratagem: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         n_nodes=4, iterations=150, n_samples=100, n_elites=10, alpha=0.2, n_episodes=100,
         final_episodes=500, crn=True, update="read", tied_iterations=150))
@@ -136,8 +137,8 @@ class ReproduceConfig:
     # entropy (share 0.22 < 0.5), so any 10-iteration stall restarted it from the uniform
     # distribution, the prior lost, and the rest of the budget went to random switches
     # (C(w) without minus with restarts, paired, 20000 episodes: +0.0 to +67.1 per fusion
-    # seed, never below 0; +14.7 [+5.2, +24.2] over master seeds 0-4; docs/ctf.md,
-    # "Fusion without restarts"; benchmarks/probe_fusion_restart.py).
+    # seed, never below 0; +14.7 [+5.2, +24.2] over master seeds 0-4, on the version-2
+    # game; docs/experiments/2026-12-ctf-version-2.md, "Fusion without restarts"; benchmarks/probe_fusion_restart.py).
     fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=640,
         final_episodes=500, crn=True, restart=False))
@@ -148,7 +149,8 @@ class ReproduceConfig:
     # the paper's table, the claim uses them all)
     concentration: float = 1.0  # pi(u): Dirichlet concentration on every tactic
     stay: float = DEFAULT_STAY  # pi(u): extra concentration on keeping the current tactic (with 8,
-    # switches came so often that knowing the current tactic was worth nothing: docs/ctf.md)
+    # switches came so often that knowing the current tactic was worth nothing:
+    # docs/experiments/2026-12-ctf-version-2.md)
     eval_episodes: int = 20000  # episodes per table cell and per fitness measurement: a paired
     # difference of CTF returns has s.d. ~500 (wins and losses are +-500), so 20000 resolve an
     # effect of 18 points at 5 s.e. (5000: 35 points)
