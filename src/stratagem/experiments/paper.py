@@ -138,7 +138,8 @@ class ReproduceConfig:
     # distribution, the prior lost, and the rest of the budget went to random switches
     # (C(w) without minus with restarts, paired, 20000 episodes: +0.0 to +67.1 per fusion
     # seed, never below 0; +14.7 [+5.2, +24.2] over master seeds 0-4, on the version-2
-    # game; docs/experiments/2026-12-ctf-version-2.md, "Fusion without restarts"; benchmarks/probe_fusion_restart.py).
+    # game; docs/experiments/2026-12-ctf-version-2.md, "Fusion without restarts";
+    # benchmarks/probe_fusion_restart.py).
     fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=640,
         final_episodes=500, crn=True, restart=False))
