@@ -1,13 +1,13 @@
-"""What is each observation bit worth to a stratagem? (issue 9's blind-gap diagnosis)
+"""What is each observation bit worth to a stratagem? (the blind-gap diagnosis)
 
     .venv/bin/python benchmarks/probe_ctf_observation.py                  # C1 vs E1, reproduce's budget
-    .venv/bin/python benchmarks/probe_ctf_observation.py --bits "" ab abcd abcdef --seeds 0 1
+    .venv/bin/python benchmarks/probe_ctf_observation.py --bits "" ag abcdg abcdefg --seeds 0 1
     .venv/bin/python benchmarks/probe_ctf_observation.py --opponent E2 --iterations 60
     .venv/bin/python benchmarks/probe_ctf_observation.py --bits "" abcdef --set tag_range=1.0 noise=0.05
 
 For each set of observation bits (``make_domain(observed_bits=...)``: the robots see only
-those bits, the rest read 0; ``""`` is reproduce's blind twin, ``abcdef`` the normal
-stratagem) it trains a stratagem against one opponent with G-DICE at the budget of
+those bits, the rest read 0; ``""`` is reproduce's blind twin, ``abcdefg`` the normal
+stratagem; the version-2 game, ``--set carry_home=0``, has no bit g) it trains a stratagem against one opponent with G-DICE at the budget of
 ``ReproduceConfig().stratagem`` (one training seed per row, no polish), evaluates it on
 the same ``--episodes`` common-random-number episodes of the full game, and prints each
 one's mean and its paired difference with the first set (± one standard error).
@@ -46,9 +46,9 @@ EVAL_ITERATION = 7  # evaluation stream (distinct from G-DICE's, selection's and
 def main(argv: list[str] | None = None) -> int:
     base = ReproduceConfig()
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--bits", nargs="+", default=["", "ab", "abcd", "abcdef"],
-                   help="observation bit sets, the first is the reference (default: '' ab abcd "
-                        "abcdef)")
+    p.add_argument("--bits", nargs="+", default=["", "ag", "abcdg", "abcdefg"],
+                   help="observation bit sets, the first is the reference (default: '' ag abcdg "
+                        "abcdefg; the version-2 game has no g)")
     p.add_argument("--opponent", default="E1", help="team tactic to train against (default E1)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0], help="G-DICE seeds (default 0)")
     p.add_argument("--iterations", type=int, default=base.stratagem.iterations)
