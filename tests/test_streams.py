@@ -25,7 +25,9 @@ def test_every_purpose_has_its_own_stream():
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
-    domain = stratagem.ctf_domain(opponent="E1")
+    # E2's attacker carries our flag home in some games, so the episodes differ (against E1's
+    # three defenders a sweep that never carries the flag home scores the same every time)
+    domain = stratagem.ctf_domain(opponent="E2")
     path = tmp_path_factory.mktemp("streams") / "sweep.json"
     save_controller(path, ctf.scripted_controller(domain, "sweep"))
     return domain, path
@@ -36,7 +38,7 @@ def test_render_draws_the_episode_evaluate_counted(sweep, tmp_path, capsys):
     returns = stratagem.evaluate(domain, path, episodes=12, seed=5).returns[0]
     assert np.unique(returns).size > 1  # the episodes differ, so the index matters
     for n in (0, 7):
-        code = cli.main(["render", str(path), "--opponent", "E1", "--seed", "5", "--episode",
+        code = cli.main(["render", str(path), "--opponent", "E2", "--seed", "5", "--episode",
                          str(n), "--out", str(tmp_path / f"e{n}.png"), "--json"])
         out, err = capsys.readouterr()
         assert code == 0, err

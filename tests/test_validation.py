@@ -470,7 +470,7 @@ CASES = {
     "gdice-tied": lambda tmp: _gdice(tied_iterations=-1),
     # capture the flag
     "ctf-vantage-outside": lambda tmp: _ctf().CTFConfig(front_x=(1.0, 3.0, 5.0, 7.0, 12.0)),
-    "ctf-depth-outside": lambda tmp: _ctf().CTFConfig(back_depth=6.0),
+    "ctf-depth-outside": lambda tmp: _ctf().CTFConfig(back_depth=10.0),
     "ctf-range-zero": lambda tmp: _ctf().CTFConfig(tag_range=0.0),
     "ctf-speed-negative": lambda tmp: _ctf().CTFConfig(speed=-1.0),
     "ctf-noise": lambda tmp: _ctf().CTFConfig(noise=0.7),
