@@ -61,7 +61,8 @@ def detection_figure(delays: dict[str, np.ndarray], path: Path) -> Path:
         if d.size:
             ax.hist(np.minimum(d, bins[-1] - 0.5), bins=bins, density=True, histtype="step",
                     linewidth=1.8, label=f"{name} (median {np.median(d):.0f}, n = {d.size})")
-    ax.set_xlabel("primitive steps from an opponent's switch to E_s' until our robot plays C_s'")
+    ax.set_xlabel(f"primitive steps from an opponent's switch to E_s' until our robot plays C_s' "
+                  f"(the last bin: {int(bins[-1] - 0.5)} or more)")
     ax.set_ylabel("share of the pairs that enter C_s'")
     ax.set_title("Detection delay against E(u): robots not already in C_s' when the opponent "
                  "switched\n(pairs that never enter before the game ends: not shown; see the "
