@@ -8,15 +8,16 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 DEMO_DIR ?= runs/demo
 
-.PHONY: help install demo test test-fast test-slow fuzz mutate mutate-score bench lint clean distclean
+.PHONY: help install demo test test-fast test-slow test-full fuzz mutate mutate-score bench lint clean distclean
 
 help:
 	@echo "make install    create $(VENV) and install stratagem with all extras (editable)"
 	@echo "make demo       the paper's experiments, quick version (< 2 min): prints where the report is"
-	@echo "make test       the test suite (all but the long fuzz runs, the full reproduction included; ~20 min on 2 cores)"
+	@echo "make test       the test suite (all but the long fuzz runs and the full reproduction)"
 	@echo "make test-fast  the fast tests only (~1 min)"
 	@echo "make fuzz       the long hypothesis fuzz runs (~3 min)"
-	@echo "make test-slow  only the slow tests"
+	@echo "make test-slow  only the slow tests (the full reproduction included)"
+	@echo "make test-full  the full reproduction's fitness and shape checks (~1 h on 2 cores)"
 	@echo "make mutate     mutation testing of the core modules, one module at a time (~45 min on 2 cores)"
 	@echo "                (MUTATE_MODULES=\"bounds executor\" for some of them; docs/testing.md)"
 	@echo "make bench      the benchmarks (benchmarks/run_all.py)"
@@ -40,11 +41,15 @@ demo: install
 	$(BIN)/stratagem reproduce --quick --out $(DEMO_DIR)
 	@echo "demo report: $(DEMO_DIR)/report.md (tables, figures, replay and which of the paper's shapes held)"
 
-# The whole suite but the long fuzz runs: the fast tests (~1 min) and the slow ones
-# that still fit (the full reproduction's fitness and shape checks, the README's shell blocks:
-# ~19 min more on 2 cores). `make test-fast` skips the slow ones.
+# The whole suite but the long fuzz runs and the full reproduction: the fast tests and
+# the slow ones that fit (the README's shell blocks, the longest command runs).
+# `make test-fast` skips the slow ones; `make test-full` is the full reproduction at the
+# default seed (its fitness thresholds and the paper's shapes), about an hour on 2 cores.
 test: install
-	$(BIN)/python -m pytest -q -m "not fuzz"
+	$(BIN)/python -m pytest -q -m "not fuzz and not full"
+
+test-full: install
+	$(BIN)/python -m pytest -q -m full
 
 test-fast: install
 	$(BIN)/python -m pytest -q

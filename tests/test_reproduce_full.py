@@ -1,7 +1,7 @@
-"""The full reproduction: the game's fitness and the paper's shapes (slow: several minutes
-on 2 cores).
+"""The full reproduction: the game's fitness and the paper's shapes (about an hour on 2
+cores on the carry-home game).
 
-Run with ``make test-slow`` (or ``pytest -m slow``). The quick pipeline is
+Run with ``make test-full`` (or ``pytest -m full``); ``make test`` leaves it out. The quick pipeline is
 covered by the CLI tests; this one checks what the full run shows at the default
 master seed, one test per fitness threshold of DESIGN.md §7 (version 3). A threshold
 that this game and search do not yet reach at the default seed is marked ``xfail``
@@ -19,7 +19,7 @@ import pytest
 from stratagem.evaluation import parse_markdown_table
 from stratagem.experiments.paper import ReproduceConfig, reproduce
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.full]
 
 
 @pytest.fixture(scope="module")
