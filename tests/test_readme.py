@@ -50,6 +50,5 @@ def test_shell_block_runs(code):
     script = script.replace(". .venv/bin/activate\n", "")
     script = script.replace(".venv/bin/stratagem", "stratagem")
     proc = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=2400)  # the quick start's
-    # four default capture-the-flag trainings: the carry-home game's episodes are ~10x longer
+                          capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
