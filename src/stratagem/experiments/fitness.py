@@ -167,7 +167,7 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
     Every number is over ``eval_episodes`` episodes of the evaluation stream, paired
     with Table 2's (the same episodes: common random numbers)."""
     from stratagem.domains.ctf.answers import learn_answers
-    from stratagem.domains.ctf.detection import detection, no_switch_control
+    from stratagem.domains.ctf.detection import detection, no_switch_control, pair_delays
     from stratagem.domains.ctf.measure import measure, measure_informed
     from stratagem.engine import simulate
 
@@ -304,8 +304,6 @@ def fitness(config: ReproduceConfig, stationary, known_domain, stratagems, fused
     out["fit"] = fitness_holds(out)
     raw = {}
     for name, m in (("C(w)", m_w), ("C(w-hat)", m_hat), ("informed, learned answers", m_ans)):
-        from stratagem.domains.ctf.detection import pair_delays
-
         d = pair_delays(m)
         raw[name] = d[d >= 1]
     return out, raw
