@@ -125,7 +125,9 @@ def unjitted_rate(name: str) -> float | None:
 
 def bench_problem(name: str) -> dict:
     """Time the engine and the reference on one problem; return the figures."""
+    t0 = time.perf_counter()
     model = load_dpomdp(problem_path(name))
+    parse = time.perf_counter() - t0
     domain = model.to_domain(horizon=HORIZON)
     dist = ControllerDistribution.uniform(
         model.n_agents, N_NODES, domain.n_actions, domain.n_obs,
@@ -165,7 +167,7 @@ def bench_problem(name: str) -> dict:
     z = max(abs(ref_means[i] - result.mean[i]) / max(math.hypot(ref_se[i], result.stderr[i]),
                                                      1e-12)
             for i in range(REF_CONTROLLERS))
-    return {"name": name, "first_call": first_call, "engine": engine, "cpu_rate": cpu_rate,
+    return {"name": name, "parse": parse, "first_call": first_call, "engine": engine, "cpu_rate": cpu_rate,
             "reference": ref_rate,
             "z": z, "unjitted": unjitted_rate(name)}
 
@@ -185,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
     missed = []
     for name in PROBLEMS:
         r = bench_problem(name)
-        print(f"\n{name}  (first call, compile or cache load: {r['first_call']:.2f} s)")
+        print(f"\n{name}  (parse {r['parse']:.2f} s; first call, compile or cache load: "
+              f"{r['first_call']:.2f} s)")
         for threads, rate in r["engine"].items():
             target = ""
             if threads == 2:

@@ -69,12 +69,15 @@ def main() -> None:
     parser.add_argument("--max-seconds", type=float, default=400.0,
                         help="stop starting new rows after this many seconds")
     parser.add_argument("--no-restart", action="store_true", help="G-DICE without restarts")
+    parser.add_argument("--grow", action="store_true",
+                        help="each node count starts from the previous one's result "
+                             "(training.train(incumbent=...)): more nodes never end below")
     args = parser.parse_args()
     print(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, "
           f"python {platform.python_version()}")
     print(f"G-DICE: {args.iterations} iterations x {args.samples} samples x {args.episodes} "
           f"episodes, {args.elites} elites, restart={not args.no_restart}; horizon "
-          f"{args.horizon}, discount {args.discount}; polish: {polish.DEFAULT}")
+          f"{args.horizon}, discount {args.discount}; grow={args.grow}; polish: {polish.DEFAULT}")
     print()
     print("| problem | nodes | G-DICE | G-DICE + polish | random polish (same evals) | "
           "MDP bound | s G-DICE | s polish | s random |")
@@ -85,6 +88,7 @@ def main() -> None:
         model = load_dpomdp(problem_path(name))
         domain = model.to_domain(args.horizon, args.discount)
         bound = mdp_upper_bound(model, args.discount, args.horizon)
+        previous = None  # the last node count's controller (--grow)
         for q in args.nodes:
             if time.perf_counter() - t_all > args.max_seconds:
                 skipped.append(f"{name}/{q}")
@@ -98,7 +102,8 @@ def main() -> None:
             except Exception:
                 skipped.append(f"{name}/{q}")
                 continue
-            result = training.train(domain, config)
+            result = training.train(domain, config, incumbent=previous if args.grow else None)
+            previous = result.controller
             p = result.polish
             after, exact = value_of(model, domain, tuple(
                 np.asarray(t) for t in (result.controller.action, result.controller.next,

@@ -7,7 +7,8 @@
 
 For each set of observation bits (``make_domain(observed_bits=...)``: the robots see only
 those bits, the rest read 0; ``""`` is reproduce's blind twin, ``abcdefg`` the normal
-stratagem; the version-2 game, ``--set carry_home=0``, has no bit g) it trains a stratagem against one opponent with G-DICE at the budget of
+stratagem; the version-2 game, ``--set carry_home=0``, has no bit g) it trains a
+stratagem against one opponent with G-DICE at the budget of
 ``ReproduceConfig().stratagem`` (one training seed per row, no polish), evaluates it on
 the same ``--episodes`` common-random-number episodes of the full game, and prints each
 one's mean and its paired difference with the first set (± one standard error).

@@ -3,6 +3,7 @@ through the ordinary commands (issue 13)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import tomllib
 from pathlib import Path
@@ -81,9 +82,11 @@ def test_train_stores_the_factory_and_resumes_from_it(capsys, tmp_path, sim):
     assert out["name"] == "C[guess-0.8]" and out["team_size"] == 2 and out["horizon"] == 6
     assert list(out["compare"]) == ["random (20 controllers)"]  # no capture-the-flag teams
     cfg = tomllib.loads(Path(out["config_path"]).read_text())
-    assert cfg["domain"] == {"python": sim, "args": {"bias": 0.8}}
+    sha = hashlib.sha256(Path(sim.rpartition(":")[0]).read_bytes()).hexdigest()
+    assert cfg["domain"] == {"name": sim, "args": {"bias": 0.8}, "sha256": sha}
     meta = json.loads(Path(out["controller_path"]).read_text())["meta"]
     assert meta["domain_spec"] == sim and meta["domain_args"] == {"bias": 0.8}
+    assert meta["domain_sha256"] == sha
     assert meta["name"] == "C[guess-0.8]"
     # resume: the domain comes back from config.toml, nothing else given
     code, stdout, err = run_cli(capsys, "train", "--resume", out["run_dir"], "--iterations", "3",
@@ -156,7 +159,10 @@ def test_fuse_and_matrix_over_the_factory(capsys, tmp_path, sim):
     (("train", "--domain", "nosuch.py:make"), ("no file", "nosuch.py")),
     (("train", "--domain", "{sim}", "--opponent", "E1"), ("--opponent", "factory domain")),
     (("train", "--domain", "{sim}", "--domain-arg", "colour=red"), ("unexpected keyword",)),
-    (("train", "--domain", "dectiger", "--opponent", "E1"), ("MODULE:FACTORY", "solve dectiger")),
+    (("train", "--domain", "dectiger", "--opponent", "E1"), ("--opponent", "--domain dectiger",
+                                                              "solve dectiger")),
+    (("train", "--domain", "nosuchdomain"), ("not a registered domain", "dectiger", "ctf",
+                                            "MODULE:FACTORY")),
     (("train", "--opponent", "E1", "--workers", "2"), ("--workers", "--backend pool")),
     (("evaluate", "dectiger"), ("evaluate needs FILE CONTROLLER.json", "dectiger")),
     (("evaluate", "{ctrl}", "--horizon", "3"), ("--horizon", "factory domain")),

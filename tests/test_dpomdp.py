@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import random
-import time
 import warnings
 from pathlib import Path
 
@@ -463,11 +462,10 @@ def test_mutated_files_raise_only_parse_or_validation_errors():
                     pass
 
 
-# --- speed -------------------------------------------------------------------------------
+# --- the largest shipped files (parse times: benchmarks/bench_engine.py) -----------------
 
 
 @pytest.mark.parametrize("name", ["Mars", "boxPushingUAI07", "Grid3x3corners"])
-def test_large_files_parse_quickly(name):
-    start = time.perf_counter()
-    load_dpomdp(problem_path(name))
-    assert time.perf_counter() - start < 2.0  # about 0.2 s for Mars on a laptop core
+def test_the_largest_files_parse(name):
+    model = load_dpomdp(problem_path(name))
+    assert model.n_states > 1 and model.n_agents == 2

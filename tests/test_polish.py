@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -275,7 +276,8 @@ def test_neighbours_of_read_rows_only():
 def test_screening_only_read_neighbours_makes_the_same_moves_for_fewer_evaluations():
     """Dec-Tiger as a black box, 4 nodes of which the start controller reaches 2: the
     neighbours that change an unread entry play every screening episode as the incumbent
-    does, so leaving them out changes no move."""
+    does, so leaving them out changes no move (screening every neighbour on all episodes:
+    a race's random order depends on which neighbours it screens)."""
     model = load_problem("dectiger")
     domain = model.to_domain(20, DISCOUNT)
     space = polish.Space.uniform(2, 4, 3, 2)
@@ -283,7 +285,7 @@ def test_screening_only_read_neighbours_makes_the_same_moves_for_fewer_evaluatio
     start[1][:, 2:, :] = 0  # nodes 0 and 1 lead only to nodes 0 and 1: 2 and 3 unreached
     start[1][:, :2, :] = np.minimum(start[1][:, :2, :], 1)
     config = polish.PolishConfig(restarts=0, episodes=60, confirm_episodes=300, z=2.0,
-                                 max_evaluations=0)
+                                 max_evaluations=0, race=False)
     returns = training.crn_returns([domain], 5)
     plain = polish.polish(start, space, config, returns=returns)
     read = polish.polish(start, space, config, returns=returns,
@@ -315,10 +317,13 @@ def test_the_reads_are_those_of_the_screening_that_follows():
                   returns=spy_returns, reads=spy_reads)
     screens = [i for i, c in enumerate(calls) if c[0] == "reads"]
     assert len(screens) >= 2
-    for i in screens:  # the incumbent alone, then it and its neighbours on that stream
-        assert calls[i][1] == 1
-        kind, n_batch, stream, n = calls[i + 1]
-        assert (kind, stream, n) == ("returns", calls[i][2], 40) and n_batch > 1
+    for i in screens:  # the incumbent alone, then the race on that stream: it and its
+        assert calls[i][1] == 1  # neighbours, fewer each round on more of its episodes
+        race = [c for c in calls[i + 1:i + 5]]
+        assert [c[:1] + c[2:] for c in race] == [("returns", calls[i][2], n)
+                                                 for n in (8, 16, 32, 40)]
+        sizes = [c[1] for c in race]
+        assert sizes[0] > 1 and sizes == sorted(sizes, reverse=True)
 
 
 def test_node_moves_by_hand():
@@ -395,6 +400,181 @@ def test_the_black_box_polish_climbs_a_real_signal():
     result = polish.polish(start, space, polish.PolishConfig(restarts=0, episodes=100),
                            returns=signal)
     np.testing.assert_array_equal(result.tables[0], [[0, 0, 0]])
+
+
+def test_a_race_keeps_the_best_quarter_each_round_and_ends_on_all_the_episodes():
+    """Successive halving by hand: 1 agent, 5 nodes, 4 actions; a neighbour's worth is a
+    distinct number (so the ranking is unambiguous), the noise common to all."""
+    space = polish.Space.uniform(1, 5, 4, 2)
+    start = (np.zeros((1, 5), int), np.zeros((1, 5, 2), int), np.zeros(1, int))
+    worth = np.random.default_rng(4).permutation(200).astype(float) / 10
+
+    def value(b):  # a distinct value per (node, action) and (node, obs, next) change
+        return (worth[:20].reshape(5, 4)[np.arange(5), b.action[:, 0]].sum(-1)
+                + worth[20:70].reshape(5, 2, 5)[np.arange(5)[:, None], np.arange(2),
+                                                b.next[:, 0]].sum((-1, -2)))
+
+    calls = []
+    inner = noisy_returns(value)
+
+    def returns(batch, stream, episodes):
+        calls.append((len(batch), stream, episodes, batch))
+        return inner(batch, stream, episodes)
+
+    config = polish.PolishConfig(episodes=64, race_first=8, race_keep=0.25, candidates=2)
+    climb = polish._Paired(returns, config, space)
+    nb = space.neighbours(start)
+    order, diff = climb._screen(start, nb)
+    assert [c[2] for c in calls] == [8, 16, 32, 64]  # episodes double up to all of them
+    assert len({c[1] for c in calls}) == 1  # one stream: the rounds share their episodes
+    n = len(nb)
+    sizes = [c[0] - 1 for c in calls]  # the incumbent rides along in every round
+    assert sizes[0] == n
+    for a, b in itertools.pairwise(sizes):
+        assert b == max(2, -(-a // 4))
+    assert climb.evaluations == pytest.approx(sum((m + 1) * c[2] / 64
+                                                  for m, c in zip(sizes, calls, strict=True)))
+    assert climb.evaluations == pytest.approx(climb._race_cost(n))
+    assert climb.evaluations < 0.35 * n  # against n + 1 screening every neighbour fully
+    true = value(nb) - value(polish._one(start))[0]
+    assert order[0] == int(np.argmax(true))  # the best neighbour survives every round
+    assert list(diff) == sorted(diff, reverse=True)
+
+
+def test_racing_finds_the_moves_that_full_screening_finds_for_less():
+    """3 agents, 5 nodes, 4 actions, 4 observations (297 neighbours), worth 1 per node
+    emitting action 0, from none doing so."""
+    space = polish.Space.uniform(3, 5, 4, 4)
+    start = (np.ones((3, 5), int), np.zeros((3, 5, 4), int), np.zeros(3, int))
+    signal = noisy_returns(lambda b: (b.action == 0).sum(axis=(1, 2)).astype(float))
+    config = polish.PolishConfig(restarts=0, episodes=100, confirm_episodes=500,
+                                 max_evaluations=0)
+    raced = polish.polish(start, space, config, returns=signal)
+    full = polish.polish(start, space, replace(config, race=False), returns=signal)
+    for t in (raced, full):
+        np.testing.assert_array_equal(t.tables[0], np.zeros((3, 5), int))
+        assert t.steps == 15
+    assert raced.evaluations < 0.4 * full.evaluations
+
+
+@pytest.mark.parametrize("budget", [40, 75, 130])
+def test_a_race_keeps_within_the_budget(budget):
+    """The neighbourhood is cut to what the budget can race and confirm once."""
+    space = polish.Space.uniform(2, 4, 3, 3)
+    start = space.random(np.random.default_rng(budget))
+    signal = noisy_returns(lambda b: (b.action == 0).sum(axis=(1, 2)).astype(float))
+    config = polish.PolishConfig(restarts=0, episodes=50, confirm_episodes=250,
+                                 max_evaluations=budget, insert_limit=0)
+    result = polish.polish(start, space, config, returns=signal)
+    assert result.steps >= 1
+    assert result.evaluations <= budget + 10  # a last confirmation may end past it
+
+
+def test_the_strata_split_the_neighbourhood_into_blind_moves_and_single_rows():
+    space = polish.Space.uniform(2, 3, 3, 3, obs_counts=np.array([3, 2]))
+    tables = space.random(np.random.default_rng(7))
+    coarse, fine = space.strata(tables)
+    assert len(space.strata(tables)) == 2  # no features: no bit moves
+    whole = space.neighbours(tables, groups=True)
+    keys = sorted(polish._key(b.take(i)) for b in (coarse, fine) for i in range(len(b)))
+    assert keys == sorted(polish._key(whole.take(i)) for i in range(len(whole)))
+    changed_rows = (fine.next != tables[1][None]).sum(axis=(1, 2, 3))
+    assert len(fine) and np.all(changed_rows == 1)  # one row of one node each
+    assert np.all((fine.action == tables[0][None]).all(axis=(1, 2)))
+    rows = (coarse.next != tables[1][None]).sum(axis=(1, 2, 3))
+    assert np.all((rows == 0) | (rows >= 2))  # a macro-action / start, or a node move
+    assert np.any(rows >= 2) and np.any(rows == 0)
+
+
+def test_a_stratified_climb_tries_the_single_rows_only_when_no_blind_move_pays():
+    """Worth 2 per node of agent 0 emitting action 0 (a coarse move) and 1 for row
+    (node 0, observation 1) going to node 2 while observation 0's stays (a fine one, no
+    node move makes it): the climb takes the coarse moves first and the row last."""
+    space = polish.Space.uniform(1, 3, 3, 2)
+    start = (np.ones((1, 3), int), np.zeros((1, 3, 2), int), np.zeros(1, int))
+    sizes = []
+    inner = noisy_returns(lambda b: 2.0 * (b.action[:, 0] == 0).sum(-1)
+                          + ((b.next[:, 0, 0, 1] == 2) & (b.next[:, 0, 0, 0] == 0)))
+
+    def returns(batch, stream, episodes):
+        sizes.append(len(batch))
+        return inner(batch, stream, episodes)
+
+    config = polish.PolishConfig(restarts=0, episodes=64, confirm_episodes=320,
+                                 node_moves=True, insert_limit=0, max_evaluations=0)
+    climb = polish._Paired(returns, config, space)
+    got, _ = climb.run(start, 0.0)
+    np.testing.assert_array_equal(got[0], [[0, 0, 0]])
+    assert got[1][0, 0, 1] == 2
+    coarse, fine = space.strata(start)
+    assert sizes[0] == len(coarse) + 1  # the first race is over the coarse moves alone
+    assert climb.steps == 4
+
+
+def test_bit_moves_by_hand():
+    """1 agent, 2 nodes, 4 observations made of 2 bits (o = b0 + 2 b1); node 0 goes to
+    node 0 after every observation."""
+    space = polish.Space.uniform(1, 2, 2, 4)
+    tables = (np.zeros((1, 2), int), np.zeros((1, 2, 4), int), np.zeros(1, int))
+    bits = ((np.arange(4)[:, None] >> np.arange(2)[None]) & 1).astype(bool)[None]
+    moves = space.bit_moves(tables, bits)
+    got = {(int(np.flatnonzero((m != tables[1][0]).any(-1))[0]),
+            tuple(np.flatnonzero(m[np.flatnonzero((m != tables[1][0]).any(-1))[0]]
+                                 != 0)), ) for m in moves.next[:, 0]}
+    # each node, each bit value (b0=0: {0, 2}, b0=1: {1, 3}, b1=0: {0, 1}, b1=1: {2, 3})
+    # to node 1 (to node 0 changes nothing)
+    want = {(q, rows) for q in (0, 1) for rows in ((0, 2), (1, 3), (0, 1), (2, 3))}
+    assert got == want and len(moves) == len(want)
+    looked_up = np.zeros((1, 2, 4), bool)
+    looked_up[0, 0, [0, 2]] = True  # node 0 read after observations 0 and 2 only
+    few = space.bit_moves(tables, bits, looked_up)
+    assert len(few) == 1 and list(few.next[0, 0, 0]) == [1, 0, 1, 0]
+    coarse, by_bits, fine = space.strata(tables, features=bits)
+    assert len(by_bits) == len(moves)
+
+
+def test_a_climb_with_features_finds_a_one_bit_controller_no_single_row_finds():
+    """Worth 3 when node 0 goes to node 1 after every observation whose bit 0 is set
+    and stays after the others; each single row is worth a quarter of it, under noise
+    that one row's share cannot beat in the confirmation."""
+    space = polish.Space.uniform(1, 2, 2, 8)
+    start = (np.zeros((1, 2), int), np.zeros((1, 2, 8), int), np.zeros(1, int))
+    bits = ((np.arange(8)[:, None] >> np.arange(3)[None]) & 1).astype(bool)[None]
+    odd = np.arange(8) % 2 == 1
+
+    def value(b):
+        return 3.0 * ((b.next[:, 0, 0] == 1) == odd[None]).all(-1) + 0.01 * (
+            (b.next[:, 0, 0] == 1) & odd[None]).sum(-1)
+
+    signal = noisy_returns(value)
+    config = polish.PolishConfig(restarts=0, episodes=64, confirm_episodes=320,
+                                 node_moves=True, insert_limit=0, max_evaluations=0)
+    with_bits = polish.polish(start, space, config, returns=signal, features=bits)
+    assert list(with_bits.tables[1][0, 0]) == [0, 1] * 4
+    without = polish.polish(start, space, config, returns=signal)
+    assert list(without.tables[1][0, 0]) != [0, 1] * 4
+
+
+def test_blind_restarts_start_from_controllers_that_ignore_what_they_see():
+    space = polish.Space.uniform(2, 3, 3, 4, obs_counts=np.array([4, 3]))
+    start = space.random(np.random.default_rng(0))
+    singles = []
+
+    def scorer(batch, iteration):
+        if len(batch) == 1:
+            singles.append(batch.take(0))
+        return (batch.action == 1).sum(axis=(1, 2)).astype(float)
+
+    for blind_restarts in (True, False):
+        singles.clear()
+        polish.polish(start, space, polish.PolishConfig(restarts=4, pair_limit=0,
+                                                        insert_limit=0),
+                      scorer=scorer, blind_restarts=blind_restarts)
+        starts = singles[1:]  # the first is the start's own value
+        assert len(starts) == 4
+        tied = [all(np.all(t[1][k, :, :n] == t[1][k, :, :1]) for k, n in enumerate((4, 3)))
+                for t in starts]
+        assert all(tied) if blind_restarts else not any(tied)
 
 
 def test_paired_better():
@@ -526,11 +706,13 @@ def test_the_second_climb_of_the_blind_first_polish_meets_fresh_streams():
                            returns=returns, reads=training.crn_reads([domain], 3))
     first = out["blind_phase"]
     assert first["evaluations"] > 0 and out["evaluations"] > first["evaluations"]
-    boundary = polish.POLISH_ITERATION + first["evaluations"]
+    boundary = polish.POLISH_ITERATION + max(first["evaluations"], first["streams"])
     before = [s for s in streams if s < boundary]
     after = [s for s in streams if s >= boundary]
     assert before and after
-    assert len(set(streams)) == len(streams)  # no stream is met twice
+    runs = [s for i, s in enumerate(streams) if i == 0 or streams[i - 1] != s]
+    assert len(set(runs)) == len(runs)  # a stream is met by one race or confirmation only
+    assert len(runs) < len(streams)  # (a race's rounds share theirs)
     assert streams.index(after[0]) == len(before)  # the second climb starts past the first
 
 

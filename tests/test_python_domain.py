@@ -38,6 +38,8 @@ class Relay:
         self.fault, self.fail_after, self.calls_total = fault, fail_after, 0
 
     def reset(self, seed):
+        if self.fault == "hang-reset":
+            time.sleep(30)
         self.rng = random.Random(seed)
         self.left = dict.fromkeys(NAMES, 0)
         self.act = dict.fromkeys(NAMES, 0)
@@ -189,6 +191,17 @@ def test_a_hung_simulator_is_stopped_by_the_time_limit_here_and_in_a_worker():
     with pytest.raises(PythonDomainError, match=pattern):
         simulate(domain, random_batch(domain, n=1), 2, seed=2)
     with PythonPool(2) as pool, pytest.raises(PythonDomainError, match="time limit of 0.5 s"):
+        simulate(domain, random_batch(domain, n=2), 2, seed=2, backend=pool)
+    assert time.monotonic() - t0 < 25  # not the 30 s of the hang
+
+
+def test_a_simulator_hung_in_reset_is_reported_in_reset_here_and_in_a_worker():
+    domain = relay_domain("hang-reset", time_limit=0.5)
+    pattern = r"episode 0 of sample 0 .*time limit of 0.5 s, in reset;"
+    t0 = time.monotonic()
+    with pytest.raises(PythonDomainError, match=pattern):
+        simulate(domain, random_batch(domain, n=1), 2, seed=2)
+    with PythonPool(2) as pool, pytest.raises(PythonDomainError, match=pattern):
         simulate(domain, random_batch(domain, n=2), 2, seed=2, backend=pool)
     assert time.monotonic() - t0 < 25  # not the 30 s of the hang
 

@@ -220,3 +220,19 @@ def test_a_corrupt_checkpoint_is_one_clear_error(damage, reference, tmp_path, ca
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("stratagem: error: "), err
     assert "state." in lines[0] or "checkpoint" in lines[0], lines[0]
+
+
+def test_a_run_stored_before_a_g_dice_field_existed_resumes_with_its_old_behaviour(
+        reference, tmp_path, capsys):
+    """config.toml of an older version: no share_rows or tied_iterations in [gdice]; those
+    fields' defaults are how G-DICE ran before them, so the resume repeats the result."""
+    ref_run, ref = reference
+    run = tmp_path / "older"
+    shutil.copytree(ref_run, run)
+    config = run / "config.toml"
+    lines = config.read_text().splitlines()
+    kept = [ln for ln in lines if not ln.startswith(("share_rows", "tied_iterations"))]
+    assert len(kept) == len(lines) - 2
+    config.write_text("\n".join(kept) + "\n")
+    res = solve(capsys, "--resume", run)
+    assert_same_result(run, res, ref_run, ref)

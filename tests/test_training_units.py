@@ -266,9 +266,11 @@ class PolishSpy:
     def __init__(self):
         self.calls = []
 
-    def __call__(self, start, space, pconfig, *, scorer=None, returns=None, reads=None):
+    def __call__(self, start, space, pconfig, *, scorer=None, returns=None, reads=None,
+                 features=None, blind_restarts=False, **kwargs):
         self.calls.append(SimpleNamespace(start=start, space=space, pconfig=pconfig,
-                                          scorer=scorer, returns=returns, reads=reads))
+                                          scorer=scorer, returns=returns, reads=reads,
+                                          features=features, blind_restarts=blind_restarts))
         a, n, s = (t.copy() for t in start)
         a[0, 0] += 1
         return training.polishing.PolishResult((a, n, s), 2.5, 1.5, 7, 3, 2, True)
@@ -328,22 +330,25 @@ def test_polish_scores_exactly_within_the_work_cap(monkeypatch, polish_spy, max_
     assert len(got) == 1
     assert info.pop("seconds") == 0.75  # the polish's own wall time
     assert info == {"value_before": 1.5, "value_after": 2.5, "evaluations": 7, "steps": 3,
-                    "climbs": 2, "from_restart": True, "scored": "exact",
+                    "climbs": 2, "from_restart": True, "streams": 0, "scored": "exact",
                     "config": call.pconfig.to_dict()}
 
 
 @pytest.mark.parametrize(("n_episodes", "p_episodes", "confirm", "max_evaluations", "mc_share",
-                          "want"), [
+                          "ratio", "want"), [
     # want: (episodes, confirm_episodes, max_evaluations) of the polish
-    (30, 20, 1000, 0, 0.25, (20, 100, 15)),  # cap 0.25 * 4 iterations * 10 samples * 30 / 20
-    (30, 50, 120, 7, 0.25, (30, 120, 7)),  # episodes at most G-DICE's; cap 10, budget 7
-    (30, 50, 120, 12, 0.25, (30, 120, 10)),  # the cap wins
-    (1, 20, 1000, 0, 0.25, (2, 10, 5)),  # one-episode G-DICE: pairs need 2; cap 10 * 1 / 2
-    (30, 20, 1000, 0, 0.001, (20, 100, 1)),  # at least one evaluation
+    (30, 20, 1000, 0, 0.25, 5, (20, 100, 15)),  # cap 0.25 * 4 iterations * 10 samples * 30 / 20
+    (30, 50, 120, 7, 0.25, 5, (30, 120, 7)),  # episodes at most G-DICE's; cap 10, budget 7
+    (30, 50, 120, 12, 0.25, 5, (30, 120, 10)),  # the cap wins
+    (1, 20, 1000, 0, 0.25, 5, (2, 10, 5)),  # one-episode G-DICE: pairs need 2; cap 10 * 1 / 2
+    (30, 20, 1000, 0, 0.001, 5, (20, 100, 1)),  # at least one evaluation
+    (30, 20, 1000, 0, 0.25, 30, (20, 600, 15)),  # confirmations of 30 screenings' episodes
+    (30, 20, 300, 0, 0.25, 30, (20, 300, 15)),  # ... at most confirm_episodes
 ])
 def test_polish_by_simulation_stays_within_its_share_of_gdice(monkeypatch, polish_spy, n_episodes,
                                                             p_episodes, confirm,
-                                                            max_evaluations, mc_share, want):
+                                                            max_evaluations, mc_share, ratio,
+                                                            want):
     config = gdice.GDiceConfig(n_nodes=2, seed=8, iterations=4, n_samples=10, n_elites=2,
                                n_episodes=n_episodes)
     state = state_with_best(config)
@@ -352,7 +357,8 @@ def test_polish_by_simulation_stays_within_its_share_of_gdice(monkeypatch, polis
                         lambda domains, seed, backend: ("crn", tuple(domains), seed, backend))
     monkeypatch.setattr(training, "crn_reads", lambda domains, seed: ("reads", tuple(domains), seed))
     pconfig = training.polishing.PolishConfig(episodes=p_episodes, confirm_episodes=confirm,
-                                              max_evaluations=max_evaluations, mc_share=mc_share)
+                                              max_evaluations=max_evaluations, mc_share=mc_share,
+                                              confirm_ratio=ratio)
     domains = [SimpleNamespace(runner=None, name="d0"), SimpleNamespace(runner=None, name="d1")]
     got, info = training._polish(gdice.best_batch(state), state, domains, config, pconfig, "bk")
     (call,) = polish_spy.calls
@@ -453,7 +459,8 @@ class TrainRig:
             rig.clock += 2.5  # the optimisation's wall time
             return self.state
 
-        def select(state, domains, config, backend):
+        def select(state, domains, config, backend, incumbent=None):
+            assert incumbent is None  # train was given none
             self.log.append(("select", state.tag, list(domains), backend))
             rig.clock += 100.0  # not part of ``seconds``
             return self.selected, "distribution-mode"
@@ -793,3 +800,18 @@ def test_run_gdice_stopped_mid_iteration_still_writes_the_lines_done(tmp_path):
     assert not (tmp_path / "state.npz").exists()
     # the three completed rows are on disk (a resume drops them: they are past the checkpoint)
     assert [r["iteration"] for r in metric_rows(tmp_path)] == [1, 2, 3]
+
+
+@pytest.mark.parametrize("race", [True, False])
+def test_the_blind_first_second_climb_opens_strata_only_with_racing(polish_spy, race):
+    """With racing the climb over every row gets node moves (its strata) and blind
+    restarts; without, it is the earlier polish exactly (the numbers of race=False)."""
+    space = training.polishing.Space.uniform(2, 3, 2, 4)
+    start = space.random(np.random.default_rng(1))
+    pconfig = training.polishing.PolishConfig(race=race)
+    training._climbs(start, space, pconfig, True, returns="r", reads="q", features="f")
+    first, second = polish_spy.calls
+    assert first.pconfig == pconfig and not first.blind_restarts
+    assert second.pconfig == replace(pconfig, node_moves=race)
+    assert second.blind_restarts is race
+    assert second.features == first.features == "f"

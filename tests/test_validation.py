@@ -61,6 +61,14 @@ def _code(cell: str) -> str:
 
 
 ROWS = doc_rows()
+ELSEWHERE = re.compile(r"tests/(test_\w+)\.py::(test_\w+)\Z")  # a row whose test needs processes
+
+
+def row_phrase(row_id: str) -> str:
+    """The *message contains* text of row ``row_id`` (for the tests named by such rows);
+    "" for a row whose message is nothing at all."""
+    cell = next(r["message contains"] for r in ROWS if r["id"] == row_id)
+    return _code(cell) if "`" in cell else ""
 
 
 # --- files the command-line rows use ------------------------------------------------------
@@ -75,13 +83,47 @@ FILES = {
                      "[0, 0, 1, 0], [0, 0, 0, 1]]"
                      + ", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]" * 2 + "]\n",
     "bad-tactic.toml": '[team_tactics]\nE9 = ["DL", "ZZ"]\n',
+    # user simulator code (--domain FILE.py:FACTORY)
+    "sim/guess.py": "from stratagem.domains.python import python_domain\n"
+                    "class Env:\n    def reset(self, seed): pass\n"
+                    "    def step(self, actions): return {}, 0.0, True, 1\n"
+                    "def make(horizon=4, agents=('a', 'b'), bias=0.5):\n"
+                    "    return python_domain('guess', Env, agents, (('t', 'h'),) * len(agents),\n"
+                    "                         (('st', 'sh'),) * len(agents), horizon=horizon)\n",
+    "sim/twins.py": "from stratagem.domains.python import python_domain\n"
+                    "def make():\n    return python_domain('guess', dict, ('a', 'a'),\n"
+                    "                         (('t',),) * 2, (('st',),) * 2, horizon=4)\n",
+    "sim/syntax_error.py": "x = 1\ndef make(:\n    pass\n",
+    "sim/latin1.py": b"x = 1\n# caf\xe9\ndef make(): pass\n",
+    "sim/raises.py": "import os\n\nraise RuntimeError('no licence server')\n",
+    "sim/exits_import.py": "import sys\nsys.exit(0)\n",
+    "sim/exits_factory.py": "import sys\ndef make():\n    sys.exit(0)\n",
+    "sim.py": "from stratagem.domains.python import python_domain\n\n"
+              "class Still:\n"
+              "    def reset(self, seed):\n        pass\n\n"
+              "    def step(self, actions):\n        return {'a': 0}, 1.0, True, 1\n\n"
+              "def make():\n"
+              "    return python_domain('still', Still, ('a',), (('stay',),), (('here',),), "
+              "horizon=3)\n",
+    "huge-reward.dpomdp": HEADER + VALID_BODY + "R: * : s1 : * : * : 1e307\n",
+    "binary-config/config.toml": b"\x80\x03}q\x00(X\x06\x00\x00\x00" + bytes(range(256)),
+    "binary-config/state.npz": b"a checkpoint that is never read",
+    "edited-discount/config.toml": '[run]\ncommand = "solve"\n\n[solve]\nbackend = "local"\n'
+                                   '\n[problem]\nfile = "dectiger"\ndiscount = 5.0\n',
+    "edited-discount/state.npz": b"a checkpoint that is never read",
+    "edited-backend/config.toml": '[run]\ncommand = "solve"\n\n[solve]\nbackend = "gpu"\n'
+                                  '\n[problem]\nfile = "dectiger"\ndiscount = 1.0\n',
+    "edited-backend/state.npz": b"a checkpoint that is never read",
 }
 
 
 def _fill(tmp: Path) -> dict[str, str]:
     for name, text in {**FILES, **_cli_files()}.items():
         (tmp / name).parent.mkdir(parents=True, exist_ok=True)
-        (tmp / name).write_text(text)
+        if isinstance(text, bytes):
+            (tmp / name).write_bytes(text)
+        else:
+            (tmp / name).write_text(text)
     readonly = tmp / "readonly"
     readonly.mkdir()
     readonly.chmod(0o500)
@@ -320,6 +362,40 @@ def _env_limit(name: str, value: str):
         del os.environ[name]
 
 
+def _hang_in_reset():
+    import time
+
+    from stratagem.controller import ControllerDistribution
+    from stratagem.domains.python import python_domain
+    from stratagem.engine import simulate
+
+    class HangsInReset:
+        def reset(self, seed):
+            time.sleep(30)
+
+        def step(self, actions):  # pragma: no cover - never reached
+            return {"a": 0}, 1.0, True, 1
+
+    domain = python_domain("hangs", HangsInReset, ("a",), (("stay", "go"),), (("x", "y"),),
+                           horizon=3, time_limit=0.5)
+    dist = ControllerDistribution.uniform(domain.n_agents, 2, domain.n_actions, domain.n_obs,
+                                          domain.action_mask(), domain.obs_counts())
+    simulate(domain, dist.sample(1, np.random.default_rng(0)), 1, seed=0)
+
+
+def _workers_env(value: str):
+    from stratagem.domains.python_pool import default_workers
+
+    before = os.environ.get("STRATAGEM_WORKERS")
+    os.environ["STRATAGEM_WORKERS"] = value
+    try:
+        default_workers()
+    finally:
+        os.environ.pop("STRATAGEM_WORKERS")
+        if before is not None:
+            os.environ["STRATAGEM_WORKERS"] = before
+
+
 def _second_writer(tmp: Path):
     import subprocess
     import sys
@@ -385,6 +461,8 @@ CASES = {
         "agents: 2\ndiscount: 1\nvalues: reward\nstates: 60000\nstart: 0\n"
         "actions:\n1000\n1000\nobservations:\n1\n1\n", "m.dpomdp"),
     "dpomdp-missing-file": lambda tmp: load_dpomdp(tmp / "missing.dpomdp"),
+    "dpomdp-reward-overflow": lambda tmp: parse_dpomdp(_dectiger("R: * : * : * : * : 1e307"),
+                                                       "dectiger.dpomdp"),
     # controller files
     "controller-truncated": lambda tmp: _load_text(tmp, dumps(_controller_doc())[:200]),
     "controller-binary": lambda tmp: _load_text(tmp, b"\x80\x03}q\x00(X\x06\x00\x00"),
@@ -433,6 +511,8 @@ CASES = {
     "limit-fusion-opponents": lambda tmp: _fuse_many(),
     "limit-episode-index": lambda tmp: _trace_episode(10**20),
     "limit-env-not-a-number": lambda tmp: _env_limit("STRATAGEM_MAX_HORIZON", "lots"),
+    "limit-workers-env": lambda tmp: _workers_env("10000"),
+    "simulator-hang-in-reset": lambda tmp: _hang_in_reset(),
     "run-locked": lambda tmp: _second_writer(tmp),
     "output-symlink": lambda tmp: _write_through_link(tmp),
     "output-not-utf8": lambda tmp: __import__("stratagem.atomic").atomic.atomic_write_text(
@@ -529,19 +609,29 @@ def test_every_case_has_a_row_and_every_row_a_case():
     ids = [r["id"] for r in ROWS]
     assert len(ids) == len(set(ids)), "an id appears twice in docs/validation.md"
     commands = {r["id"] for r in ROWS if _code(r["input"]).startswith("stratagem ")}
-    assert set(CASES) == set(ids) - commands, (
+    elsewhere = {r["id"]: ELSEWHERE.match(_code(r["input"])) for r in ROWS}
+    elsewhere = {k: m for k, m in elsewhere.items() if m}
+    assert set(CASES) == set(ids) - commands - set(elsewhere), (
         f"no row for {sorted(set(CASES) - set(ids))}; no case for "
-        f"{sorted(set(ids) - commands - set(CASES))}")
+        f"{sorted(set(ids) - commands - set(elsewhere) - set(CASES))}")
     assert not commands & set(CASES), "a command-line row also has a case function"
+    for row_id, m in elsewhere.items():  # the named test exists and reads this row's text
+        source = (DOC.parents[1] / "tests" / f"{m.group(1)}.py").read_text()
+        body = source.split(f"def {m.group(2)}(", 1)
+        assert len(body) == 2, f"{row_id}: no test {m.group(0)}"
+        assert f'row_phrase("{row_id}")' in body[1].split("\ndef ", 1)[0], (
+            f"{m.group(0)} does not check the message of row {row_id}")
     for r in ROWS:  # every row states its expectation in the form the test reads
-        assert re.fullmatch(r"exit 2|`?\w+`?", r["expected"]), r
+        assert re.fullmatch(r"exit \d+|`?\w+`?", r["expected"]), r
 
 
 @pytest.mark.parametrize("row", ROWS, ids=[r["id"] for r in ROWS])
 def test_bad_input_gets_the_error_and_message_of_its_row(row, tmp_path, capsys, monkeypatch):
+    command = _code(row["input"])
+    if ELSEWHERE.match(command):
+        pytest.skip(f"checked with real processes by {command}")
     phrase = _code(row["message contains"])
     expected = row["expected"].strip("`")
-    command = _code(row["input"])
     if command.startswith("stratagem "):
         assert expected == "exit 2", row
         _check_command(command, phrase, tmp_path, capsys, monkeypatch)

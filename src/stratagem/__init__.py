@@ -35,6 +35,8 @@ Your own simulator (docs/domains.md, Python domains)
     macro_domain     macro-actions over a PettingZoo ParallelEnv, as a Python domain
     PythonPool       worker processes for a Python domain's episodes (a backend)
     load_domain_spec the domain of ``"MODULE:FACTORY"`` / ``"file.py:FACTORY"`` (kwargs)
+    make_domain      any domain by name and its recipe (``stratagem.domains.make``)
+    register_domain  add your factory to the registry by name (``stratagem.domains.register``)
 Controllers and robots
     Controller       a deterministic joint finite-state controller
     load_controller  read and validate a controller file (``stratagem.controller/1`` JSON)
@@ -54,8 +56,12 @@ Example::
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from stratagem import _startup
+
+_startup.hold()  # first: a Ctrl-C while the command starts is exit 130, not a traceback
+
+import importlib  # noqa: E402 - after the hold
+from typing import TYPE_CHECKING, Any  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -84,6 +90,8 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "run_matrix": ("stratagem.runs.matrix", "evaluate_matrix"),
     "python_domain": ("stratagem.domains.python", "python_domain"),
     "load_domain_spec": ("stratagem.domains.python", "load_domain_spec"),
+    "make_domain": ("stratagem.domains.registry", "make"),
+    "register_domain": ("stratagem.domains.registry", "register"),
     "PythonPool": ("stratagem.domains.python_pool", "PythonPool"),
     "macro_domain": ("stratagem.integrations.macro_pettingzoo", "macro_domain"),
     "Controller": ("stratagem.controller", "Controller"),
@@ -100,7 +108,8 @@ __all__ = [  # a literal list, so linters and IDEs read it (tests check it match
     "evaluate", "evaluate_matrix", "simulate", "trace", "render",
     "SolveSpec", "TrainSpec", "FuseSpec", "MatrixSpec",
     "run_solve", "run_train", "run_fuse", "run_matrix",
-    "python_domain", "load_domain_spec", "PythonPool", "macro_domain",
+    "python_domain", "load_domain_spec", "make_domain", "register_domain", "PythonPool",
+    "macro_domain",
     "Controller", "load_controller", "save_controller", "AgentExecutor", "TeamExecutor",
 ]
 

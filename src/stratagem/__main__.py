@@ -25,10 +25,16 @@ def run() -> int:
     try:
         import signal
 
+        from stratagem import _startup
+
         try:
             previous = signal.signal(signal.SIGINT, _on_sigint)
         except ValueError:  # not the main thread: nothing of ours to install
             previous = None
+        if previous is _startup.held:  # the package held Ctrl-C while the command started
+            previous = signal.default_int_handler
+        if _startup.PENDING:
+            raise KeyboardInterrupt
         try:
             from stratagem.cli import main
         finally:
@@ -65,11 +71,24 @@ def entry() -> None:
         code = run()
     except KeyboardInterrupt:
         code = 130
+    _quiet_exit_on_sigint()
     # CPython (3.11, 3.12) remembers a KeyboardInterrupt raised inside code run by exec()
     # of a string (dataclasses makes its methods so) even when it was caught, and then
     # exits by SIGINT instead of with our code; running exec() once more clears the mark.
     exec("pass")  # noqa: S102 - a constant
     sys.exit(code)
+
+
+def _quiet_exit_on_sigint() -> None:
+    """From here to the end of the process (the exit code decided, the interpreter shutting
+    down), Ctrl-C ends it at once with 130 instead of a traceback from the way out."""
+    import os
+    import signal
+
+    try:
+        signal.signal(signal.SIGINT, lambda signum, frame: os._exit(130))
+    except (ValueError, OSError):  # not the main thread
+        pass
 
 
 if __name__ == "__main__":

@@ -19,8 +19,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
-
 from stratagem.atomic import save_figure
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.controller_io import load_controller
@@ -122,31 +120,8 @@ def _ctf_drawer(domain: Domain, suffix: str):
 
 
 def _timeline_png(domain: Domain, rec, path: Path) -> Path:
-    """Per agent, one bar per macro-action (name inside, observation at its end); the return."""
-    from matplotlib import colormaps
-    from matplotlib.figure import Figure  # no pyplot: leaves the user's backend alone
+    """``plots.episode_timeline_figure`` of the episode, written to ``path``."""
+    from stratagem.plots import episode_timeline_figure
 
-    n_steps, n_agents = rec.actions.shape
-    colours = colormaps["tab20"]
-    fig = Figure(figsize=(max(6.0, 0.25 * n_steps + 2), 1.5 + 0.6 * n_agents))
-    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(max(n_agents, 1), 1.5))
-    for k in range(n_agents):
-        y = n_agents - 1 - k
-        starts = np.flatnonzero(rec.started[:, k]).tolist() + [n_steps]
-        for lo, hi in zip(starts[:-1], starts[1:], strict=True):
-            a = int(rec.actions[lo, k])
-            top.barh(y, hi - lo, left=lo, height=0.6, color=colours(a % 20), edgecolor="black")
-            top.text(lo + 0.1, y, domain.action_names[k][a], va="center", fontsize=7)
-            if rec.done[hi - 1, k]:
-                o = int(rec.obs[hi - 1, k])
-                top.text(hi - 0.1, y + 0.38, domain.obs_names[k][o], ha="right", fontsize=6)
-    top.set_yticks(range(n_agents), list(reversed(domain.agent_names)))
-    top.set_title(f"{domain.name}: macro-actions per agent (observation at each end)")
-    weights = domain.discount ** np.arange(n_steps)
-    returns = np.concatenate([[0.0], np.cumsum(weights * rec.rewards)])
-    bottom.step(np.arange(n_steps + 1), returns, where="post")
-    bottom.set_xlabel("primitive step")
-    bottom.set_ylabel("return")
-    fig.tight_layout()
-    save_figure(fig, path, dpi=100)
+    save_figure(episode_timeline_figure(domain, rec), path, dpi=100)
     return path

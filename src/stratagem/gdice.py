@@ -87,6 +87,7 @@ class GDiceConfig:
     restart_width: float = 1.0  # share of uniform mixed into the best-ever on a restart
     update: str = "all"  # all: every elite's entries count (the paper); read: only the rows its episodes read
     tied_iterations: int = 0  # first N iterations: blind samples (>= iterations: polish blind first)
+    share_rows: float = 0.0  # --update read: K pseudo-elites pull each row to its node's pooled choice
 
     def validate(self) -> GDiceConfig:
         """Raise ``ConfigError`` naming the first field out of range."""
@@ -122,6 +123,10 @@ class GDiceConfig:
         if not _is_int(self.tied_iterations) or self.tied_iterations < 0:
             raise ConfigError(f"tied_iterations must be a non-negative integer, "
                               f"got {self.tied_iterations!r}")
+        if not (_is_real(self.share_rows) and 0.0 <= self.share_rows < math.inf):
+            raise ConfigError(f"share_rows must be a finite number >= 0, got {self.share_rows!r}")
+        if self.share_rows > 0 and self.update != "read":
+            raise ConfigError("share_rows needs update='read' (it weighs each row's own reads)")
         if self.update not in UPDATES:
             raise ConfigError(f"update must be one of {', '.join(map(repr, UPDATES))}, "
                               f"got {self.update!r}")
@@ -417,6 +422,40 @@ def read_frequency(p: np.ndarray, choices: np.ndarray, read: np.ndarray) -> np.n
     return np.where(read[..., None], onehot, p[None]).mean(axis=0)
 
 
+def shared_read_frequency(p: np.ndarray, choices: np.ndarray, read: np.ndarray,
+                          real: np.ndarray, kappa: float) -> np.ndarray:
+    """``read_frequency`` of the next-node table with evidence shared across observations.
+
+    p: (agents, nodes, obs, nodes); choices, read: (E, agents, nodes, obs); real:
+    (agents, obs) the real observations. A row read by n of the E elites, c of its
+    entries' counts, is estimated as ``r = (c + kappa * m) / (n + kappa)``, where ``m``
+    is its node's pooled choice (the elites' next nodes over all real observations they
+    read at that node); the row's target is ``w r + (1 - w) p`` with
+    ``w = (n + kappa) / (E + kappa)``. So a row with little evidence of its own leans
+    toward what the node does after any observation (in capture the flag, rows that
+    differ only in noisy bits), the more so the fewer reads it has, and with
+    ``kappa = 0`` this is ``read_frequency`` exactly. A node no elite read keeps ``p``;
+    padded observations keep ``read_frequency``.
+    """
+    e = choices.shape[0]
+    plain = read_frequency(p, choices, read)
+    if kappa <= 0 or e == 0:
+        return plain
+    onehot = np.zeros((*choices.shape, p.shape[-1]))
+    np.put_along_axis(onehot, choices[..., None], 1.0, axis=-1)
+    counted = read[..., None] & real[None, :, None, :, None]
+    c = (onehot * counted).sum(axis=0)  # (agents, nodes, obs, size)
+    n = counted[..., 0].sum(axis=0).astype(np.float64)  # (agents, nodes, obs)
+    pooled_c = c.sum(axis=2, keepdims=True)  # the node's choices over its real rows
+    pooled_n = n.sum(axis=2, keepdims=True)[..., None]
+    m = np.where(pooled_n > 0, pooled_c / np.maximum(pooled_n, 1.0), p)
+    r = (c + kappa * m) / (n[..., None] + kappa)
+    w = (n[..., None] + kappa) / (e + kappa)
+    shared = w * r + (1.0 - w) * p
+    use = real[:, None, :, None] & (pooled_n > 0)
+    return np.where(use, shared, plain)
+
+
 def _checked(reads, elites: SampleBatch):
     """``reads`` if its tables have the elites' shapes, else a ``ValidationError``."""
     for name, got, want in (("entries", np.shape(reads.entries), elites.action.shape),
@@ -437,8 +476,9 @@ def _read_update(dist: ControllerDistribution, elites: SampleBatch, reads,
     a = config.alpha
     mixed = ((1 - a) * dist.p_action + a * read_frequency(dist.p_action, elites.action,
                                                           reads.entries > 0),
-             (1 - a) * dist.p_next + a * read_frequency(dist.p_next, elites.next,
-                                                        reads.reads > 0),
+             (1 - a) * dist.p_next + a * shared_read_frequency(
+                 dist.p_next, elites.next, reads.reads > 0, real_observations(dist.mask_next),
+                 config.share_rows),
              (1 - a) * dist.p_start + a * frequencies(elites.start, dist.p_start.shape[-1]))
     if config.entropy_floor > 0:
         return _floored(mixed, dist, config.entropy_floor)

@@ -17,6 +17,10 @@ horizon                STRATAGEM_MAX_HORIZON       100000       engine.simulate 
 simulated steps/call   STRATAGEM_MAX_STEPS         10**11       engine.simulate
 weights draws          STRATAGEM_MAX_WEIGHTS       10000        SwitchingPrior.draw_many,
                                                                 fusion.fuse, evaluate_matrix
+worker processes       STRATAGEM_MAX_WORKERS       64           PythonPool, --workers,
+                                                                STRATAGEM_WORKERS
+input file bytes       STRATAGEM_MAX_INPUT_BYTES   256 MiB      inputfile.read_bytes: every
+                                                                file a command reads
 =====================  ==========================  ===========  ==========================
 
 Hard limits, not configurable: seeds and episode indices must fit the 63 bits
@@ -33,11 +37,15 @@ from stratagem.errors import ConfigError
 MAX_HORIZON = 100_000  # primitive steps per episode (CTF's own MAX_STEPS is the same)
 MAX_STEPS = 10**11  # worst-case primitive steps of one simulate call (~30 min at 50 M steps/s)
 MAX_WEIGHTS = 10_000  # switching weights drawn / opponents built for one command
+MAX_WORKERS = 64  # worker processes of one pool (each a Python process of 50 MB and more)
+MAX_INPUT_BYTES = 256 * 2**20  # one input file (config, model, controller, metrics, TOML)
+MAX_REWARD = 1e9  # |reward| of one step in a model file (not configurable): returns stay finite
 MAX_INDEX = 2**63 - 1  # seeds and episode indices: the kernels take int64
 STEPS_PER_SECOND = 5e7  # rough kernel speed, only for the cost shown in messages
 
 _ENV = {"MAX_HORIZON": "STRATAGEM_MAX_HORIZON", "MAX_STEPS": "STRATAGEM_MAX_STEPS",
-        "MAX_WEIGHTS": "STRATAGEM_MAX_WEIGHTS"}
+        "MAX_WEIGHTS": "STRATAGEM_MAX_WEIGHTS", "MAX_WORKERS": "STRATAGEM_MAX_WORKERS",
+        "MAX_INPUT_BYTES": "STRATAGEM_MAX_INPUT_BYTES"}
 
 
 def limit(name: str) -> int:
@@ -87,6 +95,15 @@ def check_steps(n_pairs: int, horizon: int, what: str = "simulation") -> None:
     seconds = steps / STEPS_PER_SECOND
     check("MAX_STEPS", steps, f"{what}: {n_pairs} episodes x horizon {horizon} = up to",
           f"primitive steps, about {_duration(seconds)} at {STEPS_PER_SECOND:.0e} steps/s")
+
+
+def check_workers(workers: int, what: str = "workers") -> None:
+    """A worker count must be a positive integer no larger than the worker limit."""
+    value = _integer(workers)
+    if value is None or value < 1:
+        raise ConfigError(f"{what} must be a positive integer, got {workers!r}")
+    check("MAX_WORKERS", value, what,
+          "each is a Python process of 50 MB and more, started at once")
 
 
 def check_stream_index(value: int, what: str) -> None:

@@ -52,10 +52,11 @@ noisy sensor reading or an unreached node). Counting costs one evaluation.
 With ``node_moves`` the black-box climb also screens *node moves*
 (``Space.node_moves``): one agent's node sent to one node after every observation it
 can make. That is a single change of a controller that ignores what it sees, and
-one that no single-entry climb of an observing controller makes. Off by default
-(not shown to pay): on capture the flag a stratagem whose G-DICE ran tied
-(``GDiceConfig.tied_iterations = 100`` of 150) and was polished with node moves beat
-its blind twin on 2 of 5 seeds, by -28.6 on average (docs/experiments/2026-12-ctf-version-2.md).
+one that no single-entry climb of an observing controller makes. With racing the
+neighbourhood is then tried in two strata (``Space.strata``): the coarse moves
+(macro-actions, start nodes, node moves) first, the single next-node changes of one
+observation's row only when no coarse move is confirmed. Off by default; the second
+climb of ``training.train``'s blind-first polish turns it on.
 
 With ``blind=True`` the climb keeps to the controllers that ignore what they see:
 every controller is scored as its tied version (``gdice.tie``: observation 0's next
@@ -113,6 +114,8 @@ class PolishConfig:
     rel_tol: float = 1e-9  # deterministic scorer: smallest relative gain that counts
     episodes: int = 200  # black box: common-random-number episodes per evaluation
     confirm_episodes: int = 1000  # black box: fresh episodes of the paired confirmation
+    confirm_ratio: int = 5  # black box in train: confirmation episodes at most this many
+    # times the screening's
     mc_share: float = 0.25  # black box in train: at most this share of G-DICE's simulations
     # (per climb: the blind-first polish runs two)
     z: float = 3.0  # black box: one-sided paired test threshold (mean / standard error)
@@ -121,6 +124,9 @@ class PolishConfig:
     pair_limit: int = 2000  # at a single-change optimum, try all pairs of changes if this few
     insert_limit: int = 3000  # at a pair optimum, score this many node insertions (0: none)
     node_moves: bool = False  # black box: also screen one node's next node for all observations
+    race: bool = True  # black box: screen by successive halving (``race_first``, ``race_keep``)
+    race_first: int = 8  # black box racing: episodes of the first round (doubling each round)
+    race_keep: float = 0.25  # black box racing: share of a round's neighbours kept for the next
 
     def validate(self) -> PolishConfig:
         """Raise ``ConfigError`` naming the first field out of range."""
@@ -131,11 +137,19 @@ class PolishConfig:
             value = getattr(self, name)
             if not _is_int(value) or value < 0:
                 raise ConfigError(f"polish {name} must be a non-negative integer, got {value!r}")
-        for name in ("episodes", "confirm_episodes", "candidates"):
+        for name in ("episodes", "confirm_episodes", "candidates", "confirm_ratio"):
             value = getattr(self, name)
             if not _is_int(value) or value < (2 if "episodes" in name else 1):
                 raise ConfigError(f"polish {name} must be an integer >= "
                                   f"{2 if 'episodes' in name else 1}, got {value!r}")
+        if not isinstance(self.race, bool | np.bool_):
+            raise ConfigError(f"polish race must be true or false, got {self.race!r}")
+        if not _is_int(self.race_first) or self.race_first < 2:
+            raise ConfigError(f"polish race_first must be an integer >= 2, got {self.race_first!r}")
+        if not (isinstance(self.race_keep, int | float) and not isinstance(self.race_keep, bool)
+                and 0 < self.race_keep < 1):
+            raise ConfigError(f"polish race_keep must be a number in (0, 1), "
+                              f"got {self.race_keep!r}")
         for name in ("rel_tol", "z", "max_work", "mc_share"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and not isinstance(value, bool)
@@ -162,12 +176,13 @@ class PolishResult:
     steps: int  # moves made (improving or sideways), over all climbs
     climbs: int  # climbs run (1 + the restarts the budget allowed)
     from_restart: bool  # whether the best came from a random restart
+    streams: int = 0  # black box: random streams used (a next climb starts past them)
 
     def to_dict(self) -> dict:
         """The numbers (for result.json)."""
         return {"value_before": self.value_before, "value_after": self.value,
                 "evaluations": self.evaluations, "steps": self.steps, "climbs": self.climbs,
-                "from_restart": self.from_restart}
+                "from_restart": self.from_restart, "streams": self.streams}
 
 
 def polish(
@@ -181,6 +196,8 @@ def polish(
     blind: bool = False,
     first_stream: int = POLISH_ITERATION,
     climb_key: int = 0,
+    features: np.ndarray | None = None,
+    blind_restarts: bool = False,
 ) -> PolishResult:
     """Hill-climb from ``start`` (then from random restarts); returns the best controller.
 
@@ -196,6 +213,12 @@ def polish(
     The start is tied first: the result is never worse than the tied start. The exact
     climb (``scorer``) still scores the changes of the other columns; tied, they score
     as the incumbent and are never taken (the black-box climb does not screen them).
+    ``features`` ((agents, obs, F) bool, ``Domain.obs_features``) adds the bit moves
+    (``Space.bit_moves``) to a racing black-box climb with ``node_moves``, as a stratum
+    between the coarse moves and the single rows (not to a blind climb: tied, they are
+    node moves or nothing).
+    With ``blind_restarts`` a random restart starts from a controller that ignores what
+    it sees (a uniform random one, tied), from which the climb may open the observations.
     ``first_stream`` is the black-box climb's first random stream and ``climb_key`` is
     mixed into the restarts' random generator: a second climb after another gives
     the first one's ``evaluations`` more and its own key, so it meets fresh episodes
@@ -215,7 +238,8 @@ def polish(
         space.check(start)
     key = [config.seed, 0x9011] + ([climb_key] if climb_key else [])
     climb = (_Exact(scorer, config, space, key[2:]) if scorer is not None
-             else _Paired(returns, config, space, reads, first_stream))
+             else _Paired(returns, config, space, reads, first_stream, key[2:],
+                          None if blind else features))
     best, best_v = start, climb.value(start)
     before = best_v
     best, best_v = climb.run(start, best_v)
@@ -225,6 +249,8 @@ def polish(
         if climb.exhausted():
             break
         t = space.kicked(best, config.kick, rng) if config.kick else space.random(rng)
+        if blind_restarts and not config.kick:
+            t = _tied(space, t)
         t_v = climb.value(t)
         t, t_v = climb.run(t, t_v)
         climbs += 1
@@ -233,8 +259,9 @@ def polish(
             best, best_v, from_restart = t, t_v, True
     if blind:
         best = _tied(space, best)
-    return PolishResult(best, float(best_v), float(before), climb.evaluations, climb.steps,
-                        climbs, from_restart)
+    streams = climb.stream - climb.first_stream if isinstance(climb, _Paired) else 0
+    return PolishResult(best, float(best_v), float(before), math.ceil(climb.evaluations),
+                        climb.steps, climbs, from_restart, streams)
 
 
 def _tied(space: Space, tables: Tables) -> Tables:
@@ -340,30 +367,55 @@ class _Exact:
 
 
 class _Paired:
-    """Steepest ascent on common random numbers, each move confirmed by a paired test."""
+    """Steepest ascent on common random numbers, each move confirmed by a paired test.
+
+    With ``config.race`` a neighbourhood is screened by successive halving on one
+    stream (``_race``); without, every neighbour on ``config.episodes`` episodes.
+    """
 
     def __init__(self, returns: Returns, config: PolishConfig, space: Space,
-                 reads: ReadsOf | None = None, first_stream: int = POLISH_ITERATION):
+                 reads: ReadsOf | None = None, first_stream: int = POLISH_ITERATION,
+                 key: list[int] | None = None, features: np.ndarray | None = None):
         self.returns, self.config, self.space, self.reads = returns, config, space, reads
-        self.evaluations = self.steps = 0
+        self.features = features
+        self.evaluations: float = 0
+        self.steps = 0
         self.stream = first_stream
+        self.first_stream = first_stream
+        self.rng = np.random.default_rng([config.seed, 0x7ACE, *(key or [])])
 
-    def _neighbours(self, tables: Tables) -> SampleBatch:
-        """The neighbours worth screening on the next stream (all, without ``reads``)."""
-        groups = self.config.node_moves
-        if self.reads is None:
-            return self.space.neighbours(tables, groups=groups)
-        self.evaluations += 1  # counting replays the incumbent's screening episodes
-        r = self.reads(_one(tables), self.stream, self.config.episodes)
-        return self.space.neighbours(tables, (r.entries[0] > 0, r.reads[0] > 0), groups=groups)
+    def _neighbours(self, tables: Tables) -> list[SampleBatch]:
+        """The neighbours worth screening on the next stream (all, without ``reads``), in
+        the order they are tried: with racing and ``node_moves`` the coarse moves first
+        (``Space.strata``), the single next-node changes only when none of those is
+        confirmed; else one batch."""
+        read = None
+        if self.reads is not None:
+            self.evaluations += 1  # counting replays the incumbent's screening episodes
+            r = self.reads(_one(tables), self.stream, self.config.episodes)
+            read = (r.entries[0] > 0, r.reads[0] > 0)
+        if self.config.race and self.config.node_moves:
+            return [b for b in self.space.strata(tables, read, self.features) if len(b)]
+        nb = self.space.neighbours(tables, read, groups=self.config.node_moves)
+        return [nb] if len(nb) else []
 
     def exhausted(self) -> bool:
         return 0 < self.config.max_evaluations <= self.evaluations
 
-    def _returns(self, batch: SampleBatch, episodes: int) -> np.ndarray:
-        self.evaluations += len(batch) * max(1, episodes // self.config.episodes)
+    def _left(self) -> float:
+        return (math.inf if not self.config.max_evaluations
+                else self.config.max_evaluations - self.evaluations)
+
+    def _returns(self, batch: SampleBatch, episodes: int, *, share: bool = False,
+                 next_stream: bool = True) -> np.ndarray:
+        """Returns of ``batch`` on the current stream (then the next one, unless told not
+        to). An evaluation is one controller on ``config.episodes`` episodes: with
+        ``share`` a shorter run counts as its share of one (racing rounds)."""
+        e = self.config.episodes
+        self.evaluations += len(batch) * (episodes / e if share else max(1, episodes // e))
         r = np.asarray(self.returns(batch, self.stream, episodes), dtype=np.float64)
-        self.stream += 1
+        if next_stream:
+            self.stream += 1
         if r.ndim != 2 or r.shape[0] != len(batch) or r.shape[1] < 2 or not np.all(
                 np.isfinite(r)):
             raise ConfigError("polish: returns must give finite (controllers, episodes) returns")
@@ -379,33 +431,114 @@ class _Paired:
         r = self._returns(both, self.config.confirm_episodes)
         return paired_better(r[0], r[1], self.config.z), float(r[0].mean()), float(r[1].mean())
 
-    def run(self, tables: Tables, v: float) -> tuple[Tables, float]:
-        while not self.exhausted():
-            nb = self._neighbours(tables)
-            if len(nb) == 0:
-                break
-            left = self.config.max_evaluations - self.evaluations - 1
-            if self.config.max_evaluations and len(nb) > left:
-                if left < 1:
-                    break
-                nb = nb.slice(0, left)
+    def _rounds(self) -> list[int]:
+        """Episodes of each racing round: ``race_first`` doubling, the last ``episodes``."""
+        full, e, out = self.config.episodes, min(self.config.race_first, self.config.episodes), []
+        while e < full:
+            out.append(e)
+            e *= 2
+        return [*out, full]
+
+    def _race_cost(self, n: int) -> float:
+        """Evaluations a race over ``n`` neighbours costs (incumbent included)."""
+        cost, alive = 0.0, n
+        for e in self._rounds():
+            cost += (alive + 1) * e / self.config.episodes
+            alive = self._kept(alive)
+        return cost
+
+    def _kept(self, n: int) -> int:
+        return min(n, max(self.config.candidates, math.ceil(n * self.config.race_keep)))
+
+    def _screen(self, tables: Tables, nb: SampleBatch) -> tuple[np.ndarray, np.ndarray]:
+        """(indices into ``nb``, their screened mean minus the incumbent's), best first.
+
+        Without racing: every neighbour on ``config.episodes`` episodes of one stream.
+        With it (successive halving): round r screens the survivors on the first e_r
+        episodes of that same stream (common random numbers: episode e is the same
+        game for all, and round r + 1's episodes begin with round r's), keeps the best
+        ``race_keep`` of them (at least ``candidates``; ties in random order) and
+        doubles e_r, from ``race_first`` to ``config.episodes``. A neighbourhood of N
+        costs about 0.15 N evaluations at the defaults instead of N.
+        """
+        if not self.config.race:
             both = SampleBatch(np.concatenate([tables[0][None], nb.action]),
                                np.concatenate([tables[1][None], nb.next]),
                                np.concatenate([tables[2][None], nb.start]))
             r = self._returns(both, self.config.episodes)
             diff = r[1:].mean(axis=1) - r[0].mean()
-            moved = False
-            for j in np.argsort(-diff, kind="stable")[: self.config.candidates]:
-                if diff[j] <= 0 or self.exhausted():
-                    break
-                cand = _copy(nb.take(int(j)))
-                ok, cand_v, _ = self.confirmed(cand, tables)
-                if ok:
-                    tables, v, moved = cand, cand_v, True
-                    self.steps += 1
-                    break
-            if not moved:
+            order = np.argsort(-diff, kind="stable")
+            return order, diff[order]
+        alive = self.rng.permutation(len(nb))
+        rounds = self._rounds()
+        for i, e in enumerate(rounds):
+            sub = SampleBatch(nb.action[alive], nb.next[alive], nb.start[alive])
+            both = SampleBatch(np.concatenate([tables[0][None], sub.action]),
+                               np.concatenate([tables[1][None], sub.next]),
+                               np.concatenate([tables[2][None], sub.start]))
+            r = self._returns(both, e, share=True, next_stream=i == len(rounds) - 1)
+            diff = r[1:].mean(axis=1) - r[0].mean()
+            order = np.argsort(-diff, kind="stable")  # alive is in random order: ties too
+            if i == len(rounds) - 1:
+                return alive[order], diff[order]
+            alive = alive[order[: self._kept(len(alive))]]
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def _fit(self, nb: SampleBatch) -> SampleBatch | None:
+        """``nb`` cut to what the budget left can screen (None: not even one)."""
+        if self.config.race:  # room for one confirmation after the screening
+            left = self._left() - 2 * max(1, self.config.confirm_episodes // self.config.episodes)
+            cost = self._race_cost
+        else:
+            left, cost = self._left() - 1, (lambda n: n)
+        if cost(len(nb)) <= left:
+            return nb
+        lo, hi = 0, len(nb)  # the most neighbours whose screening fits
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            lo, hi = (mid, hi) if cost(mid) <= left else (lo, mid - 1)
+        if lo < 1:
+            return None
+        if self.config.race:  # a random subset (the racing order is random anyway)
+            keep = np.sort(self.rng.choice(len(nb), size=lo, replace=False))
+            return SampleBatch(nb.action[keep], nb.next[keep], nb.start[keep])
+        return nb.slice(0, lo)
+
+    def _move(self, tables: Tables, nb: SampleBatch) -> Tables | None:
+        """The first of the best-looking ``candidates`` of ``nb`` that the paired test on a
+        fresh stream confirms (None: none)."""
+        nb = self._fit(nb)
+        if nb is None:
+            return None
+        order, diff = self._screen(tables, nb)
+        for j, d in zip(order[: self.config.candidates], diff[: self.config.candidates],
+                        strict=True):
+            if d <= 0 or self.exhausted():
                 break
+            cand = _copy(nb.take(int(j)))
+            ok, cand_v, _ = self.confirmed(cand, tables)
+            if ok:
+                return cand, cand_v
+        return None
+
+    def run(self, tables: Tables, v: float) -> tuple[Tables, float]:
+        while not self.exhausted():
+            strata = self._neighbours(tables)
+            if not strata:
+                break
+            found = None
+            for nb in strata:
+                found = self._move(tables, nb)
+                if found is not None or self.exhausted():
+                    break
+            if found is None and self.config.race and self.config.insert_limit:
+                ins = self.space.insertions(tables, self.config.insert_limit, self.rng)
+                if ins is not None and not self.exhausted():
+                    found = self._move(tables, ins)
+            if found is None:
+                break
+            tables, v = found
+            self.steps += 1
         return tables, v
 
     def better(self, t: Tables, t_v: float, best: Tables, best_v: float) -> tuple[bool, float]:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stratagem.controller import ControllerDistribution, SampleBatch
+from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.errors import ConfigError
 
 Tables = tuple[np.ndarray, np.ndarray, np.ndarray]  # action (k, q), next (k, q, o), start (k,)
@@ -249,6 +249,57 @@ class Space:
             (out.action, out.next, out.start), (group.action, group.next, group.start),
             strict=True)))
 
+    def strata(self, tables: Tables, read: tuple[np.ndarray, np.ndarray] | None = None,
+               features: np.ndarray | None = None) -> list[SampleBatch]:
+        """``neighbours(tables, read, groups=True)`` in parts, tried in this order: the
+        *coarse* moves (a macro-action, a start node, or a node move: what a controller
+        that ignores what it sees can change), with ``features`` the *bit moves*
+        (``bit_moves``: the rows of one feature's value together), and the *fine* ones
+        (one next node of one observation's row)."""
+        singles = self.neighbours(tables, read)
+        fine = np.any(singles.next != tables[1][None], axis=(1, 2, 3))
+        looked_up = None if read is None else read[1]
+        moves = self.node_moves(tables, looked_up)
+        coarse = _cat(SampleBatch(singles.action[~fine], singles.next[~fine],
+                                  singles.start[~fine]), moves)
+        out = [coarse]
+        if features is not None:
+            out.append(self.bit_moves(tables, features, looked_up))
+        return [*out, SampleBatch(singles.action[fine], singles.next[fine], singles.start[fine])]
+
+    def bit_moves(self, tables: Tables, features: np.ndarray,
+                  looked_up: np.ndarray | None = None) -> SampleBatch:
+        """Every controller in which one agent's node goes to one node q' after every real
+        observation with one value of one feature (``features``: (agents, obs, F) bool,
+        e.g. capture the flag's observation bits): the move of a controller that looks at
+        that one feature, which no single-row change makes when the rows that share the
+        feature's value differ in bits that are rarely seen or noisy. Only those that
+        change at least two (looked-up, if given) rows and not every real row (a node
+        move)."""
+        action, nxt, start = tables
+        feats = np.asarray(features, dtype=bool)
+        real = self.mask_next.all(axis=-1)  # (agents, nodes, obs)
+        counted = real if looked_up is None else real & np.asarray(looked_up, dtype=bool)
+        moves = []
+        for k, q in np.argwhere(real.any(axis=-1)):
+            seen = set()
+            for f in range(feats.shape[-1]):
+                for value in (False, True):
+                    rows = real[k, q] & (feats[k, :, f] == value)
+                    key = rows.tobytes()
+                    if rows.all() or not rows.any() or key in seen or (rows == real[k, q]).all():
+                        continue
+                    seen.add(key)
+                    for target in range(nxt.shape[1]):
+                        if np.count_nonzero(counted[k, q] & rows & (nxt[k, q] != target)) >= 2:
+                            moves.append((k, q, rows, target))
+        m = len(moves)
+        out = SampleBatch(np.repeat(action[None], m, 0), np.repeat(nxt[None], m, 0),
+                          np.repeat(start[None], m, 0))
+        for i, (k, q, rows, target) in enumerate(moves):
+            out.next[i, k, q, rows] = target
+        return out
+
     def node_moves(self, tables: Tables, looked_up: np.ndarray | None = None) -> SampleBatch:
         """Every controller in which one node of one agent goes to one node q' after all
         its real observations (the move of a controller that ignores what it sees).
@@ -272,6 +323,11 @@ class Space:
         return out
 
 
+def _cat(a: SampleBatch, b: SampleBatch) -> SampleBatch:
+    return SampleBatch(*(np.concatenate([x, y]) for x, y in zip(
+        (a.action, a.next, a.start), (b.action, b.next, b.start), strict=True)))
+
+
 def _copy(tables: Tables) -> Tables:
     return tuple(np.array(t, dtype=np.int64, copy=True) for t in tables)
 
@@ -282,3 +338,31 @@ def _key(tables: Tables) -> bytes:
 
 def _one(tables: Tables) -> SampleBatch:
     return SampleBatch(tables[0][None], tables[1][None], tables[2][None])
+
+
+def embed(tables, n_nodes: int) -> SampleBatch:
+    """A controller of fewer nodes as one of ``n_nodes`` that plays exactly as it does.
+
+    ``tables``: a ``Controller``, a ``SampleBatch`` of one or (action, next, start).
+    The new nodes copy node 0 (its macro-action and next nodes) and no edge leads to
+    them, so every episode is played as before; a search over ``n_nodes`` nodes that
+    starts from it can only add behaviour (a larger controller can represent every
+    smaller one).
+    """
+    if isinstance(tables, Controller):
+        tables = (tables.action, tables.next, tables.start)
+    elif isinstance(tables, SampleBatch):
+        if len(tables) != 1:
+            raise ConfigError(f"embed takes one controller, got a batch of {len(tables)}")
+        tables = tables.take(0)
+    action, nxt, start = (np.asarray(t, dtype=np.int64) for t in tables)
+    k, q = action.shape
+    if nxt.shape[:2] != (k, q) or start.shape != (k,):
+        raise ConfigError(f"embed: tables {action.shape}, {nxt.shape}, {start.shape} are not "
+                          f"one controller's")
+    if not 1 <= q <= n_nodes:
+        raise ConfigError(f"embed: a {q}-node controller does not fit in {n_nodes} nodes")
+    extra = n_nodes - q
+    action = np.concatenate([action, np.repeat(action[:, :1], extra, axis=1)], axis=1)
+    nxt = np.concatenate([nxt, np.repeat(nxt[:, :1], extra, axis=1)], axis=1)
+    return SampleBatch(action[None], nxt[None], start.copy()[None])

@@ -40,14 +40,15 @@ def toml_error(exc: tomllib.TOMLDecodeError, where: str) -> str:
 
 
 def read_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file; a syntax error names the file and what went wrong."""
+    """Parse a TOML file (read with the input size limit); every error names the file: a
+    syntax error its line too, a binary file the first byte that is not UTF-8."""
+    from stratagem.inputfile import read_text
+
     try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except tomllib.TOMLDecodeError as exc:
-        raise StratagemError(toml_error(exc, str(path))) from None
+        text = read_text(path, "TOML file")
     except OSError as exc:
         raise StratagemError(f"cannot read {path}: {exc.strerror or exc}") from None
+    return parse_toml(text, str(path))
 
 
 class Locator:

@@ -42,6 +42,7 @@ from stratagem.engine.domain import Domain
 from stratagem.engine.rng import FUSION_SEED_STRIDE, Stream
 from stratagem.engine.simulate import Reads, count_reads, interrupt_check
 from stratagem.errors import ConfigError, StratagemError, UserEnvironmentError, ValidationError
+from stratagem.search_space import embed  # noqa: F401 (training.embed, with train_sizes)
 
 
 class Interrupted(StratagemError):
@@ -315,7 +316,7 @@ SELECT_ITERATION = int(Stream.SELECT)  # stream that picks the returned controll
 
 
 def _select(state: gdice.GDiceState, domains: list[Domain], config: gdice.GDiceConfig,
-            backend) -> tuple[SampleBatch, str]:
+            backend, incumbent: SampleBatch | None = None) -> tuple[SampleBatch, str]:
     """The best-ever sample or the final distribution's mode, whichever scores higher.
 
     The best-ever sample's training score is the maximum of many noisy estimates,
@@ -323,9 +324,16 @@ def _select(state: gdice.GDiceState, domains: list[Domain], config: gdice.GDiceC
     longer the run. Both candidates are re-scored on ``final_episodes`` fresh
     episodes of a selection stream; the value reported is then measured on yet
     another stream, so the selection does not bias it.
+
+    An ``incumbent`` (a smaller controller embedded, ``train(incumbent=...)``) is a
+    third candidate, and then all are scored exactly where the domain's exact value
+    fits (``_exact_polish_model``), else on common episodes of the selection stream:
+    what was already found is not lost to noise.
     """
     best = gdice.best_batch(state)
     mode = state.dist.mode()
+    if incumbent is not None:
+        return _select_with(best, mode, incumbent, domains, config, backend)
     if all(np.array_equal(a, b) for a, b in zip(best.take(0), mode.take(0), strict=True)):
         return best, "best-sample"
     scores = []
@@ -335,6 +343,23 @@ def _select(state: gdice.GDiceState, domains: list[Domain], config: gdice.GDiceC
                      iteration=SELECT_ITERATION, backend=backend).mean[0]
             for d in domains]))
     return (best, "best-sample") if scores[0] >= scores[1] else (mode, "distribution-mode")
+
+
+def _select_with(best, mode, incumbent, domains, config, backend) -> tuple[SampleBatch, str]:
+    """``_select`` with an incumbent: exact scores where they fit, else paired ones."""
+    cands = [(best, "best-sample"), (mode, "distribution-mode"), (incumbent, "incumbent")]
+    model = _exact_polish_model(domains, incumbent.take(0))
+    if model is not None:
+        from stratagem.engine.exact import exact_values
+
+        d = domains[0]
+        scores = [float(exact_values(model, c, d.discount, d.horizon)[0]) for c, _ in cands]
+    else:
+        scores = [float(np.mean([
+            simulate(d, c, config.final_episodes, seed=config.seed, iteration=SELECT_ITERATION,
+                     crn=True, backend=backend).mean[0] for d in domains])) for c, _ in cands]
+    best_i = int(np.argmax(scores))  # ties: the earlier candidate (G-DICE's own first)
+    return cands[best_i]
 
 
 def train(
@@ -353,6 +378,7 @@ def train(
     label: str | None = None,
     final_domains: list[Domain] | None = None,
     polish: polishing.PolishConfig | None = polishing.DEFAULT,
+    incumbent=None,
 ) -> TrainResult:
     """Optimise a joint controller for ``domain`` with G-DICE and re-score the best.
 
@@ -366,8 +392,19 @@ def train(
     never used in training or selection), averaged over ``final_domains`` if given.
     Before that re-scoring, ``polish`` (``None``: off, the paper's G-DICE alone)
     improves the chosen controller one table entry at a time (``_polish``).
+    ``incumbent`` (a controller of at most ``config.n_nodes`` nodes, e.g. the result of
+    a smaller training: ``train_sizes``) is embedded (``embed``) and competes in the
+    selection, scored exactly where the domain allows; the polish then starts from the
+    winner, so with exact scoring the result is never below the incumbent.
     """
     config.validate()
+    if incumbent is not None:
+        incumbent = embed(incumbent, config.n_nodes)
+        if (incumbent.action.shape[1] != domain.n_agents
+                or incumbent.next.shape[3] != domain.n_obs):
+            raise ConfigError(f"incumbent: {incumbent.action.shape[1]} agents and "
+                              f"{incumbent.next.shape[3]} observations, the domain has "
+                              f"{domain.n_agents} and {domain.n_obs}")
     if config.update == "read" and reader is None:
         if scorer is not None:
             raise ConfigError("update='read' with your own scorer needs its reader too: the "
@@ -388,7 +425,9 @@ def train(
                       label=label or f"G-DICE {domain.name}", reader=reader)
     seconds = time.perf_counter() - t0
     domains = final_domains or [domain]
-    best, chosen = _select(state, domains, config, backend)
+    if incumbent is not None:
+        polishing.Space.of(state.dist).check(incumbent.take(0))
+    best, chosen = _select(state, domains, config, backend, incumbent)
     polish_info = None
     if polish is not None:
         best, polish_info = _polish(best, state, domains, config, polish, backend)
@@ -413,6 +452,26 @@ def train(
     return TrainResult(controller, float(returns.mean()),
                        float(returns.std(ddof=1) / np.sqrt(returns.size)), state, seconds,
                        polish_info)
+
+
+def train_sizes(domain: Domain, config: gdice.GDiceConfig, sizes, **kwargs) -> list[TrainResult]:
+    """Train with each node count of ``sizes`` (increasing), each from the last one's result.
+
+    Every training after the first gets the previous controller as its ``incumbent``,
+    so (with exact scoring) more nodes never end below fewer. ``kwargs`` go to every
+    ``train`` call (a ``run_dir`` is not shared: give none). Returns the results, smallest
+    first; the last is the largest controller.
+    """
+    sizes = [int(n) for n in sizes]
+    if not sizes or any(b <= a for a, b in zip(sizes, sizes[1:], strict=False)) or sizes[0] < 1:
+        raise ConfigError(f"train_sizes needs increasing node counts >= 1, got {sizes}")
+    if kwargs.get("run_dir") is not None or "incumbent" in kwargs:
+        raise ConfigError("train_sizes runs several trainings: no run_dir or incumbent")
+    results: list[TrainResult] = []
+    for n in sizes:
+        results.append(train(domain, replace(config, n_nodes=n),
+                             incumbent=results[-1].controller if results else None, **kwargs))
+    return results
 
 
 def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
@@ -448,15 +507,25 @@ def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],
         cap = max(1, int(pconfig.mc_share * config.iterations * config.n_samples
                          * config.n_episodes / episodes))
         pconfig = replace(pconfig, episodes=max(2, episodes),
-                          confirm_episodes=min(pconfig.confirm_episodes, 5 * max(2, episodes)),
+                          confirm_episodes=min(pconfig.confirm_episodes,
+                                               pconfig.confirm_ratio * max(2, episodes)),
                           max_evaluations=min(pconfig.max_evaluations or cap, cap))
         result = _climbs(start, space, pconfig, blind_first,
                          returns=crn_returns(domains, config.seed, backend),
-                         reads=crn_reads(domains, config.seed))
+                         reads=crn_reads(domains, config.seed),
+                         features=_features(domains))
     info = {**result, "scored": how, "seconds": time.perf_counter() - t0,
             "config": pconfig.to_dict()}
     a, n, s = info.pop("tables")
     return SampleBatch(a[None], n[None], s[None]), info
+
+
+def _features(domains: list[Domain]) -> np.ndarray | None:
+    """The domains' common ``obs_features`` (None unless every domain has the same)."""
+    feats = [getattr(d, "obs_features", None) for d in domains]
+    if any(f is None for f in feats) or any(not np.array_equal(f, feats[0]) for f in feats):
+        return None
+    return feats[0]
 
 
 def _climbs(start, space: polishing.Space, pconfig: polishing.PolishConfig, blind_first: bool,
@@ -464,15 +533,25 @@ def _climbs(start, space: polishing.Space, pconfig: polishing.PolishConfig, blin
     """The polish's result (``to_dict`` and ``tables``): one climb, or with ``blind_first``
     a blind one (``polish(blind=True)``) and then one over every observation's row from
     its result, each within ``pconfig``'s budget (so up to twice it in all), the second on
-    fresh streams with restarts of its own. The totals (evaluations, steps, climbs;
+    fresh streams with restarts of its own; with racing the second tries, at every step,
+    the moves a blind controller can make (macro-actions, node moves) before the single
+    observation rows, so it goes on with the blind climb's kind of progress while that
+    pays and opens the observations when it stops; with racing its random restarts start from blind
+    controllers, as the blind twin's do (on a blind domain, every observation 0, the
+    second climb is the first one's kind again). The totals (evaluations, steps, climbs;
     ``from_restart``: either climb's best came from a restart) are over both; each
     climb's own numbers are kept as ``blind_phase`` and ``second_phase``."""
     if not blind_first:
         r = polishing.polish(start, space, pconfig, **scoring)
         return {**r.to_dict(), "tables": r.tables}
     first = polishing.polish(start, space, pconfig, blind=True, **scoring)
-    second = polishing.polish(first.tables, space, pconfig, climb_key=1,
-                              first_stream=polishing.POLISH_ITERATION + first.evaluations,
+    # the climb over every row keeps the blind climb's moves as its first stratum (node
+    # moves: a node's next node after all observations), the single rows second
+    opened = replace(pconfig, node_moves=True) if pconfig.race else pconfig
+    second = polishing.polish(first.tables, space, opened, climb_key=1,
+                              blind_restarts=pconfig.race,
+                              first_stream=polishing.POLISH_ITERATION
+                              + max(first.evaluations, first.streams),
                               **scoring)
     return {**second.to_dict(), "tables": second.tables, "value_before": first.value_before,
             "evaluations": first.evaluations + second.evaluations,

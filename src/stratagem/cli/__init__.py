@@ -33,6 +33,7 @@ Rules every command follows:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import functools
 import importlib
@@ -63,10 +64,29 @@ ENVIRONMENT_ERRNOS = frozenset(
 
 
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors become one-line ``UsageError``s."""
+    """An ArgumentParser whose errors become one-line ``UsageError``s, and which takes options
+    only spelt out in full: an abbreviation (``--opponent`` for ``--opponent-switching``) is
+    an unknown option, named with the options it could have meant."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D401 - argparse's hook
-        raise UsageError(f"{message} (see '{self.prog} --help')")
+        raise UsageError(f"{message}{self._meant(message)} (see '{self.prog} --help')")
+
+    def _meant(self, message: str) -> str:
+        """``; options are spelt out in full: --opponent-switching?`` for an abbreviation."""
+        if not message.startswith("unrecognized arguments:"):
+            return ""
+        known = _long_options(self)
+        for word in message.split(":", 1)[1].split():
+            flag = word.split("=", 1)[0]
+            longer = sorted(o for o in known if o.startswith(flag) and o != flag)
+            if flag.startswith("--") and longer:
+                return (f"; options are not abbreviated: {flag} is the start of "
+                        f"{' or '.join(longer)}")
+        return ""
 
 
 @dataclass(frozen=True)
@@ -107,6 +127,17 @@ COMMANDS: list[Command] = [
 ]
 
 
+def _long_options(parser: argparse.ArgumentParser) -> list[str]:
+    """Every ``--option`` of ``parser`` and of its subcommands' parsers."""
+    out = []
+    for action in parser._actions:
+        out += [o for o in action.option_strings if o.startswith("--")]
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                out += _long_options(sub)
+    return out
+
+
 def _module(cmd: Command):
     return importlib.import_module(f"stratagem.cli.{cmd.module}")
 
@@ -127,11 +158,13 @@ def _run(module, args: argparse.Namespace) -> int:
     given = options.given(args, module.SPEC) if module.SPEC is not None else {}
     if module.SPEC is not None:
         options.check_utf8(given, module.SPEC)
-    if getattr(module, "PROGRESS", False):
-        quiet = args.quiet or args.json
-        out = flow(given, say=None if quiet else output.say, progress=not quiet)
-    else:
-        out = flow(given)
+        options.check_not_empty(given, module.SPEC)
+    with output.stdout_to_stderr() if args.json else contextlib.nullcontext():
+        if getattr(module, "PROGRESS", False):
+            quiet = args.quiet or args.json
+            out = flow(given, say=None if quiet else output.say, progress=not quiet)
+        else:
+            out = flow(given)
     if args.json:
         output.emit_json({k: v for k, v in out.items() if not k.startswith("_")})
     else:
@@ -174,7 +207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         argv = list(sys.argv[1:] if argv is None else argv)
         debug = bool(os.environ.get("STRATAGEM_DEBUG"))
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), output.owned_streams():
             warnings.showwarning = _show_warning
             return _main(argv, debug)
     except KeyboardInterrupt:

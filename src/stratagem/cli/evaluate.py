@@ -15,6 +15,6 @@ def show(out: dict[str, Any]) -> None:
     """The result as text."""
     print(f"{out['controller_path']} on {out['_model']} (horizon {out['horizon']}, discount "
           f"{out['discount']:g}):")
-    print(f"  value, Monte Carlo ({out['episodes']} episodes, seed {out['seed']}): "
+    print(f"  value, Monte Carlo ({output.count(out['episodes'], 'episode')}, seed {out['seed']}): "
           f"{output.pm(out['value_mc'], out['stderr_mc'])}")
     output.print_exact(out)

@@ -18,8 +18,10 @@ def show(out: dict[str, Any]) -> None:
     """The result as text."""
     m = out["weights_samples"]
     output.print_optimised(
-        out, f"{out['name']}: {len(out['stratagem_names'])} stratagems fused, {out['nodes']} "
-        f"nodes per agent, {out['iterations']} G-DICE iterations ({out['train_seconds']:.1f} s)",
-        f"value on the {m} training weight{'s' if m > 1 else ''} ({out['final_episodes']} fresh "
-        f"episodes each)", f"config.toml, {'weights.json, ' if out.get('weights_path') else ''}"
+        out, f"{out['name']}: {output.count(len(out['stratagem_names']), 'stratagem')} fused, "
+        f"{output.count(out['nodes'], 'node')} per agent, "
+        f"{output.count(out['iterations'], 'G-DICE iteration')} ({out['train_seconds']:.1f} s)",
+        f"value on the {output.count(m, 'training weight')} "
+        f"({output.count(out['final_episodes'], 'fresh episode')} each)",
+        f"config.toml, {'weights.json, ' if out.get('weights_path') else ''}"
         "metrics.jsonl, controller.json, learning_curve.png, result.json, checkpoint")

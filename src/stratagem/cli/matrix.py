@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from stratagem.cli import output
 from stratagem.runs.specs import MatrixSpec
 
 SPEC = MatrixSpec
@@ -15,7 +16,7 @@ QUIET = True  # takes --quiet (nothing to silence: kept for the same options eve
 
 def show(out: dict[str, Any]) -> None:
     """The result as text."""
-    print(f"mean return ± standard error, {out['episodes']} episodes per cell (bold: best in "
+    print(f"mean return ± standard error, {output.count(out['episodes'], 'episode')} per cell (bold: best in "
           f"the column):\n")
     print(Path(out["markdown_path"]).read_text(), end="")
     print(f"run directory: {out['run_dir']} (matrix.md, matrix.csv, heatmap.png, "

@@ -11,46 +11,29 @@ typed; the run layer fills in the defaults (new run) or the stored settings
 from __future__ import annotations
 
 import argparse
-import math
 from collections.abc import Callable, Iterable
 from dataclasses import MISSING, Field, fields
 from typing import Any
 
 from stratagem.gdice import GDiceConfig
+from stratagem.runs.checks import CHECKS
 from stratagem.runs.specs import GDICE_OPTIONS, field_docs, option_label
 
-SEED_MAX = 2**63 - 1
 
+def _number(kind: type, check: str) -> Callable[[str], Any]:
+    """Text to ``kind``, then the check ``check`` of ``stratagem.runs.checks`` (the same one
+    ``--resume`` applies to the stored settings)."""
+    noun = "an integer" if kind is int else "a number"
 
-def _int_at_least(low: int, high: int | None = None) -> Callable[[str], int]:
-    def parse(text: str) -> int:
+    def parse(text: str):
         try:
-            value = int(text)
+            value = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < low:
-            what = "a positive integer" if low == 1 else f"an integer >= {low}"
-            raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
-        if high is not None and value > high:
-            raise argparse.ArgumentTypeError(f"must be at most {high}, got {value}")
-        return value
-
-    return parse
-
-
-def _float_in(low: float, high: float, low_open: bool, high_open: bool) -> Callable[[str], float]:
-    interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
-
-    def parse(text: str) -> float:
+            raise argparse.ArgumentTypeError(f"expected {noun}, got {text!r}") from None
         try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        ok = math.isfinite(value) and (value > low if low_open else value >= low) and (
-            value < high if high_open else value <= high)
-        if not ok:
-            raise argparse.ArgumentTypeError(f"must lie in {interval}, got {text}")
-        return value
+            return CHECKS[check](value, shown=text if kind is float else None)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
 
     return parse
 
@@ -63,9 +46,9 @@ def _domain_arg(text: str) -> str:
     from stratagem.runs.pydomain import parse_args
 
     try:
-        parse_args([text])
+        parse_args([text])  # its value too: nan, inf and 1e400 are refused here
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--domain-arg ")) from None
     return text
 
 
@@ -80,24 +63,19 @@ def _variant(text: str) -> str:
 
 
 def _update(text: str) -> str:
-    from stratagem.gdice import UPDATES
+    try:
+        return CHECKS["update"](text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
-    if text not in UPDATES:
-        raise argparse.ArgumentTypeError(f"expected one of {', '.join(UPDATES)}, got {text!r}")
-    return text
 
+_INTEGERS = ("positive_int", "nonneg_int", "seed")
 
-# the checks a spec field names in its ``parse``
+# the checks a spec field names in its ``parse``: the value checks of stratagem.runs.checks
+# (numbers), and the text-only ones
 PARSERS: dict[str, Callable[[str], Any]] = {
-    "positive_int": _int_at_least(1),
-    "nonneg_int": _int_at_least(0),
-    "seed": _int_at_least(0, SEED_MAX),
-    "alpha": _float_in(0.0, 1.0, low_open=True, high_open=False),
-    "discount": _float_in(0.0, 1.0, low_open=False, high_open=False),
-    "floor": _float_in(0.0, 1.0, low_open=False, high_open=True),
-    "positive_float": _float_in(0.0, math.inf, low_open=True, high_open=True),
-    "nonneg_float": _float_in(0.0, math.inf, low_open=False, high_open=True),
-    "switch_prior": _float_in(0.0, 1.0, low_open=False, high_open=True),
+    **{name: _number(int if name in _INTEGERS else float, name) for name in CHECKS
+       if name != "update"},
     "names": _names,
     "domain_arg": _domain_arg,
     "variant": _variant,
@@ -195,10 +173,7 @@ def check_utf8(given: dict[str, Any], cls: type) -> None:
             try:
                 v.encode("utf-8")
             except UnicodeEncodeError:
-                f = by_name.get(key)
-                label = (f.metadata.get("metavar") or key.upper()) if (
-                    f is not None and f.metadata.get("positional")) else (
-                    option_label(f) if f is not None else f"--{key.replace('_', '-')}")
+                label = _label(key, by_name.get(key))
                 try:
                     shown = show_path(v)
                 except UnicodeError:
@@ -207,6 +182,26 @@ def check_utf8(given: dict[str, Any], cls: type) -> None:
                                  f"file system name holds cannot be decoded); stratagem stores "
                                  f"the names it is given in UTF-8 files (config.toml, "
                                  f"result.json): use a UTF-8 name") from None
+
+
+def check_not_empty(given: dict[str, Any], cls: type) -> None:
+    """No name or value given is empty text: ``--out ''`` would write into the current
+    directory, ``--config ''`` read it as a file; refuse before any work."""
+    from stratagem.runs.session import UsageError
+
+    by_name = {f.name: f for f in fields(cls)}
+    for key, value in given.items():
+        values = value if isinstance(value, list | tuple) else [value]
+        if any(isinstance(v, str) and not v.strip() for v in values):
+            raise UsageError(f"argument {_label(key, by_name.get(key))}: an empty value "
+                             f"({value!r}); give a name")
+
+
+def _label(key: str, f: Field | None) -> str:
+    """How a message names the option of field ``key``: ``--out``, or ``FILE`` if positional."""
+    if f is not None and f.metadata.get("positional"):
+        return f.metadata.get("metavar") or key.upper()
+    return option_label(f) if f is not None else f"--{key.replace('_', '-')}"
 
 
 def add_output_options(p: argparse.ArgumentParser, quiet: bool = True) -> None:

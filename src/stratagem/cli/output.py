@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
 from typing import Any
 
 from stratagem.runs import rundir
@@ -12,10 +16,79 @@ from stratagem.runs.session import note  # noqa: F401 - the one way to print a n
 PROG = "stratagem"
 
 
+class Owned:
+    """A stream of the tool (stdout, stderr) whose reader may go away (``| head -1``): the
+    first write that finds the pipe closed points the file descriptor at ``/dev/null``, and
+    the command carries on quietly to its end (its run directory keeps everything)."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.reader_gone = False
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._gone()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._gone()
+
+    def _gone(self) -> None:
+        self.reader_gone = True
+        with contextlib.suppress(OSError, ValueError, AttributeError):  # no fd: nothing to move
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, self._stream.fileno())
+            os.close(null)
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def owned_streams() -> Iterator[None]:
+    """``sys.stdout`` and ``sys.stderr`` as ``Owned`` streams while a command runs."""
+    saved = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = Owned(sys.stdout), Owned(sys.stderr)
+    try:
+        yield
+    finally:
+        for owned in (sys.stdout, sys.stderr):
+            if isinstance(owned, Owned):
+                owned.flush()
+        sys.stdout, sys.stderr = saved
+
+
 def emit_json(obj: dict[str, Any]) -> None:
     """The one JSON object of ``--json`` (non-finite numbers become null)."""
     sys.stdout.write(json.dumps(rundir.json_safe(obj)) + "\n")
     sys.stdout.flush()
+
+
+@contextmanager
+def stdout_to_stderr() -> Iterator[None]:
+    """While a ``--json`` command works, whatever else writes to stdout (a user's factory or
+    simulator, its worker processes, which inherit the descriptor) writes to stderr: stdout
+    then holds the one JSON object alone."""
+    saved, saved_fd = sys.stdout, None
+    with suppress(OSError, ValueError, AttributeError):
+        saved.flush()
+        saved_fd = os.dup(1)
+        os.dup2(2, 1)
+    sys.stdout = sys.stderr
+    try:
+        yield
+    finally:
+        with suppress(OSError, ValueError):
+            sys.stderr.flush()
+        sys.stdout = saved
+        if saved_fd is not None:
+            os.dup2(saved_fd, 1)
+            os.close(saved_fd)
 
 
 def say(message: str) -> None:
@@ -24,10 +97,28 @@ def say(message: str) -> None:
 
 
 def fmt(x: float | None) -> str:
-    """A value with 4 decimals (6 significant digits when large); ``n/a`` for None."""
+    """A value with 4 decimals (6 significant digits when large); ``n/a`` for None.
+
+    A value that rounds to zero prints as ``0.0000``, never ``-0.0000``.
+    """
     if x is None:
         return "n/a"
-    return f"{x:.4f}" if abs(x) < 1e6 else f"{x:.6g}"
+    if abs(x) >= 1e6:
+        return f"{x:.6g}"
+    return f"{round(x, 4) + 0.0:.4f}"  # + 0.0 turns -0.0 into 0.0
+
+
+def count(n: int, word: str, plural: str | None = None) -> str:
+    """``1 seed``, ``3 seeds``: a count and its noun in the right number."""
+    return f"{n} {word if n == 1 else (plural or word + 's')}"
+
+
+def versus_text(name: str, z: float) -> str:
+    """``NAME ahead by 2.1 s.e.``, ``NAME behind by 0.4 s.e.``, or ``level`` when ``z``
+    rounds to 0.0 (no signed zero)."""
+    if round(abs(z), 1) == 0.0:
+        return f"{name} level (within 0.05 s.e.)"
+    return f"{name} {'ahead' if z > 0 else 'behind'} by {abs(z):.1f} s.e."
 
 
 def pm(mean: float, se: float) -> str:
@@ -64,9 +155,8 @@ def print_comparisons(name: str, rows: dict[str, dict]) -> None:
     """Baselines as ``label: mean ± se (NAME ahead by z s.e.)``."""
     width = max((len(k) for k in rows), default=0)
     for label, r in rows.items():
-        verdict = (f"{name} ahead by {r['z']:.1f} s.e." if r["z"] > 0 else
-                   f"{name} behind by {-r['z']:.1f} s.e.")
-        print(f"  {label + ':':<{width + 1}} {pm(r['mean'], r['stderr'])}  ({verdict})")
+        print(f"  {label + ':':<{width + 1}} {pm(r['mean'], r['stderr'])}  "
+              f"({versus_text(name, r['z'])})")
 
 
 def print_optimised(out: dict[str, Any], headline: str, value: str, files: str) -> None:

@@ -16,9 +16,9 @@ GDICE_HELP = {"n_nodes": "controller nodes per agent (required for a new run)",
 
 def show(out: dict[str, Any]) -> None:
     """The result as text."""
-    print(f"best joint controller ({out['nodes']} nodes per agent) after {out['iterations']} "
-          f"G-DICE iterations ({out['train_seconds']:.1f} s):")
-    print(f"  value, Monte Carlo ({out['final_episodes']} fresh episodes): "
+    print(f"best joint controller ({output.count(out['nodes'], 'node')} per agent) after "
+          f"{output.count(out['iterations'], 'G-DICE iteration')} ({out['train_seconds']:.1f} s):")
+    print(f"  value, Monte Carlo ({output.count(out['final_episodes'], 'fresh episode')}): "
           f"{output.pm(out['value_mc'], out['stderr_mc'])}")
     output.print_polish(out)
     output.print_exact(out)

@@ -17,7 +17,7 @@ GDICE_HELP = {"iterations": GDICE_HELP["iterations"]}
 def show(out: dict[str, Any]) -> None:
     """The result as text."""
     output.print_optimised(
-        out, f"{out['name']} against {out['opponent']} ({out['nodes']} nodes per agent, "
-        f"{out['iterations']} G-DICE iterations, {out['train_seconds']:.1f} s):",
-        f"value ({out['final_episodes']} fresh episodes)", "config.toml, metrics.jsonl, "
+        out, f"{out['name']} against {out['opponent']} ({output.count(out['nodes'], 'node')} per agent, "
+        f"{output.count(out['iterations'], 'G-DICE iteration')}, {out['train_seconds']:.1f} s):",
+        f"value ({output.count(out['final_episodes'], 'fresh episode')})", "config.toml, metrics.jsonl, "
         "controller.json, learning_curve.png, result.json, checkpoint")

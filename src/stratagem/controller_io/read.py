@@ -33,13 +33,10 @@ from stratagem.errors import ValidationError
 def load_controller(path: str | os.PathLike) -> Controller | StochasticController:
     """Read and validate a controller file; raise ``ValidationError`` on anything wrong."""
     where = os.fspath(path) if isinstance(path, (str, os.PathLike)) else repr(path)
+    from stratagem.inputfile import read_bytes
+
     try:
-        size = os.stat(where).st_size
-        if size > MAX_FILE_BYTES:
-            raise ValidationError(f"{where}: file is {size} bytes; a controller file is at most "
-                                  f"{MAX_FILE_BYTES} bytes")
-        with open(where, "rb") as f:
-            data = f.read(MAX_FILE_BYTES + 1)
+        data = read_bytes(where, "controller file", limit=MAX_FILE_BYTES, error=ValidationError)
     except OSError as e:
         raise ValidationError(f"{where}: cannot read the controller file: "
                               f"{e.strerror or e}") from None

@@ -53,13 +53,9 @@ runs it as it runs any other.
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import math
-import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
@@ -133,8 +129,10 @@ def python_domain(
     reward_range: tuple[float, float] | None = None,
     snapshot_size: int = 1,
     info: dict | None = None,
+    obs_features=None,
 ) -> PythonDomain:
-    """A Python domain: ``factory()`` builds the simulator; names and counts as in ``Domain``."""
+    """A Python domain: ``factory()`` builds the simulator; names and counts as in ``Domain``
+    (``obs_features``: as ``Domain.obs_features``, (agents, obs, F) bool, checked)."""
     if not callable(factory):
         raise ConfigError(f"python domain {name!r}: factory must be callable, got "
                           f"{type(factory).__name__}")
@@ -145,19 +143,25 @@ def python_domain(
         if len(table) != len(agent_names) or any(len(row) == 0 for row in table):
             raise ConfigError(f"python domain {name!r}: {what} needs a non-empty list per agent "
                               f"({len(agent_names)} agents), got {len(table)} lists")
-    if int(horizon) < 1:
+    if isinstance(horizon, int | float) and not isinstance(horizon, bool) and horizon < 1:
         raise ConfigError(f"python domain {name!r}: horizon must be at least 1, got {horizon}")
-    if not 0.0 <= float(discount) <= 1.0:
-        raise ConfigError(f"python domain {name!r}: discount must lie in [0, 1], got {discount}")
     if time_limit is not None and not float(time_limit) > 0:
         raise ConfigError(f"python domain {name!r}: time_limit must be > 0 seconds or None")
+    if obs_features is not None:
+        obs_features = np.asarray(obs_features)
+        n_obs = max(len(o) for o in obs_names)
+        if (obs_features.ndim != 3 or obs_features.shape[:2] != (len(agent_names), n_obs)
+                or obs_features.dtype != bool):
+            raise ConfigError(f"python domain {name!r}: obs_features must be a bool array of "
+                              f"shape ({len(agent_names)}, {n_obs}, features), got "
+                              f"{obs_features.dtype} {obs_features.shape}")
     return PythonDomain(
         name=name, module=MODULE,
         params=(factory, None if time_limit is None else float(time_limit), name, agent_names,
                 obs_names),
         agent_names=agent_names, action_names=action_names, obs_names=obs_names,
-        horizon=int(horizon), discount=float(discount), snapshot_size=int(snapshot_size),
-        reward_range=reward_range, info=dict(info or {}),
+        horizon=horizon, discount=discount, snapshot_size=int(snapshot_size),
+        reward_range=reward_range, info=dict(info or {}), obs_features=obs_features,
     )
 
 
@@ -330,57 +334,10 @@ def load_domain_spec(spec: str, **kwargs: Any) -> Domain:
     """The domain ``FACTORY(**kwargs)`` of ``"MODULE:FACTORY"`` (numba or Python domain).
 
     MODULE is an importable module (``mypkg.sim``) or a ``.py`` file path
-    (``examples/mpe_tag.py``); a file is loaded under its stem, its directory
-    put first on ``sys.path`` so that worker processes can import it too.
+    (``examples/mpe_tag.py``), loaded by ``stratagem.domains.usercode``; the same as
+    ``stratagem.domains.make(spec, **kwargs)`` without the recipe.
     """
-    if not isinstance(spec, str) or spec.count(":") != 1 or not all(spec.split(":")):
-        raise ConfigError(f"--domain {spec!r}: expected MODULE:FACTORY, e.g. "
-                          "'examples/mpe_tag.py:make_domain' or 'mypkg.sim:make_domain'")
-    where, attr = spec.split(":")
-    module = _import(where, spec)
-    factory = getattr(module, attr, None)
-    if factory is None:
-        public = sorted(n for n in dir(module) if callable(getattr(module, n)) and not n.startswith("_"))
-        raise ConfigError(f"--domain {spec!r}: module {module.__name__!r} has no {attr!r} "
-                          f"(callables there: {public[:8]})")
-    if not callable(factory):
-        raise ConfigError(f"--domain {spec!r}: {attr!r} is a {type(factory).__name__}, not a "
-                          "function that returns a Domain")
-    try:
-        domain = factory(**kwargs)
-    except StratagemError:
-        raise
-    except TypeError as err:
-        raise ConfigError(f"--domain {spec!r}: calling {attr}({_kwargs(kwargs)}) failed: {err}") from err
-    except Exception as err:
-        raise ConfigError(f"--domain {spec!r}: {attr}({_kwargs(kwargs)}) raised "
-                          f"{type(err).__name__}: {err}") from err
-    if not isinstance(domain, Domain):
-        raise ConfigError(f"--domain {spec!r}: {attr}() returned a {type(domain).__name__}, "
-                          "expected a stratagem Domain (python_domain(...) or a numba Domain)")
-    if isinstance(domain, PythonDomain) and isinstance(domain.info, dict):
-        # how to build it again: worker processes rebuild the domain from this recipe
-        # (importing the user's module) instead of receiving the object
-        where = str(Path(where).resolve()) if where.endswith(".py") else where
-        domain.info["recipe"] = (f"{where}:{attr}", dict(kwargs))
-    return domain
+    from stratagem.domains import registry, usercode
 
-
-def _import(where: str, spec: str):
-    if where.endswith(".py"):
-        path = Path(where).resolve()
-        if not path.is_file():
-            raise ConfigError(f"--domain {spec!r}: no file {where}")
-        folder = str(path.parent)
-        if folder not in sys.path:
-            sys.path.insert(0, folder)
-        where = path.stem
-    try:
-        return importlib.import_module(where)
-    except ModuleNotFoundError as err:
-        raise ConfigError(f"--domain {spec!r}: cannot import {where!r} ({err}); give an importable "
-                          "module or a path ending in .py") from err
-
-
-def _kwargs(kwargs: Mapping[str, Any]) -> str:
-    return ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
+    usercode.split_spec(spec)
+    return registry.make(spec, **kwargs)[0]

@@ -22,6 +22,14 @@ process running it and, as a backstop, the parent gives a chunk
 ``time_limit x episodes + CHUNK_SLACK_S`` seconds before it ends the workers.
 Either way the run stops with a ``PythonDomainError`` naming the episode; a
 G-DICE run checkpointed up to the last whole iteration resumes from there.
+
+Workers are spawned: each re-runs the top level of the script that started the
+pool (multiprocessing's ``spawn`` start method). A script that starts the pool
+from code outside an ``if __name__ == "__main__":`` block would have every
+worker start a pool of its own; ``check_main_guard`` refuses that before any
+worker is started, with a ``PoolStartError`` that names the script's line; so
+are a main module that is no file (``python - < script.py``) and, from a
+notebook or ``python -c``, a domain whose code lives in ``__main__``.
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ import os
 import pickle
 import random
 import signal
+import sys
 import threading
 import time
 from bisect import bisect_right
@@ -42,7 +51,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from stratagem import limits
 from stratagem.controller import Controller, ControllerDistribution, SampleBatch
+from stratagem.domains.pool_guard import (  # noqa: F401 (re-exported)
+    PoolStartError,
+    _guarded_lines,
+    check_main_guard,
+    main_guard_problem,
+)
 from stratagem.domains.python import PythonDomain, PythonDomainError, check_transition, env_for
 from stratagem.engine.simulate import SimResult, simulate_local
 from stratagem.errors import ConfigError
@@ -50,6 +66,7 @@ from stratagem.errors import ConfigError
 WORKERS_ENV = "STRATAGEM_WORKERS"  # default worker count of Python-domain episodes (1: this process)
 CHUNKS_PER_WORKER = 4  # chunks per worker and call, for load balance
 CHUNK_SLACK_S = 60.0  # parent-side grace on top of time_limit x episodes per chunk
+RETURN_RANGE_RTOL = 1e-9  # rounding allowed past reward_range, relative to its largest end
 
 _MASK = (1 << 64) - 1
 _GOLDEN = 0x9E3779B97F4A7C15
@@ -169,15 +186,19 @@ def run_episode(env, domain: PythonDomain, policy, key: int, where: str) -> tupl
     names, horizon, gamma = domain.agent_names, domain.horizon, domain.discount
     calls = 0
     deciding: list[str] = list(names)
+    phase = "in reset"  # where the episode is: "in reset", then "in step N"
     with _Deadline(domain.time_limit) as clock:
         try:
             try:
                 env.reset(key)
             except Exception as err:
                 raise PythonDomainError(f"{where}: reset raised {type(err).__name__}: {err}") from err
+            if clock.expired():
+                raise _Timeout()
             nodes, act = policy.begin(key)
             t, total, weight = 0, 0.0, 1.0
             while t < horizon:
+                phase = f"in step {calls} (agents deciding: {deciding})"
                 here = f"{where}, step {calls}"
                 actions = {a: act[names.index(a)] for a in deciding}
                 try:
@@ -201,10 +222,25 @@ def run_episode(env, domain: PythonDomain, policy, key: int, where: str) -> tupl
                     nodes[k], act[k] = policy.advance(k, nodes[k], o)
         except _Timeout:
             raise PythonDomainError(
-                f"{where}: the episode ran past the time limit of {domain.time_limit:g} s, in step "
-                f"{calls} (agents deciding: {deciding}); a hung simulator? raise time_limit in "
-                "python_domain(...) if episodes are just long") from None
+                f"{where}: the episode ran past the time limit of {domain.time_limit:g} s, {phase}"
+                "; a hung simulator? raise time_limit in python_domain(...) if episodes are just "
+                "long") from None
+    _check_return(domain, total, where)
     return total, min(t, horizon)
+
+
+def _check_return(domain: PythonDomain, total: float, where: str) -> None:
+    """An episode's return inside the domain's declared ``reward_range`` (the bounds Theorem 1
+    rescales by), up to rounding; else a clear error."""
+    if domain.reward_range is None:
+        return
+    lo, hi = (float(x) for x in domain.reward_range)
+    slack = RETURN_RANGE_RTOL * max(1.0, abs(lo), abs(hi))
+    if not lo - slack <= total <= hi + slack:
+        raise PythonDomainError(
+            f"{where}: the episode's return {total:.10g} lies outside the domain's reward_range "
+            f"[{lo:g}, {hi:g}]; give python_domain(...) sound bounds of an episode's return, "
+            "or reward_range=None")
 
 
 # --- chunks: what a worker process or a Ray task runs ----------------------------------
@@ -224,12 +260,20 @@ def _sendable(domain: PythonDomain) -> tuple[object, str]:
     if recipe is not None:
         return _Recipe(*recipe), key
     try:
-        pickle.dumps(domain)  # only a check that the transport will accept it
+        sent = pickle.dumps(domain)  # only a check that the transport will accept it
     except Exception as err:
         raise ConfigError(f"python domain {domain.name!r} cannot be sent to worker processes: "
                           f"{type(err).__name__}: {err}; build it from module-level functions "
                           "and classes, load it with load_domain_spec('module:factory'), or run "
                           "with one worker") from err
+    main = sys.modules.get("__main__")
+    if b"__main__" in sent and not getattr(main, "__file__", None):
+        raise PoolStartError(
+            f"python domain {domain.name!r} uses code defined in this interactive session "
+            f"(the __main__ module: a notebook, the Python prompt or python -c), which worker "
+            f"processes cannot import. Put the simulator and its factory in a module file and "
+            f"import them (or load them with load_domain_spec('file.py:factory')), or run with "
+            f"one worker (workers=1 runs episodes in this process)")
     return domain, key
 
 
@@ -240,19 +284,25 @@ class _Recipe(NamedTuple):
     kwargs: dict
 
 
-_BUILT: dict[str, PythonDomain] = {}  # key -> domain rebuilt from its recipe, in a worker
+_BUILT: dict[str, tuple[bytes, PythonDomain]] = {}  # key -> (pickled recipe, its domain)
 
 
 def _domain_of(sent, key: str) -> PythonDomain:
+    """The domain of a chunk: itself, or the one its recipe builds (once per worker).
+
+    The cached domain is reused only for the same recipe: a key (the sender's ``id``) can
+    come back for another domain once the first is gone."""
     if not isinstance(sent, _Recipe):
         return sent
-    domain = _BUILT.get(key)
-    if domain is None:
-        from stratagem.domains.python import load_domain_spec
+    recipe = pickle.dumps(sent)  # its arguments may be arrays, which == cannot compare
+    cached = _BUILT.get(key)
+    if cached is not None and cached[0] == recipe:
+        return cached[1]
+    from stratagem.domains.python import load_domain_spec
 
-        domain = load_domain_spec(sent.spec, **sent.kwargs)
-        _BUILT.clear()  # a worker serves one domain at a time
-        _BUILT[key] = domain
+    domain = load_domain_spec(sent.spec, **sent.kwargs)
+    _BUILT.clear()  # a worker serves one domain at a time
+    _BUILT[key] = (recipe, domain)
     return domain
 
 
@@ -314,6 +364,7 @@ class PythonPool:
         workers = default_workers() if workers is None else workers
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+        limits.check_workers(workers)
         self.workers = workers
         self.progress = bool(progress)
         self.chunks_per_worker = int(chunks_per_worker)
@@ -368,7 +419,8 @@ class PythonPool:
                 self._kill()
                 raise PythonDomainError(
                     f"python domain {domain.name!r}: a worker process died while running episodes "
-                    f"(crashed simulator or out of memory): {err}") from None
+                    f"(a crashed simulator, out of memory, or a worker that could not import what "
+                    f"the domain needs): {err}") from None
             except BaseException:
                 for fut in futures:
                     fut.cancel()
@@ -377,6 +429,7 @@ class PythonPool:
 
     def _pool(self) -> ProcessPoolExecutor:
         if self._executor is None:
+            check_main_guard()
             self._executor = ProcessPoolExecutor(max_workers=self.workers,
                                                  mp_context=get_context("spawn"),
                                                  initializer=_worker_init)
@@ -417,6 +470,7 @@ def default_workers() -> int:
         n = 0
     if n < 1:
         raise ConfigError(f"{WORKERS_ENV}={raw!r}: expected a positive integer")
+    limits.check_workers(n, WORKERS_ENV)
     return n
 
 

@@ -55,6 +55,40 @@ class Domain:
     snapshot_size: int = 1  # length of one snapshot row
     reward_range: tuple[float, float] | None = None  # bounds of an episode's return, if known
     info: Any = field(default_factory=dict, compare=False)  # domain extras (ctf: a CTFInfo)
+    # (agents, obs, F) bool: the features each macro-observation is made of (ctf: its bits),
+    # or None; the polish moves the rows of one feature's value together (Space.bit_moves)
+    obs_features: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        """The contract every domain meets, checked once when it is built: one list of
+        macro-action and macro-observation names per agent, agents named once each, a whole
+        horizon and a discount in [0, 1]."""
+        from stratagem.errors import ConfigError
+
+        where = f"domain {self.name!r}"
+        names = tuple(self.agent_names)
+        if not names or not all(isinstance(a, str) and a for a in names):
+            raise ConfigError(f"{where}: agent_names must be non-empty strings, got {names!r}")
+        repeated = sorted({a for a in names if names.count(a) > 1})
+        if repeated:
+            raise ConfigError(f"{where}: agent names must differ; {', '.join(map(repr, repeated))}"
+                              f" named more than once in {list(names)}")
+        for what in ("action_names", "obs_names"):
+            table = getattr(self, what)
+            if len(table) != len(names) or any(len(row) == 0 for row in table):
+                raise ConfigError(f"{where}: {what} needs a non-empty list per agent "
+                                  f"({len(names)} agents), got {len(table)} lists")
+        h = self.horizon
+        whole = (not isinstance(h, bool) and isinstance(h, int | np.integer | float | np.floating)
+                 and np.isfinite(h) and float(h) == int(h))
+        if not whole:  # its range is checked where it is used (stratagem.limits)
+            raise ConfigError(f"{where}: horizon must be a whole number of steps, got {h!r}")
+        d = self.discount
+        if isinstance(d, bool) or not isinstance(d, int | float | np.integer | np.floating) \
+                or not 0.0 <= float(d) <= 1.0:
+            raise ConfigError(f"{where}: discount must lie in [0, 1], got {d!r}")
+        object.__setattr__(self, "horizon", int(h))
+        object.__setattr__(self, "discount", float(d))
 
     @property
     def runner(self) -> Any:

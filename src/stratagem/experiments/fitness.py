@@ -14,6 +14,7 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.stats import t as student_t
 
 from stratagem.domains.ctf import with_switching
 from stratagem.engine.rng import Draw, Stream
@@ -86,9 +87,12 @@ def shape_checks(t2: Matrix, t3: Matrix, hat_row: int, w_row: int) -> dict[str, 
     n_u = diffs.size
     se = float(diffs.std(ddof=1) / np.sqrt(n_u)) if n_u > 1 else 0.0
     m = float(diffs.mean())
+    # over a few unseen u (6 quick, 20 full) the t quantile, not the normal one (1.96
+    # covered ~89% at 6)
+    q = float(student_t.ppf(0.975, n_u - 1)) if n_u > 1 else Z95  # (one u: s.e. 0)
     out[f"Table 3: C(w-hat) beats C(w) on the mean over {n_u} unseen u"] = check_stat(
-        m - Z95 * se > 0, {"estimate": m, "se": se, "interval": [m - Z95 * se, m + Z95 * se],
-                           "n": n_u})
+        m - q * se > 0, {"estimate": m, "se": se, "interval": [m - q * se, m + q * se],
+                         "n": n_u})
     wins = int((diffs > 0).sum())
     p = float(sum(math.comb(n_u, k) for k in range(wins, n_u + 1)) / 2**n_u)
     out["Table 3: C(w-hat) beats C(w) on more unseen u than not (sign test)"] = check_stat(

@@ -266,22 +266,33 @@ def _train_seeds(label: str, root: Path, config: ReproduceConfig, fn, progress: 
     return controllers[best], curves
 
 
+def _figure_groups(run_dir: Path) -> tuple[dict[str, list[Path]], dict[str, list[Path]]]:
+    """Figure 3's and Figure 4's curve labels and the seed directories drawn for each."""
+    def seeds(folder: Path) -> list[Path]:
+        return [d for d in sorted(folder.glob("seed*")) if (d / "metrics.jsonl").exists()]
+
+    fig3 = {f"C{j + 1} vs {e}": seeds(run_dir / "stratagems" / f"C{j + 1}")
+            for j, e in enumerate(TACTIC_NAMES)}
+    fig4 = {f"{label} ({key} u)": seeds(run_dir / "fusion" / key)
+            for key, label in (("known", "C(w)"), ("sampled", "C(w-hat)"))}
+    return ({k: v for k, v in fig3.items() if v}, {k: v for k, v in fig4.items() if v})
+
+
 def curves(run_dir: Path) -> tuple[dict[str, list[list[float]]], dict[str, list[list[float]]]]:
     """Figure 3's and Figure 4's curves (label -> seeds -> elite mean per iteration), from files."""
-    run_dir = Path(run_dir)
-    fig3 = {}
-    for j, e in enumerate(TACTIC_NAMES):
-        runs = [_history(d) for d in sorted((run_dir / "stratagems" / f"C{j + 1}").glob("seed*"))
-                if (d / "metrics.jsonl").exists()]
-        if runs:
-            fig3[f"C{j + 1} vs {e}"] = runs
-    fig4 = {}
-    for key, label in (("known", "C(w)"), ("sampled", "C(w-hat)")):
-        runs = [_history(d) for d in sorted((run_dir / "fusion" / key).glob("seed*"))
-                if (d / "metrics.jsonl").exists()]
-        if runs:
-            fig4[f"{label} ({key} u)"] = runs
-    return fig3, fig4
+    fig3, fig4 = _figure_groups(Path(run_dir))
+    return ({k: [_history(d) for d in ds] for k, ds in fig3.items()},
+            {k: [_history(d) for d in ds] for k, ds in fig4.items()})
+
+
+def curve_events(run_dir: Path) -> tuple[dict[str, list[tuple[int, str]]],
+                                         dict[str, list[tuple[int, str]]]]:
+    """Figure 3's and Figure 4's events (label -> (iteration, kind) over its seeds)."""
+    from stratagem.plots import metric_events, read_metrics
+
+    fig3, fig4 = _figure_groups(Path(run_dir))
+    return tuple({k: [e for d in ds for e in metric_events(read_metrics(d / "metrics.jsonl"))]
+                  for k, ds in group.items()} for group in (fig3, fig4))
 
 
 def figures(run_dir: Path, out: Path | None = None) -> list[Path]:
@@ -290,16 +301,18 @@ def figures(run_dir: Path, out: Path | None = None) -> list[Path]:
 
     out = Path(run_dir) if out is None else Path(out)
     fig3, fig4 = curves(run_dir)
+    events3, events4 = curve_events(run_dir)
     written = []
     if fig3:
         written.append(plots.learning_curves(
             fig3, out / "fig3_stratagems.png", panels=True,
             title="Figure 3: stratagems, elite mean per G-DICE iteration",
-            ylabel="elite mean return"))
+            ylabel="elite mean return", events=events3))
     if fig4:
         written.append(plots.learning_curves(
             fig4, out / "fig4_fusion.png",
-            title="Figure 4: fusion, elite mean per G-DICE iteration", ylabel="elite mean return"))
+            title="Figure 4: fusion, elite mean per G-DICE iteration", ylabel="elite mean return",
+            events=events4))
     return written
 
 

@@ -61,8 +61,8 @@ def detection_figure(delays: dict[str, np.ndarray], path: Path) -> Path:
         if d.size:
             ax.hist(np.minimum(d, bins[-1] - 0.5), bins=bins, density=True, histtype="step",
                     linewidth=1.8, label=f"{name} (median {np.median(d):.0f}, n = {d.size})")
-    ax.set_xlabel(f"primitive steps from an opponent's switch to E_s' until our robot plays C_s' "
-                  f"(the last bin: {int(bins[-1] - 0.5)} or more)")
+    ax.set_xlabel(f"primitive steps from an opponent's switch to E_s' until our robot plays "
+                  f"C_s'\n(the last bin: {int(bins[-1] - 0.5)} or more)")
     ax.set_ylabel("share of the pairs that enter C_s'")
     ax.set_title("Detection delay against E(u): robots not already in C_s' when the opponent "
                  "switched\n(pairs that never enter before the game ends: not shown; see the "
@@ -73,15 +73,21 @@ def detection_figure(delays: dict[str, np.ndarray], path: Path) -> Path:
     return path
 
 
+def _sgn(x: float, spec: str) -> str:
+    """``x`` with its sign (``+1.5``, ``-0.3``); a value that rounds to zero has none."""
+    text = format(x, "+" + spec)
+    return text[1:] if float(text) == 0 else text
+
+
 def _fmt_interval(st: dict) -> str:
     est, iv = st.get("estimate"), st.get("interval")
     if est is None or (isinstance(est, float) and not math.isfinite(est)):
         return ""
     if not iv or iv[0] is None:
-        return f"{est:+.4g}"
+        return f"{_sgn(est, '.4g')}"
     if iv[1] is None:
-        return f"{est:+.4g} (low end {iv[0]:+.4g})"
-    return f"{est:+.4g} [{iv[0]:+.4g}, {iv[1]:+.4g}]"
+        return f"{_sgn(est, '.4g')} (low end {_sgn(iv[0], '.4g')})"
+    return f"{_sgn(est, '.4g')} [{_sgn(iv[0], '.4g')}, {_sgn(iv[1], '.4g')}]"
 
 
 def _side_by_side(ours: Matrix, paper: dict, rows: list[str], cols: list[int]) -> list[str]:
@@ -118,14 +124,14 @@ def _pm(f: dict, key: str, digits: int = 1) -> str:
     est, se = f.get(key), f.get(f"{key}_se")
     if est is None:
         return "-"
-    return f"{est:+.{digits}f} ± {se:.{digits}f}" if se is not None else f"{est:+.{digits}f}"
+    return f"{_sgn(est, f'.{digits}f')} ± {se:.{digits}f}" if se is not None else _sgn(est, f'.{digits}f')
 
 
 def _share(f: dict, key: str) -> str:
     est, iv = f.get(key), f.get(f"{key}_interval")
     if est is None:
         return "n/a"
-    return f"{est:+.3f} [{iv[0]:+.3f}, {iv[1]:+.3f}]" if iv else f"{est:+.3f}"
+    return f"{_sgn(est, '.3f')} [{_sgn(iv[0], '.3f')}, {_sgn(iv[1], '.3f')}]" if iv else f"{_sgn(est, '.3f')}"
 
 
 def _fitness_rows(f: dict) -> list[tuple[str, str]]:
@@ -152,7 +158,7 @@ def _fitness_rows(f: dict) -> list[tuple[str, str]]:
         ("blind_gap (C1 - its blind twin, on E1)",
          _pm(f, "blind_gap") if "blind_gap" in f else "not run"),
         (f"diagonal_min (C_j against its own E_j; smallest: {f['diagonal_min_stratagem']})",
-         f"{f['diagonal_min']:+.1f} ± {f['diagonal_min_se']:.1f} ({diag})"),
+         f"{_sgn(f['diagonal_min'], '.1f')} ± {f['diagonal_min_se']:.1f} ({diag})"),
         ("every C_j beaten by another stratagem against some tactic (5 s.e.)",
          ", ".join(f"C{j + 1} {'yes' if b else 'no'}"
                    for j, b in enumerate(f["stratagems_losing_somewhere"]))),
@@ -240,7 +246,7 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         "| team | share within the window | placebo share | difference | pairs | median "
         "delay (steps) | never before the end |",
         "|---|---|---|---|---|---|---|",
-        *[f"| {k} | {v['share']:.3f} | {v['placebo_share']:.3f} | {v['difference']:+.3f} ± "
+        *[f"| {k} | {v['share']:.3f} | {v['placebo_share']:.3f} | {_sgn(v['difference'], '.3f')} ± "
           f"{v['se']:.3f} | {v['pairs']} | {_num(v['median_delay'])} | "
           f"{_num2(v['never_fraction'])} |" for k, v in placebo.items()],
         "",
@@ -301,7 +307,7 @@ def write_report(run_dir, config, table2, table3, theory, check_stats, replay, s
         "| | " + " | ".join(table3.cols) + " |",
         "|---|" + "---|" * len(table3.cols),
         "| difference | " + " | ".join(
-            f"{m:+.1f} ± {e:.1f}" for m, e in zip(*table3.paired_difference(1, 0), strict=True))
+            f"{_sgn(m, '.1f')} ± {e:.1f}" for m, e in zip(*table3.paired_difference(1, 0), strict=True))
         + " |",
         "",
         "All controllers on the unseen u (used by the Theorem 1 check):",

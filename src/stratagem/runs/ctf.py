@@ -22,11 +22,11 @@ def game(s: Mapping[str, Any], controllers: Sequence[tuple[str, Any]] = ()):
     the default game (with our team as large as the first controller's); then
     ``team_size`` and ``horizon``."""
     from stratagem.domains.ctf import CTFConfig
-    from stratagem.domains.ctf.configfile import DomainSpec, load_domain_config, parse_domain_config
+    from stratagem.domains.ctf.configfile import DomainSpec, parse_domain_config
 
     team_size = s.get("team_size")
     if s.get("config"):
-        spec = load_domain_config(s["config"])
+        spec = load_config(s["config"])
     else:
         spec, first, first_path = None, None, None
         for path, c in controllers:
@@ -52,6 +52,22 @@ def game(s: Mapping[str, Any], controllers: Sequence[tuple[str, Any]] = ()):
             raise
         raise ConfigError(f"argument --{option.replace('_', '-')}: {m.group(2)} "
                           f"(CTFConfig.{m.group(1)})") from None
+
+
+def load_config(name: str):
+    """The ``DomainSpec`` of a domain config file (a path or a shipped name), read with the
+    input size limit (``stratagem.inputfile``): ``--config /dev/zero`` is refused."""
+    from stratagem.domains.ctf.configfile import parse_domain_config, resolve_config_path
+    from stratagem.inputfile import read_text
+    from stratagem.tomlfile import parse_toml
+
+    path = resolve_config_path(name)
+    where = str(path)
+    try:
+        text = read_text(path, "config file", error=ConfigError)
+    except OSError as exc:
+        raise ConfigError(f"{where}: cannot read the config file: {exc.strerror or exc}") from None
+    return parse_domain_config(parse_toml(text, where), where, text)
 
 
 def config_path(s: Mapping[str, Any]) -> str | None:

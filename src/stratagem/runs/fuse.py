@@ -43,7 +43,7 @@ def _python_settings(given: Mapping[str, Any], typed: dict[str, Any], found, con
     if given.get("resume") is None:
         pydomain.refuse_ctf_options(given, ("config", "team_size", "horizon", "weights",
                                             "weights_samples", "concentration", "stay"))
-        spec, base = found
+        base = found.args
         variants = [base | pydomain.parse_variant(v) for v in given.get("variant") or ()] or [base]
         mode = given.get("opponent_switching") or ("known" if len(variants) == 1 else "sampled")
         if mode == "known" and len(variants) > 1:
@@ -57,19 +57,25 @@ def _python_settings(given: Mapping[str, Any], typed: dict[str, Any], found, con
             stratagem_sha256=[rundir.file_sha256(Path(p)) for p, _ in controllers],
             weights_samples=len(variants), config="", weights="",
             name=settings.get("name") or ("C(w)" if mode == "known" else "C(w-hat)"))
-        doc = pydomain.domain_doc(spec, base, variants=variants)
+        recipe = found
     else:
         settings, run, stored = session.open_run(
             FuseSpec, "fuse", typed,
             required=("opponent_switching", "stratagems", "names", "stratagem_sha256"))
         doc = stored.get("domain")
-        pydomain.check_same(given, doc, f"--resume {run.path}")
+        recipe = pydomain.recipe_of(doc, f"{run.config_path} [domain]")
+        variants = doc.get("variants") or [recipe.args]
+        pydomain.check_same(given, recipe, f"--resume {run.path}")
         ctf.check_unchanged(run, settings["stratagems"], settings["stratagem_sha256"])
         controllers = ctf.load_controllers(settings["stratagems"])
     ctf.check_team(controllers, "fusion")
     settings["n_nodes"] = sum(c.n_nodes for _, c in controllers)
     config = session.gdice_config(settings)
-    domains = [pydomain.build(doc["python"], v) for v in doc.get("variants") or [doc["args"]]]
+    built = [pydomain.build(pydomain.Recipe(recipe.name, v, recipe.sha256)) for v in variants]
+    domains = [d for d, _ in built]
+    made = built[0][1]  # its name as stored and the hash of its file
+    doc = pydomain.domain_doc(pydomain.Recipe(made.name, recipe.args, made.sha256),
+                              variants=variants)
     settings.update(team_size=domains[0].n_agents, horizon=domains[0].horizon)
     return settings, run, doc, controllers, domains, config
 
@@ -89,13 +95,16 @@ def _settings(given: Mapping[str, Any]):
     """Settings, run directory, game, stratagems and training weights of this fuse run."""
     from stratagem.domains.ctf.configfile import load_weights, parse_domain_config
 
-    pydomain.check_name(given.get("domain"), "fuse")
+    pydomain.check_domain(given)
     paths = list(given.get("stratagems") or [])
     typed = dict(given, config=ctf.config_path(given),
                  stratagems=[str(Path(p).resolve()) for p in paths] or None,
                  weights=(str(Path(given["weights"]).resolve())
                           if given.get("weights") is not None else None))
     if given.get("resume") is None:
+        if len(paths) < 2:  # fusion switches between stratagems: of every domain alike
+            raise session.UsageError(f"fuse needs two or more STRATAGEM.json files, got "
+                                     f"{len(paths)}")
         if pydomain.is_factory(given.get("domain")) or (
                 given.get("domain") is None and _stores_factory(paths)):
             controllers = ctf.load_controllers(paths)
@@ -108,9 +117,6 @@ def _settings(given: Mapping[str, Any]):
         if mode is None:
             raise session.UsageError("fuse needs --opponent-switching known or sampled (see "
                                      "'stratagem fuse --help')")
-        if len(paths) < 2:
-            raise session.UsageError(f"fuse needs two or more STRATAGEM.json files, got "
-                                     f"{len(paths)}")
         if mode == "known" and given.get("weights_samples") is not None:
             raise session.UsageError("--weights-samples is for --opponent-switching sampled; "
                                      "known trains against one u")
@@ -200,8 +206,10 @@ def fuse(given: Mapping[str, Any] | FuseSpec, say: Callable[[str], None] | None 
     controller = result.controller
     fusion_meta = {**controller.meta.get("fusion", {}), "mode": mode}
     if factory:
-        first = (spec.get("variants") or [spec["args"]])[0]
-        pydomain.save_controller(run, controller, spec["python"], first, name=name,
+        recipe = pydomain.recipe_of(spec, "[domain]")
+        first = pydomain.Recipe(recipe.name, (spec.get("variants") or [recipe.args])[0],
+                                recipe.sha256)
+        pydomain.save_controller(run, controller, first, name=name,
                                  opponent=domains[0].name if mode == "known" else "sampled",
                                  domain=domains[0], stratagem_files=list(settings["stratagems"]),
                                  fusion=fusion_meta)

@@ -43,9 +43,10 @@ def columns(s: Mapping[str, Any], spec) -> tuple[dict[str, Any], dict[str, Any]]
     return cols, weights
 
 
-def factory_columns(s: Mapping[str, Any], spec: str, base: Mapping[str, Any]):
-    """Column name -> Domain of a factory domain: each ``--column`` on top of the base args
-    (named as written), else the base domain alone (named by the domain)."""
+def factory_columns(s: Mapping[str, Any], recipe):
+    """Column name -> Domain of a domain of the registry: each ``--column`` on top of the
+    base args (named as written), else the base domain alone (named by the domain); and
+    the recipe of the base domain."""
     pydomain.refuse_ctf_options(s, ("config", "team_size", "horizon", "opponents",
                                     "switching_weights", "unseen", "concentration", "stay"))
     cols: dict[str, Any] = {}
@@ -53,12 +54,12 @@ def factory_columns(s: Mapping[str, Any], spec: str, base: Mapping[str, Any]):
     for text in s.get("column") or ():
         if text in cols:
             raise session.UsageError(f"--column lists {text} twice")
-        args[text] = dict(base) | pydomain.parse_variant(text)
-        cols[text] = pydomain.build(spec, args[text])
+        args[text] = dict(recipe.args) | pydomain.parse_variant(text)
+        cols[text], made = pydomain.build(recipe.with_args(**args[text]))
     if not cols:
-        domain = pydomain.build(spec, base)
-        cols[domain.name], args[domain.name] = domain, dict(base)
-    return cols, args
+        domain, made = pydomain.build(recipe)
+        cols[domain.name], args[domain.name] = domain, dict(recipe.args)
+    return cols, args, pydomain.Recipe(made.name, recipe.args, made.sha256)
 
 
 def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
@@ -85,7 +86,6 @@ def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
     controllers = ctf.load_controllers(s["controllers"])
     ctf.check_team(controllers, "evaluate-matrix")
     names = ctf.names_for(s.get("names"), controllers, "controller")
-    pydomain.check_name(s.get("domain"), "evaluate-matrix")
     found = pydomain.game_of(s, controllers)
     if found is None:
         if s.get("column"):
@@ -95,9 +95,9 @@ def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
         cols, weights = columns(s, spec)
         domain_doc = spec.to_doc()
     else:
-        cols, col_args = factory_columns(s, *found)
+        cols, col_args, recipe = factory_columns(s, found)
         weights = {}
-        domain_doc = pydomain.domain_doc(*found, columns=col_args)
+        domain_doc = pydomain.domain_doc(recipe, columns=col_args)
     first = next(iter(cols.values()))
     for path, c in controllers:
         ctf.check_fits_domain(first, c, path)
@@ -109,37 +109,38 @@ def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
                 "threads": threads, "backend": sim.backend or "local"}
     with session.open_backend(sim) as backend:
         run.ensure()
-        run.write_config({"evaluate_matrix": settings, "domain": domain_doc})
-        if weights:
-            atomic_write_text(run.file(ctf.WEIGHTS_FILE), weights_doc(
-                np.array(list(weights.values())), spec.team_tactic_names,
-                columns=list(weights), opponents=spec.ctf.n_red))
-        matrix = score(dict(zip(names, (c for _, c in controllers), strict=True)),
-                       cols, s["episodes"], seed=s["seed"], backend=backend)
-    md, csv_path = run.file("matrix.md"), run.file("matrix.csv")
-    atomic_write_text(md, matrix.to_markdown())
-    atomic_write_text(csv_path, matrix.to_csv())
-    heat = plots.heatmap(matrix.rows, matrix.cols, matrix.mean, matrix.stderr,
-                         run.file("heatmap.png"),
-                         title=f"mean return (± s.e.), {s['episodes']} episodes per cell")
-    out = {
-        "command": "evaluate-matrix",
-        "rows": matrix.rows,
-        "cols": matrix.cols,
-        "mean": matrix.mean.tolist(),
-        "stderr": matrix.stderr.tolist(),
-        "episodes": s["episodes"],
-        "seed": s["seed"],
-        "domain": first.name,
-        "threads": threads,
-        "backend": sim.backend or "local",
-        "seconds": time.perf_counter() - t_start,
-        "run_dir": str(run.path),
-        "markdown_path": str(md),
-        "csv_path": str(csv_path),
-        "heatmap_path": str(heat),
-        "weights_path": str(run.file(ctf.WEIGHTS_FILE)) if weights else None,
-        "result_path": str(run.result_path),
-    }
-    run.write_result(out)
+        with run.kept_if_resumable():  # a matrix not written whole leaves nothing
+            run.write_config({"evaluate_matrix": settings, "domain": domain_doc})
+            if weights:
+                atomic_write_text(run.file(ctf.WEIGHTS_FILE), weights_doc(
+                    np.array(list(weights.values())), spec.team_tactic_names,
+                    columns=list(weights), opponents=spec.ctf.n_red))
+            matrix = score(dict(zip(names, (c for _, c in controllers), strict=True)),
+                           cols, s["episodes"], seed=s["seed"], backend=backend)
+            md, csv_path = run.file("matrix.md"), run.file("matrix.csv")
+            atomic_write_text(md, matrix.to_markdown())
+            atomic_write_text(csv_path, matrix.to_csv())
+            heat = plots.heatmap(matrix.rows, matrix.cols, matrix.mean, matrix.stderr,
+                                 run.file("heatmap.png"),
+                                 title=f"mean return (± s.e.), {s['episodes']} episodes per cell")
+            out = {
+                "command": "evaluate-matrix",
+                "rows": matrix.rows,
+                "cols": matrix.cols,
+                "mean": matrix.mean.tolist(),
+                "stderr": matrix.stderr.tolist(),
+                "episodes": s["episodes"],
+                "seed": s["seed"],
+                "domain": first.name,
+                "threads": threads,
+                "backend": sim.backend or "local",
+                "seconds": time.perf_counter() - t_start,
+                "run_dir": str(run.path),
+                "markdown_path": str(md),
+                "csv_path": str(csv_path),
+                "heatmap_path": str(heat),
+                "weights_path": str(run.file(ctf.WEIGHTS_FILE)) if weights else None,
+                "result_path": str(run.result_path),
+            }
+            run.write_result(out)
     return out

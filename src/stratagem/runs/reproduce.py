@@ -44,9 +44,9 @@ def _game(table: Mapping[str, Any]):
 
 def _file_game(path: str):
     """The game of a ``--config`` file: its ``[ctf]`` table (reproduce plays E1..E4)."""
-    from stratagem.domains.ctf.configfile import load_domain_config
+    from stratagem.runs.ctf import load_config
 
-    spec = load_domain_config(path)
+    spec = load_config(path)
     extra = [name for name, given in (("[tactics]", spec.tactics),
                                       ("[team_tactics]", spec.team_tactics),
                                       ("[switching]", spec.weights is not None))
@@ -93,10 +93,11 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
                                         "backend": sim.backend or "local"},
                           "experiment": config.to_dict()})
         if say is not None:
+            seeds = f"{config.seeds} seed{'s' if config.seeds != 1 else ''}"
             many = f"master seeds {config.seed}..{config.seed + n_seeds - 1}, " if n_seeds > 1 else ""
             say(f"{'resuming ' if run.resumed else ''}reproduce{' --quick' if quick else ''}: "
-                f"{many}4 stratagems x {config.seeds} seeds, fusion known / sampled x "
-                f"{config.seeds} seeds, Tables 2-3, fitness; run directory {run.path}")
+                f"{many}4 stratagems x {seeds}, fusion known / sampled x {seeds}, Tables 2-3, "
+                f"fitness; run directory {run.path}")
         try:
             if n_seeds > 1:
                 summary = paper.reproduce_seeds(config, run.path, n_seeds, progress=progress,

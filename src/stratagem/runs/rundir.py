@@ -44,16 +44,18 @@ and gets ``-2``, ``-3``... if another run took it, even within one second.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import fcntl
 import hashlib
 import json
 import math
 import os
+import shutil
 import socket
 import tempfile
 import weakref
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -90,6 +92,7 @@ class RunDir:
     resumed: bool = False  # True when continuing an earlier run
     default_name: bool = False  # the path is the default name: ensure() may bump it if taken
     _lock: _Lock | None = field(default=None, init=False, repr=False, compare=False)
+    _made: list[Path] = field(default_factory=list, init=False, repr=False, compare=False)
 
     def __enter__(self) -> RunDir:
         return self
@@ -134,16 +137,27 @@ class RunDir:
         locked: another process may have filled it since ``check_new``.
         """
         try:
+            missing = [p for p in (self.path, *self.path.parents) if not p.exists()]
             if self.default_name and not self.resumed and not self.locked:
                 self.path = _reserve(self.path)
+                missing[:1] = [self.path]
             else:
                 self.path.mkdir(parents=True, exist_ok=True)
+            if not self.locked and not self.resumed:
+                self._made = missing  # what discard() may remove again: deepest first
         except OSError as exc:
             raise StratagemError(
                 f"cannot create run directory {self.path}: {exc.strerror or exc}"
             ) from None
         if not self.locked:
-            self.lock()
+            try:
+                self.lock()
+            except BaseException:  # (no space for the lock file, say): leave nothing made
+                for directory in self._made:
+                    with _suppress():
+                        directory.rmdir()
+                self._made = []
+                raise
             if not self.resumed:
                 try:
                     check_new(self.path, ignore=(LOCK,))
@@ -151,6 +165,39 @@ class RunDir:
                     self.release()
                     raise
         return self
+
+    @contextlib.contextmanager
+    def kept_if_resumable(self) -> Iterator[RunDir]:
+        """The work of a new run: if it fails (an error, Ctrl-C) before the run has a checkpoint
+        to resume from, what it wrote is removed again, so that nothing half-made is left and
+        the same command line can simply be run again (issue 26). A resumed run, or one with a
+        checkpoint, is kept as it is: ``--resume`` continues it."""
+        try:
+            yield self
+        except BaseException:
+            if not self.resumed and not self.has_checkpoint():
+                self.discard()
+            raise
+
+    def discard(self) -> None:
+        """Remove a new run's files, its lock and the directories ``ensure`` made for it (a
+        directory that was there before, empty, stays). Only while this process holds the
+        lock: then everything in the directory was written by this run."""
+        if self.resumed or not self.locked:
+            return
+        for entry in self.path.iterdir():
+            if entry.name == LOCK:
+                continue
+            with _suppress():
+                if entry.is_dir() and not entry.is_symlink():
+                    shutil.rmtree(entry)
+                else:
+                    entry.unlink()
+        self.release()
+        for directory in self._made:
+            with _suppress():
+                directory.rmdir()
+        self._made = []
 
     def write_config(self, sections: Mapping[str, Mapping[str, Any]]) -> Path:
         """Write ``config.toml``: a ``[run]`` provenance table plus ``sections``."""
@@ -233,8 +280,12 @@ def check_new(path: Path, ignore: Iterable[str] = ()) -> None:
                          and not (p.name.startswith(".lock.") and p.name.endswith(".tmp")))
         if entries:
             shown = ", ".join(entries[:4]) + (", ..." if len(entries) > 4 else "")
-            hint = (f"; continue it with --resume {path}" if (path / CONFIG).exists()
-                    else "")
+            hint = ""
+            if (path / CONFIG).exists() and (path / "state.npz").exists():
+                hint = f"; continue it with --resume {path}"
+            elif (path / CONFIG).exists():
+                hint = (f"; it holds no checkpoint to resume from (that run stopped before its "
+                        f"first one): remove {path} to start it again")
             raise StratagemError(
                 f"run directory {path} is not empty ({shown}); refusing to overwrite it: "
                 f"choose another --out{hint}"
@@ -266,6 +317,8 @@ def _writable(directory: Path) -> bool:
 
 def prepare(out: str | os.PathLike | None, command: str) -> RunDir:
     """A new run directory at ``out`` (or the default), checked but not yet created."""
+    if out is not None and not os.fspath(out).strip():
+        raise StratagemError(f"--out {str(out)!r}: an empty run directory name; give a path")
     path = Path(out) if out is not None else default_path(command)
     check_new(path)
     return RunDir(path, command, default_name=out is None)
@@ -396,8 +449,11 @@ class _Lock:
                         break
             else:  # pragma: no cover - a lock appearing and vanishing 100 times
                 raise StratagemError(f"cannot lock run directory {directory}: it keeps changing")
-        except BaseException:
+        except BaseException as exc:
             os.close(fd)
+            if isinstance(exc, OSError):  # a full disk, a quota: the path and the reason
+                raise StratagemError(f"cannot lock run directory {directory}: cannot write "
+                                     f"{lock_path}: {exc.strerror or exc}") from None
             raise
         finally:
             with _suppress():

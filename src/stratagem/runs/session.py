@@ -20,6 +20,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError
 from stratagem.gdice import GDiceConfig
 from stratagem.runs import rundir
@@ -75,6 +76,10 @@ def open_run(cls: type, command: str, given: Mapping[str, Any], *, need_checkpoi
     run = rundir.open_for_resume(resume, command, need_checkpoint=need_checkpoint)
     run.ensure()  # the lock, held for the whole run: a second resumer is refused (exit 2)
     doc = run.read_config()
+    from stratagem.inputfile import read_text
+    from stratagem.runs.checks import check_stored
+
+    check_stored(cls, doc, str(run.config_path), read_text(run.config_path, "TOML file"))
     stored = {}
     for key, (section, name, _) in fields.items():
         table = doc.get(section, {})
@@ -83,6 +88,12 @@ def open_run(cls: type, command: str, given: Mapping[str, Any], *, need_checkpoi
     settings = rundir.reconcile(stored, settings_given,
                                 labels={k: v[2] for k, v in fields.items()},
                                 free=getattr(cls, "FREE", ()), where=f"--resume {run.path}: ")
+    # a G-DICE field added after the run was stored takes its default, which is how
+    # G-DICE behaved before the field existed (every new field's default keeps that)
+    before = GDiceConfig().to_dict()
+    for key, (section, name, _) in fields.items():
+        if section == "gdice" and key not in settings and name in before:
+            settings[key] = before[name]
     wanted = [k for k, v in defaults(cls).items() if k in fields and v is not None]
     missing = [k for k in (*wanted, *required) if k not in settings]
     if missing:
@@ -162,6 +173,12 @@ def sim_options(given: Mapping[str, Any]) -> Simulation:
     if sim.workers is not None and sim.backend != "pool":
         raise UsageError("--workers counts the worker processes of --backend pool; it needs "
                          "--backend pool")
+    if sim.workers is not None:
+        limits.check_workers(sim.workers, "--workers")
+    elif sim.backend == "pool":
+        from stratagem.domains.python_pool import default_workers
+
+        default_workers()  # STRATAGEM_WORKERS, checked against the same limit
     return sim
 
 
@@ -225,12 +242,13 @@ def optimise(run: rundir.RunDir, sim: Simulation, doc: dict[str, dict], section:
     doc.setdefault(section, {}).update(threads=threads, backend=sim.backend or "local")
     with open_backend(sim) as backend:
         run.ensure()
-        run.write_config(doc)
-        if before is not None:
-            before()
-        if say is not None:
-            say(f"{header}; {'resuming ' if run.resumed else ''}run directory {run.path}")
-        return interruptible(run, lambda: work(backend)), threads
+        with run.kept_if_resumable():  # a new run that fails before its first checkpoint: gone
+            run.write_config(doc)
+            if before is not None:
+                before()
+            if say is not None:
+                say(f"{header}; {'resuming ' if run.resumed else ''}run directory {run.path}")
+            return interruptible(run, lambda: work(backend)), threads
 
 
 def polish_config(settings: Mapping[str, Any]):
@@ -267,7 +285,8 @@ def optimisation_result(run: rundir.RunDir, result, config: GDiceConfig, t_start
 
 
 def learning_curve(metrics: Path, out: Path, title: str) -> Path | None:
-    """``out/learning_curve.png`` from a run's metrics (elite mean per iteration); None if empty."""
+    """``out/learning_curve.png`` from a run's metrics (elite mean per iteration, restarts
+    marked); None if empty."""
     from stratagem import plots
 
     rows = plots.read_metrics(metrics) if metrics.exists() else []
@@ -275,7 +294,8 @@ def learning_curve(metrics: Path, out: Path, title: str) -> Path | None:
         return None
     return plots.learning_curves({"elite mean": [[r["elite_mean"] for r in rows]]},
                                  out / "learning_curve.png", title=title,
-                                 ylabel="elite mean return")
+                                 ylabel="elite mean return",
+                                 events={"elite mean": plots.metric_events(rows)})
 
 
 def versus(mean: float, stderr: float, value: float, value_se: float) -> dict[str, float]:

@@ -47,6 +47,7 @@ GDICE_OPTIONS = {
     "crn": (None, None),
     "update": ("update", "{all,read}"),
     "tied_iterations": ("nonneg_int", "N"),
+    "share_rows": ("nonneg_float", "K"),
 }
 
 
@@ -186,19 +187,22 @@ class Game:
 
 
 _OWN = "your own simulator (docs/domains.md, Python domains)"
-_DOMAIN_ARG_DOC = ("a keyword argument of the domain factory, repeatable; VALUE is read as an "
-                   "int, a float or a bool (true/false) when it looks like one, else a string")
+_DOMAIN_ARG_DOC = ("a keyword argument of the domain factory, repeatable, each KEY once; VALUE "
+                   "is read as an int, a finite float or a bool (true/false) when it looks like "
+                   "one, else a string")
 
 
 @dataclass(frozen=True)
 class Simulator:
-    """A domain named by its factory: ``MODULE:FACTORY`` or ``file.py:FACTORY`` and its kwargs."""
+    """A domain of the registry (``stratagem.domains.make``): a name or ``MODULE:FACTORY`` /
+    ``file.py:FACTORY``, and its kwargs."""
 
     domain: str | None = opt(
-        None, "the game: ctf (capture the flag, the default), or MODULE:FACTORY / FILE.py:FACTORY, "
-        "a function returning a Python or numba domain (default for fuse, evaluate and "
-        "evaluate-matrix: the one stored in the (first) controller file)",
-        metavar="MODULE:FACTORY", group=_OWN, stored=False)
+        None, "the game: ctf (capture the flag, the default), a registered domain (a shipped "
+        "tabular problem such as dectiger, or a name given to stratagem.domains.register), or "
+        "MODULE:FACTORY / FILE.py:FACTORY, a function returning a Python or numba domain "
+        "(default for fuse, evaluate and evaluate-matrix: the one stored in the (first) "
+        "controller file)", metavar="NAME", group=_OWN, stored=False)
     domain_arg: list | None = opt(None, _DOMAIN_ARG_DOC, metavar="KEY=VALUE", parse="domain_arg",
                                   group=_OWN, stored=False, repeat=True)
 

@@ -373,8 +373,8 @@ def _evaluate_factory(s: Mapping[str, Any], sim, threads: int, t_start: float) -
     from stratagem.engine.rng import Stream
     from stratagem.runs import ctf, pydomain
 
-    pydomain.check_name(s.get("domain"), "evaluate")
-    if s.get("domain") == pydomain.CTF:
+    pydomain.check_domain(s)
+    if pydomain.registry.is_ctf(s.get("domain")):
         raise session.UsageError("evaluate scores tabular and factory domains; for capture the "
                                  "flag use 'stratagem evaluate-matrix CONTROLLER.json "
                                  "--opponents NAME'")
@@ -390,7 +390,7 @@ def _evaluate_factory(s: Mapping[str, Any], sim, threads: int, t_start: float) -
                                  f"controller of a --domain MODULE:FACTORY run (it stores no "
                                  f"domain factory; give --domain MODULE:FACTORY)")
     pydomain.refuse_ctf_options(s, ("horizon", "discount"))
-    domain = pydomain.build(*found)
+    domain, recipe = pydomain.build(found)
     controller = controllers[0][1]
     if isinstance(controller, Controller):
         ctf.check_fits_domain(domain, controller, path)
@@ -404,8 +404,8 @@ def _evaluate_factory(s: Mapping[str, Any], sim, threads: int, t_start: float) -
         "command": "evaluate",
         "problem": None,
         "domain": domain.name,
-        "domain_spec": found[0],
-        "domain_args": found[1],
+        "domain_spec": recipe.name,
+        "domain_args": recipe.args,
         "controller_path": str(path),
         **_scored(controller, res, s["episodes"]),
         "value_exact": None,

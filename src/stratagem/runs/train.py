@@ -12,14 +12,12 @@ from stratagem.runs import ctf, pydomain, rundir, session
 from stratagem.runs.specs import TrainSpec
 from stratagem.runs.tabular import as_given
 
-CTF_DOMAIN = "ctf"
-
 
 def _settings(given: Mapping[str, Any]):
     """Every setting of this train run, its (checked) run directory, the game and the domain."""
     from stratagem.domains.ctf.configfile import SWITCHING, parse_domain_config
 
-    pydomain.check_name(given.get("domain"), "train")
+    pydomain.check_domain(given)
     if pydomain.is_factory(given.get("domain")) or given.get("domain_arg"):
         return _python_settings(given)
     if given.get("resume") is not None:
@@ -51,37 +49,29 @@ def _settings(given: Mapping[str, Any]):
     return settings, run, spec, spec.opponent(settings["opponent"], settings["seed"])
 
 
-class FactoryGame:
-    """A factory domain's game: what ``train`` stores of it (``[domain]``, controller meta)."""
-
-    def __init__(self, spec: str, args: Mapping[str, Any]):
-        self.spec, self.args = spec, dict(args)
-
-    def to_doc(self) -> dict[str, Any]:
-        return pydomain.domain_doc(self.spec, self.args)
-
-
 def _python_settings(given: Mapping[str, Any]):
-    """``_settings`` for ``--domain MODULE:FACTORY`` (new) or a run that stored one (resume)."""
+    """``_settings`` for ``--domain NAME`` of the registry (new) or a run that stored one
+    (resume); the game is the domain's ``Recipe``."""
     if given.get("resume") is None:
         pydomain.refuse_ctf_options(given, ("opponent", "config", "team_size", "horizon"))
         found = pydomain.game_of(given)
         if found is None:
-            raise session.UsageError("--domain-arg needs --domain MODULE:FACTORY")
-        game = FactoryGame(*found)
-        domain = pydomain.build(game.spec, game.args)
+            raise session.UsageError("--domain-arg needs --domain NAME (a registered domain or "
+                                     "MODULE:FACTORY)")
+        domain, recipe = pydomain.build(found)
         settings, run, _ = session.open_run(TrainSpec, "train", dict(given, opponent=domain.name))
         settings.update(team_size=domain.n_agents, horizon=domain.horizon, config="",
                         name=settings.get("name") or f"C[{domain.name}]")
-        return settings, run, game, domain
+        return settings, run, recipe, domain
     settings, run, doc = session.open_run(TrainSpec, "train", given,
                                           required=("opponent", "name"))
     if not pydomain.is_doc(doc.get("domain")):
         raise StratagemError(f"{run.config_path}: [domain] does not name a domain factory")
-    pydomain.check_same(given, doc["domain"], f"--resume {run.path}")
+    recipe = pydomain.recipe_of(doc["domain"], f"{run.config_path} [domain]")
+    pydomain.check_same(given, recipe, f"--resume {run.path}")
     session.gdice_config(settings)
-    game = FactoryGame(doc["domain"]["python"], doc["domain"].get("args") or {})
-    return settings, run, game, pydomain.build(game.spec, game.args)
+    domain, recipe = pydomain.build(recipe)
+    return settings, run, recipe, domain
 
 
 def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | None = None,
@@ -93,7 +83,7 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
     settings, run, spec, domain = _settings(given)
     config = session.gdice_config(settings)
     name, opponent = settings["name"], settings["opponent"]
-    factory = isinstance(spec, FactoryGame)
+    factory = isinstance(spec, pydomain.Recipe)
     session.check_before_work(run, config, domain)
     doc = session.sections(TrainSpec, settings, config, domain=spec.to_doc())
 
@@ -115,7 +105,7 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
               f"{config.n_nodes} nodes per agent")
     (result, compare), threads = session.optimise(run, sim, doc, "train", header, work, say)
     if factory:
-        pydomain.save_controller(run, result.controller, spec.spec, spec.args, name=name,
+        pydomain.save_controller(run, result.controller, spec, name=name,
                                  opponent=opponent, domain=domain)
     else:
         ctf.save_ctf_controller(run, result.controller, spec, name=name, opponent=opponent,
@@ -132,7 +122,7 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
         "team_size": domain.n_agents,
         "horizon": domain.horizon,
         "config_file": settings["config"] or None,
-        "domain_spec": spec.spec if factory else None,
+        "domain_spec": spec.name if factory else None,
         "domain_args": spec.args if factory else None,
         **session.optimisation_result(run, result, config, t_start, threads, sim),
         "learning_curve_path": str(curve) if curve else None,

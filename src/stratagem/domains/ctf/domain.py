@@ -385,7 +385,14 @@ def make_domain(
         snapshot_size=sim.SNAP_HEADER + sim.SNAP_ROBOT * n_robots,
         reward_range=reward_range(cfg, h, float(cfg.discount)),
         info=info,
+        obs_features=np.repeat(_bit_table(len(letters))[None], cfg.n_blue, axis=0),
     )
+
+
+def _bit_table(n_bits: int) -> np.ndarray:
+    """(2**n_bits, n_bits) bool: bit j of every observation index."""
+    o = np.arange(1 << n_bits)
+    return ((o[:, None] >> np.arange(n_bits)[None]) & 1).astype(bool)
 
 
 def _observed_bits(observed_bits: str | None, blind: bool,

@@ -3,7 +3,13 @@
 Both draw from a ``stratagem.engine.Trace`` (``trace(domain, controller, seed)``)
 of a CTF domain, decoding its snapshot rows with ``decode_snapshot``. They use
 matplotlib's Agg canvas directly (no pyplot, no global backend change) and
-Pillow for the GIF.
+Pillow for the GIF. ``still_figure`` and ``replay_frames`` give the Figures
+themselves (the replay's one Figure, redrawn for each step).
+
+The replay puts the field on the left, each robot marked by its name (placed
+off the other names and inside the field, ``stratagem.plots.declutter``), and
+on the right the step, score and events, one line per robot (macro-action,
+team tactic and role, out of action, carrying the flag) and the key.
 """
 
 from __future__ import annotations
@@ -13,12 +19,15 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.transforms import Bbox
 from PIL import Image
 
 from stratagem.atomic import atomic_path, save_figure
 from stratagem.domains.ctf.domain import CTFSnapshot, decode_snapshot
 from stratagem.engine.domain import Domain
 from stratagem.engine.simulate import Trace
+from stratagem.plots import declutter
 
 TEAM_COLOURS = (("#1f4e9c", "#3a7bd5", "#79a9ec", "#0b2a5e"),  # blue robots
                 ("#b2182b", "#e6550d", "#f4a582", "#67001f"))  # red robots
@@ -35,8 +44,10 @@ def _decode_all(domain: Domain, trace: Trace) -> list[CTFSnapshot]:
     return [decode_snapshot(domain, row) for row in trace.snapshots]
 
 
-def _draw_field(ax, domain: Domain, first: CTFSnapshot, labels: bool = True) -> None:
-    """Territories, boundary, vantage points (labelled) and both flags."""
+def _draw_field(ax, domain: Domain, first: CTFSnapshot, labels: bool = True,
+                margin: float = 0.3) -> None:
+    """Territories, boundary, vantage points (labelled) and both flags; ``margin`` (field
+    units) of room around the field."""
     cfg = domain.info.config
     w, h = cfg.width, cfg.half_depth
     ax.add_patch(_rect((0, -h), w, h, TERRITORY[0]))
@@ -55,8 +66,8 @@ def _draw_field(ax, domain: Domain, first: CTFSnapshot, labels: bool = True) -> 
         ax.plot([fx, fx], [fy, fy + 0.7], color="#222222", lw=1.2, zorder=3)
         ax.scatter([fx + 0.22], [fy + 0.55], marker=">", s=140, c=marker_colour,
                    edgecolors="#222222", zorder=3)
-    ax.set_xlim(-0.3, w + 0.3)
-    ax.set_ylim(-h - 0.3, h + 0.3)
+    ax.set_xlim(-margin, w + margin)
+    ax.set_ylim(-h - margin, h + margin)
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])
@@ -85,8 +96,15 @@ def _robot_labels(domain: Domain) -> tuple[str, ...]:
 def render_still(domain: Domain, trace: Trace, path: str | Path, title: str | None = None,
                  dpi: int = 120) -> Path:
     """A PNG of the episode: field, flags, every robot's path, tags (x) and the capture (*)."""
+    path = Path(path)
+    save_figure(still_figure(domain, trace, title), path, dpi=dpi)
+    return path
+
+
+def still_figure(domain: Domain, trace: Trace, title: str | None = None) -> Figure:
+    """The Figure of ``render_still``."""
     snaps = _decode_all(domain, trace)
-    fig = Figure(figsize=(6.4, 7.0))
+    fig = Figure(figsize=(7.2, 7.0))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     _draw_field(ax, domain, snaps[0])
@@ -136,26 +154,68 @@ def render_still(domain: Domain, trace: Trace, path: str | Path, title: str | No
     ax.set_title(f"{head}\nreturn {trace.total:.0f} in {len(trace.rewards)} steps; tags by "
                  f"blue {n_tags[0]}, by red {n_tags[1]}  (o start, x tagged, ^ flag picked "
                  f"up, * capture)",
-                 fontsize=8.5)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
+                 fontsize=9)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     fig.tight_layout()
-    path = Path(path)
-    save_figure(fig, path, dpi=dpi)
-    return path
+    return fig
 
 
 def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
-               trail: int = 6, dpi: int = 80) -> Path:
+               trail: int = 6, dpi: int = 100) -> Path:
     """An animated replay: robots by team with their macro-actions, tags, capture, score."""
+    frames = []
+    for fig in replay_frames(domain, trace, trail, dpi):
+        fig.canvas.draw()
+        frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()))
+    path = Path(path)
+    with atomic_path(path) as tmp:  # the old GIF survives a full disk
+        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:],
+                       duration=int(round(1000.0 / fps)), loop=0, optimize=False)
+    return path
+
+
+def _robot_lines(domain: Domain, s: CTFSnapshot, names, n_blue: int) -> list[str]:
+    """One line per robot: name, macro-action, (red) team tactic:role, out, carrying."""
+    team_names = domain.info["team_tactics"]
+    width = max(len(n) for n in names)
+    lines = []
+    for r, name in enumerate(names):
+        line = f"{name:<{width}}  {s.action_name[r] or '-'}"
+        if r >= n_blue:
+            j = r - n_blue
+            line += f"  {team_names[s.team_tactic[j]]}:{s.tactic[j]}"
+        if s.out[r] > 0:
+            line += f"  out {s.out[r]}"
+        if r in s.carrier:
+            line += "  FLAG"
+        lines.append(line)
+    return lines
+
+
+def _event(s: CTFSnapshot) -> str:
+    if s.captured[0] and s.captured[1]:
+        return "DRAW (both capture)"
+    if s.captured[0]:
+        return "BLUE CAPTURES THE FLAG"
+    if s.captured[1]:
+        return "RED CAPTURES THE FLAG"
+    if s.tags.any():
+        return f"tag! (blue {s.tags[0]}, red {s.tags[1]})"
+    return ""
+
+
+def replay_frames(domain: Domain, trace: Trace, trail: int = 6, dpi: int = 100):
+    """The replay's Figure, yielded once per step, drawn up to that step (one Figure, updated)."""
     snaps = _decode_all(domain, trace)
     names = _robot_labels(domain)
     teams = snaps[0].team
     n_blue = int((teams == 0).sum())
     score = np.concatenate([[0.0], np.cumsum(trace.rewards)])
-    fig = Figure(figsize=(6.4, 6.4))
+    fig = Figure(figsize=(10.0, 6.6), dpi=dpi)
     canvas = FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.02, 0.02, 0.96, 0.84))
-    _draw_field(ax, domain, snaps[0], labels=False)
+    ax = fig.add_axes((0.01, 0.01, 0.47, 0.86))
+    _draw_field(ax, domain, snaps[0], labels=False, margin=0.9)
+    ax.apply_aspect()  # the field's final place: names are placed in its pixels
     colours, count = [], [0, 0]
     for r in range(len(names)):
         team = int(teams[r])
@@ -164,69 +224,72 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
     trails = [ax.plot([], [], color=c, lw=1.5, alpha=0.6, zorder=4)[0] for c in colours]
     dots = ax.scatter(snaps[0].pos[:, 0], snaps[0].pos[:, 1], s=110, c=colours,
                       edgecolors="black", lw=0.8, zorder=6)
-    texts = [ax.text(0, 0, "", fontsize=6.5, zorder=7, color=c) for c in colours]
+    ink = [TEAM_COLOURS[int(team)][3] for team in teams]  # dark: readable on either side
+    tags_on_field = [ax.text(0, 0, name, fontsize=10, zorder=7, color=c, ha="center",
+                             va="center", fontweight="bold")
+                     for name, c in zip(names, ink, strict=True)]
     tag_marks = ax.scatter([], [], marker="x", s=140, c="black", lw=2.5, zorder=8)
     cap_mark = ax.scatter([], [], marker="*", s=600, c="gold", edgecolors="black", zorder=5)
     carried = ax.scatter([], [], marker="^", s=150, c="gold", edgecolors="black", zorder=7)
-    header = fig.text(0.02, 0.965, "", fontsize=9, va="top", family="monospace")
-    switch_line = fig.text(0.02, 0.935, "", fontsize=8, va="top", family="monospace")
-    fig.text(0.02, 0.905, "legend: label = robot: macro-action; red [E_s:tactic] = its team "
-             "tactic and role; grey = out of action; ^ [FLAG] = carries the enemy flag; x = tag; * = "
-             "capture; the switch line names "
-             "each opponent switch", fontsize=6.5, va="top", wrap=True)
-    frames = []
+    header = fig.text(0.01, 0.975, "", fontsize=12, va="top", family="monospace")
+    switch_line = fig.text(0.01, 0.925, "", fontsize=10, va="top", family="monospace")
+    fig.text(0.51, 0.86, "robot   macro-action   (red: team tactic:role)", fontsize=10,
+             va="top", color="0.3")
+    rows = []
+    for r, c in enumerate(colours):
+        y = 0.81 - 0.045 * r
+        fig.add_artist(Line2D([0.52], [y - 0.012], ls="", marker="o", ms=9, mfc=c,
+                              mec="black", transform=fig.transFigure))
+        rows.append(fig.text(0.54, y, "", fontsize=10, va="top", family="monospace",
+                             color=ink[r]))
+    keys = [Line2D([], [], ls="", marker="o", ms=9, mfc=colours[0], mec="black",
+                   label="robot, named beside it"),
+            Line2D([], [], ls="", marker="o", ms=9, mfc="#cccccc", mec="black",
+                   label="robot out of action (tagged)"),
+            Line2D([], [], color="0.4", lw=1.5, label=f"its last {trail} steps"),
+            Line2D([], [], ls="", marker="^", ms=10, mfc="gold", mec="black",
+                   label="carries the enemy flag (FLAG)"),
+            Line2D([], [], ls="", marker="x", ms=10, mew=2.5, color="black", label="tag"),
+            Line2D([], [], ls="", marker="*", ms=16, mfc="gold", mec="black", label="capture"),
+            Line2D([], [], ls="", marker=">", ms=10, mfc=TEAM_COLOURS[0][0], mec="#222222",
+                   label="flag (blue's, red's)"),
+            Line2D([], [], ls="", marker="s", ms=6, color="#555555", label="vantage point")]
+    fig.legend(handles=keys, loc="lower left", bbox_to_anchor=(0.5, 0.02), frameon=False,
+               title="key", alignment="left", ncol=2)
     horizon = domain.horizon
     team_names = domain.info["team_tactics"]
+    renderer = canvas.get_renderer()
+    radius = 0.5 * np.sqrt(110.0) * dpi / 72.0  # the dots' radius in pixels
+    flags = ax.transData.transform(snaps[0].flag_pos + (0.22, 0.55))  # (2, 2) flag markers
     for t, s in enumerate(snaps):
         lo = max(0, t - trail)
-        placed: list[tuple[float, float]] = []
         for r in range(len(names)):
             seg = np.array([snaps[u].pos[r] for u in range(lo, t + 1)
                             if not any(snaps[v].tagged[r] for v in range(u + 1, t + 1))])
             trails[r].set_data(seg[:, 0] if len(seg) else [], seg[:, 1] if len(seg) else [])
-            x, y = s.pos[r]
-            label = f"{names[r]}: {s.action_name[r] or '-'}"
-            if r >= n_blue:
-                j = r - n_blue
-                label += f" [{team_names[s.team_tactic[j]]}:{s.tactic[j]}]"
-            if s.out[r] > 0:
-                label += f" (out {s.out[r]})"
-            if r in s.carrier:
-                label += " [FLAG]"
-            lx, ly = x + 0.18, y + 0.18
-            while any(abs(lx - px) < 2.8 and abs(ly - py) < 0.34 for px, py in placed):
-                ly += 0.36  # keep labels from overlapping
-            placed.append((lx, ly))
-            texts[r].set_position((lx, ly))
-            texts[r].set_text(label)
         dots.set_offsets(s.pos)
-        dots.set_alpha(None)
-        face = [("#cccccc" if s.out[r] > 0 else colours[r]) for r in range(len(names))]
-        dots.set_facecolor(face)
+        dots.set_facecolor([("#cccccc" if s.out[r] > 0 else colours[r])
+                            for r in range(len(names))])
         tags = s.tag_pos[s.tagged]
         tag_marks.set_offsets(tags if len(tags) else np.empty((0, 2)))
         caps = [s.flag_pos[1 - team] for team in (0, 1) if s.captured[team]]
         cap_mark.set_offsets(np.array(caps) if caps else np.empty((0, 2)))
         held = [s.pos[r] for r in s.carrier if r >= 0]
         carried.set_offsets(np.array(held) if held else np.empty((0, 2)))
-        event = ""
         switched = [f"red{j + 1} {team_names[snaps[t - 1].team_tactic[j]]}->"
                     f"{team_names[s.team_tactic[j]]}" for j in range(len(s.team_tactic))
                     if t and s.team_tactic[j] != snaps[t - 1].team_tactic[j]]
-        if s.captured[0] and s.captured[1]:
-            event = "  DRAW (both capture)"
-        elif s.captured[0]:
-            event = "  BLUE CAPTURES THE FLAG"
-        elif s.captured[1]:
-            event = "  RED CAPTURES THE FLAG"
-        elif s.tags.any():
-            event = f"  tag! (blue {s.tags[0]}, red {s.tags[1]})"
-        switch_line.set_text("switch: " + ", ".join(switched) if switched else "")
-        header.set_text(f"{domain.name}   step {t:3d}/{horizon}   score {score[t]:7.1f}{event}")
-        canvas.draw()
-        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
-    path = Path(path)
-    with atomic_path(path) as tmp:  # the old GIF survives a full disk
-        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:],
-                       duration=int(round(1000.0 / fps)), loop=0, optimize=False)
-    return path
+        switch_line.set_text("opponent switch: " + ", ".join(switched) if switched else "")
+        event = _event(s)
+        header.set_text(f"{domain.name}   step {t:3d}/{horizon}   score {score[t]:7.1f}"
+                        + (f"   {event}" if event else ""))
+        for row, line in zip(rows, _robot_lines(domain, s, names, n_blue), strict=True):
+            row.set_text(line)
+        centres = ax.transData.transform(s.pos)  # (R, 2) pixels
+        for r, text in enumerate(tags_on_field):  # first try: above the robot
+            text.set_position(ax.transData.inverted().transform(centres[r] + (0, radius + 9)))
+        marks = np.vstack([centres, flags])  # names keep off robots and flags
+        dot_boxes = [Bbox.from_extents(x - radius, y - radius, x + radius, y + radius)
+                     for x, y in marks]
+        declutter(tags_on_field, renderer, inside=ax.bbox, avoid=dot_boxes, step=5, rings=16)
+        yield fig

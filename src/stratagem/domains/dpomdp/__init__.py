@@ -75,6 +75,7 @@ from stratagem.domains.dpomdp.reader import (
 from stratagem.domains.dpomdp.tables import R_CHUNK_ENTRIES
 from stratagem.domains.tabular import TabularModel
 from stratagem.errors import ParseError
+from stratagem.inputfile import read_bytes
 
 __all__ = [
     "DATA_DIR", "HEADER_KEYS", "MAX_JOINT", "MAX_NAMES", "MAX_TABLE_ENTRIES", "R_CHUNK_ENTRIES",
@@ -105,7 +106,7 @@ def load_dpomdp(path: str | Path, validate: bool = True) -> TabularModel:
     """Read and parse a ``.dpomdp`` file; a missing or unreadable file is a ``ParseError``."""
     where = str(path)
     try:
-        raw = Path(path).read_bytes()
+        raw = read_bytes(path, "model file")
     except (OSError, ValueError) as err:
         reason = getattr(err, "strerror", None) or str(err)
         raise ParseError(f"cannot read the file: {reason}", where) from None

@@ -77,6 +77,14 @@ def number(tok: str, what: str, head: object) -> float:
     return value
 
 
+def too_large_reward(tok: str, what: str, head: object) -> str:
+    """Why a reward beyond ``MAX_REWARD`` in magnitude is refused."""
+    from stratagem.limits import MAX_REWARD
+
+    return (f"{what} {show(tok)} after {head} is larger than {MAX_REWARD:g} in magnitude "
+            f"(MAX_REWARD): returns summed over an episode would overflow")
+
+
 def tokens(text: str) -> list[str]:
     """Whitespace-separated tokens, with the quotes of the quoted dialect removed."""
     out = text.split()

@@ -20,10 +20,12 @@ from stratagem.domains.dpomdp.lexer import (
     statements,
     to_int,
     tokens,
+    too_large_reward,
 )
 from stratagem.domains.dpomdp.tables import ALL, assign, reduced_reward
 from stratagem.domains.tabular import TabularModel
 from stratagem.errors import ParseError
+from stratagem.limits import MAX_REWARD
 
 MAX_TABLE_ENTRIES = 2**25  # largest T (S*JA*S) or O (JA*S*JO) the reader allocates
 MAX_NAMES = 2**16  # most agents, states, or actions / observations of one agent
@@ -301,6 +303,8 @@ class Reader:
         toks = tokens(inline)
         if len(toks) == 1 and not data and k == len(kinds):  # the common 'x : y : z : 0.5'
             value = number(toks[0], f"a {noun}", head)
+            if key == "R" and abs(value) > MAX_REWARD:
+                raise Bad(too_large_reward(toks[0], f"a {noun}", head))
             if noun == "probability" and value < 0:
                 raise Bad(f"probability {toks[0]} after {head} is negative")
         else:
@@ -349,6 +353,9 @@ class Reader:
                 row = [number(tok, what, head) for tok in words]
             except Bad as err:
                 raise Bad(str(err), no) from None
+            if key == "R" and row and max(map(abs, row)) > MAX_REWARD:
+                bad = next(tok for tok, v in zip(words, row, strict=True) if abs(v) > MAX_REWARD)
+                raise Bad(too_large_reward(bad, what, head), no)
             if what == "a probability" and any(v < 0 for v in row):
                 bad = next(tok for tok, v in zip(words, row, strict=True) if v < 0)
                 raise Bad(f"probability {bad} after {head} is negative", no)
