@@ -33,6 +33,8 @@ from stratagem.engine.rng import FUSION_SEED_STRIDE
 from stratagem.errors import ValidationError
 from stratagem.training import TrainResult, domains_reader, train
 
+DEFAULT_SWITCH_PRIOR = 0.1  # prior mass on the inter-controller transitions (fuse, reproduce)
+
 
 def _check_compatible(stratagems: Sequence[Controller]) -> None:
     if len(stratagems) < 1:
@@ -50,7 +52,7 @@ def _check_compatible(stratagems: Sequence[Controller]) -> None:
 
 
 def fusion_prior(stratagems: Sequence[Controller], n_actions: int, obs_counts=None,
-                 switch_prior: float = 0.1) -> tuple[ControllerDistribution, np.ndarray]:
+                 switch_prior: float = DEFAULT_SWITCH_PRIOR) -> tuple[ControllerDistribution, np.ndarray]:
     """The unified controllers' prior and ``node_owner (agents, nodes)``."""
     _check_compatible(stratagems)
     if not 0.0 <= switch_prior < 1.0:
@@ -128,7 +130,7 @@ def fuse(
     config: gdice.GDiceConfig,
     *,
     names: Sequence[str] | None = None,
-    switch_prior: float = 0.1,
+    switch_prior: float = DEFAULT_SWITCH_PRIOR,
     run_dir=None,
     resume: bool = False,
     progress: bool = False,

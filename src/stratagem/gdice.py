@@ -81,9 +81,9 @@ class GDiceConfig:
     entropy_floor: float = 0.0  # mix this share of uniform into every row after an update
     crn: bool = False  # common random numbers: the same episode streams for every sample
     learn_start: bool = False  # learn the start node (fusion) instead of fixing node 0
-    restart: bool = True  # restart around the best-ever on collapse (False: the paper's G-DICE)
-    collapse_entropy: float = 0.5  # collapse: entropy below this share of the uniform's ...
-    stall_iterations: int = 10  # ... and no new best-ever for this many iterations
+    restart: bool = True  # on a collapse restart around the best-ever (off: the paper's G-DICE)
+    collapse_entropy: float = 0.5  # a collapse: the entropy below this share of the uniform's
+    stall_iterations: int = 10  # a collapse also needs no new best-ever for this many iterations
     restart_width: float = 1.0  # share of uniform mixed into the best-ever on a restart
     update: str = "all"  # all: every elite's entries count (the paper); read: only the rows its episodes read
     tied_iterations: int = 0  # first N iterations: blind samples (>= iterations: polish blind first)

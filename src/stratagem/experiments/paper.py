@@ -76,7 +76,7 @@ from stratagem.experiments.report import (
     to_plain,
     write_report,
 )
-from stratagem.fusion import fuse, stratagem_of
+from stratagem.fusion import DEFAULT_SWITCH_PRIOR, fuse, stratagem_of
 from stratagem.gdice import GDiceConfig
 from stratagem.training import TrainResult, train
 
@@ -144,7 +144,7 @@ class ReproduceConfig:
     fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=640,
         final_episodes=500, crn=True, restart=False))
-    switch_prior: float = 0.1  # prior mass on inter-controller transitions
+    switch_prior: float = DEFAULT_SWITCH_PRIOR  # prior mass on inter-controller transitions
     n_training_weights: int = 32  # m: u(1..m) drawn from pi(u) for C(w-hat) (Theorem 1's
     # eps = 0 gap is below 1 from m = 23 on, so its check can fail)
     n_unseen_weights: int = 20  # unseen u for Table 3 (the report shows the first six as

@@ -65,6 +65,7 @@ CHECKS: dict[str, Callable[..., Any]] = {
     "nonneg_int": int_at_least(0),
     "seed": int_at_least(0, SEED_MAX),
     "alpha": float_in(0.0, 1.0, low_open=True, high_open=False),
+    "share": float_in(0.0, 1.0, low_open=True, high_open=False),
     "discount": float_in(0.0, 1.0, low_open=False, high_open=False),
     "floor": float_in(0.0, 1.0, low_open=False, high_open=True),
     "positive_float": float_in(0.0, math.inf, low_open=True, high_open=True),

@@ -24,16 +24,20 @@ from dataclasses import MISSING, Field, dataclass, field, fields
 from functools import cache
 from typing import Any
 
+from stratagem.adversary import DEFAULT_STAY
 from stratagem.checkpoint import CHECKPOINT_SECONDS
+from stratagem.fusion import DEFAULT_SWITCH_PRIOR
 from stratagem.gdice import GDiceConfig
 
 DEFAULT_HORIZON = 100  # primitive steps per episode for tabular problems
 DEFAULT_EVAL_EPISODES = 1000  # episodes of `evaluate` (DESIGN.md §9: 1000 per cell)
-DEFAULT_WEIGHTS_SAMPLES = 8  # m: training weights of good-for-all fusion (as in reproduce)
-DEFAULT_SWITCH_PRIOR = 0.05  # prior mass on inter-controller transitions (as in reproduce)
+DEFAULT_WEIGHTS_SAMPLES = 8  # m: training weights of good-for-all fusion (reproduce draws 32
+# for Theorem 1's check; each one is a game per sample, so the command's default is smaller)
 
 # How the command line checks and shows each G-DICE field (names, defaults and help are
-# GDiceConfig's own): field -> (parser name, metavar).
+# GDiceConfig's own): field -> (parser name, metavar). Every field of GDiceConfig is here
+# (a test checks it): a command takes each one (its spec's ``GDICE``) or says that its flow
+# sets it itself (``GDICE_FIXED``), so no setting given through the API can go unused.
 GDICE_OPTIONS = {
     "n_nodes": ("positive_int", "K"),
     "iterations": ("positive_int", "N"),
@@ -48,6 +52,11 @@ GDICE_OPTIONS = {
     "update": ("update", "{all,read}"),
     "tied_iterations": ("nonneg_int", "N"),
     "share_rows": ("nonneg_float", "K"),
+    "learn_start": (None, None),
+    "restart": (None, None),
+    "collapse_entropy": ("share", "C"),
+    "stall_iterations": ("positive_int", "N"),
+    "restart_width": ("share", "W"),
 }
 
 
@@ -228,7 +237,7 @@ class Prior:
                                       "(default: the config's [switching.prior], else 1)",
                                       parse="positive_float", metavar="C")
     stay: float | None = opt(None, "pi(u): extra concentration on keeping the current tactic "
-                             "(default: the config's, else 8)", parse="nonneg_float",
+                             f"(default: the config's, else {DEFAULT_STAY:g})", parse="nonneg_float",
                              metavar="S")
 
 
@@ -245,6 +254,8 @@ class Polished:
 # --- the commands -----------------------------------------------------------------------
 
 _GDICE_ALL = tuple(GDICE_OPTIONS)
+_FUSE_FIXED = {"n_nodes": "the stratagems' nodes", "tied_iterations": "no tied sample could "
+               "leave out a switch", "learn_start": "fusion always learns the start node"}
 
 
 @dataclass(frozen=True)
@@ -319,8 +330,10 @@ class FuseSpec(Simulator, Prior, Game, Checkpointed):
 
     SECTION = "fuse"
     # the stratagems set the nodes; a fused controller's free entries are its switches,
-    # which no tied sample could leave out (tied_iterations has no meaning there)
-    GDICE = tuple(k for k in _GDICE_ALL if k not in ("n_nodes", "tied_iterations"))
+    # which no tied sample could leave out (tied_iterations has no meaning there); fusion
+    # learns which stratagem each robot starts in (learn_start)
+    GDICE_FIXED = _FUSE_FIXED
+    GDICE = tuple(k for k in _GDICE_ALL if k not in _FUSE_FIXED)
     FREE = ("iterations", "checkpoint_every", "checkpoint_seconds", "compare", "name")
 
     name: str | None = opt(None, "the fused controller's name (default C(w) for known, "

@@ -12,6 +12,7 @@ from typing import Any
 
 from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError
+from stratagem.gdice import GDiceConfig
 from stratagem.runs import rundir, session
 from stratagem.runs.specs import DEFAULT_HORIZON, EvaluateSpec, SolveSpec, defaults
 
@@ -230,7 +231,15 @@ def as_given(spec: Mapping[str, Any] | Any) -> dict[str, Any]:
     out = {f.name: getattr(spec, f.name) for f in fields(spec)}
     gdice = out.pop("gdice", None)
     if gdice is not None:
-        out.update({k: getattr(gdice, k) for k in getattr(type(spec), "GDICE", ())})
+        cls = type(spec)
+        fixed = {k: why for k, why in getattr(cls, "GDICE_FIXED", {}).items()
+                 if getattr(gdice, k) != getattr(GDiceConfig(), k)}
+        if fixed:
+            raise ConfigError(f"{cls.__name__}: gdice sets "
+                              + ", ".join(f"{k} = {getattr(gdice, k)!r} ({why})"
+                                          for k, why in fixed.items())
+                              + ", which this command sets itself; leave it at its default")
+        out.update({k: getattr(gdice, k) for k in getattr(cls, "GDICE", ())})
     return out
 
 
