@@ -224,15 +224,44 @@ def test_a_corrupt_checkpoint_is_one_clear_error(damage, reference, tmp_path, ca
 
 def test_a_run_stored_before_a_g_dice_field_existed_resumes_with_its_old_behaviour(
         reference, tmp_path, capsys):
-    """config.toml of an older version: no share_rows or tied_iterations in [gdice]; those
-    fields' defaults are how G-DICE ran before them, so the resume repeats the result."""
+    """config.toml of an older version (schema 1: no schema key, no share_rows or
+    tied_iterations in [gdice]); those fields' defaults are how G-DICE ran before them,
+    so the resume repeats the result, says what it filled in, and stores schema 2."""
     ref_run, ref = reference
     run = tmp_path / "older"
     shutil.copytree(ref_run, run)
     config = run / "config.toml"
     lines = config.read_text().splitlines()
-    kept = [ln for ln in lines if not ln.startswith(("share_rows", "tied_iterations"))]
-    assert len(kept) == len(lines) - 2
+    kept = [ln for ln in lines if not ln.startswith(("share_rows", "tied_iterations", "schema"))]
+    assert len(kept) == len(lines) - 3
     config.write_text("\n".join(kept) + "\n")
-    res = solve(capsys, "--resume", run)
-    assert_same_result(run, res, ref_run, ref)
+    code = cli.main(["solve", "--resume", str(run), "--threads", THREADS, "--json"])
+    out, err = capsys.readouterr()
+    assert code == cli.EXIT_OK, err
+    assert "schema 1" in err and "[gdice] share_rows = 0.0" in err
+    assert_same_result(run, json.loads(out), ref_run, ref)
+    assert "schema = 2" in config.read_text()
+
+
+def test_a_run_of_todays_schema_that_lacks_a_setting_is_refused(reference, tmp_path, capsys):
+    """A schema-2 config.toml stores every setting: one missing means the file was edited."""
+    ref_run, _ = reference
+    run = tmp_path / "edited"
+    shutil.copytree(ref_run, run)
+    config = run / "config.toml"
+    config.write_text("\n".join(ln for ln in config.read_text().splitlines()
+                                if not ln.startswith("share_rows")) + "\n")
+    code = cli.main(["solve", "--resume", str(run), "--threads", THREADS, "--json"])
+    assert code == cli.EXIT_USAGE
+    assert "lacks the settings share_rows" in capsys.readouterr().err
+
+
+def test_a_run_of_a_newer_schema_is_refused(reference, tmp_path, capsys):
+    ref_run, _ = reference
+    run = tmp_path / "newer"
+    shutil.copytree(ref_run, run)
+    config = run / "config.toml"
+    config.write_text(config.read_text().replace("schema = 2", "schema = 3"))
+    code = cli.main(["solve", "--resume", str(run), "--threads", THREADS, "--json"])
+    assert code == cli.EXIT_USAGE
+    assert "newer stratagem" in capsys.readouterr().err

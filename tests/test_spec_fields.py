@@ -1,10 +1,10 @@
-"""Every G-DICE setting reaches the run, whichever way it is given.
+"""Every nested setting (G-DICE, polish) reaches the run, whichever way it is given.
 
-Generated over the fields of ``GDiceConfig``: each one set to a value other than its
-default through the Python API (``SolveSpec(gdice=GDiceConfig(...))``) and through the
-command line gives the same ``config.toml`` and the same numbers; a field that a command's
-spec neither takes nor declares as set by its flow fails here, so a new field cannot be
-dropped silently.
+Generated over the fields of ``GDiceConfig`` and ``PolishConfig``: each one set to a value
+other than its default through the Python API (``SolveSpec(gdice=GDiceConfig(...),
+polish_config=PolishConfig(...))``) and through the command line gives the same
+``config.toml`` and the same numbers; a field that a command's spec neither takes nor
+declares as set by its flow fails here, so a new field cannot be dropped silently.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import pytest
 import stratagem
 from stratagem import cli
 from stratagem.gdice import GDiceConfig
+from stratagem.polish import PolishConfig
 from stratagem.runs import specs
 
 BASE = GDiceConfig(n_nodes=2, iterations=3, n_samples=6, n_elites=2, n_episodes=5,
@@ -47,35 +48,63 @@ OTHER = {
 }
 
 
-def _flag(name: str, value) -> list[str]:
-    f = next(f for f in fields(GDiceConfig) if f.name == name)
-    label = specs.option_label(f)
-    if isinstance(value, bool):
-        return [label] if label.startswith("--no-") != value else []
-    return [label, str(value)]
+POLISH_BASE = PolishConfig(restarts=2, max_evaluations=200)
+POLISH_OTHER = {
+    "restarts": dict(restarts=3),
+    "kick": dict(kick=2),
+    "max_evaluations": dict(max_evaluations=150),
+    "max_work": dict(max_work=1e5),
+    "rel_tol": dict(rel_tol=1e-6),
+    "episodes": dict(episodes=50),
+    "confirm_episodes": dict(confirm_episodes=300),
+    "confirm_ratio": dict(confirm_ratio=3),
+    "mc_share": dict(mc_share=0.5),
+    "z": dict(z=2.5),
+    "candidates": dict(candidates=2),
+    "sideways": dict(sideways=1),
+    "pair_limit": dict(pair_limit=10),
+    "insert_limit": dict(insert_limit=0),
+    "node_moves": dict(node_moves=True),
+    "race": dict(race=False),
+    "race_first": dict(race_first=4),
+    "race_keep": dict(race_keep=0.5),
+}
 
 
-def _argv(config: GDiceConfig) -> list[str]:
+def _argv(cls: type, objects: dict) -> list[str]:
+    """The command line that sets every nested field of ``cls`` to its value in ``objects``."""
     argv = []
-    for f in fields(GDiceConfig):
-        argv += _flag(f.name, getattr(config, f.name))
+    for f in specs.nested_fields(cls):
+        value = getattr(objects[f.metadata["nested"]], f.metadata["field"])
+        label = specs.option_label(f)
+        if isinstance(value, bool):
+            argv += [label] if label.startswith("--no-") != value else []
+        else:
+            argv += [label, str(value)]
     return argv
 
 
-def test_every_gdice_field_has_a_command_line_form_and_a_test_value():
-    names = {f.name for f in fields(GDiceConfig)}
-    assert set(specs.GDICE_OPTIONS) == names, "GDICE_OPTIONS must cover every GDiceConfig field"
-    assert set(OTHER) == names, "give each new GDiceConfig field a non-default value in OTHER"
-    for name, change in OTHER.items():
-        assert getattr(replace(BASE, **change), name) != getattr(BASE, name), name
+@pytest.mark.parametrize("cls,options,other,base", [
+    (GDiceConfig, specs.GDICE_OPTIONS, OTHER, BASE),
+    (PolishConfig, specs.POLISH_OPTIONS, POLISH_OTHER, POLISH_BASE)], ids=["gdice", "polish"])
+def test_every_nested_field_has_a_command_line_form_and_a_test_value(cls, options, other, base):
+    names = {f.name for f in fields(cls)}
+    assert set(options) == names, f"the options table must cover every {cls.__name__} field"
+    fixed = set(specs.Polished.POLISH_FIXED) if cls is PolishConfig else set()
+    assert set(other) | fixed == names, f"give each new {cls.__name__} field a test value here"
+    for name, change in other.items():
+        assert getattr(replace(base, **change), name) != getattr(base, name), name
 
 
 @pytest.mark.parametrize("spec", [specs.SolveSpec, specs.TrainSpec, specs.FuseSpec],
                          ids=lambda c: c.__name__)
-def test_each_command_takes_every_gdice_field_or_says_its_flow_sets_it(spec):
-    taken, fixed = set(spec.GDICE), set(getattr(spec, "GDICE_FIXED", {}))
-    assert not taken & fixed
-    assert taken | fixed == {f.name for f in fields(GDiceConfig)}
+def test_each_command_takes_every_nested_field_or_says_its_flow_sets_it(spec):
+    for nest, taken in specs.nested(spec):
+        fixed = set(specs.fixed(spec, nest))
+        assert not set(taken) & fixed
+        assert set(taken) | fixed == {f.name for f in fields(nest.cls)}
+    assert [n.attr for n, _ in specs.nested(spec)] == (
+        ["gdice"] + (["polish_config"] if issubclass(spec, specs.Polished) else []))
 
 
 def test_a_setting_the_flow_fixes_is_refused_not_dropped():
@@ -84,36 +113,51 @@ def test_a_setting_the_flow_fixes_is_refused_not_dropped():
 
     with pytest.raises(ConfigError, match="learn_start"):
         as_given(specs.FuseSpec(gdice=GDiceConfig(learn_start=True)))
+    with pytest.raises(ConfigError, match="polish_config sets seed"):
+        as_given(specs.TrainSpec(polish_config=PolishConfig(seed=9)))
     given = as_given(specs.TrainSpec(gdice=GDiceConfig(restart=False, stall_iterations=3)))
     assert (given["restart"], given["stall_iterations"]) == (False, 3)
 
 
-def _solve_cli(tmp_path, config: GDiceConfig, capsys) -> tuple[dict, dict]:
+def _solve_cli(tmp_path, config: GDiceConfig, pconfig: PolishConfig, capsys):
     out = tmp_path / "cli"
-    code = cli.main(["solve", "dectiger", "--discount", "0.9", *_argv(config), "--out", str(out),
-                     "--json", "--no-polish"])
+    argv = _argv(specs.SolveSpec, {"gdice": config, "polish_config": pconfig})
+    code = cli.main(["solve", "dectiger", "--discount", "0.9", *argv, "--out", str(out),
+                     "--json"])
     text, err = capsys.readouterr()
     assert code == 0, err
     return json.loads(text), tomllib.loads((out / "config.toml").read_text())
 
 
-def _solve_api(tmp_path, config: GDiceConfig) -> tuple[dict, dict]:
+def _solve_api(tmp_path, config: GDiceConfig, pconfig: PolishConfig):
     out = tmp_path / "api"
     result = stratagem.run_solve(stratagem.SolveSpec(problem="dectiger", discount=0.9,
-                                                     polish=False, out=str(out), gdice=config))
+                                                     out=str(out), gdice=config,
+                                                     polish_config=pconfig))
     return result, tomllib.loads((out / "config.toml").read_text())
 
 
-@pytest.mark.parametrize("name", sorted(OTHER))
-def test_a_gdice_field_set_through_the_api_or_the_cli_gives_the_same_run(name, tmp_path, capsys):
-    config = replace(BASE, **OTHER[name])
-    from_cli, toml_cli = _solve_cli(tmp_path, config, capsys)
-    from_api, toml_api = _solve_api(tmp_path, config)
-    assert toml_cli["gdice"] == toml_api["gdice"]
-    assert toml_cli["gdice"][name] == getattr(config, name)  # stored as given, not the default
-    assert {k: v for k, v in toml_cli["solve"].items()} == toml_api["solve"]
+CASES = [("gdice", n) for n in sorted(OTHER)] + [("polish", n) for n in sorted(POLISH_OTHER)]
+
+
+@pytest.mark.parametrize("table,name", CASES, ids=[f"{t}.{n}" for t, n in CASES])
+def test_a_nested_field_set_through_the_api_or_the_cli_gives_the_same_run(table, name, tmp_path,
+                                                                          capsys):
+    config, pconfig = BASE, POLISH_BASE
+    if table == "gdice":
+        config = replace(BASE, **OTHER[name])
+    else:
+        pconfig = replace(POLISH_BASE, **POLISH_OTHER[name])
+    from_cli, toml_cli = _solve_cli(tmp_path, config, pconfig, capsys)
+    from_api, toml_api = _solve_api(tmp_path, config, pconfig)
+    for section in ("gdice", "polish", "solve"):
+        assert toml_cli[section] == toml_api[section], section
+    assert toml_cli[table][name] == getattr(config if table == "gdice" else pconfig, name)
     for key in ("value_mc", "best_training_score", "iterations"):
         assert from_api[key] == pytest.approx(from_cli[key]), key
+    assert from_api["polish"]["config"] == from_cli["polish"]["config"]
+    if table == "polish":  # and the polish ran with it (solve's exact polish changes none)
+        assert from_cli["polish"]["config"][name] == getattr(pconfig, name)
 
 
 def test_the_fusion_defaults_are_one_object_for_the_cli_the_api_and_reproduce():

@@ -15,9 +15,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import MISSING, Field, fields
 from typing import Any
 
-from stratagem.gdice import GDiceConfig
 from stratagem.runs.checks import CHECKS
-from stratagem.runs.specs import GDICE_OPTIONS, field_docs, option_label
+from stratagem.runs.specs import field_docs, nested, nested_fields, option_label
 
 
 def _number(kind: type, check: str) -> Callable[[str], Any]:
@@ -69,7 +68,7 @@ def _update(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-_INTEGERS = ("positive_int", "nonneg_int", "seed")
+_INTEGERS = ("positive_int", "nonneg_int", "count2", "seed")
 
 # the checks a spec field names in its ``parse``: the value checks of stratagem.runs.checks
 # (numbers), and the text-only ones
@@ -140,13 +139,15 @@ def add_spec(parser: argparse.ArgumentParser, cls: type, *, exclude: Iterable[st
     own = [f for f in fields(cls) if f.metadata.get("cli", True) and f.name not in exclude]
     for f in [f for f in own if f.metadata.get("positional")]:
         _add(parser, f, docs[f.name], None)
-    gdice_docs, gdice_default = field_docs(GDiceConfig), GDiceConfig()
-    taken = [f for f in fields(GDiceConfig)
-             if f.name in getattr(cls, "GDICE", ()) and f.name not in exclude]
-    for g in taken:
-        parse, metavar = GDICE_OPTIONS[g.name]
-        doc = (gdice_help or {}).get(g.name, gdice_docs[g.name])
-        _add(group("G-DICE"), g, doc, getattr(gdice_default, g.name), parse, metavar)
+    nests = {nest.attr: nest for nest, _ in nested(cls)}
+    for g in nested_fields(cls):
+        if g.name in exclude:
+            continue
+        nest, name = nests[g.metadata["nested"]], g.metadata["field"]
+        doc = field_docs(nest.cls)[name]
+        if nest.attr == "gdice":
+            doc = (gdice_help or {}).get(name, doc)
+        _add(group(nest.group), g, doc, g.default)
     for f in [f for f in own if not f.metadata.get("positional")]:
         default = f.default if f.default is not MISSING else None
         _add(group(f.metadata.get("group")), f, docs[f.name], default)
@@ -154,7 +155,7 @@ def add_spec(parser: argparse.ArgumentParser, cls: type, *, exclude: Iterable[st
 
 def given(args: argparse.Namespace, cls: type) -> dict[str, Any]:
     """The settings of ``cls`` (and its G-DICE fields) the command line gave; None: not given."""
-    names = [f.name for f in fields(cls)] + list(getattr(cls, "GDICE", ()))
+    names = [f.name for f in fields(cls)] + [f.name for f in nested_fields(cls)]
     return {k: getattr(args, k) for k in names if hasattr(args, k)}
 
 

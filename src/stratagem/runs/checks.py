@@ -63,9 +63,11 @@ def update_rule(value: Any, shown: str | None = None) -> str:
 CHECKS: dict[str, Callable[..., Any]] = {
     "positive_int": int_at_least(1),
     "nonneg_int": int_at_least(0),
+    "count2": int_at_least(2),
     "seed": int_at_least(0, SEED_MAX),
     "alpha": float_in(0.0, 1.0, low_open=True, high_open=False),
     "share": float_in(0.0, 1.0, low_open=True, high_open=False),
+    "open_share": float_in(0.0, 1.0, low_open=True, high_open=True),
     "discount": float_in(0.0, 1.0, low_open=False, high_open=False),
     "floor": float_in(0.0, 1.0, low_open=False, high_open=True),
     "positive_float": float_in(0.0, math.inf, low_open=True, high_open=True),
@@ -93,8 +95,7 @@ def check_stored(cls: type, doc: Mapping[str, Any], where: str, text: str | None
     """Every value a run's ``config.toml`` (``doc``) stores for a field of ``cls``, or of its
     G-DICE fields, or the thread count and backend, passes the field's own check; else a
     ``ConfigError`` naming ``where:line: [table] key``."""
-    from stratagem.gdice import GDiceConfig
-    from stratagem.runs.specs import GDICE_OPTIONS, Simulation
+    from stratagem.runs.specs import Simulation, nested_fields
     from stratagem.tomlfile import Locator
 
     at = Locator(where, text)
@@ -104,10 +105,9 @@ def check_stored(cls: type, doc: Mapping[str, Any], where: str, text: str | None
         if meta.get("stored", True):
             places.append((meta.get("section") or cls.SECTION, meta.get("key") or f.name, meta,
                            f.type in ("bool", bool)))
-    for f in fields(GDiceConfig):
-        if f.name in getattr(cls, "GDICE", ()):
-            parse, _ = GDICE_OPTIONS[f.name]
-            places.append(("gdice", f.name, {"parse": parse}, f.type in ("bool", bool)))
+    for f in nested_fields(cls):
+        places.append((f.metadata["section"], f.metadata["key"], f.metadata,
+                       f.type in ("bool", bool)))
     for f in fields(Simulation):  # not stored settings, but written beside them
         if f.name in ("threads", "backend"):
             places.append((cls.SECTION, f.name, f.metadata, False))

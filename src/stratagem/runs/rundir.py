@@ -226,8 +226,10 @@ class RunDir:
 
     def _provenance(self) -> dict[str, Any]:
         now = _dt.datetime.now(_dt.UTC).astimezone().isoformat(timespec="seconds")
-        return {"command": self.command, "stratagem_version": __version__, "created": now,
-                "updated": now, "resumed": 0}
+        from stratagem.runs.schema import SCHEMA
+
+        return {"command": self.command, "schema": SCHEMA, "stratagem_version": __version__,
+                "created": now, "updated": now, "resumed": 0}
 
 
 def default_path(command: str, root: Path = DEFAULT_ROOT, now: _dt.datetime | None = None) -> Path:

@@ -23,8 +23,16 @@ from typing import Any
 from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError
 from stratagem.gdice import GDiceConfig
-from stratagem.runs import rundir
-from stratagem.runs.specs import Simulation, defaults, stored_fields
+from stratagem.runs import rundir, schema
+from stratagem.runs.specs import (
+    POLISH,
+    Polished,
+    Simulation,
+    defaults,
+    nested_fields,
+    nested_object,
+    stored_fields,
+)
 
 PROG = "stratagem"
 
@@ -88,16 +96,25 @@ def open_run(cls: type, command: str, given: Mapping[str, Any], *, need_checkpoi
     settings = rundir.reconcile(stored, settings_given,
                                 labels={k: v[2] for k, v in fields.items()},
                                 free=getattr(cls, "FREE", ()), where=f"--resume {run.path}: ")
-    # a G-DICE field added after the run was stored takes its default, which is how
-    # G-DICE behaved before the field existed (every new field's default keeps that)
-    before = GDiceConfig().to_dict()
-    for key, (section, name, _) in fields.items():
-        if section == "gdice" and key not in settings and name in before:
-            settings[key] = before[name]
+    # a nested setting (G-DICE, polish) added after an older run was stored takes the value
+    # the run computed with then (runs.schema), and the user is told
+    version = schema.version_of(doc, str(run.config_path))
+    if version < schema.SCHEMA:
+        filled = {}
+        for f in nested_fields(cls):
+            if f.name not in settings:
+                section, key = f.metadata["section"], f.metadata["key"]
+                settings[f.name] = filled[f"[{section}] {key}"] = schema.before(
+                    section, key, f.default)
+        if filled:
+            note(f"{run.config_path} is of schema {version} (this stratagem writes "
+                 f"{schema.SCHEMA}); it lacks settings added since, resumed as the run began: "
+                 + ", ".join(f"{k} = {v!r}" for k, v in filled.items()))
     wanted = [k for k, v in defaults(cls).items() if k in fields and v is not None]
     missing = [k for k in (*wanted, *required) if k not in settings]
     if missing:
         raise StratagemError(f"{run.config_path}: lacks the settings {', '.join(missing)}")
+    polish_config(settings)  # the nested settings together, before any work
     if need_checkpoint:
         done = checkpoint_iteration(run)
         if settings["iterations"] < done:
@@ -252,11 +269,11 @@ def optimise(run: rundir.RunDir, sim: Simulation, doc: dict[str, dict], section:
 
 
 def polish_config(settings: Mapping[str, Any]):
-    """The ``PolishConfig`` of a run (``None``: ``--no-polish``; a run stored before polish
-    existed resumes without it, as it ran)."""
-    from stratagem import polish
-
-    return polish.DEFAULT if settings.get("polish", False) else None
+    """The ``PolishConfig`` of a run's settings, checked (``None``: ``--no-polish``; a run
+    stored before polish existed resumes without it, as it ran)."""
+    if not settings.get("polish", False):
+        return None
+    return nested_object(Polished, POLISH, settings).validate()
 
 
 def optimisation_result(run: rundir.RunDir, result, config: GDiceConfig, t_start: float,

@@ -28,6 +28,7 @@ from stratagem.adversary import DEFAULT_STAY
 from stratagem.checkpoint import CHECKPOINT_SECONDS
 from stratagem.fusion import DEFAULT_SWITCH_PRIOR
 from stratagem.gdice import GDiceConfig
+from stratagem.polish import PolishConfig
 
 DEFAULT_HORIZON = 100  # primitive steps per episode for tabular problems
 DEFAULT_EVAL_EPISODES = 1000  # episodes of `evaluate` (DESIGN.md §9: 1000 per cell)
@@ -58,6 +59,89 @@ GDICE_OPTIONS = {
     "stall_iterations": ("positive_int", "N"),
     "restart_width": ("share", "W"),
 }
+
+# The same for the polish after G-DICE (``PolishConfig``), whose options are spelt
+# ``--polish-NAME`` and whose settings sit in config.toml's ``[polish]`` table.
+POLISH_OPTIONS = {
+    "restarts": ("nonneg_int", "N"),
+    "kick": ("nonneg_int", "N"),
+    "max_evaluations": ("nonneg_int", "N"),
+    "max_work": ("nonneg_float", "W"),
+    "seed": ("seed", "S"),
+    "rel_tol": ("nonneg_float", "T"),
+    "episodes": ("count2", "N"),
+    "confirm_episodes": ("count2", "N"),
+    "confirm_ratio": ("positive_int", "R"),
+    "mc_share": ("nonneg_float", "F"),
+    "z": ("nonneg_float", "Z"),
+    "candidates": ("positive_int", "N"),
+    "sideways": ("nonneg_int", "N"),
+    "pair_limit": ("nonneg_int", "N"),
+    "insert_limit": ("nonneg_int", "N"),
+    "node_moves": (None, None),
+    "race": (None, None),
+    "race_first": ("count2", "N"),
+    "race_keep": ("open_share", "F"),
+}
+
+
+@dataclass(frozen=True)
+class Nested:
+    """A settings object that a spec takes whole through the Python API (its field ``attr``)
+    and field by field on the command line and in config.toml (table ``section``); each
+    field's setting is ``prefix + name`` (the G-DICE fields keep their bare names)."""
+
+    attr: str
+    section: str
+    cls: type
+    prefix: str
+    options: dict
+    group: str
+
+    def key(self, name: str) -> str:
+        """The setting (and option) name of one of its fields."""
+        return self.prefix + name
+
+
+GDICE = Nested("gdice", "gdice", GDiceConfig, "", GDICE_OPTIONS, "G-DICE")
+POLISH = Nested("polish_config", "polish", PolishConfig, "polish_", POLISH_OPTIONS,
+                "polish (after G-DICE)")
+
+
+def nested(cls: type) -> list[tuple[Nested, tuple[str, ...]]]:
+    """The nested settings objects a spec takes, each with the fields it takes of it."""
+    out = []
+    if getattr(cls, "GDICE", ()):
+        out.append((GDICE, tuple(cls.GDICE)))
+    if isinstance(cls, type) and issubclass(cls, Polished):
+        out.append((POLISH, tuple(k for k in POLISH_OPTIONS if k not in Polished.POLISH_FIXED)))
+    return out
+
+
+def fixed(cls: type, nest: Nested) -> dict[str, str]:
+    """The fields of ``nest`` that ``cls``'s flow sets itself: field -> why."""
+    return getattr(cls, "GDICE_FIXED" if nest is GDICE else "POLISH_FIXED", {})
+
+
+@cache
+def nested_fields(cls: type) -> tuple[Field, ...]:
+    """The fields of ``cls``'s nested objects as spec fields of their own: named by their
+    setting (``polish_seed``), with their default, check, metavar and config.toml place,
+    so that the command line, the stored config and its checks treat them as any field."""
+    out = []
+    for nest, taken in nested(cls):
+        base = nest.cls()
+        for f in fields(nest.cls):
+            if f.name not in taken:
+                continue
+            parse, metavar = nest.options[f.name]
+            g = field(default=getattr(base, f.name),
+                           metadata=dict(parse=parse, metavar=metavar, section=nest.section,
+                                         key=f.name, group=nest.group, nested=nest.attr,
+                                         field=f.name))
+            g.name, g.type = nest.key(f.name), f.type
+            out.append(g)
+    return tuple(out)
 
 
 def opt(default: Any = None, doc: str = "", *, parse: str | None = None,
@@ -109,12 +193,10 @@ def field_docs(cls: type) -> dict[str, str]:
 
 
 def defaults(cls: type) -> dict[str, Any]:
-    """``field -> default`` of a spec, the G-DICE fields it takes included."""
+    """``field -> default`` of a spec, the fields of its nested objects included."""
     out = {f.name: (f.default if f.default is not MISSING else f.default_factory())
            for f in fields(cls) if f.default is not MISSING or f.default_factory is not MISSING}
-    gdice = GDiceConfig()
-    for name in getattr(cls, "GDICE", ()):
-        out[name] = getattr(gdice, name)
+    out.update({f.name: f.default for f in nested_fields(cls)})
     return out
 
 
@@ -125,10 +207,17 @@ def stored_fields(cls: type) -> dict[str, tuple[str, str, str]]:
         if f.metadata.get("stored", True):
             out[f.name] = (f.metadata.get("section") or cls.SECTION,
                            f.metadata.get("key") or f.name, option_label(f))
-    for f in fields(GDiceConfig):
-        if f.name in getattr(cls, "GDICE", ()):
-            out[f.name] = ("gdice", f.name, option_label(f))
+    for f in nested_fields(cls):
+        out[f.name] = (f.metadata["section"], f.metadata["key"], option_label(f))
     return out
+
+
+def nested_object(cls: type, nest: Nested, settings: Any) -> Any:
+    """``nest``'s object from a run's settings (its fields by setting name; a field the spec
+    does not take keeps the object's default)."""
+    base = nest.cls()
+    return nest.cls(**{f.name: settings.get(nest.key(f.name), getattr(base, f.name))
+                       for f in fields(nest.cls)})
 
 
 # --- where and how a run goes (not stored) ----------------------------------------------
@@ -245,6 +334,11 @@ class Prior:
 class Polished:
     """G-DICE followed by polish (``stratagem.polish``), unless told not to."""
 
+    POLISH_FIXED = {"seed": "the polish draws its restarts from the G-DICE seed"}
+
+    polish_config: PolishConfig | None = opt(
+        None, "the polish settings as one PolishConfig (Python API; the command line sets its "
+        "fields one by one, --polish-NAME)", cli=False, stored=False)
     polish: bool = opt(True, "skip polish, the local search over single table entries of the "
                        "best controller that runs after G-DICE by default (exact scores on "
                        "tabular models, a paired test on black boxes): G-DICE alone, as the "

@@ -12,9 +12,8 @@ from typing import Any
 
 from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError
-from stratagem.gdice import GDiceConfig
 from stratagem.runs import rundir, session
-from stratagem.runs.specs import DEFAULT_HORIZON, EvaluateSpec, SolveSpec, defaults
+from stratagem.runs.specs import DEFAULT_HORIZON, EvaluateSpec, SolveSpec, defaults, fixed, nested
 
 EXACT_REPORT_PAIRS = 200_000  # (state, joint node) pairs up to which the exact value is reported
 EXACT_MAX_ENTRIES = 2**24  # S x joint nodes x S x joint obs: the dense table exact.py builds
@@ -223,23 +222,27 @@ def upper_bounds(model, discount: float, horizon: int) -> dict[str, float | None
 
 
 def as_given(spec: Mapping[str, Any] | Any) -> dict[str, Any]:
-    """A spec's settings by field name (its G-DICE fields from its ``gdice``, if any)."""
+    """A spec's settings by setting name (the fields of its nested ``gdice`` and
+    ``polish_config`` objects, when given, by theirs: ``n_nodes``, ``polish_race``)."""
     if isinstance(spec, Mapping):
         return dict(spec)
     from dataclasses import fields
 
     out = {f.name: getattr(spec, f.name) for f in fields(spec)}
-    gdice = out.pop("gdice", None)
-    if gdice is not None:
-        cls = type(spec)
-        fixed = {k: why for k, why in getattr(cls, "GDICE_FIXED", {}).items()
-                 if getattr(gdice, k) != getattr(GDiceConfig(), k)}
-        if fixed:
-            raise ConfigError(f"{cls.__name__}: gdice sets "
-                              + ", ".join(f"{k} = {getattr(gdice, k)!r} ({why})"
-                                          for k, why in fixed.items())
+    cls = type(spec)
+    for nest, taken in nested(cls):
+        given = out.pop(nest.attr, None)
+        if given is None:
+            continue
+        base = nest.cls()
+        wrong = {k: why for k, why in fixed(cls, nest).items()
+                 if getattr(given, k) != getattr(base, k)}
+        if wrong:
+            raise ConfigError(f"{cls.__name__}: {nest.attr} sets "
+                              + ", ".join(f"{k} = {getattr(given, k)!r} ({why})"
+                                          for k, why in wrong.items())
                               + ", which this command sets itself; leave it at its default")
-        out.update({k: getattr(gdice, k) for k in getattr(cls, "GDICE", ())})
+        out.update({nest.key(k): getattr(given, k) for k in taken})
     return out
 
 
