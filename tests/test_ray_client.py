@@ -1,4 +1,4 @@
-"""``--address ray://HOST:PORT`` (README): a real local Ray head, a solve through its client port.
+"""``--address ray://HOST:PORT`` (docs/cli.md, "Ray"): a real local Ray head, a solve through its client port.
 
 Starts ``ray start --head --block`` on 127.0.0.1 with free ports and one CPU in
 its own session and temp dir, runs a small G-DICE solve through the Ray client

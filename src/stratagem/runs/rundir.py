@@ -20,7 +20,8 @@ layout every command shares::
 
 Commands add their own outputs (``learning_curve.png`` and, for fuse,
 ``weights.json``; ``matrix.md/.csv`` and ``heatmap.png`` for evaluate-matrix;
-the report, tables, figures and sub-runs of reproduce); the README lists them.
+the report, tables, figures and sub-runs of reproduce); docs/cli.md lists them
+("What a run writes").
 
 Resuming: ``open_for_resume`` reads ``config.toml`` back and ``reconcile``
 merges it with what the command line gave: an option that contradicts the
