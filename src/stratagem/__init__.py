@@ -63,7 +63,7 @@ _startup.hold()  # first: a Ctrl-C while the command starts is exit 130, not a t
 import importlib  # noqa: E402 - after the hold
 from typing import TYPE_CHECKING, Any  # noqa: E402
 
-__version__ = "0.1.0"
+from stratagem._version import __version__  # noqa: E402
 
 # public name -> (module, attribute); imported on first access (PEP 562)
 _EXPORTS: dict[str, tuple[str, str]] = {

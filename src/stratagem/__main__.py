@@ -7,6 +7,8 @@ Ctrl-C at any later point (issue 12). So the import happens inside ``run``.
 
 import sys
 
+from stratagem._startup import interrupted
+
 _SIGINT_SEEN = []  # one entry per Ctrl-C received while the command line was imported
 
 
@@ -51,18 +53,6 @@ def run() -> int:
         except (KeyboardInterrupt, OSError, ValueError):
             pass
         return 130
-
-
-def interrupted(exc: BaseException) -> bool:
-    """Whether ``exc`` is Ctrl-C, or an error raised because of it: numpy, for one, turns
-    a KeyboardInterrupt during its import into an ImportError."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return False
 
 
 def entry() -> None:

@@ -11,6 +11,9 @@ own Ctrl-C. Python's own start-up before our first line (``site``, the console
 script's ``import re``) is beyond any package's reach: a Ctrl-C there ends the
 process by the signal itself, which a shell also reports as 130.
 
+``interrupted`` tells a Ctrl-C (or an error it caused) from other errors, for
+``stratagem.__main__`` and the command line (``stratagem.cli``).
+
 Standard library built-ins only (``_signal``, ``sys``, ``os``): nothing here may
 take time to import.
 """
@@ -58,4 +61,16 @@ def is_command(argv: list[str]) -> bool:
             i += 1
             continue
         return os.path.basename(arg) == COMMAND  # a script: the console script is 'stratagem'
+    return False
+
+
+def interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is Ctrl-C, or an error raised because of it: numpy, for one, turns
+    a KeyboardInterrupt during its import into an ImportError."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
     return False

@@ -44,7 +44,8 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from stratagem import __version__
+from stratagem._startup import interrupted
+from stratagem._version import __version__
 from stratagem.cli import options, output
 from stratagem.cli.output import PROG, one_line
 from stratagem.errors import StratagemError, show_path
@@ -250,8 +251,6 @@ def _main(argv: list[str], debug: bool) -> int:
     except UnicodeError as exc:  # a name or a text that is not UTF-8: the user's, not a bug
         return _usage(unicode_message(exc), debug)
     except Exception as exc:  # a bug: say so, with the traceback
-        from stratagem.__main__ import interrupted
-
         if interrupted(exc):  # e.g. numpy's ImportError for Ctrl-C while it is imported
             return _interrupted()
         return _internal(exc)

@@ -62,7 +62,7 @@ from typing import Any
 
 import tomli_w
 
-from stratagem import __version__
+from stratagem._version import __version__
 from stratagem.atomic import atomic_write_text
 from stratagem.errors import ConfigError, RunLockedError, StratagemError
 from stratagem.tomlfile import read_toml
