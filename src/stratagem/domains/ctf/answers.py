@@ -5,7 +5,8 @@ opponents' current team tactic. When it changes, robot k in node q of another st
 has to do something at its next decision point; an *answer table* says what:
 ``answers[k, q, t]`` is the node (in the union of the stratagems' nodes) it enters when
 the matching stratagem becomes t, or -1: it stays where it is and follows its own
-stratagem's edge. Two tables are fixed:
+stratagem's edge. Two tables are fixed (defined with ``measure_informed``, which reads
+them, and importable from here too):
 
 - ``start_answers``: enter C_t's start node (the reference ``measure_informed`` plays by
   default, the one issue 9's fitness threshold uses);
@@ -34,52 +35,17 @@ import numpy as np
 
 from stratagem.controller import Controller
 from stratagem.domains.base import Domain
-from stratagem.domains.ctf.measure import _check, _matches, _measure, informed_tables
+from stratagem.domains.ctf.measure import (  # noqa: F401 - the fixed tables, re-exported
+    STAY,
+    _check,
+    _matches,
+    _measure,
+    check_answers,
+    informed_tables,
+    start_answers,
+    stay_answers,
+)
 from stratagem.errors import ValidationError
-
-STAY = -1  # an answer table's entry: follow the own stratagem's edge
-
-
-def stay_answers(stratagems: Sequence[Controller]) -> np.ndarray:
-    """``(agents, nodes, r)`` all -1: the team never answers (told only the start)."""
-    action, _, _, _ = informed_tables(stratagems)
-    return np.full((*action.shape, len(stratagems)), STAY, dtype=np.int64)
-
-
-def start_answers(stratagems: Sequence[Controller]) -> np.ndarray:
-    """``(agents, nodes, r)``: every answer enters the new stratagem's start node.
-
-    (Entries ``[k, q, t]`` with q a node of C_t are never read: they stay -1.)"""
-    _, _, owner, entry = informed_tables(stratagems)
-    table = stay_answers(stratagems)
-    table[:, :, :] = entry.T[:, None, :]
-    table[owner[:, :, None] == np.arange(len(stratagems))] = STAY
-    return table
-
-
-def check_answers(answers: np.ndarray, stratagems: Sequence[Controller]) -> np.ndarray:
-    """The table as int64, or ``ValidationError`` naming the shape or the first bad entry.
-
-    An entry must be -1 or a node of the target stratagem."""
-    return _checked(answers, informed_tables(stratagems)[2], len(stratagems))
-
-
-def _checked(answers: np.ndarray, owner: np.ndarray, r: int) -> np.ndarray:
-    """``check_answers`` with the node owners already built."""
-    a = np.asarray(answers)
-    want = (*owner.shape, r)
-    if a.shape != want:
-        raise ValidationError(f"answers must have shape (agents, nodes, stratagems) = {want}, "
-                              f"got {a.shape}")
-    if not np.issubdtype(a.dtype, np.integer):
-        raise ValidationError(f"answers must hold integers, got dtype {a.dtype}")
-    a = a.astype(np.int64)
-    for k, q, t in zip(*np.nonzero(a != STAY), strict=True):
-        node = a[k, q, t]
-        if not 0 <= node < owner.shape[1] or owner[k, node] != t:
-            raise ValidationError(f"answers[{k}, {q}, {t}] = {node}: an answer toward stratagem "
-                                  f"{t} must be -1 or one of its nodes")
-    return a
 
 
 @dataclass

@@ -20,7 +20,7 @@ own start node in that stratagem). At the start it is in the start node of the
 stratagem matching the opponents' starting tactic. It is a reference, not a
 controller: no finite-state controller over our observations can read the
 opponents' tactic. (What it does on a change is an *answer table*, by default the
-start node; ``stratagem.domains.ctf.answers`` learns better ones.)
+start node, ``start_answers`` below; ``stratagem.domains.ctf.answers`` learns better ones.)
 
 **Switch timing.** Per episode: its length, the step of the first opponent switch
 (an opponent's team tactic changes *and with it its own tactic*: E1 -> E2 keeps R1 on
@@ -54,6 +54,7 @@ from stratagem.engine.rng import stream_key
 from stratagem.errors import ValidationError
 
 MAX_EVENTS = 48  # switches followed per episode for detection delays
+STAY = -1  # an answer table's entry: follow the own stratagem's edge
 
 
 @njit(cache=True)
@@ -312,8 +313,6 @@ def measure_informed(domain: Domain, stratagems: Sequence[Controller], n_episode
 
     ``answers`` (``stratagem.domains.ctf.answers``): what a robot does when the matching
     stratagem changes; default: it enters the new stratagem's start node."""
-    from stratagem.domains.ctf.answers import _checked, start_answers
-
     _check(domain)
     m = _matches(domain, stratagems, match)
     action, nxt, owner, entry = informed_tables(stratagems)
@@ -321,6 +320,51 @@ def measure_informed(domain: Domain, stratagems: Sequence[Controller], n_episode
              else _checked(answers, owner, len(stratagems)))
     return _measure(domain, action, nxt, entry[0], owner, entry, table, m, True, n_episodes,
                     seed, iteration, trace)
+
+
+# --- answer tables: what the informed team does when the matching stratagem changes ---
+
+
+def stay_answers(stratagems: Sequence[Controller]) -> np.ndarray:
+    """``(agents, nodes, r)`` all -1: the team never answers (told only the start)."""
+    action, _, _, _ = informed_tables(stratagems)
+    return np.full((*action.shape, len(stratagems)), STAY, dtype=np.int64)
+
+
+def start_answers(stratagems: Sequence[Controller]) -> np.ndarray:
+    """``(agents, nodes, r)``: every answer enters the new stratagem's start node.
+
+    (Entries ``[k, q, t]`` with q a node of C_t are never read: they stay -1.)"""
+    _, _, owner, entry = informed_tables(stratagems)
+    table = stay_answers(stratagems)
+    table[:, :, :] = entry.T[:, None, :]
+    table[owner[:, :, None] == np.arange(len(stratagems))] = STAY
+    return table
+
+
+def check_answers(answers: np.ndarray, stratagems: Sequence[Controller]) -> np.ndarray:
+    """The table as int64, or ``ValidationError`` naming the shape or the first bad entry.
+
+    An entry must be -1 or a node of the target stratagem."""
+    return _checked(answers, informed_tables(stratagems)[2], len(stratagems))
+
+
+def _checked(answers: np.ndarray, owner: np.ndarray, r: int) -> np.ndarray:
+    """``check_answers`` with the node owners already built."""
+    a = np.asarray(answers)
+    want = (*owner.shape, r)
+    if a.shape != want:
+        raise ValidationError(f"answers must have shape (agents, nodes, stratagems) = {want}, "
+                              f"got {a.shape}")
+    if not np.issubdtype(a.dtype, np.integer):
+        raise ValidationError(f"answers must hold integers, got dtype {a.dtype}")
+    a = a.astype(np.int64)
+    for k, q, t in zip(*np.nonzero(a != STAY), strict=True):
+        node = a[k, q, t]
+        if not 0 <= node < owner.shape[1] or owner[k, node] != t:
+            raise ValidationError(f"answers[{k}, {q}, {t}] = {node}: an answer toward stratagem "
+                                  f"{t} must be -1 or one of its nodes")
+    return a
 
 
 def _measure(domain, action, nxt, start, owner, entry, answer, match, informed, n_episodes,
