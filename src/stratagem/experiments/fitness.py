@@ -21,7 +21,7 @@ from stratagem.engine.rng import Draw, Stream
 from stratagem.evaluation import EVAL_ITERATION, Matrix
 
 if TYPE_CHECKING:
-    from stratagem.experiments.paper import ReproduceConfig
+    from stratagem.experiments.config import ReproduceConfig
 
 TACTIC_NAMES = ("E1", "E2", "E3", "E4")
 

@@ -32,7 +32,8 @@ stream (``stratagem.evaluation.EVAL_ITERATION``) of the master seed.
 
 ``reproduce_seeds`` runs several master seeds and writes a summary across them.
 
-The measurements and checks live in ``stratagem.experiments.fitness``, the report in
+The settings (``ReproduceConfig``) live in ``stratagem.experiments.config``, the
+measurements and checks in ``stratagem.experiments.fitness``, the report in
 ``stratagem.experiments.report``; their public names are importable from here too.
 
 Every step writes into its own sub-directory and is skipped when already done,
@@ -44,20 +45,21 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from stratagem import bounds
-from stratagem.adversary import DEFAULT_STAY, SwitchingPrior
+from stratagem.adversary import SwitchingPrior
 from stratagem.atomic import atomic_write_text
 from stratagem.controller import Controller
 from stratagem.controller_io import load_controller, save_controller
-from stratagem.domains.ctf import CTFConfig, make_domain
+from stratagem.domains.ctf import make_domain
 from stratagem.engine import simulate
 from stratagem.engine.rng import Draw, Stream
 from stratagem.evaluation import Matrix, evaluate_matrix
+from stratagem.experiments.config import ReproduceConfig
 from stratagem.experiments.fitness import (
     TACTIC_NAMES,
     Z95,
@@ -77,7 +79,6 @@ from stratagem.experiments.report import (
     write_report,
 )
 from stratagem.fusion import fuse, stratagem_of
-from stratagem.gdice import GDiceConfig
 from stratagem.training import TrainResult, train
 
 __all__ = [
@@ -100,89 +101,6 @@ SUMMARY_KEYS = (
     "informed_minus_start_only", "informed_minus_start_only_se", "fusion_gap_recovered",
     "median_first_switch_step", "switch_before_end_fraction", "median_episode_steps",
 )
-
-
-@dataclass(frozen=True)
-class ReproduceConfig:
-    """Settings of the paper's experiments (defaults: the full run; on the carry-home game
-    about an hour on 2 shared cores, its games about ten times longer than version 2's)."""
-
-    team_size: int = 3  # robots per team (3v3 as in the paper); sets the game's n_blue, n_red
-    game: CTFConfig = field(default_factory=CTFConfig)  # the capture-the-flag game (today's:
-    # the flag carried home; ``version2()`` / ctf-v2.toml: the old touch rule, to compare)
-    horizon: int = 100  # primitive steps per episode
-    seeds: int = 3  # G-DICE training seeds per learning curve (Figures 3-4), best one kept
-    select_episodes: int = 5000  # the best seed: paired over this many validation episodes
-    # G-DICE for each stratagem. Common random numbers: every sample of an iteration
-    # meets the same episodes, so the elites are chosen on paired differences, not
-    # on which sample drew the easy games (one CTF episode's return has s.d. ~350).
-    # update="read": of a node's 64 observation rows an episode reads a few; with the
-    # paper's update the untested rows drifted onto chance choices, and the observing C1
-    # scored 100 on average over five G-DICE seeds against 224 for its blind twin; with
-    # "read" 196 against 230 (no polish; C1 read minus paper +96.6 [+25.0, +168.2] over the
-    # seeds; with the polish not shown: docs/experiments/2026-12-ctf-version-2.md, "The optimiser").
-    # tied_iterations = iterations: G-DICE samples only controllers that ignore what they
-    # see (the macro-action structure), then the polish climbs among those and afterwards
-    # over every observation's row. Untied, G-DICE and the polish lost the structure in
-    # the 64 rows per node and the blind twin beat C1
-    # (docs/experiments/2026-12-ctf-version-2.md, "The optimiser").
-    stratagem: GDiceConfig = field(default_factory=lambda: GDiceConfig(
-        n_nodes=4, iterations=150, n_samples=100, n_elites=10, alpha=0.2, n_episodes=100,
-        final_episodes=500, crn=True, update="read", tied_iterations=150))
-    # G-DICE for fusion (n_nodes is set by the stratagems). Fused controllers differ from
-    # one another by a few switches, worth 10-20 points against a paired s.d. of ~250 per
-    # episode: with 160 episodes a sample the elites were chosen by noise (C(w) recovered
-    # 0.08 of the informed gap at master seed 0); with 640, 0.60 / 0.66 / 0.40 over three
-    # fusion seeds of the same stratagems.
-    # restart=False: fusion's prior (0.9 on the own edge) starts below G-DICE's collapse
-    # entropy (share 0.22 < 0.5), so any 10-iteration stall restarted it from the uniform
-    # distribution, the prior lost, and the rest of the budget went to random switches
-    # (C(w) without minus with restarts, paired, 20000 episodes: +0.0 to +67.1 per fusion
-    # seed, never below 0; +14.7 [+5.2, +24.2] over master seeds 0-4, on the version-2
-    # game; docs/experiments/2026-12-ctf-version-2.md, "Fusion without restarts";
-    # benchmarks/probe_fusion_restart.py).
-    fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
-        iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=640,
-        final_episodes=500, crn=True, restart=False))
-    switch_prior: float = 0.1  # prior mass on inter-controller transitions
-    n_training_weights: int = 32  # m: u(1..m) drawn from pi(u) for C(w-hat) (Theorem 1's
-    # eps = 0 gap is below 1 from m = 23 on, so its check can fail)
-    n_unseen_weights: int = 20  # unseen u for Table 3 (the report shows the first six as
-    # the paper's table, the claim uses them all)
-    concentration: float = 1.0  # pi(u): Dirichlet concentration on every tactic
-    stay: float = DEFAULT_STAY  # pi(u): extra concentration on keeping the current tactic (with 8,
-    # switches came so often that knowing the current tactic was worth nothing:
-    # docs/experiments/2026-12-ctf-version-2.md)
-    eval_episodes: int = 20000  # episodes per table cell and per fitness measurement: a paired
-    # difference of CTF returns has s.d. ~500 (wins and losses are +-500), so 20000 resolve an
-    # effect of 18 points at 5 s.e. (5000: 35 points)
-    answer_episodes: int = 4000  # paired episodes of the answers stream on which the informed
-    # team's answers to switches are learned (fitness: what answering is worth)
-    delta: float = 0.1  # failure probability of Theorem 1
-    seed: int = 0  # master seed: switching weights, G-DICE seeds, evaluation
-    blind_control: bool = True  # train the blind stratagem of the fitness check
-
-    @classmethod
-    def quick(cls) -> ReproduceConfig:
-        """A small version that shows the pipeline end to end in under 2 minutes."""
-        return cls(
-            seeds=2,
-            stratagem=GDiceConfig(n_nodes=3, iterations=12, n_samples=30, n_elites=4, alpha=0.3,
-                                  n_episodes=30, final_episodes=200, crn=True, update="read",
-                                  tied_iterations=12),
-            fusion=GDiceConfig(iterations=10, n_samples=30, n_elites=4, alpha=0.3,
-                               n_episodes=40, final_episodes=200, crn=True, restart=False),
-            n_training_weights=4, n_unseen_weights=6, eval_episodes=1000, select_episodes=500,
-            answer_episodes=300,
-        )
-
-    def ctf(self) -> CTFConfig:
-        """The game played: ``game`` with ``team_size`` robots a side."""
-        return replace(self.game, n_blue=self.team_size, n_red=self.team_size)
-
-    def to_dict(self) -> dict:
-        """Plain nested dict (TOML-able)."""
-        return asdict(self)
 
 
 @dataclass

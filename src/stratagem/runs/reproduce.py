@@ -20,7 +20,7 @@ def _stored_config(doc: Any, where: str):
     A table without ``game`` was written before the game was a setting, when the only
     game was version 2 (the touch rule): it resumes as that game."""
     from stratagem.domains.ctf.config import VERSION2
-    from stratagem.experiments.paper import ReproduceConfig
+    from stratagem.experiments.config import ReproduceConfig
     from stratagem.gdice import GDiceConfig
 
     try:
