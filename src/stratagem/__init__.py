@@ -89,7 +89,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "run_fuse": ("stratagem.runs.fuse", "fuse"),
     "run_matrix": ("stratagem.runs.matrix", "evaluate_matrix"),
     "python_domain": ("stratagem.domains.python", "python_domain"),
-    "load_domain_spec": ("stratagem.domains.python", "load_domain_spec"),
+    "load_domain_spec": ("stratagem.domains.registry", "load_domain_spec"),
     "make_domain": ("stratagem.domains.registry", "make"),
     "register_domain": ("stratagem.domains.registry", "register"),
     "PythonPool": ("stratagem.domains.python_pool", "PythonPool"),
@@ -134,8 +134,9 @@ if TYPE_CHECKING:  # for type checkers and IDEs; never executed
     from stratagem.controller_io import load_controller, save_controller
     from stratagem.domains.ctf import CTFConfig
     from stratagem.domains.ctf import make_domain as ctf_domain
-    from stratagem.domains.python import load_domain_spec, python_domain
+    from stratagem.domains.python import python_domain
     from stratagem.domains.python_pool import PythonPool
+    from stratagem.domains.registry import load_domain_spec
     from stratagem.engine import simulate, trace
     from stratagem.evaluation import evaluate_matrix
     from stratagem.executor import AgentExecutor, TeamExecutor

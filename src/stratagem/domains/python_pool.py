@@ -9,14 +9,12 @@ resets the simulator with the seed ``stream_key(seed, iteration, i, e)``
 and writes its own slot of the result, so a seed gives the same numbers for 1,
 2 or N workers and on Ray.
 
-The event loop is the engine's (``kernel_template``) at the level of
-simulator calls: every agent whose macro-action ended reads its
-macro-observation, moves to its controller's next node and starts that node's
-macro-action; the return is ``sum_t discount**t * r_t`` over primitive steps.
-A stochastic controller draws its start node, each node's macro-action and
-each next node from ``random.Random`` seeded by the episode's key.
+One episode is ``stratagem.domains.python_episode.run_episode``: the engine's
+event loop (``kernel_template``) at the level of simulator calls. A stochastic
+controller draws its start node, each node's macro-action and each next node
+from ``random.Random`` seeded by the episode's key.
 
-Every call of the simulator is checked (``stratagem.domains.python``); an
+Every call of the simulator is checked (``stratagem.domains.python_sim``); an
 episode that runs past the domain's ``time_limit`` is stopped by a timer in the
 process running it and, as a backstop, the parent gives a chunk
 ``time_limit x episodes + CHUNK_SLACK_S`` seconds before it ends the workers.
@@ -37,12 +35,8 @@ from __future__ import annotations
 import atexit
 import os
 import pickle
-import random
 import signal
 import sys
-import threading
-import time
-from bisect import bisect_right
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
@@ -59,193 +53,26 @@ from stratagem.domains.pool_guard import (  # noqa: F401 (re-exported)
     check_main_guard,
     main_guard_problem,
 )
-from stratagem.domains.python import PythonDomain, PythonDomainError, check_transition, env_for
+from stratagem.domains.python_episode import (
+    _Counting,
+    _Stochastic,
+    _Tables,
+    episode_seed,
+    run_episode,
+)
+from stratagem.domains.python_sim import PythonDomainError, env_for
+from stratagem.engine.domain import Domain
 from stratagem.engine.simulate import SimResult, simulate_local
 from stratagem.errors import ConfigError
 
 WORKERS_ENV = "STRATAGEM_WORKERS"  # default worker count of Python-domain episodes (1: this process)
 CHUNKS_PER_WORKER = 4  # chunks per worker and call, for load balance
 CHUNK_SLACK_S = 60.0  # parent-side grace on top of time_limit x episodes per chunk
-RETURN_RANGE_RTOL = 1e-9  # rounding allowed past reward_range, relative to its largest end
-
-_MASK = (1 << 64) - 1
-_GOLDEN = 0x9E3779B97F4A7C15
-
-
-def _mix64(z: int) -> int:
-    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
-    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
-    return z ^ (z >> 31)
-
-
-def episode_seed(seed: int, iteration: int, sample: int, episode: int) -> int:
-    """``stratagem.engine.rng.stream_key`` in plain Python: the seed handed to ``reset``."""
-    h = _mix64((seed + _GOLDEN) & _MASK)
-    h = _mix64(h ^ ((iteration + _GOLDEN) & _MASK))
-    h = _mix64(h ^ ((sample + _GOLDEN * 3) & _MASK))
-    return _mix64(h ^ ((episode + _GOLDEN * 5) & _MASK))
-
-
-# --- policies: what an agent does at the start and after each macro-observation ----------
-
-
-class _Tables:
-    """Deterministic joint controller i of a batch."""
-
-    def __init__(self, action, nxt, start):
-        self.action, self.next, self.start = action.tolist(), nxt.tolist(), start.tolist()
-
-    def begin(self, key: int) -> tuple[list[int], list[int]]:
-        nodes = list(self.start)
-        return nodes, [self.action[k][q] for k, q in enumerate(nodes)]
-
-    def advance(self, k: int, node: int, o: int) -> tuple[int, int]:
-        q = self.next[k][node][o]
-        return q, self.action[k][q]
-
-
-class _Counting(_Tables):
-    """``_Tables`` that counts its node entries and next-node look-ups (``count_reads``)."""
-
-    def __init__(self, action, nxt, start):
-        super().__init__(action, nxt, start)
-        self.entries = np.zeros(np.shape(action), dtype=np.int64)
-        self.reads = np.zeros(np.shape(nxt), dtype=np.int64)
-
-    def begin(self, key: int) -> tuple[list[int], list[int]]:
-        nodes, act = super().begin(key)
-        for k, q in enumerate(nodes):
-            self.entries[k, q] += 1
-        return nodes, act
-
-    def advance(self, k: int, node: int, o: int) -> tuple[int, int]:
-        self.reads[k, node, o] += 1
-        q, a = super().advance(k, node, o)
-        self.entries[k, q] += 1
-        return q, a
-
-
-class _Stochastic:
-    """A controller distribution used as a policy (cumulative rows, drawn by bisection)."""
-
-    def __init__(self, a_cdf, n_cdf, s_cdf):
-        self.a_cdf, self.n_cdf, self.s_cdf = a_cdf.tolist(), n_cdf.tolist(), s_cdf.tolist()
-        self._u = random.random
-
-    def begin(self, key: int) -> tuple[list[int], list[int]]:
-        self._u = random.Random(key ^ 0x5DEECE66D).random
-        nodes = [self._draw(row) for row in self.s_cdf]
-        return nodes, [self._draw(self.a_cdf[k][q]) for k, q in enumerate(nodes)]
-
-    def advance(self, k: int, node: int, o: int) -> tuple[int, int]:
-        q = self._draw(self.n_cdf[k][node][o])
-        return q, self._draw(self.a_cdf[k][q])
-
-    def _draw(self, cdf: list[float]) -> int:
-        return min(bisect_right(cdf, self._u() * cdf[-1]), len(cdf) - 1)
-
-
-# --- one episode ---------------------------------------------------------------------
-
-
-class _Timeout(BaseException):
-    """Raised by the episode timer (a BaseException, so a simulator's ``except Exception`` lets it by)."""
-
-
-class _Deadline:
-    """A timer that interrupts an episode after ``limit`` seconds (main thread only)."""
-
-    def __init__(self, limit: float | None):
-        self.limit = limit
-        self.armed = limit is not None and threading.current_thread() is threading.main_thread()
-        self.start = 0.0
-
-    def __enter__(self):
-        self.start = time.monotonic()
-        if self.armed:
-            self._old = signal.signal(signal.SIGALRM, _alarm)
-            signal.setitimer(signal.ITIMER_REAL, self.limit)
-        return self
-
-    def __exit__(self, *exc):
-        if self.armed:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, self._old)
-        return False
-
-    def expired(self) -> bool:
-        return self.limit is not None and time.monotonic() - self.start > self.limit
-
-
-def _alarm(signum, frame):
-    raise _Timeout()
-
-
-def run_episode(env, domain: PythonDomain, policy, key: int, where: str) -> tuple[float, int]:
-    """One episode of ``policy`` on the simulator ``env``: (discounted return, primitive steps)."""
-    names, horizon, gamma = domain.agent_names, domain.horizon, domain.discount
-    calls = 0
-    deciding: list[str] = list(names)
-    phase = "in reset"  # where the episode is: "in reset", then "in step N"
-    with _Deadline(domain.time_limit) as clock:
-        try:
-            try:
-                env.reset(key)
-            except Exception as err:
-                raise PythonDomainError(f"{where}: reset raised {type(err).__name__}: {err}") from err
-            if clock.expired():
-                raise _Timeout()
-            nodes, act = policy.begin(key)
-            t, total, weight = 0, 0.0, 1.0
-            while t < horizon:
-                phase = f"in step {calls} (agents deciding: {deciding})"
-                here = f"{where}, step {calls}"
-                actions = {a: act[names.index(a)] for a in deciding}
-                try:
-                    out = env.step(actions)
-                except PythonDomainError:
-                    raise
-                except Exception as err:
-                    raise PythonDomainError(f"{here} (agents deciding: {deciding}): step raised "
-                                            f"{type(err).__name__}: {err}") from err
-                obs, reward, done, steps = check_transition(domain, out, here)
-                calls += 1
-                total += weight * reward
-                weight *= gamma**steps
-                t += steps
-                if clock.expired():
-                    raise _Timeout()
-                if done:
-                    break
-                deciding = [names[k] for k in sorted(obs)]
-                for k, o in obs.items():
-                    nodes[k], act[k] = policy.advance(k, nodes[k], o)
-        except _Timeout:
-            raise PythonDomainError(
-                f"{where}: the episode ran past the time limit of {domain.time_limit:g} s, {phase}"
-                "; a hung simulator? raise time_limit in python_domain(...) if episodes are just "
-                "long") from None
-    _check_return(domain, total, where)
-    return total, min(t, horizon)
-
-
-def _check_return(domain: PythonDomain, total: float, where: str) -> None:
-    """An episode's return inside the domain's declared ``reward_range`` (the bounds Theorem 1
-    rescales by), up to rounding; else a clear error."""
-    if domain.reward_range is None:
-        return
-    lo, hi = (float(x) for x in domain.reward_range)
-    slack = RETURN_RANGE_RTOL * max(1.0, abs(lo), abs(hi))
-    if not lo - slack <= total <= hi + slack:
-        raise PythonDomainError(
-            f"{where}: the episode's return {total:.10g} lies outside the domain's reward_range "
-            f"[{lo:g}, {hi:g}]; give python_domain(...) sound bounds of an episode's return, "
-            "or reward_range=None")
 
 
 # --- chunks: what a worker process or a Ray task runs ----------------------------------
 
-def _sendable(domain: PythonDomain) -> tuple[object, str]:
+def _sendable(domain: Domain) -> tuple[object, str]:
     """What goes to the workers for ``domain``, and its cache key there.
 
     A domain built by ``load_domain_spec`` (every ``--domain MODULE:FACTORY``) is
@@ -284,10 +111,10 @@ class _Recipe(NamedTuple):
     kwargs: dict
 
 
-_BUILT: dict[str, tuple[bytes, PythonDomain]] = {}  # key -> (pickled recipe, its domain)
+_BUILT: dict[str, tuple[bytes, Domain]] = {}  # key -> (pickled recipe, its domain)
 
 
-def _domain_of(sent, key: str) -> PythonDomain:
+def _domain_of(sent, key: str) -> Domain:
     """The domain of a chunk: itself, or the one its recipe builds (once per worker).
 
     The cached domain is reused only for the same recipe: a key (the sender's ``id``) can
@@ -298,7 +125,7 @@ def _domain_of(sent, key: str) -> PythonDomain:
     cached = _BUILT.get(key)
     if cached is not None and cached[0] == recipe:
         return cached[1]
-    from stratagem.domains.python import load_domain_spec
+    from stratagem.domains.registry import load_domain_spec
 
     domain = load_domain_spec(sent.spec, **sent.kwargs)
     _BUILT.clear()  # a worker serves one domain at a time
@@ -373,11 +200,11 @@ class PythonPool:
     def simulate(self, domain, batch: SampleBatch, n_episodes: int, seed: int, iteration: int,
                  crn: bool) -> SimResult:
         """The backend interface: Python domains here, numba domains on local threads."""
-        if not isinstance(domain, PythonDomain):
+        if domain.runner is None:  # a numba domain: the kernels
             return simulate_local(domain, batch, n_episodes, seed, iteration, crn)
         return simulate(domain, batch, n_episodes, seed, iteration, crn, backend=self)
 
-    def run(self, domain: PythonDomain, kind: str, tables: tuple, total: int, n_episodes: int,
+    def run(self, domain: Domain, kind: str, tables: tuple, total: int, n_episodes: int,
             seed: int, iteration: int, crn: bool) -> tuple[np.ndarray, np.ndarray]:
         """Flat (returns, lengths) of ``total`` episodes, chunked over the workers."""
         n_chunks = 1 if self.workers == 1 and not self.progress else \
@@ -553,7 +380,7 @@ def _run_ray(backend, domain, kind, tables, total, n_episodes, seed, iteration, 
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
-def simulate(domain: PythonDomain, batch: SampleBatch, n_episodes: int, seed: int = 0,
+def simulate(domain: Domain, batch: SampleBatch, n_episodes: int, seed: int = 0,
              iteration: int = 0, crn: bool = False, backend=None) -> SimResult:
     """``stratagem.engine.simulate`` for a Python domain (checked by the caller)."""
     n = len(batch)
@@ -564,7 +391,7 @@ def simulate(domain: PythonDomain, batch: SampleBatch, n_episodes: int, seed: in
     return SimResult(r.reshape(n, n_episodes), ln.reshape(n, n_episodes))
 
 
-def simulate_stochastic(domain: PythonDomain, dist: ControllerDistribution, n_episodes: int,
+def simulate_stochastic(domain: Domain, dist: ControllerDistribution, n_episodes: int,
                         seed: int = 0, iteration: int = 0, backend=None) -> SimResult:
     """``stratagem.engine.simulate_stochastic`` for a Python domain."""
     tables = dist.cdfs()
@@ -573,7 +400,7 @@ def simulate_stochastic(domain: PythonDomain, dist: ControllerDistribution, n_ep
     return SimResult(r[None], ln[None])
 
 
-def count_reads(domain: PythonDomain, batch: SampleBatch, n_episodes: int, seed: int,
+def count_reads(domain: Domain, batch: SampleBatch, n_episodes: int, seed: int,
                 iteration: int, crn: bool, offset: int) -> tuple[np.ndarray, np.ndarray]:
     """``engine.simulate.count_reads`` for a Python domain: (entries, reads), run here.
 
@@ -595,7 +422,7 @@ def count_reads(domain: PythonDomain, batch: SampleBatch, n_episodes: int, seed:
     return entries, reads
 
 
-def episode_return(domain: PythonDomain, controller: Controller, seed: int = 0, episode: int = 0,
+def episode_return(domain: Domain, controller: Controller, seed: int = 0, episode: int = 0,
                    iteration: int = 0) -> tuple[float, int]:
     """Episode ``episode`` of sample 0 of ``simulate``, run here (for checks and replays)."""
     key = f"local-{id(domain.factory)}"
@@ -605,7 +432,7 @@ def episode_return(domain: PythonDomain, controller: Controller, seed: int = 0, 
     return float(r[0]), int(ln[0])
 
 
-def trace(domain: PythonDomain, controller: Controller, seed: int = 0, episode: int = 0,
+def trace(domain: Domain, controller: Controller, seed: int = 0, episode: int = 0,
           iteration: int = 0):
     """``stratagem.engine.trace`` for a Python domain: one episode, primitive step by step.
 
@@ -613,7 +440,7 @@ def trace(domain: PythonDomain, controller: Controller, seed: int = 0, episode: 
     (a simulator call of s steps shows as s rows, its reward on the first), so it
     is episode ``episode`` of sample 0 of ``simulate`` with that seed.
     """
-    from stratagem.domains import python as steps_of
+    from stratagem.domains import python_sim as steps_of
     from stratagem.engine.rng import new_stream
     from stratagem.engine.simulate import Trace
 

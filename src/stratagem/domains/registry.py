@@ -290,13 +290,26 @@ def _sha256(path: Path) -> str:
 
 
 def _mark_for_workers(domain: Domain, name: str, factory: Callable, args: dict) -> None:
-    """A Python domain's worker processes rebuild it from an import spec and its arguments
-    (``stratagem.domains.python_pool``): they share no registry with this process."""
+    """A domain whose episodes a runner hands to worker processes (``Domain.runner``: a
+    Python domain, ``stratagem.domains.python_pool``) is rebuilt there from an import spec
+    and its arguments: the workers share no registry with this process."""
     from stratagem.domains import usercode
-    from stratagem.domains.python import PythonDomain
 
-    if not isinstance(domain, PythonDomain) or not isinstance(domain.info, dict):
+    if domain.runner is None or not isinstance(domain.info, dict):
         return
     spec = usercode.stored_spec(name) if ":" in name else usercode.spec_of(factory)
     if spec is not None:
         domain.info["recipe"] = (spec, dict(args))
+
+
+def load_domain_spec(spec: str, **kwargs: Any) -> Domain:
+    """The domain ``FACTORY(**kwargs)`` of ``"MODULE:FACTORY"`` (numba or Python domain).
+
+    MODULE is an importable module (``mypkg.sim``) or a ``.py`` file path
+    (``examples/mpe_tag.py``), loaded by ``stratagem.domains.usercode``; the same as
+    ``make(spec, **kwargs)`` without the recipe.
+    """
+    from stratagem.domains import usercode
+
+    usercode.split_spec(spec)
+    return make(spec, **kwargs)[0]
