@@ -3,7 +3,7 @@
 One spec dataclass per command (``stratagem.runs.specs``: the only place its
 settings and defaults are declared, ``GDiceConfig`` reused), the new-or-resume
 step and everything around a run's work written once (``session``), the run
-directory (``rundir``), and one module per flow:
+directory (``rundir``, its lock in ``runlock``), and one module per flow:
 
 - ``tabular``: ``solve`` (G-DICE on a ``.dpomdp`` model) and ``evaluate``;
 - ``train``: a capture-the-flag stratagem; ``fuse``: stratagem fusion;
