@@ -1,4 +1,4 @@
-"""Checkpoints by wall-clock interval, buffered metrics (issue 14), in ``training.run_gdice``.
+"""Checkpoints by wall-clock interval, buffered metrics (issue 14), in ``gdice_loop.run_gdice``.
 
 A fake clock drives the interval, so nothing here depends on the machine's speed.
 Checked: which iterations are checkpointed under each policy; that the metrics
@@ -17,7 +17,7 @@ import threading
 import pytest
 
 from conftest import load_problem
-from stratagem import gdice, training
+from stratagem import gdice, gdice_loop
 from stratagem.checkpoint import load_state
 from stratagem.engine.exact import exact_scorer
 from stratagem.errors import StratagemError
@@ -41,7 +41,7 @@ def setup():
 
 
 class FakeClock:
-    """Stands in for the ``time`` module inside ``training``: advances only when told."""
+    """Stands in for the ``time`` module inside ``gdice_loop``: advances only when told."""
 
     def __init__(self):
         self.now = 1000.0
@@ -56,7 +56,7 @@ class FakeClock:
 @pytest.fixture
 def clock(monkeypatch):
     fake = FakeClock()
-    monkeypatch.setattr(training, "time", fake)
+    monkeypatch.setattr(gdice_loop, "time", fake)
     return fake
 
 
@@ -64,7 +64,7 @@ def clock(monkeypatch):
 def saves(monkeypatch):
     """The iteration of every checkpoint written; asserts the metrics are never behind it."""
     seen = []
-    real = training.save_state
+    real = gdice_loop.save_state
 
     def spy(run_dir, state, extra=None):
         lines = (run_dir / "metrics.jsonl").read_text().splitlines()
@@ -72,7 +72,7 @@ def saves(monkeypatch):
         seen.append(state.iteration)
         real(run_dir, state, extra)
 
-    monkeypatch.setattr(training, "save_state", spy)
+    monkeypatch.setattr(gdice_loop, "save_state", spy)
     return seen
 
 
@@ -105,7 +105,7 @@ def rows(run_dir):
 def test_which_iterations_are_checkpointed(setup, clock, saves, tmp_path, every, seconds,
                                            expected):
     scorer, config, fresh = setup
-    state = training.run_gdice(ticking(scorer, clock), fresh(), config, run_dir=tmp_path,
+    state = gdice_loop.run_gdice(ticking(scorer, clock), fresh(), config, run_dir=tmp_path,
                                checkpoint_every=every, checkpoint_seconds=seconds,
                                progress=False)
     assert saves == expected
@@ -115,8 +115,8 @@ def test_which_iterations_are_checkpointed(setup, clock, saves, tmp_path, every,
 
 def test_the_default_is_ten_seconds_of_wall_time(setup, clock, saves, tmp_path):
     scorer, config, fresh = setup
-    assert training.CHECKPOINT_SECONDS == 10.0
-    training.run_gdice(ticking(scorer, clock), fresh(), config, run_dir=tmp_path, progress=False)
+    assert gdice_loop.CHECKPOINT_SECONDS == 10.0
+    gdice_loop.run_gdice(ticking(scorer, clock), fresh(), config, run_dir=tmp_path, progress=False)
     assert saves == [3, 6, 9]
 
 
@@ -126,17 +126,17 @@ def test_a_crash_between_checkpoints_resumes_to_the_uninterrupted_run(setup, clo
     ref_dir, run_dir = tmp_path / "ref", tmp_path / "run"
     ref_dir.mkdir()
     run_dir.mkdir()
-    ref = training.run_gdice(ticking(scorer, clock), fresh(), config, run_dir=ref_dir,
+    ref = gdice_loop.run_gdice(ticking(scorer, clock), fresh(), config, run_dir=ref_dir,
                              progress=False)
     with pytest.raises(RuntimeError, match="crash"):
-        training.run_gdice(ticking(scorer, clock, crash_at=5), fresh(), config,
+        gdice_loop.run_gdice(ticking(scorer, clock, crash_at=5), fresh(), config,
                            run_dir=run_dir, progress=False)
     state, _ = load_state(run_dir)
     # a scorer that raises (a Python domain's error, a lost cluster) checkpoints the last
     # completed iteration on its way out, so nothing done is lost
     assert state.iteration == 4
     assert [r["iteration"] for r in rows(run_dir)] == [1, 2, 3, 4]
-    done = training.run_gdice(ticking(scorer, clock), state, config, run_dir=run_dir,
+    done = gdice_loop.run_gdice(ticking(scorer, clock), state, config, run_dir=run_dir,
                               progress=False)
     assert rows(run_dir) == rows(ref_dir)
     assert done.best_value == ref.best_value
@@ -151,15 +151,15 @@ def test_ctrl_c_checkpoints_at_once_and_resumes_exactly(setup, clock, saves, tmp
     ref_dir, run_dir = tmp_path / "ref", tmp_path / "run"
     ref_dir.mkdir()
     run_dir.mkdir()
-    training.run_gdice(ticking(scorer, clock), fresh(), config, run_dir=ref_dir, progress=False)
+    gdice_loop.run_gdice(ticking(scorer, clock), fresh(), config, run_dir=ref_dir, progress=False)
     saves.clear()
-    with pytest.raises(training.Interrupted, match="after iteration 5/9"):
-        training.run_gdice(ticking(scorer, clock, sigint_at=5), fresh(), config,
+    with pytest.raises(gdice_loop.Interrupted, match="after iteration 5/9"):
+        gdice_loop.run_gdice(ticking(scorer, clock, sigint_at=5), fresh(), config,
                            run_dir=run_dir, progress=False)
     assert saves == [3, 5]
     state, _ = load_state(run_dir)
     assert state.iteration == 5
-    training.run_gdice(ticking(scorer, clock), state, config, run_dir=run_dir, progress=False)
+    gdice_loop.run_gdice(ticking(scorer, clock), state, config, run_dir=run_dir, progress=False)
     assert rows(run_dir) == rows(ref_dir)
 
 
@@ -171,5 +171,5 @@ def test_ctrl_c_checkpoints_at_once_and_resumes_exactly(setup, clock, saves, tmp
 def test_a_bad_policy_is_a_clear_error(setup, tmp_path, every, seconds, match):
     scorer, config, fresh = setup
     with pytest.raises(StratagemError, match=match):
-        training.run_gdice(scorer, fresh(), config, run_dir=tmp_path, checkpoint_every=every,
+        gdice_loop.run_gdice(scorer, fresh(), config, run_dir=tmp_path, checkpoint_every=every,
                            checkpoint_seconds=seconds, progress=False)

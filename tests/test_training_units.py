@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import stratagem.engine.exact as exact_module
-from stratagem import gdice, training
+from stratagem import gdice, gdice_loop, training
 from stratagem.controller import SampleBatch
 from stratagem.engine.rng import FUSION_SEED_STRIDE
 from stratagem.errors import StratagemError, UserEnvironmentError
@@ -27,20 +27,20 @@ from stratagem.errors import StratagemError, UserEnvironmentError
 @pytest.mark.parametrize("every", [None, 1, 7, np.int64(3)])
 @pytest.mark.parametrize("seconds", [None, 0, 0.0, 2.5, np.float32(1.0), np.int32(4)])
 def test_good_checkpoint_policies_pass(every, seconds):
-    training._check_checkpoint_policy(every, seconds)
+    gdice_loop._check_checkpoint_policy(every, seconds)
 
 
 @pytest.mark.parametrize("every", [0, -1, True, False, 2.0, "3"])
 def test_bad_checkpoint_every_is_refused(every):
     with pytest.raises(StratagemError,
                        match=rf"^checkpoint_every must be a positive integer or None, got {every!r}$"):
-        training._check_checkpoint_policy(every, None)
+        gdice_loop._check_checkpoint_policy(every, None)
 
 
 @pytest.mark.parametrize("seconds", [-0.5, float("nan"), float("inf"), True, "1", [1]])
 def test_bad_checkpoint_seconds_is_refused(seconds):
     with pytest.raises(StratagemError) as err:
-        training._check_checkpoint_policy(None, seconds)
+        gdice_loop._check_checkpoint_policy(None, seconds)
     assert str(err.value) == ("checkpoint_seconds must be a finite number of seconds >= 0 or None, "
                               f"got {seconds!r}")
 
@@ -60,17 +60,17 @@ class Sink:
 
 def test_write_lines_writes_once_and_empties_the_buffer():
     f = Sink()
-    training._write_lines(f, [])
+    gdice_loop._write_lines(f, [])
     assert f.writes == [] and f.flushes == 0
     pending = ["a\n", "b\n"]
-    training._write_lines(f, pending)
+    gdice_loop._write_lines(f, pending)
     assert f.writes == ["a\nb\n"] and f.flushes == 1 and pending == []
 
 
 def test_write_lines_on_a_full_disk_is_an_environment_error():
     pending = ["a\n"]
     with pytest.raises(UserEnvironmentError, match="No space left on device") as err:
-        training._write_lines(Sink(fail=True), pending)
+        gdice_loop._write_lines(Sink(fail=True), pending)
     assert "metrics.jsonl" in str(err.value) and "Errno" not in str(err.value)
     assert pending == ["a\n"]
 
@@ -81,20 +81,20 @@ def test_write_lines_error_without_strerror_keeps_the_message():
             raise OSError("disk gone")
 
     with pytest.raises(UserEnvironmentError, match="disk gone"):
-        training._write_lines(Bare(), ["a\n"])
+        gdice_loop._write_lines(Bare(), ["a\n"])
 
 
 def test_truncate_metrics_keeps_lines_up_to_the_checkpoint(tmp_path):
     path = tmp_path / "metrics.jsonl"
-    training._truncate_metrics(path, 3)  # no file: nothing happens
+    gdice_loop._truncate_metrics(path, 3)  # no file: nothing happens
     assert not path.exists()
     lines = [json.dumps({"iteration": i, "v": i * 1.5}) for i in (1, 2, 3, 4, 5)]
     path.write_text("\n".join(lines[:2]) + "\n" + json.dumps({"other": 1}) + "\n{torn\n"
                     + "\n".join(lines[2:]) + "\n" + '{"iteration": 6, "v"')
-    training._truncate_metrics(path, 3)
+    gdice_loop._truncate_metrics(path, 3)
     assert path.read_text() == "".join(x + "\n" for x in
                                        [lines[0], lines[1], json.dumps({"other": 1}), lines[2]])
-    training._truncate_metrics(path, 0)
+    gdice_loop._truncate_metrics(path, 0)
     assert path.read_text() == json.dumps({"other": 1}) + "\n"
 
 
@@ -102,18 +102,18 @@ def test_checkpoint_that_does_not_fit_is_refused():
     config = gdice.GDiceConfig(n_nodes=3)
     state = gdice.init(config, 2, 4, 5, None, None)
     dom = SimpleNamespace(n_agents=2, n_actions=4, n_obs=5)
-    training._check_checkpoint_fits(state, dom, config, "rd")  # fits
+    gdice_loop._check_checkpoint_fits(state, dom, config, "rd")  # fits
     for changed in ({"n_agents": 3}, {"n_actions": 2}, {"n_obs": 6}):
         d = SimpleNamespace(**{**vars(dom), **changed})
         with pytest.raises(StratagemError) as err:
-            training._check_checkpoint_fits(state, d, config, "rd")
+            gdice_loop._check_checkpoint_fits(state, d, config, "rd")
         want = (d.n_agents, 3, d.n_actions, d.n_obs)
         assert str(err.value) == (
             "rd: the checkpoint holds controllers for 2 agents, 3 nodes, 4 macro-actions and 5 "
             f"observations; this run needs {want[0]}, {want[1]}, {want[2]} and {want[3]} "
             "(is it another run's checkpoint?)")
     with pytest.raises(StratagemError, match="3 nodes.*needs 2, 4, 4 and 5"):
-        training._check_checkpoint_fits(state, dom, gdice.GDiceConfig(n_nodes=4), "rd")
+        gdice_loop._check_checkpoint_fits(state, dom, gdice.GDiceConfig(n_nodes=4), "rd")
 
 
 def test_mc_scorer_passes_its_settings_to_simulate(monkeypatch):
@@ -160,14 +160,14 @@ def test_crn_returns_chunks_batches_and_concatenates_domains(monkeypatch):
 
 
 def test_progress_is_silent_when_disabled():
-    bar = training._Progress("x", 10, 2, enabled=False)
+    bar = gdice_loop._Progress("x", 10, 2, enabled=False)
     with bar as b:
         b.update({"iteration": 3, "best_ever": 1.0, "elite_mean": 0.5})
     assert bar._progress is None and (bar.label, bar.total, bar.done) == ("x", 10, 2)
 
 
 def test_progress_shows_the_label_count_and_latest_scores_on_stderr(capsys):
-    bar = training._Progress("G-DICE lab", 10, 2, enabled=True)
+    bar = gdice_loop._Progress("G-DICE lab", 10, 2, enabled=True)
     with bar as b:
         task = bar._progress.tasks[0]
         assert (task.description, task.total, task.completed, task.fields) == (
@@ -185,11 +185,11 @@ def test_progress_shows_the_label_count_and_latest_scores_on_stderr(capsys):
 
 
 def test_progress_exit_passes_the_exception_on_and_does_not_swallow_it():
-    bar = training._Progress("x", 4, 0, enabled=True)
+    bar = gdice_loop._Progress("x", 4, 0, enabled=True)
     with pytest.raises(RuntimeError, match="boom"), bar:
         raise RuntimeError("boom")
     assert not bar._progress.live.is_started
-    assert training._Progress("x", 4, 0, enabled=False).__exit__(None, None, None) is False
+    assert gdice_loop._Progress("x", 4, 0, enabled=False).__exit__(None, None, None) is False
 
 
 # --- _select: the better of the best sample and the mode, on the selection stream -----------
@@ -711,17 +711,17 @@ def test_ctrl_c_in_the_last_iteration_finishes_the_run(tmp_path):
                     reason="signal handlers need the main thread")
 def test_sigint_flag_second_ctrl_c_and_grace_period(monkeypatch):
     clock = SimpleNamespace(now=50.0)
-    monkeypatch.setattr(training, "time", SimpleNamespace(monotonic=lambda: clock.now))
+    monkeypatch.setattr(gdice_loop, "time", SimpleNamespace(monotonic=lambda: clock.now))
     checks = []
-    monkeypatch.setattr(training, "interrupt_check", _recording_check(checks))
+    monkeypatch.setattr(gdice_loop, "interrupt_check", _recording_check(checks))
     before = signal.getsignal(signal.SIGINT)
-    with training._sigint_flag() as flag:
+    with gdice_loop._sigint_flag() as flag:
         assert flag == {"stop": False, "when": 0.0}
         (between,) = checks
         between()  # no Ctrl-C yet: nothing
         os.kill(os.getpid(), signal.SIGINT)
         assert flag == {"stop": True, "when": 50.0}
-        clock.now = 50.0 + training.STOP_GRACE_S
+        clock.now = 50.0 + gdice_loop.STOP_GRACE_S
         between()  # within the grace period: the iteration may finish
         clock.now += 0.01
         with pytest.raises(KeyboardInterrupt):
@@ -746,7 +746,7 @@ def test_sigint_flag_off_the_main_thread_is_a_plain_flag():
     out = {}
 
     def body():
-        with training._sigint_flag() as flag:
+        with gdice_loop._sigint_flag() as flag:
             out["flag"] = dict(flag)
             out["handler"] = signal.getsignal(signal.SIGINT)
 
@@ -761,10 +761,10 @@ def test_run_gdice_times_each_iteration_and_checkpoints_when_the_interval_is_rea
         monkeypatch, tmp_path):
     clock = SimpleNamespace(now=10.0)
     fake = SimpleNamespace(monotonic=lambda: clock.now, perf_counter=lambda: clock.now)
-    monkeypatch.setattr(training, "time", fake)
+    monkeypatch.setattr(gdice_loop, "time", fake)
     saves = []
-    real = training.save_state
-    monkeypatch.setattr(training, "save_state", lambda d, st, extra=None: (
+    real = gdice_loop.save_state
+    monkeypatch.setattr(gdice_loop, "save_state", lambda d, st, extra=None: (
         saves.append(st.iteration), real(d, st, extra)))
 
     def scorer(batch, iteration):
@@ -781,7 +781,7 @@ def test_run_gdice_metrics_file_that_cannot_be_opened_without_an_errno(monkeypat
     def no_open(*args, **kwargs):
         raise OSError("refused by a plug-in")
 
-    monkeypatch.setattr(training, "open", no_open, raising=False)
+    monkeypatch.setattr(gdice_loop, "open", no_open, raising=False)
     with pytest.raises(UserEnvironmentError) as err:
         training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG, run_dir=tmp_path,
                            progress=False)

@@ -34,7 +34,7 @@ Per iteration (DESIGN.md §4):
    neighbourhood of the best-ever instead of resampling one controller.
 
 ``tell`` returns the next state and one row of metrics; the run loop
-(``training.run_gdice``) keeps the history (``GDiceState.history``, which the
+(``gdice_loop.run_gdice``) keeps the history (``GDiceState.history``, which the
 checkpoint stores).
 
 All optimiser state is one plain dataclass (``GDiceState``): arrays and numbers
