@@ -7,7 +7,7 @@ import pytest
 
 from conftest import load_problem
 from stratagem.controller import SampleBatch
-from stratagem.engine import exact
+from stratagem.engine import exact, exact_kernels
 from stratagem.errors import ValidationError
 
 # dectiger: 2 states, 2 agents, 4 joint observations; 2-node controllers: 4 joint nodes
@@ -46,7 +46,7 @@ def test_a_discount_of_zero_is_the_first_reward():
 
 
 def _reach_with(model, batch, n_order, n_edges, grows=20):
-    """``exact._reach`` of sample 0 from buffers of the given sizes, grown as the kernel does."""
+    """``exact_kernels._reach`` of sample 0 from buffers of the given sizes, grown as the kernel does."""
     t = exact._Tables(model)
     action, nxt, start = (np.ascontiguousarray(a, dtype=np.int64)
                           for a in (batch.action, batch.next, batch.start))
@@ -58,14 +58,14 @@ def _reach_with(model, batch, n_order, n_edges, grows=20):
     node = np.zeros(action.shape[1], dtype=np.int64)
     fulls = []
     for _ in range(grows):
-        m, e = exact._reach(t.Ot_nz, t.split, t.mult, action, nxt, start, 0, index, *bufs, node)
+        m, e = exact_kernels._reach(t.Ot_nz, t.split, t.mult, action, nxt, start, 0, index, *bufs, node)
         assert (index == -1).all()  # left as it came, also when a buffer was too small
         if m >= 0:
             order, ja, ptr, obs, dest = bufs
             return fulls, order[:m].tolist(), ja[:m].tolist(), ptr[:m + 1].tolist(), \
                 obs[:e].tolist(), dest[:e].tolist()
         fulls.append(m)
-        bufs = exact._grow_reach(m, qj, *bufs)
+        bufs = exact_kernels._grow_reach(m, qj, *bufs)
     raise AssertionError(f"still too small after {grows} grows: {fulls}")
 
 
