@@ -316,35 +316,38 @@ class _Exact:
     def gain(self, new: float, old: float) -> bool:
         return new > old + self.config.rel_tol * max(1.0, abs(old))
 
+    def _trim(self, batch: SampleBatch) -> SampleBatch:
+        """``batch`` cut to the evaluations left in the budget (all of it without one)."""
+        left = self.config.max_evaluations - self.evaluations
+        return batch.slice(0, left) if self.config.max_evaluations and len(batch) > left else batch
+
+    def _try_moves(self, moves: SampleBatch | None, nb: SampleBatch, values: np.ndarray,
+                   j: int) -> tuple[SampleBatch, np.ndarray, int]:
+        """Score the further ``moves`` (pairs, insertions; None: none) within the budget:
+        they, their values and the best of them if it beats ``values[j]``, else ``nb,
+        values, j`` unchanged."""
+        if moves is None or self.exhausted():
+            return nb, values, j
+        moves = self._trim(moves)
+        m_values = self._score(moves)
+        best = int(np.argmax(m_values))
+        return (moves, m_values, best) if m_values[best] > values[j] else (nb, values, j)
+
     def run(self, tables: Tables, v: float) -> tuple[Tables, float]:
         seen, side = {_key(tables)}, 0
         while not self.exhausted():
             nb = self.space.neighbours(tables)
             if len(nb) == 0:
                 break
-            left = self.config.max_evaluations - self.evaluations
-            if self.config.max_evaluations and len(nb) > left:
-                nb = nb.slice(0, left)
+            nb = self._trim(nb)
             values = self._score(nb)
             j = int(np.argmax(values))
             if not self.gain(float(values[j]), v) and self.config.pair_limit:
-                pairs = self.space.pairs(tables, self.config.pair_limit)
-                if pairs is not None and not self.exhausted():
-                    left = self.config.max_evaluations - self.evaluations
-                    if self.config.max_evaluations and len(pairs) > left:
-                        pairs = pairs.slice(0, left)
-                    p_values = self._score(pairs)
-                    if p_values[int(np.argmax(p_values))] > values[j]:
-                        nb, values, j = pairs, p_values, int(np.argmax(p_values))
+                nb, values, j = self._try_moves(
+                    self.space.pairs(tables, self.config.pair_limit), nb, values, j)
             if not self.gain(float(values[j]), v) and self.config.insert_limit:
-                ins = self.space.insertions(tables, self.config.insert_limit, self.rng)
-                if ins is not None and not self.exhausted():
-                    left = self.config.max_evaluations - self.evaluations
-                    if self.config.max_evaluations and len(ins) > left:
-                        ins = ins.slice(0, left)
-                    i_values = self._score(ins)
-                    if i_values[int(np.argmax(i_values))] > values[j]:
-                        nb, values, j = ins, i_values, int(np.argmax(i_values))
+                nb, values, j = self._try_moves(
+                    self.space.insertions(tables, self.config.insert_limit, self.rng), nb, values, j)
             if self.gain(float(values[j]), v):
                 side = 0
             elif side < self.config.sideways:
