@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 from stratagem.adversary import DEFAULT_STAY
 from stratagem.domains.ctf import CTFConfig
+from stratagem.fusion import DEFAULT_SWITCH_PRIOR
 from stratagem.gdice import GDiceConfig
 
 
