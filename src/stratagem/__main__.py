@@ -2,51 +2,45 @@
 
 The command's modules (numpy, numba, ...) take a good part of a second to
 import; Ctrl-C during that time is exit code 130 without a traceback, like
-Ctrl-C at any later point (issue 12). So the import happens inside ``run``.
+Ctrl-C at any later point. So the import happens inside ``run``.
 """
 
 import sys
 
 from stratagem._startup import interrupted
 
-_SIGINT_SEEN = []  # one entry per Ctrl-C received while the command line was imported
-
-
-def _on_sigint(signum, frame):
-    """Python's own Ctrl-C handler, remembering that it ran: a C extension interrupted
-    while importing (numpy's ``PyCapsule_Import`` of ``datetime``) can turn the
-    KeyboardInterrupt into an ImportError that does not chain it, and a library may
-    then catch that ImportError as an optional module missing."""
-    _SIGINT_SEEN.append(signum)
-    raise KeyboardInterrupt
-
 
 def run() -> int:
-    """Import the command line and run it; Ctrl-C while importing is exit code 130."""
-    previous = None
+    """Import the command line and run it; Ctrl-C while importing is exit code 130.
+
+    While the command line is imported Ctrl-C is only noted (``_startup.held``, as from the
+    package's first line): a KeyboardInterrupt raised inside an import can land in a
+    callback of the import system (reported as "Exception ignored" with a traceback) or
+    turn into an ImportError that a library takes for an optional module missing. The
+    imports take well under a second; a Ctrl-C noted during them ends the command then.
+    """
     try:
         import signal
 
         from stratagem import _startup
 
         try:
-            previous = signal.signal(signal.SIGINT, _on_sigint)
+            previous = signal.signal(signal.SIGINT, _startup.held)
         except ValueError:  # not the main thread: nothing of ours to install
             previous = None
         if previous is _startup.held:  # the package held Ctrl-C while the command started
             previous = signal.default_int_handler
-        if _startup.PENDING:
-            raise KeyboardInterrupt
         try:
-            from stratagem.cli import main
+            if not _startup.PENDING:
+                from stratagem.cli import main
         finally:
             if previous is not None:
                 signal.signal(signal.SIGINT, previous)
-        if _SIGINT_SEEN:  # a Ctrl-C that some import swallowed
+        if _startup.PENDING:
             raise KeyboardInterrupt
         return main()
     except BaseException as exc:  # noqa: BLE001 - sorted out just below
-        if not (interrupted(exc) or (_SIGINT_SEEN and isinstance(exc, ImportError))):
+        if not interrupted(exc):
             raise
         try:
             sys.stderr.write("stratagem: interrupted\n")
