@@ -209,41 +209,62 @@ def _check_checkpoint_fits(state: gdice.GDiceState, domain: Domain, config: gdic
             f"{want[2]} and {want[3]} (is it another run's checkpoint?)")
 
 
+LONG_RUN_S = 600.0  # a run estimated longer than this says so once, with how to shorten it
+
+
 class _Progress:
-    """A rich progress bar that shows the latest best and elite mean; silent when disabled."""
+    """A rich progress bar on stderr: iteration, best, elite mean, seconds per iteration and
+    the time left; silent when disabled. After the first iteration, a run whose estimate
+    exceeds ``LONG_RUN_S`` prints one line saying so and what makes it shorter."""
 
     def __init__(self, label: str, total: int, done: int, enabled: bool):
         self.enabled = enabled
         self.label, self.total, self.done = label, total, done
         self._progress = None
+        self._t0 = self._warned = None
+        self._start = done
 
     def __enter__(self):
         if self.enabled:
             from rich.console import Console
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-            )
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
             self._progress = Progress(
-                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                TimeElapsedColumn(), TextColumn("{task.fields[info]}"), transient=False,
-                console=Console(stderr=True),
+                TextColumn("{task.description}"), BarColumn(bar_width=12), MofNCompleteColumn(),
+                TextColumn("{task.fields[info]}"), transient=False, console=Console(stderr=True),
             )
             self._progress.__enter__()
             self._task = self._progress.add_task(self.label, total=self.total,
                                                  completed=self.done, info="")
+            self._t0 = time.perf_counter()
         return self
 
     def update(self, row: dict) -> None:
-        if self._progress is not None:
-            info = f"best {row['best_ever']:.2f}  elite mean {row['elite_mean']:.2f}"
-            self._progress.update(self._task, completed=row["iteration"], info=info)
+        if self._progress is None:
+            return
+        done = row["iteration"] - self._start  # iterations of this process (a resume: since it)
+        per = (time.perf_counter() - self._t0) / max(done, 1)
+        left = per * (self.total - row["iteration"])
+        info = (f"best {row['best_ever']:.2f}  elite mean {row['elite_mean']:.2f}  "
+                f"{per:.2f} s/it  ETA {_clock(left)}")
+        self._progress.update(self._task, completed=row["iteration"], info=info)
+        if self._warned is None:
+            self._warned = left > LONG_RUN_S
+            if self._warned:
+                self._progress.console.print(
+                    f"note: about {_clock(left)} to go at {per:.1f} s per iteration; fewer "
+                    f"--iterations, --samples or --episodes (or --threads / --backend, "
+                    f"--workers) make it shorter, and Ctrl-C then --resume continues it later")
 
     def __exit__(self, *exc):
         if self._progress is not None:
             self._progress.__exit__(*exc)
         return False
+
+
+def _clock(seconds: float) -> str:
+    """``1:05:09``, ``4:07`` (hours only when there are some)."""
+    s = int(round(max(seconds, 0.0)))
+    h, rest = divmod(s, 3600)
+    m, sec = divmod(rest, 60)
+    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
