@@ -78,15 +78,15 @@ def batch_of(case, n: int, seed: int) -> SampleBatch:
         (one.action, one.next, one.start), (drawn.action, drawn.next, drawn.start), strict=True)))
 
 
-def _numbers(case, backend=None) -> dict[str, np.ndarray]:
+def _numbers(case, backend=None, seed: int = SEED) -> dict[str, np.ndarray]:
     """Returns and lengths of a batch (with and without common random numbers) and of the
-    stochastic policy, at ``SEED``."""
+    stochastic policy."""
     d, n = case.domain, case.episodes
     batch = batch_of(case, SAMPLES, SEED)
     out = {}
-    for label, res in (("batch", simulate(d, batch, n, seed=SEED, backend=backend)),
-                       ("crn", simulate(d, batch, n, seed=SEED, crn=True, backend=backend)),
-                       ("policy", simulate_stochastic(d, case.policy, n, seed=SEED,
+    for label, res in (("batch", simulate(d, batch, n, seed=seed, backend=backend)),
+                       ("crn", simulate(d, batch, n, seed=seed, crn=True, backend=backend)),
+                       ("policy", simulate_stochastic(d, case.policy, n, seed=seed,
                                                       backend=backend))):
         out[f"{label} returns"], out[f"{label} lengths"] = res.returns, res.lengths
     return out
@@ -106,23 +106,37 @@ def _trace_rows(t) -> tuple:
 
 def same_seed_same_episodes(case, tmp: Path) -> None:
     """The same seed twice: the same returns, lengths and traces; another seed: other
-    episodes, where the domain is stochastic."""
-    d, c, n = case.domain, case.controller, case.episodes
-    _assert_same(_numbers(case), _numbers(case), "the same seed twice")
-    first = [_trace_rows(trace(d, c, seed=SEED, episode=e)) for e in range(REPLAYED)]
-    again = [_trace_rows(trace(d, c, seed=SEED, episode=e)) for e in range(REPLAYED)]
-    assert all(np.array_equal(x, y) for a, b in zip(first, again, strict=True)
-               for x, y in zip(a, b, strict=True)), "the same seed twice: traces differ"
+    episodes (of some controller or of the stochastic policy), where the domain is stochastic."""
+    first = _numbers(case)
+    _assert_same(first, _numbers(case), "the same seed twice")
+    traced = _traces(case, SEED)
+    assert _same_traces(traced, _traces(case, SEED)), "the same seed twice: traces differ"
     if not case.seed_matters:
         return
-    one, other = simulate(d, c, n, seed=SEED), simulate(d, c, n, seed=OTHER_SEED)
-    traces = [_trace_rows(trace(d, c, seed=OTHER_SEED, episode=e)) for e in range(REPLAYED)]
-    same_traces = all(len(x) == len(y) and np.array_equal(x, y)
-                      for a, b in zip(first, traces, strict=True) for x, y in zip(a, b, strict=True))
-    assert not (np.array_equal(one.returns, other.returns)
-                and np.array_equal(one.lengths, other.lengths) and same_traces), (
-        f"seeds {SEED} and {OTHER_SEED} give the same {n} episodes (returns "
-        f"{one.returns[0].tolist()}) and traces: the episodes ignore the seed")
+    other = _numbers(case, seed=OTHER_SEED)
+    same = all(np.array_equal(first[k], other[k]) for k in first)
+    assert not (same and _same_traces(traced, _traces(case, OTHER_SEED))), (
+        f"seeds {SEED} and {OTHER_SEED} give the same episodes (the batch's returns "
+        f"{first['batch returns'].tolist()}, the stochastic policy's "
+        f"{first['policy returns'].tolist()}) and traces: the episodes ignore the seed")
+
+
+def _traces(case, seed: int) -> list[tuple]:
+    """Every field of episodes 0..REPLAYED-1 of each controller of the batch, traced."""
+    batch = batch_of(case, SAMPLES, SEED)
+    c = case.controller
+    out = []
+    for i in range(len(batch)):
+        one = type(c)(*batch.take(i), agent_names=c.agent_names, action_names=c.action_names,
+                      obs_names=c.obs_names)
+        out += [_trace_rows(trace(case.domain, one, seed=seed, episode=e))
+                for e in range(REPLAYED)]
+    return out
+
+
+def _same_traces(a: list[tuple], b: list[tuple]) -> bool:
+    return all(x.shape == y.shape and np.array_equal(x, y) for s, t in zip(a, b, strict=True)
+               for x, y in zip(s, t, strict=True))
 
 
 # --- 2. threads and workers ----------------------------------------------------------
