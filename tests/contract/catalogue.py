@@ -100,8 +100,14 @@ class CoinEnv:
 def make_coin(bias: float = 0.7, edge: float = 0.05, horizon: int = 8,
               discount: float = 0.95) -> Domain:
     """The coin game: a module-level factory, so worker processes can import it."""
+    return coin_domain(COIN, CoinEnv, bias, edge, horizon, discount)
+
+
+def coin_domain(name: str, env: type[CoinEnv], bias: float, edge: float, horizon: int,
+                discount: float) -> Domain:
+    """The coin game with simulator class ``env``; its reward range is the sound one."""
     best = sum(2 * discount**t for t in range(horizon))  # both agents right every step
-    return python_domain(COIN, partial(CoinEnv, float(bias), float(edge), float(discount)),
+    return python_domain(name, partial(env, float(bias), float(edge), float(discount)),
                          COIN_AGENTS, COIN_ACTIONS, COIN_OBS, horizon, discount,
                          reward_range=(0.0, best))
 

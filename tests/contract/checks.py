@@ -106,19 +106,20 @@ def _trace_rows(t) -> tuple:
 
 def same_seed_same_episodes(case, tmp: Path) -> None:
     """The same seed twice: the same returns, lengths and traces; another seed: other
-    episodes (of some controller or of the stochastic policy), where the domain is stochastic."""
+    episodes of some deterministic controller, where the domain is stochastic."""
     first = _numbers(case)
     _assert_same(first, _numbers(case), "the same seed twice")
     traced = _traces(case, SEED)
     assert _same_traces(traced, _traces(case, SEED)), "the same seed twice: traces differ"
     if not case.seed_matters:
         return
+    # deterministic controllers only: a stochastic policy's own draws follow the seed too
     other = _numbers(case, seed=OTHER_SEED)
-    same = all(np.array_equal(first[k], other[k]) for k in first)
+    same = all(np.array_equal(first[k], other[k]) for k in first if not k.startswith("policy"))
     assert not (same and _same_traces(traced, _traces(case, OTHER_SEED))), (
-        f"seeds {SEED} and {OTHER_SEED} give the same episodes (the batch's returns "
-        f"{first['batch returns'].tolist()}, the stochastic policy's "
-        f"{first['policy returns'].tolist()}) and traces: the episodes ignore the seed")
+        f"seeds {SEED} and {OTHER_SEED} give the same episodes of {SAMPLES} deterministic "
+        f"controllers (returns {first['batch returns'].tolist()}) and the same traces: the "
+        f"episodes ignore the seed")
 
 
 def _traces(case, seed: int) -> list[tuple]:
