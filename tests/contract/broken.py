@@ -9,10 +9,9 @@ from __future__ import annotations
 import random
 from dataclasses import replace
 
+from contract.catalogue import TABULAR_HORIZON, CoinEnv, coin_domain
 from stratagem.domains import make
 from stratagem.engine.domain import Domain
-
-from contract.catalogue import TABULAR_HORIZON, CoinEnv, coin_domain
 
 SEEDLESS = "contract-broken-seedless"  # its episodes ignore the seed (breaks promise 1)
 OVERCLAIMED = "contract-broken-range"  # its returns leave its reward_range (breaks promise 7)

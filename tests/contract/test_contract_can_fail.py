@@ -16,9 +16,8 @@ from __future__ import annotations
 
 import pytest
 
-from stratagem.domains import register, unregister
-
 from contract import broken, catalogue, checks
+from stratagem.domains import register, unregister
 
 
 @pytest.mark.parametrize(("name", "factory", "fails"), [
