@@ -114,12 +114,15 @@ def coin_domain(name: str, env: type[CoinEnv], bias: float, edge: float, horizon
 
 @contextmanager
 def coin_registered() -> Iterator[None]:
-    """``contract-coin`` in the registry for the duration (other tests never see it)."""
+    """``contract-coin`` in the registry for the duration (other tests never see it); left
+    registered if it was already."""
+    was = COIN in registered()
     register(COIN, make_coin, overwrite=True)
     try:
         yield
     finally:
-        unregister(COIN)
+        if not was:
+            unregister(COIN)
 
 
 # --- one case of the contract -----------------------------------------------------------

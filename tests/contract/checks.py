@@ -252,6 +252,7 @@ def executor_replays_episodes(case, tmp: Path) -> None:
 def pettingzoo_api(case, tmp: Path) -> None:
     """``parallel_api_test`` passes; the adapter's rewards of a controller's episodes, driven
     by ``TeamExecutor``, add up to ``simulate``'s returns."""
+    pytest.importorskip("pettingzoo", reason="the pettingzoo extra is not installed")
     from pettingzoo.test import parallel_api_test
 
     from stratagem.integrations.pettingzoo import MacroActionParallelEnv
