@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 
 from stratagem.checkpoint import load_state
-from stratagem.controller import SampleBatch
+from stratagem.controller import Controller, SampleBatch
 from stratagem.controller_io import load_controller, save_controller
 from stratagem.domains.python import PythonDomainError
 from stratagem.domains.python_pool import RETURN_RANGE_RTOL, PythonPool
@@ -46,6 +46,7 @@ from stratagem.training import Interrupted, mc_scorer, train
 SEED = 11  # the seed of every episode the checks compare
 OTHER_SEED = 12  # a second seed, whose episodes must differ
 SAMPLES = 4  # controllers of the batch runs (parallel loops split over samples)
+BATCH_SEED = 5  # draws the batch's controllers after the fixed one
 WORKERS = (1, 2, 3)  # PythonPool sizes compared (1: this process)
 REPLAYED = 2  # episodes replayed by the executor and through the adapter
 STOP_AFTER = 2  # G-DICE iterations done before the Ctrl-C
@@ -68,21 +69,21 @@ def close_pools() -> None:
         _POOLS.popitem()[1].close()
 
 
-def batch_of(case, n: int, seed: int) -> SampleBatch:
-    """``n`` controllers drawn from the case's controller space, the fixed one first."""
-    drawn = case.space.sample(n - 1, np.random.default_rng(seed)) if n > 1 else None
+def batch_of(case, n: int) -> SampleBatch:
+    """``n`` controllers: the case's fixed one, then ``n - 1`` drawn from its space."""
     one = case.controller.batch()
-    if drawn is None:
+    if n == 1:
         return one
+    drawn = case.space.sample(n - 1, np.random.default_rng(BATCH_SEED))
     return SampleBatch(*(np.concatenate([a, b]) for a, b in zip(
         (one.action, one.next, one.start), (drawn.action, drawn.next, drawn.start), strict=True)))
 
 
-def _numbers(case, backend=None, seed: int = SEED) -> dict[str, np.ndarray]:
+def _numbers(case, backend=None, seed: int = SEED, domain=None) -> dict[str, np.ndarray]:
     """Returns and lengths of a batch (with and without common random numbers) and of the
-    stochastic policy."""
-    d, n = case.domain, case.episodes
-    batch = batch_of(case, SAMPLES, SEED)
+    stochastic policy, on ``domain`` (default: the case's)."""
+    d, n = domain or case.domain, case.episodes
+    batch = batch_of(case, SAMPLES)
     out = {}
     for label, res in (("batch", simulate(d, batch, n, seed=seed, backend=backend)),
                        ("crn", simulate(d, batch, n, seed=seed, crn=True, backend=backend)),
@@ -105,10 +106,12 @@ def _trace_rows(t) -> tuple:
 
 
 def same_seed_same_episodes(case, tmp: Path) -> None:
-    """The same seed twice: the same returns, lengths and traces; another seed: other
-    episodes of some deterministic controller, where the domain is stochastic."""
+    """The same seed twice, and on the domain built again: the same returns, lengths and
+    traces; another seed: other episodes of some deterministic controller, where the domain
+    is stochastic."""
     first = _numbers(case)
     _assert_same(first, _numbers(case), "the same seed twice")
+    _assert_same(first, _numbers(case, domain=case.build()), "the domain built again")
     traced = _traces(case, SEED)
     assert _same_traces(traced, _traces(case, SEED)), "the same seed twice: traces differ"
     if not case.seed_matters:
@@ -124,12 +127,12 @@ def same_seed_same_episodes(case, tmp: Path) -> None:
 
 def _traces(case, seed: int) -> list[tuple]:
     """Every field of episodes 0..REPLAYED-1 of each controller of the batch, traced."""
-    batch = batch_of(case, SAMPLES, SEED)
+    batch = batch_of(case, SAMPLES)
     c = case.controller
     out = []
     for i in range(len(batch)):
-        one = type(c)(*batch.take(i), agent_names=c.agent_names, action_names=c.action_names,
-                      obs_names=c.obs_names)
+        one = Controller(*batch.take(i), agent_names=c.agent_names, action_names=c.action_names,
+                         obs_names=c.obs_names)
         out += [_trace_rows(trace(case.domain, one, seed=seed, episode=e))
                 for e in range(REPLAYED)]
     return out
@@ -319,7 +322,7 @@ def returns_within_reward_range(case, tmp: Path) -> None:
     assert np.isfinite(lo) and np.isfinite(hi) and lo <= hi, f"reward_range {d.reward_range}"
     try:
         returns = np.concatenate([
-            simulate(d, batch_of(case, REWARD_RANGE_SAMPLES, SEED), n, seed=SEED).returns.ravel(),
+            simulate(d, batch_of(case, REWARD_RANGE_SAMPLES), n, seed=SEED).returns.ravel(),
             simulate_stochastic(d, case.policy, n, seed=SEED).returns.ravel()])
     except PythonDomainError as err:  # the pool checks every Python episode's return itself
         if "reward_range" not in str(err):
