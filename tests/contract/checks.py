@@ -37,7 +37,8 @@ from stratagem.checkpoint import load_state
 from stratagem.controller import Controller, SampleBatch
 from stratagem.controller_io import load_controller, save_controller
 from stratagem.domains.python import PythonDomainError
-from stratagem.domains.python_pool import RETURN_RANGE_RTOL, PythonPool
+from stratagem.domains.python_episode import RETURN_RANGE_RTOL
+from stratagem.domains.python_pool import PythonPool
 from stratagem.engine import simulate, simulate_stochastic, trace
 from stratagem.executor import TeamExecutor
 from stratagem.gdice import GDiceConfig

@@ -58,4 +58,5 @@ def tabular_python_domain(model: TabularModel, horizon: int, discount: float | N
     gamma = model.discount if discount is None else float(discount)
     return python_domain(f"{model.name}-python", partial(TabularEnv, model), model.agent_names,
                          model.action_names, model.obs_names, horizon, gamma,
-                         time_limit=time_limit, info={"model": model})
+                         time_limit=time_limit, info={"model": model},
+                         reward_range=model.to_domain(horizon, discount=gamma).reward_range)
