@@ -166,22 +166,27 @@ def test_progress_is_silent_when_disabled():
     assert bar._progress is None and (bar.label, bar.total, bar.done) == ("x", 10, 2)
 
 
-def test_progress_shows_the_label_count_and_latest_scores_on_stderr(capsys):
+def test_progress_shows_the_label_count_and_latest_scores_on_stderr(capsys, monkeypatch):
+    clock = iter([100.0, 106.0, 130.0])  # entered; 1 iteration in 6 s; 5 in 30 s
+    monkeypatch.setattr(gdice_loop.time, "perf_counter", lambda: next(clock))
     bar = gdice_loop._Progress("G-DICE lab", 10, 2, enabled=True)
     with bar as b:
         task = bar._progress.tasks[0]
         assert (task.description, task.total, task.completed, task.fields) == (
             "G-DICE lab", 10, 2, {"info": ""})
         b.update({"iteration": 3, "best_ever": 1.234, "elite_mean": -0.5})
-        assert task.completed == 3 and task.fields["info"] == "best 1.23  elite mean -0.50"
+        # counted from the resume's first iteration (2 were done): 6 s each, 7 to go
+        assert task.completed == 3
+        assert task.fields["info"] == "best 1.23  elite mean -0.50  6.00 s/it  ETA 0:42"
         b.update({"iteration": 7, "best_ever": 2.0, "elite_mean": 0.256})
     assert not bar._progress.live.is_started  # stopped on exit
     assert task.completed == 7
     err = capsys.readouterr()
     assert err.out == ""
-    # the columns: label, bar, done/total, time elapsed, the latest scores
+    # the columns: label, bar, done/total, the latest scores, seconds per iteration, time left
     last = err.err.strip().splitlines()[-1]
-    assert re.fullmatch(r"G-DICE lab ━+[╸ ]+7/10 \d:\d\d:\d\d best 2\.00  elite mean 0\.26", last), last
+    assert re.fullmatch(r"G-DICE lab ━+[╸ ━]* ?7/10 best 2\.00  elite mean 0\.26  6\.00 s/it  "
+                        r"ETA 0:18", last), last
 
 
 def test_progress_exit_passes_the_exception_on_and_does_not_swallow_it():
@@ -627,7 +632,8 @@ def test_run_gdice_resumed_appends_after_the_checkpoints_lines(tmp_path):
 def test_run_gdice_shows_its_progress_by_default(capsys):
     training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG)
     last = capsys.readouterr().err.strip().splitlines()[-1]
-    assert re.match(r"G-DICE ━+ 4/4 .* best -?\d+\.\d\d  elite mean -?\d+\.\d\d$", last), last
+    assert re.match(r"G-DICE ━+ 4/4 best -?\d+\.\d\d  elite mean -?\d+\.\d\d  \d+\.\d\d s/it  "
+                    r"ETA \d+:\d\d$", last), last
     training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG, label="mine", progress=True)
     assert capsys.readouterr().err.strip().splitlines()[-1].startswith("mine ━")
     training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG, progress=False)

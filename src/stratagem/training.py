@@ -221,6 +221,7 @@ def train(
     )
     if polish_info is not None:  # the controller file holds no timings: reruns match
         controller.meta["polish"] = {k: v for k, v in polish_info.items() if k != "seconds"}
+    controller.meta.update(recipe_meta(domain))
     return TrainResult(controller, float(returns.mean()),
                        float(returns.std(ddof=1) / np.sqrt(returns.size)), state, seconds,
                        polish_info)
@@ -244,6 +245,17 @@ def train_sizes(domain: Domain, config: gdice.GDiceConfig, sizes, **kwargs) -> l
         results.append(train(domain, replace(config, n_nodes=n),
                              incumbent=results[-1].controller if results else None, **kwargs))
     return results
+
+
+def recipe_meta(domain: Domain) -> dict:
+    """The controller ``meta`` fields that rebuild ``domain`` (``domain_spec``, ``domain_args``,
+    ``domain_sha256``, as the command line stores them), for a domain of the registry other
+    than capture the flag, whose controllers carry the whole game instead; else none."""
+    doc = getattr(domain, "recipe", None)
+    if not doc or doc.get("name") == "ctf":
+        return {}
+    out = {"domain_spec": doc["name"], "domain_args": dict(doc.get("args", {}))}
+    return out | ({"domain_sha256": doc["sha256"]} if doc.get("sha256") else {})
 
 
 def _polish(best: SampleBatch, state: gdice.GDiceState, domains: list[Domain],

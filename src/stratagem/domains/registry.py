@@ -168,6 +168,8 @@ def make(name_or_recipe: str | Recipe, /, **args: Any) -> tuple[Domain, Recipe]:
                           "expected a stratagem Domain (python_domain(...) or a numba Domain)")
     recipe = Recipe(stored_name(name), args, sha)
     _mark_for_workers(domain, name, factory, args)
+    if domain.recipe is None:  # (a factory that builds its domain through make keeps that one)
+        object.__setattr__(domain, "recipe", recipe.to_doc())
     return domain, recipe
 
 

@@ -58,6 +58,10 @@ class Domain:
     # (agents, obs, F) bool: the features each macro-observation is made of (ctf: its bits),
     # or None; the polish moves the rows of one feature's value together (Space.bit_moves)
     obs_features: np.ndarray | None = field(default=None, compare=False, repr=False)
+    # what rebuilds it, as a table (``stratagem.domains.make`` sets it: the registry's
+    # ``Recipe.to_doc()``); a controller trained on it carries it, so later commands need
+    # no --domain. None: a domain built by hand.
+    recipe: dict | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         """The contract every domain meets, checked once when it is built: one list of
