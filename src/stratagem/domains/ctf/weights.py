@@ -8,6 +8,7 @@ named after a colon: ``switching_weights.npz:unseen``), holding one u
 
 from __future__ import annotations
 
+import io
 import os
 import re
 import tokenize
@@ -19,7 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError, ValidationError
+from stratagem.inputfile import read_bytes
 
 _WEIGHT_KEYS = ("weights", "u", "known", "training")  # .npz array names tried in order
 
@@ -43,14 +46,14 @@ def load_weights(spec: str | os.PathLike, n_opponents: int,
     if path.suffix not in (".npz", ".json"):
         raise ConfigError(f"{where}: switching weights are read from .json or .npz files")
     try:
-        data = path.read_bytes()
+        data = read_bytes(path, "switching weights file", error=ConfigError)
     except OSError as exc:
         raise ConfigError(f"{where}: cannot read the weights file: {exc.strerror or exc}") from None
     names = tuple(team_tactics)
     if path.suffix == ".json":
         arr = _json_weights(data, where, key, names)
     else:
-        arr = _npz_weights(path, where, key)
+        arr = _npz_weights(data, path, where, key)
     if arr.ndim == 3:
         arr = arr[None]
     s = len(names)
@@ -94,9 +97,11 @@ def _json_weights(data: bytes, where: str, key: str | None, names: tuple[str, ..
                           f"lengths") from None
 
 
-def _npz_weights(path: Path, where: str, key: str | None) -> np.ndarray:
+def _npz_weights(data: bytes, path: Path, where: str, key: str | None) -> np.ndarray:
+    """The array of a ``.npz`` file's bytes; a member that unpacks past the input limit (a
+    small archive of a huge array) is refused before it is unpacked."""
     try:
-        npz = np.load(path, allow_pickle=False)
+        npz = np.load(io.BytesIO(data), allow_pickle=False)
         if not isinstance(npz, np.lib.npyio.NpzFile):  # a .npy file: np.load gives the array
             raise ConfigError(f"{where}: a single .npy array, not a .npz archive; save the "
                               f"weights with np.savez(FILE, weights=u)")
@@ -109,6 +114,12 @@ def _npz_weights(path: Path, where: str, key: str | None) -> np.ndarray:
             if key is None or key not in keys:
                 raise ConfigError(f"{where}: which array? It holds {', '.join(keys) or 'none'}; "
                                   f"name one after a colon, e.g. {path}:{keys[0] if keys else 'u'}")
+            size = npz.zip.getinfo(f"{key}.npy").file_size
+            cap = limits.limit("MAX_INPUT_BYTES")
+            if size > cap:
+                raise ConfigError(f"{where}: the array {key} unpacks to {size} bytes, more than "
+                                  f"the input limit of {cap}; "
+                                  f"{limits.how_to_raise('MAX_INPUT_BYTES')}")
             arr = npz[key]
     except ConfigError:
         raise
