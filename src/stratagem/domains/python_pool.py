@@ -21,6 +21,10 @@ process running it and, as a backstop, the parent gives a chunk
 Either way the run stops with a ``PythonDomainError`` naming the episode; a
 G-DICE run checkpointed up to the last whole iteration resumes from there.
 
+Ctrl-C: the run loop's interrupt checks (``engine.simulate.interrupt_check``) run between
+in-process chunks of ``LOCAL_CHUNK`` episodes and every ``POLL_S`` while a pool's workers
+run, so a long iteration stops about a second after Ctrl-C, as the numba kernels do.
+
 Workers are spawned: each re-runs the top level of the script that started the
 pool (multiprocessing's ``spawn`` start method). A script that starts the pool
 from code outside an ``if __name__ == "__main__":`` block would have every
@@ -37,7 +41,8 @@ import os
 import pickle
 import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
@@ -62,12 +67,14 @@ from stratagem.domains.python_episode import (
 )
 from stratagem.domains.python_sim import PythonDomainError, env_for
 from stratagem.engine.domain import Domain
-from stratagem.engine.simulate import SimResult, simulate_local
+from stratagem.engine.simulate import SimResult, check_interrupts, simulate_local
 from stratagem.errors import ConfigError
 
 WORKERS_ENV = "STRATAGEM_WORKERS"  # default worker count of Python-domain episodes (1: this process)
 CHUNKS_PER_WORKER = 4  # chunks per worker and call, for load balance
 CHUNK_SLACK_S = 60.0  # parent-side grace on top of time_limit x episodes per chunk
+LOCAL_CHUNK = 8  # in-process episodes between two interrupt checks (numbers do not depend on it)
+POLL_S = 0.25  # a pool's wait for its workers wakes this often to run the interrupt checks
 
 
 # --- chunks: what a worker process or a Ray task runs ----------------------------------
@@ -207,8 +214,8 @@ class PythonPool:
     def run(self, domain: Domain, kind: str, tables: tuple, total: int, n_episodes: int,
             seed: int, iteration: int, crn: bool) -> tuple[np.ndarray, np.ndarray]:
         """Flat (returns, lengths) of ``total`` episodes, chunked over the workers."""
-        n_chunks = 1 if self.workers == 1 and not self.progress else \
-            min(total, self.workers * self.chunks_per_worker)
+        n_chunks = (max(1, -(-total // LOCAL_CHUNK)) if self.workers == 1
+                    else min(total, self.workers * self.chunks_per_worker))
         bounds = np.linspace(0, total, n_chunks + 1).astype(int).tolist()
         pieces = [(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True) if hi > lo]
         returns = np.empty(total, dtype=np.float64)
@@ -220,6 +227,7 @@ class PythonPool:
                     returns[lo:hi], lengths[lo:hi] = run_chunk(
                         domain, key, kind, tables, lo, hi, n_episodes, seed, iteration, crn, 0)
                     bar.advance(hi - lo)
+                    check_interrupts()  # Ctrl-C: a long iteration stops within a chunk
                 return returns, lengths
             sent, key = _sendable(domain)
             executor = self._pool()
@@ -232,7 +240,7 @@ class PythonPool:
                 longest = max(hi - lo for lo, hi in pieces)
                 limit = domain.time_limit * longest * len(pieces) / self.workers + CHUNK_SLACK_S
             try:
-                for fut in as_completed(futures, timeout=limit):
+                for fut in _completed(futures, limit):
                     lo, hi = futures[fut]
                     returns[lo:hi], lengths[lo:hi] = fut.result()
                     bar.advance(hi - lo)
@@ -248,6 +256,9 @@ class PythonPool:
                     f"python domain {domain.name!r}: a worker process died while running episodes "
                     f"(a crashed simulator, out of memory, or a worker that could not import what "
                     f"the domain needs): {err}") from None
+            except KeyboardInterrupt:  # Ctrl-C: the chunks still running are of no use
+                self._kill()
+                raise
             except BaseException:
                 for fut in futures:
                     fut.cancel()
@@ -350,6 +361,21 @@ class _Bar:
         if self._progress is not None:
             self._progress.__exit__(*exc)
         return False
+
+
+def _completed(futures, limit: float | None):
+    """The futures as they finish (``as_completed``), waking every ``POLL_S`` to run the
+    interrupt checks, so that Ctrl-C stops a long wait within about a second;
+    ``FutureTimeout`` once ``limit`` seconds have passed with some still running."""
+    deadline = None if limit is None else time.monotonic() + limit
+    pending = set(futures)
+    while pending:
+        wait_s = POLL_S if deadline is None else min(POLL_S, max(0.0, deadline - time.monotonic()))
+        done, pending = wait(pending, timeout=wait_s, return_when=FIRST_COMPLETED)
+        yield from done
+        check_interrupts()
+        if pending and deadline is not None and time.monotonic() >= deadline:
+            raise FutureTimeout()
 
 
 # --- the engine's entry points for Python domains -------------------------------------

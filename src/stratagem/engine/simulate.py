@@ -90,6 +90,13 @@ def _check_size(n: int, n_episodes: int, domain: Domain | None = None, seed: int
         limits.check_steps(n * n_episodes, int(domain.horizon))
 
 
+def check_interrupts() -> None:
+    """Run the active ``interrupt_check`` functions (between two chunks of any simulation:
+    the numba kernels here, a Python domain's episodes in ``domains.python_pool``)."""
+    for check in tuple(_INTERRUPT_CHECKS):
+        check()
+
+
 @contextlib.contextmanager
 def interrupt_check(fn: Callable[[], None]) -> Iterator[None]:
     """While active, ``fn()`` runs between the chunks of every local ``simulate`` (it may raise,
@@ -182,8 +189,7 @@ def simulate_local(domain, batch, n_episodes, seed, iteration, crn, offset=0) ->
         )
         returns[lo:hi] = r.reshape(hi - lo, n_episodes)
         lengths[lo:hi] = ln.reshape(hi - lo, n_episodes)
-        for check in tuple(_INTERRUPT_CHECKS):
-            check()
+        check_interrupts()
     return SimResult(returns, lengths)
 
 
