@@ -56,8 +56,8 @@ def test_answering_a_switch_is_worth_points(full):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured at master seed 0: blind_gap -33.8 ± 0.2 (the polish's second climb over "
-    "128 observation rows is starved; docs/experiments/2026-12-24-ctf-version-3.md)"))
+    "measured at master seed 0: blind_gap -7.5 ± 0.2 with the racing polish (-33.8 before "
+    "it; docs/experiments/2026-12-24-ctf-version-3.md)"))
 def test_looking_is_worth_points(full):
     fit = full[0].fitness
     assert fit["blind_gap"] > 5 * fit["blind_gap_se"], fit
@@ -65,7 +65,7 @@ def test_looking_is_worth_points(full):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured at master seed 0: C1 -184.2 ± 1.9 against E1, C2 -99.5 ± 1.8 against E2 "
+    "measured at master seed 0: C1 -169.3 ± 2.0 against E1, C2 -64.3 ± 2.4 against E2 "
     "(our team rarely carries the flag past defenders)"))
 def test_every_stratagem_wins_its_own_game_and_loses_somewhere(full):
     fit = full[0].fitness
@@ -74,7 +74,7 @@ def test_every_stratagem_wins_its_own_game_and_loses_somewhere(full):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured at master seed 0: detection minus placebo +0.001 ± 0.001 for C(w)"))
+    "measured at master seed 0: detection minus placebo +0.002 ± 0.001 for C(w)"))
 def test_fusion_detects_switches_better_than_a_placebo(full):
     fit = full[0].fitness
     est, se = fit["detection_minus_placebo"], fit["detection_minus_placebo_se"]
@@ -88,9 +88,6 @@ def test_fusions_lead_comes_from_switching(full):
     assert _held(full, "fusion's lead comes from switching")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured at master seed 0: the learned-answers team is below the best stratagem "
-    "(C1, C2 lose their own games), so the share is -4.9 [-11.0, -3.1]"))
 def test_fusion_recovers_half_the_learned_answers_lead(full):
     fit = full[0].fitness
     low = fit["fusion_learned_gap_recovered_interval"][0]
