@@ -42,7 +42,7 @@ demo: install
 	@echo "demo report: $(DEMO_DIR)/report.md (tables, figures, replay and which of the paper's shapes held)"
 
 # The whole suite but the long fuzz runs and the full reproduction: the fast tests and
-# the slow ones that fit (the README's shell blocks, the longest command runs).
+# the slow ones that fit (the docs' shell blocks, the longest command runs).
 # `make test-fast` skips the slow ones; `make test-full` is the full reproduction at the
 # default seed (its fitness thresholds and the paper's shapes), about an hour on 2 cores.
 test: install
