@@ -35,6 +35,7 @@ capture-the-flag quick start alone ~3 min), docs/cli.md's (Ray) and docs/domains
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -70,6 +71,16 @@ def blocks(doc: str, langs: set[str]) -> list[str]:
     return [code for _, lang, code in fences(doc) if lang in langs]
 
 
+def python_script(doc: str) -> tuple[str, list[int]]:
+    """``doc``'s Python blocks as one script, and the document's line of each script line."""
+    parts, lines = [], []
+    for start, lang, code in fences(doc):
+        if lang in PYTHON:
+            parts.append(code + "\n")
+            lines += [start + 1 + k for k in range(code.count("\n"))] + [start + code.count("\n") + 1]
+    return "".join(parts), lines
+
+
 def shell_blocks(doc: str) -> list[str]:
     """The shell blocks of ``doc`` that run (all but the README's install block)."""
     return [b for b in blocks(doc, SHELL) if not any(cmd in b for cmd in LEFT_OUT)]
@@ -97,10 +108,18 @@ def run_from_root(tmp_path: Path, name: str, script: str, command: list[str], ti
     return proc.returncode, proc.stdout
 
 
-def check(doc: str, kind: str, status: int, output: str) -> None:
-    assert status == 0 and "Traceback" not in output, (
-        f"{doc}: its {kind} blocks, pasted in order, "
-        f"{'exited ' + str(status) if status else 'printed a Traceback'}:\n{output[-6000:]}")
+def check(doc: str, kind: str, status: int, output: str, lines: list[int] | None = None) -> None:
+    """Fail, naming ``doc`` (and the document's lines a traceback points at), on a bad run."""
+    if status == 0 and "Traceback" not in output:
+        return
+    where = ""
+    if lines:
+        hits = [int(n) for n in re.findall(r'doc_blocks\.py", line (\d+)', output)]
+        where = "".join(f"\n  doc_blocks.py line {n} is {doc}:{lines[n - 1]}"
+                        for n in hits if 0 < n <= len(lines))
+    pytest.fail(f"{doc}: its {kind} blocks, pasted in order, "
+                f"{'exited ' + str(status) if status else 'printed a Traceback'}:"
+                f"\n{output[-6000:]}{where}", pytrace=False)
 
 
 def test_every_fence_says_whether_it_runs():
@@ -137,9 +156,9 @@ def _marked(docs: list[str], slow: set[str]) -> list:
 
 @pytest.mark.parametrize("doc", _marked([d for d in DOCUMENTS if blocks(d, PYTHON)], SLOW_PYTHON))
 def test_python_blocks_run(doc, tmp_path):
-    script = "\n\n".join(blocks(doc, PYTHON))
+    script, lines = python_script(doc)
     status, output = run_from_root(tmp_path, "doc_blocks.py", script, [sys.executable], 900)
-    check(doc, "python", status, output)
+    check(doc, "python", status, output, lines)
 
 
 @pytest.mark.slow
