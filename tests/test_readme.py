@@ -24,12 +24,13 @@ again), and so is its ``make demo`` (the same job as the capture-the-flag block'
 test already runs inside the installed venv). No other block is left out
 (``test_only_the_install_block_is_left_out``).
 
-Times on the 2-core development machine beside other jobs: the Python scripts of
-docs/api.md and docs/ctf.md take seconds, the README's about a minute and
-docs/domains.md's about a minute (it trains small models, a worker pool included;
-``slow``). Every shell script is ``slow``: the README's takes several minutes (the
-capture-the-flag quick start alone ~3 min), docs/cli.md's (Ray) and docs/domains.md's
-(the MPE example's commands) a few minutes each.
+Times on the 2-core development machine, nearly idle (and beside a long experiment,
+which makes them up to ten times longer): the Python scripts of docs/api.md 1 s and of
+the README 7 s (the default suite runs them); docs/ctf.md's 21 s (it renders a GIF)
+and docs/domains.md's 11 s (it trains small models and starts a worker pool, whose
+workers re-run the script's top level) are ``slow``. Every shell script is ``slow``:
+the README's takes several minutes (the capture-the-flag quick start alone ~3 min),
+docs/cli.md's (a Ray run) 46 s and docs/domains.md's (the MPE example's commands) 63 s.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ PYTHON = {"python"}
 SHELL = {"bash", "sh", "shell", "console"}
 NOT_CODE = {"text", "toml"}
 # documents whose script of that kind is slow (the rest run in the default suite)
-SLOW_PYTHON = {"docs/domains.md"}
+SLOW_PYTHON = {"docs/ctf.md", "docs/domains.md"}
 LEFT_OUT = ("make test", "make demo")  # shell blocks holding these are not run (docstring)
 
 
