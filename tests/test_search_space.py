@@ -1,0 +1,199 @@
+"""The polish's neighbourhoods (``stratagem.search_space.Space``) against brute force.
+
+Every neighbourhood ``Space`` builds is compared, as a multiset of controllers, with one
+enumerated here directly from its definition: each table entry tried at each value its
+mask allows. The masks are random (unavailable macro-actions, padded observations,
+frozen rows of one allowed value, learnt start nodes) and the agents differ, so a
+neighbour dropped, duplicated or placed outside the masks, or one agent's mask read for
+another, changes the multiset.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from stratagem.search_space import Space, _key
+
+TABLES = ("action", "next", "start")
+
+
+def random_space(rng, agents=2, nodes=3, actions=3, obs=3) -> Space:
+    """Masks with every kind of restriction: rows of random allowed entries, rows of one
+    allowed entry (padding, frozen by fusion), fully open rows, a partly learnt start."""
+    def rows(shape, size):
+        m = rng.random((*shape, size)) < 0.6
+        m[..., 0] |= ~m.any(-1)  # at least one allowed entry per row
+        return m
+
+    mask_action = rows((agents, nodes), actions)
+    mask_next = rows((agents, nodes, obs), nodes)
+    mask_next[rng.random((agents, nodes, obs)) < 0.4] = True  # open ("real") rows
+    frozen = rng.random((agents, nodes, obs)) < 0.2
+    mask_next[frozen] = np.eye(nodes, dtype=bool)[rng.integers(0, nodes, frozen.sum())]
+    mask_start = rows((agents,), nodes)
+    mask_start[0] = False
+    mask_start[0, 0] = True  # agent 0 starts at node 0
+    return Space(mask_action, mask_next, mask_start)
+
+
+def random_tables(space: Space, rng):
+    """A controller inside the masks (not uniform: each entry a random allowed value)."""
+    def pick(mask):
+        flat = mask.reshape(-1, mask.shape[-1])
+        out = np.array([rng.choice(np.flatnonzero(row)) for row in flat], dtype=np.int64)
+        return out.reshape(mask.shape[:-1])
+
+    return pick(space.mask_action), pick(space.mask_next), pick(space.mask_start)
+
+
+def single_changes(space: Space, tables, read=None) -> list[tuple[int, tuple, int]]:
+    """Every (table, index, new value) the masks allow, other than the current value;
+    with ``read`` = (entered, looked up) only macro-actions of entered nodes and next nodes
+    of looked-up rows (start nodes always)."""
+    out = []
+    masks = (space.mask_action, space.mask_next, space.mask_start)
+    for t, (table, mask) in enumerate(zip(tables, masks, strict=True)):
+        for idx in itertools.product(*(range(n) for n in table.shape)):
+            if read is not None and t < 2 and not read[t][idx]:
+                continue
+            for value in range(mask.shape[-1]):
+                if mask[idx + (value,)] and value != table[idx]:
+                    out.append((t, idx, value))
+    return out
+
+
+def changed(tables, *changes):
+    out = [np.array(t, dtype=np.int64, copy=True) for t in tables]
+    for t, idx, value in changes:
+        out[t][idx] = value
+    return tuple(out)
+
+
+def multiset(batch) -> Counter:
+    return Counter(_key(batch.take(i)) for i in range(len(batch)))
+
+
+def keys(controllers) -> Counter:
+    return Counter(_key(c) for c in controllers)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_neighbours_are_every_allowed_single_change_once(seed):
+    rng = np.random.default_rng(seed)
+    space = random_space(rng, agents=2 + seed % 2, nodes=3, actions=2 + seed % 3, obs=3)
+    tables = random_tables(space, rng)
+    want = keys(changed(tables, c) for c in single_changes(space, tables))
+    nb = space.neighbours(tables)
+    assert multiset(nb) == want and len(nb) == sum(want.values())
+    for i in range(len(nb)):
+        space.check(nb.take(i))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_neighbours_of_read_entries_are_the_single_changes_of_those_entries(seed):
+    rng = np.random.default_rng(100 + seed)
+    space = random_space(rng, agents=2, nodes=4, actions=3, obs=2)
+    tables = random_tables(space, rng)
+    entered = rng.random(tables[0].shape) < 0.5
+    looked_up = rng.random(tables[1].shape) < 0.5
+    read = (entered, looked_up)
+    want = keys(changed(tables, c) for c in single_changes(space, tables, read))
+    got = space.neighbours(tables, read)
+    assert multiset(got) == want
+    # node moves ride behind them with groups=True, and nothing else
+    grouped = space.neighbours(tables, read, groups=True)
+    assert multiset(grouped) == want + multiset(space.node_moves(tables, looked_up))
+
+
+def brute_node_moves(space: Space, tables, looked_up=None):
+    """One agent's node sent to one node after every open ("real": every node allowed) row,
+    kept when at least two (looked-up) rows change."""
+    real = space.mask_next.all(-1)
+    counted = real if looked_up is None else real & looked_up
+    out = []
+    n_agents, n_nodes = tables[0].shape
+    for k, q, target in itertools.product(range(n_agents), range(n_nodes), range(n_nodes)):
+        rows = np.flatnonzero(real[k, q])
+        if np.count_nonzero(counted[k, q] & (tables[1][k, q] != target)) < 2:
+            continue
+        out.append(changed(tables, *((1, (k, q, o), target) for o in rows)))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_node_moves_against_brute_force(seed):
+    rng = np.random.default_rng(200 + seed)
+    space = random_space(rng, agents=2, nodes=3 + seed % 2, actions=2, obs=4)
+    tables = random_tables(space, rng)
+    moves = space.node_moves(tables)
+    assert multiset(moves) == keys(brute_node_moves(space, tables))
+    for i in range(len(moves)):
+        space.check(moves.take(i))
+    looked_up = rng.random(tables[1].shape) < 0.6
+    assert multiset(space.node_moves(tables, looked_up)) == keys(
+        brute_node_moves(space, tables, looked_up))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pairs_are_every_two_changes_of_two_different_entries_once(seed):
+    rng = np.random.default_rng(300 + seed)
+    space = random_space(rng, agents=2, nodes=2, actions=3, obs=2)
+    tables = random_tables(space, rng)
+    singles = single_changes(space, tables)
+    want = keys(changed(tables, a, b) for a, b in itertools.combinations(singles, 2)
+                if a[:2] != b[:2])
+    m = len(singles)
+    got = space.pairs(tables, m * (m - 1) // 2)
+    assert multiset(got) == want
+    for i in range(len(got)):
+        space.check(got.take(i))
+    assert space.pairs(tables, m * (m - 1) // 2 - 1) is None  # over the limit: none
+
+
+def brute_bit_moves(space: Space, tables, features, looked_up=None):
+    """One agent's node sent to one node after every open row whose observation has one
+    value of one feature: each distinct set of such rows once, neither none nor every open
+    row of the node (that is a node move), kept when at least two (looked-up) rows change."""
+    real = space.mask_next.all(-1)
+    counted = real if looked_up is None else real & looked_up
+    out = []
+    n_agents, n_nodes = tables[0].shape
+    for k, q in itertools.product(range(n_agents), range(n_nodes)):
+        sets = {tuple(np.flatnonzero(real[k, q] & (features[k, :, f] == v)))
+                for f in range(features.shape[-1]) for v in (False, True)}
+        for rows in sets - {(), tuple(np.flatnonzero(real[k, q]))}:
+            for target in range(n_nodes):
+                if sum(bool(counted[k, q, o] and tables[1][k, q, o] != target)
+                       for o in rows) >= 2:
+                    out.append(changed(tables, *((1, (k, q, o), target) for o in rows)))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_strata_are_the_grouped_neighbourhood_in_order_coarse_bits_fine(seed):
+    """Coarse: the macro-action and start changes and the node moves; bit moves; fine: the
+    single next-node changes; with reads, each only of the entries read."""
+    rng = np.random.default_rng(400 + seed)
+    space = random_space(rng, agents=2, nodes=3, actions=3, obs=4)
+    tables = random_tables(space, rng)
+    bits = ((np.arange(4)[:, None] >> np.arange(2)[None]) & 1).astype(bool)
+    features = np.stack([bits, bits[::-1]])  # the agents' features differ
+    read = None
+    if seed % 2:
+        read = (rng.random(tables[0].shape) < 0.6, rng.random(tables[1].shape) < 0.85)
+    looked_up = None if read is None else read[1]
+    coarse, by_bits, fine = space.strata(tables, read, features)
+    singles = single_changes(space, tables, read)
+    want_coarse = keys([changed(tables, c) for c in singles if c[0] != 1]
+                       + brute_node_moves(space, tables, looked_up))
+    want_fine = keys(changed(tables, c) for c in singles if c[0] == 1)
+    assert multiset(coarse) == want_coarse
+    assert multiset(fine) == want_fine
+    want_bits = keys(brute_bit_moves(space, tables, features, looked_up))
+    assert multiset(by_bits) == want_bits and len(want_bits)
+    for i in range(len(by_bits)):
+        space.check(by_bits.take(i))
