@@ -272,3 +272,80 @@ def test_training_fully_tied_gives_a_controller_that_ignores_the_observation():
     assert np.all(c.next == c.next[:, :, :1])
     with pytest.raises(ConfigError, match="tied_iterations must be a non-negative integer"):
         gdice.GDiceConfig(tied_iterations=-1).validate()
+
+
+# --- which samples feed the read update: the kept elites, each with its own reads ---------
+
+def _reference_read_update(dist, batch, values, threshold, n_elites, alpha, entries, reads,
+                           share_rows=0.0):
+    """The read update written out: the best ``n_elites`` samples (ties in sample order) at
+    or above ``threshold``; in each row, each kept elite adds its one-hot entry where its
+    own episodes read the row and the row's old distribution where they did not; start
+    nodes are read by every episode; then mixed with ``alpha`` and normalised."""
+    order = sorted(range(len(values)), key=lambda i: (-values[i], i))[:n_elites]
+    kept = [i for i in order if values[i] >= threshold]
+
+    def table(p, choices, read):
+        out = np.zeros_like(p)
+        for i in kept:
+            onehot = np.eye(p.shape[-1])[choices[i]]
+            out += np.where(read[i][..., None], onehot, p)
+        return out / len(kept)
+
+    freq_next = table(dist.p_next, batch.next, reads > 0)
+    if share_rows:
+        freq_next = gdice.shared_read_frequency(
+            dist.p_next, batch.next[kept], reads[kept] > 0,
+            gdice.real_observations(dist.mask_next), share_rows)
+    start_read = np.ones(batch.start.shape, bool)
+    mixed = [(1 - alpha) * p + alpha * f for p, f in (
+        (dist.p_action, table(dist.p_action, batch.action, entries > 0)),
+        (dist.p_next, freq_next),
+        (dist.p_start, table(dist.p_start, batch.start, start_read)))]
+    return [m / m.sum(-1, keepdims=True) for m in mixed], kept
+
+
+@pytest.mark.parametrize("seed, threshold, share_rows", [
+    (0, -np.inf, 0.0), (1, 5.0, 0.0), (2, 5.5, 0.0), (3, 5.0, 2.0), (4, -np.inf, 1.5)])
+def test_the_read_update_takes_only_the_kept_elites_each_with_its_own_reads(
+        seed, threshold, share_rows):
+    """12 samples of which the best 5 are the elites, those below the level-set threshold
+    left out (values with ties); every sample has reads of its own (about half its rows,
+    different counts), handed back by sample index: an update that took a non-elite, an
+    elite below the threshold, or another elite's reads for its rows, moves other rows."""
+    rng = np.random.default_rng(seed)
+    dist = ControllerDistribution.uniform(
+        2, 3, 3, 3, action_mask=np.array([[1, 1, 1], [1, 0, 1]]), obs_counts=np.array([3, 2]),
+        learn_start=True)
+    p = [rng.dirichlet(np.ones(n), size=shape) * m for shape, n, m in (
+        (dist.p_action.shape[:-1], 3, dist.mask_action),
+        (dist.p_next.shape[:-1], 3, dist.mask_next),
+        (dist.p_start.shape[:-1], 3, dist.mask_start))]
+    dist = ControllerDistribution(*(q / q.sum(-1, keepdims=True) for q in p), dist.mask_action,
+                                  dist.mask_next, dist.mask_start)
+    batch = dist.sample(12, np.random.default_rng(seed + 50))
+    # the 5th and 6th best tie (sample order decides); two at 5.0 meet a threshold of 5.0
+    values = rng.permutation([8.0, 6.0, 5.0, 5.0, 4.0, 4.0, 3.0, 1.0, 1.0, 0.0, 2.0, 3.0])
+    all_entries = rng.integers(0, 3, size=(12, *batch.action.shape[1:])) * (
+        rng.random((12, *batch.action.shape[1:])) < 0.5)
+    all_reads = rng.integers(1, 4, size=(12, *batch.next.shape[1:])) * (
+        rng.random((12, *batch.next.shape[1:])) < 0.5)
+    seen = []
+
+    def reader(elites, indices, iteration):
+        seen.append(indices.copy())
+        for i, j in enumerate(indices):  # the batch handed over is those samples
+            np.testing.assert_array_equal(elites.next[i], batch.next[j])
+        return Reads(all_entries[indices], all_reads[indices])
+
+    config = gdice.GDiceConfig(n_nodes=3, n_samples=12, n_elites=5, alpha=0.35,
+                               learn_start=True, update="read", share_rows=share_rows)
+    state = gdice.GDiceState(dist=dist, threshold=threshold)
+    new, row = gdice.tell(state, config, batch, values, reader=reader)
+    want, kept = _reference_read_update(dist, batch, values, threshold, 5, 0.35, all_entries,
+                                        all_reads, share_rows)
+    assert len(kept) == {-np.inf: 5, 5.0: 4, 5.5: 2}[threshold]
+    assert [list(s) for s in seen] == [kept]  # the kept elites, best first
+    for name, w in zip(("p_action", "p_next", "p_start"), want, strict=True):
+        np.testing.assert_allclose(getattr(new.dist, name), w, rtol=1e-12, atol=1e-15)
+    assert new.threshold == values[kept[-1]] and row["n_elites_kept"] == len(kept)
