@@ -118,11 +118,13 @@ def test_the_black_box_climb_counts_every_simulation_and_starts_nothing_past_its
     assert rec.spent() < budget + ROOM
 
 
-@pytest.mark.parametrize("budget, kick", [(40, 0), (60, 0), (61, 1), (89, 1), (145, 1)])
+@pytest.mark.parametrize("budget, kick", [(40, 0), (60, 0), (61, 1), (89, 1), (145, 1),
+                                          (292, 2)])
 def test_with_restarts_only_the_last_call_may_start_past_the_budget(budget, kick):
     """The restarts' last comparison with the best (a paired confirmation) may begin once
     the budget is spent; nothing else does, and nothing after it. (All but (60, 0) end
-    that way.)"""
+    that way; at (292, 2) a count of racing rounds' shares summed in floating point
+    once stopped just short of the budget, and a climb began after it was spent.)"""
     rec = Recorder()
     result = polish.polish(_start(3), SPACE, _config(max_evaluations=budget, restarts=6,
                                                       kick=kick),
@@ -133,6 +135,18 @@ def test_with_restarts_only_the_last_call_may_start_past_the_budget(budget, kick
     if past:
         assert rec.calls[-1][:2] == ("returns", 2) and rec.calls[-1][3] == CONFIRM
     assert result.climbs >= 2
+
+
+@pytest.mark.parametrize("confirm", [300, 30])
+def test_a_confirmation_counts_its_episodes_when_they_are_no_multiple_of_a_screening(confirm):
+    """300 confirmation episodes of two controllers on screenings of 40: 15 evaluations
+    (they were counted as 2 x 300 // 40 = 14); 30: 1.5 (counted as 2)."""
+    rec = Recorder()
+    result = polish.polish(_start(5), SPACE, _config(confirm_episodes=confirm,
+                                                      max_evaluations=97, restarts=3),
+                           returns=rec.returns, reads=rec.reads)
+    assert any(c[3] == confirm for c in rec.calls)
+    assert result.evaluations == math.ceil(rec.spent())
 
 
 # --- random streams --------------------------------------------------------------------

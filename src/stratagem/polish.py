@@ -381,7 +381,7 @@ class _Paired:
                  key: list[int] | None = None, features: np.ndarray | None = None):
         self.returns, self.config, self.space, self.reads = returns, config, space, reads
         self.features = features
-        self.evaluations: float = 0
+        self.simulated = 0  # controllers x episodes simulated (counted exactly, in integers)
         self.steps = 0
         self.stream = first_stream
         self.first_stream = first_stream
@@ -394,7 +394,8 @@ class _Paired:
         confirmed; else one batch."""
         read = None
         if self.reads is not None:
-            self.evaluations += 1  # counting replays the incumbent's screening episodes
+            self.simulated += self.config.episodes  # counting replays the incumbent's
+            # screening episodes
             r = self.reads(_one(tables), self.stream, self.config.episodes)
             read = (r.entries[0] > 0, r.reads[0] > 0)
         if self.config.race and self.config.node_moves:
@@ -402,20 +403,25 @@ class _Paired:
         nb = self.space.neighbours(tables, read, groups=self.config.node_moves)
         return [nb] if len(nb) else []
 
+    @property
+    def evaluations(self) -> float:
+        """Controller evaluations spent: one is one controller on ``config.episodes``
+        episodes, so a racing round or a confirmation counts its episodes' share."""
+        return self.simulated / self.config.episodes
+
     def exhausted(self) -> bool:
-        return 0 < self.config.max_evaluations <= self.evaluations
+        return 0 < self.config.max_evaluations * self.config.episodes <= self.simulated
 
     def _left(self) -> float:
+        """Controller-episodes left in the budget (inf without one)."""
         return (math.inf if not self.config.max_evaluations
-                else self.config.max_evaluations - self.evaluations)
+                else self.config.max_evaluations * self.config.episodes - self.simulated)
 
-    def _returns(self, batch: SampleBatch, episodes: int, *, share: bool = False,
+    def _returns(self, batch: SampleBatch, episodes: int, *,
                  next_stream: bool = True) -> np.ndarray:
         """Returns of ``batch`` on the current stream (then the next one, unless told not
-        to). An evaluation is one controller on ``config.episodes`` episodes: with
-        ``share`` a shorter run counts as its share of one (racing rounds)."""
-        e = self.config.episodes
-        self.evaluations += len(batch) * (episodes / e if share else max(1, episodes // e))
+        to), counted as ``len(batch) x episodes`` simulated."""
+        self.simulated += len(batch) * episodes
         r = np.asarray(self.returns(batch, self.stream, episodes), dtype=np.float64)
         if next_stream:
             self.stream += 1
@@ -444,9 +450,13 @@ class _Paired:
 
     def _race_cost(self, n: int) -> float:
         """Evaluations a race over ``n`` neighbours costs (incumbent included)."""
-        cost, alive = 0.0, n
+        return self._race_episodes(n) / self.config.episodes
+
+    def _race_episodes(self, n: int) -> int:
+        """Controller-episodes a race over ``n`` neighbours simulates (incumbent included)."""
+        cost, alive = 0, n
         for e in self._rounds():
-            cost += (alive + 1) * e / self.config.episodes
+            cost += (alive + 1) * e
             alive = self._kept(alive)
         return cost
 
@@ -479,7 +489,7 @@ class _Paired:
             both = SampleBatch(np.concatenate([tables[0][None], sub.action]),
                                np.concatenate([tables[1][None], sub.next]),
                                np.concatenate([tables[2][None], sub.start]))
-            r = self._returns(both, e, share=True, next_stream=i == len(rounds) - 1)
+            r = self._returns(both, e, next_stream=i == len(rounds) - 1)
             diff = r[1:].mean(axis=1) - r[0].mean()
             order = np.argsort(-diff, kind="stable")  # alive is in random order: ties too
             if i == len(rounds) - 1:
@@ -489,11 +499,12 @@ class _Paired:
 
     def _fit(self, nb: SampleBatch) -> SampleBatch | None:
         """``nb`` cut to what the budget left can screen (None: not even one)."""
+        e = self.config.episodes
         if self.config.race:  # room for one confirmation after the screening
-            left = self._left() - 2 * max(1, self.config.confirm_episodes // self.config.episodes)
-            cost = self._race_cost
-        else:
-            left, cost = self._left() - 1, (lambda n: n)
+            left = self._left() - 2 * self.config.confirm_episodes
+            cost = self._race_episodes
+        else:  # the incumbent and n neighbours on every episode
+            left, cost = self._left(), (lambda n: (n + 1) * e)
         if cost(len(nb)) <= left:
             return nb
         lo, hi = 0, len(nb)  # the most neighbours whose screening fits
