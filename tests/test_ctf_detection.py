@@ -232,3 +232,64 @@ def test_the_no_switch_control_checks_its_stratagems():
         no_switch_control(fused, strats[::-1])
     with pytest.raises(ValidationError, match="fused"):
         no_switch_control(strats[0], strats)
+
+
+# --- the delay's first step, the pairs' denominators, the median and the paired s.e. -----
+
+
+def edge_episodes() -> M.Measured:
+    """Episode 0 (20 steps), a switch to E2 at step 4: robot 0 enters C2 at the decisions
+    of step 4 itself (index 4: delay 1); robot 1 plays C2 during step 4 (index 3) and leaves
+    it then (not a pair: it was there when the switch came); robot 2 enters at index 8
+    (delay 5). Episode 1 (20 steps), a switch to E4 at step 2: robot 0 enters C4 at index 13
+    (delay 12), robot 1 is in C4 throughout (not a pair), robot 2 never."""
+    return hand(
+        [[[0] * 4 + [1] * 16, [0] * 3 + [1] + [0] * 16, [0] * 8 + [1] * 12],
+         [[0] * 13 + [3] * 7, [3] * 20, [0] * 20]], [20, 20],
+        [[(4, 1, True)], [(2, 3, True)]])
+
+
+def test_a_delay_counts_from_the_step_of_the_switch_and_pairs_start_where_it_came():
+    m = edge_episodes()
+    real = pair_delays(m, 0)
+    assert real[0, 0].tolist() == [1, -2, 5]
+    assert real[1, 0].tolist() == [12, -2, -1]
+    fake = pair_delays(m, 1)  # each episode's robots against the other's switch: never
+    assert fake[0, 0].tolist() == [-1, -1, -1] and fake[1, 0].tolist() == [-1, -1, -1]
+
+
+def test_detections_summaries_by_hand():
+    """4 real pairs (delays 1, 5, 12, never), 6 placebo pairs (all never)."""
+    d = detection(edge_episodes(), window=10)
+    assert d.pairs == 4 and d.placebo_pairs == 6
+    assert d.share == 2 / 4 and d.placebo_share == 0.0 and d.difference == 0.5
+    assert d.median_delay == 5.0 and d.mean_delay == 6.0  # an odd count: median != mean
+    assert d.never_fraction == 1 / 4 and d.placebo_never_fraction == 1.0
+    assert detection(edge_episodes(), window=11).share == 2 / 4
+    assert detection(edge_episodes(), window=12).share == 3 / 4
+    assert detection(edge_episodes(), window=1).share == 1 / 4
+
+
+@pytest.mark.parametrize("seed, n", [(2, 12), (3, 40)])
+def test_the_standard_error_is_scipys_sem_of_the_paired_linearisation(seed, n):
+    """A few episodes (so ``ddof`` shows): the s.e. is ``scipy.stats.sem`` over episodes of
+    each episode's real minus placebo linearised share, and differs from the unpaired one
+    (the two shares' s.e. combined as if independent) on the same data."""
+    from scipy import stats
+
+    m = random_measured(np.random.default_rng(seed), n, react=0.3)
+    d = detection(m, window=10)
+    per = []
+    for x in (pair_delays(m, 0), pair_delays(m, 1)):
+        pairs = (x >= -1).sum(axis=(1, 2)).astype(float)
+        hits = ((x >= 1) & (x <= 10)).sum(axis=(1, 2)).astype(float)
+        ratio = hits.sum() / pairs.sum()
+        per.append((ratio, (hits - ratio * pairs) / pairs.mean()))
+    (r_real, u_real), (r_fake, u_fake) = per
+    assert d.share == pytest.approx(r_real, rel=1e-12)
+    assert d.se == pytest.approx(stats.sem(u_real - u_fake), rel=1e-12)
+    unpaired = np.hypot(stats.sem(u_real), stats.sem(u_fake))
+    assert abs(unpaired - d.se) > 0.05 * d.se
+    q = stats.norm.ppf(0.975)
+    assert d.interval == pytest.approx((d.difference - q * d.se, d.difference + q * d.se),
+                                       rel=1e-6)
