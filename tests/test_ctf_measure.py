@@ -202,3 +202,66 @@ def test_observed_bits_are_checked():
     with pytest.raises(ConfigError, match="blind=True keeps no observation bit"):
         ctf.make_domain(None, "E1", blind=True, observed_bits="a")
     assert ctf.make_domain(None, "E1", observed_bits="").info.blind
+
+
+# --- detection delays against the engine's traced episodes -------------------------------
+
+
+def traced_delays(d, controller, seed, iteration, episode, match=None):
+    """The delays of one episode worked out from the engine's trace of it (the module
+    docstring's rule): for each opponent's own-tactic switch at step t to team tactic s',
+    per robot 0 if the node it plays during step t is in C_match[s'], else the steps until
+    it plays one (1: it enters at its decisions after step t), never (-1) if the game ends
+    first or that opponent switches again first."""
+    tr = trace(d, controller, seed=seed, episode=episode, iteration=iteration)
+    snaps = [ctf.decode_snapshot(d, s) for s in tr.snapshots]
+    tactic = np.array([s.tactic for s in snaps])  # (T + 1, opponents): after each step
+    team = np.array([s.team_tactic for s in snaps])
+    length = len(tr.nodes)
+    agents = np.arange(controller.n_agents)
+    owner = controller.node_owner[agents[None], tr.nodes]  # (T, agents): during each step
+    match = np.arange(4) if match is None else np.asarray(match)
+    events = [(t, j, int(match[team[t, j]])) for t in range(1, length + 1)
+              for j in range(tactic.shape[1]) if tactic[t, j] != tactic[t - 1, j]]
+    out = []
+    for i, (t, j, target) in enumerate(events):
+        again = [t2 for t2, j2, _ in events[i + 1:] if j2 == j]
+        stop = min([*again, length])  # it plays what it chose after step u during step u + 1
+        row = []
+        for k in agents:
+            if owner[t - 1, k] == target:
+                row.append(0)
+                continue
+            entered = [u for u in range(t, stop) if owner[u, k] == target]
+            row.append(entered[0] - t + 1 if entered else -1)
+        out.append(row)
+    return out, length
+
+
+@pytest.mark.parametrize("horizon, match", [(30, None), (100, [1, 0, 3, 2])])
+def test_detection_delays_are_those_of_the_traced_episodes(horizon, match):
+    """A fused controller of four random stratagems against switching opponents: every
+    episode's delays as worked out from its trace. At horizon 30 many games end at the
+    horizon, where a robot's decision after the last step comes after the game."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_ctf_detection import _fused, _stratagems
+
+    d = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1, horizon=horizon)
+    strats = _stratagems(d, 3, n=4, nodes=2)
+    fused = _fused(strats, [0, 1, 2], seed=4, cross=0.5)
+    n = 60
+    m = M.measure(d, fused, n, seed=2, iteration=3, match=match)
+    kinds = set()
+    for e in range(n):
+        want, length = traced_delays(d, fused, 2, 3, e, match)
+        assert m.lengths[e] == length
+        np.testing.assert_array_equal(m.delays[e, :len(want)], np.array(want).reshape(-1, 3),
+                                      err_msg=f"episode {e}")
+        assert (m.delays[e, len(want):] == -2).all()
+        kinds |= {("already" if x == 0 else "never" if x < 0 else "first" if x == 1
+                   else "later") for row in want for x in row}
+    assert kinds == {"already", "never", "first", "later"}
+    assert (m.lengths == horizon).any() == (horizon == 30)

@@ -32,11 +32,11 @@ detection on these against a placebo).
 
 **Detection delay** (every pair, robots already there counted as 0; the placebo
 measure of ``detection`` counts only the others). After opponent j switches from E_s
-to E_s' at step t, the
-steps until each of our robots is in a node of C_s' (``owner[k, node] ==
-match[s']``): 0 if it already is; -1 (censored) if the game ends first or
-opponent j switches again first. At most ``MAX_EVENTS`` switches per episode are
-followed.
+to E_s' at step t, per robot: 0 if the node it plays during step t is already in C_s'
+(``owner[k, node] == match[s']``); else the steps until it plays one (1: it enters one
+at its decision after step t itself, as ``detection`` counts); -1 (censored) if the
+game ends first (a decision after the last step comes too late) or opponent j switches
+again first. At most ``MAX_EVENTS`` switches per episode are followed.
 """
 
 from __future__ import annotations
@@ -177,7 +177,7 @@ def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_ep
                     team_own[e, n_team] = own_changed
                     n_team += 1
                 playing = now
-            if terminal:
+            if terminal or t == horizon:  # no decision after the game's last step
                 break
             if informed:
                 target = match[now]
@@ -199,8 +199,8 @@ def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_ep
                     still = False
                     for k in range(n_agents):
                         if delays[e, v, k] == -2:
-                            if owner[k, node[k]] == ev_tgt[v]:
-                                delays[e, v, k] = t - ev_t[v]
+                            if owner[k, node[k]] == ev_tgt[v]:  # plays it from t + 1
+                                delays[e, v, k] = t - ev_t[v] + 1
                             else:
                                 still = True
                     ev_open[v] = still
@@ -222,7 +222,9 @@ class Measured:
     lengths: np.ndarray  # (E,) primitive steps
     first_switch: np.ndarray  # (E,) step of the first opponent switch, -1: none
     n_switches: np.ndarray  # (E,) opponent switches
-    delays: np.ndarray  # (E, MAX_EVENTS, agents): steps to a C_s' node; -1 censored, -2 no event
+    delays: np.ndarray  # (E, MAX_EVENTS, agents): 0 already in C_s', else steps until it
+    # plays a C_s' node (1: entered at its decision after the switch's step); -1 censored,
+    # -2 no event
     switch_from: np.ndarray  # (E, MAX_EVENTS) team tactic before each followed switch (-1 none)
     switch_to: np.ndarray  # (E, MAX_EVENTS) team tactic after it
     start_tactic: np.ndarray  # (E,) the opponents' team tactic at the start (the plurality)
