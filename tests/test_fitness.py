@@ -1,0 +1,284 @@
+"""The fitness measurements behind the paper's claims (``stratagem.experiments.fitness``),
+worked by hand: the delay summary, the diagonal of Table 2, which of equal candidates a
+check compares with, and each one-sided threshold at its exact edge."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from stratagem.domains.ctf import measure as M
+from stratagem.evaluation import Matrix
+from stratagem.experiments import fitness
+
+NAMES = ["C1", "C2", "C3", "C4", "C(w)"]
+COLS = ["E1", "E2", "E3", "E4", "E(u)"]
+
+
+def _measured(delays: list[list[int]]) -> M.Measured:
+    """One episode whose followed switches have these per-robot delays."""
+    d = np.full((1, M.MAX_EVENTS, len(delays[0])), -2, dtype=np.int64)
+    d[0, :len(delays)] = delays
+    z = np.zeros(1, dtype=np.int64)
+    ev = np.full((1, M.MAX_EVENTS), -1, dtype=np.int64)
+    return M.Measured(returns=np.zeros(1), lengths=z + 40, first_switch=z, n_switches=z + 3,
+                      delays=d, switch_from=ev, switch_to=ev, start_tactic=z, switch_step=ev,
+                      team_switch_step=ev, team_switch_to=ev,
+                      team_switch_own=np.zeros((1, M.MAX_EVENTS), bool),
+                      owners=np.full((1, 41, d.shape[2]), -1, np.int8), index_changes=z)
+
+
+def test_the_delay_summary_by_hand():
+    """Three switches, three robots: delays 0 (already there) three times, 1, 2, 5 and 9,
+    two never (censored). Median 1 of the seven answered (mean 17 / 7); of the four that
+    were not there already, median 3.5; three of the seven already there; two of nine
+    pairs censored."""
+    got = fitness._delay_summary(_measured([[0, 2, -1], [0, 5, 9], [-1, 1, 0]]))
+    assert got == {"median": 1.0, "mean": pytest.approx(17 / 7),
+                   "median_when_not_already": 3.5, "already_fraction": pytest.approx(3 / 7),
+                   "detected": 7, "censored_fraction": pytest.approx(2 / 9)}
+    none = fitness._delay_summary(_measured([[-1, -1, -1]]))
+    assert none["median"] is None and none["already_fraction"] is None
+    assert none["censored_fraction"] == 1.0
+
+
+def _two_episode_table() -> Matrix:
+    """Table 2 on two episodes: C1 scores 10 everywhere but against E4 (0); C3 scores 10
+    against E3; C2 and C4 score (4, 6) on their own tactic: a mean of 5, exactly 5 standard
+    errors (s.e. sqrt(2) / sqrt(2) = 1), and C4 beats C1 against E4 by exactly that."""
+    r = np.zeros((5, 5, 2))
+    r[0, :4] = 10.0
+    r[0, 3] = 0.0
+    r[2, 2] = 10.0
+    r[1, 1] = r[3, 3] = [4.0, 6.0]
+    return Matrix(NAMES, COLS, r.mean(2), r.std(2, ddof=1) / np.sqrt(2), 2, r)
+
+
+def test_the_diagonal_by_hand_at_exactly_five_standard_errors():
+    t2 = _two_episode_table()
+    got = fitness._diagonal(t2)
+    assert got["diagonal"] == [10.0, 5.0, 10.0, 5.0]
+    assert got["diagonal_se"] == pytest.approx([stats.sem(t2.returns[j, j]) for j in range(4)])
+    assert got["diagonal_se"][1] == 1.0  # ddof=1 (ddof=0 gives 0.71: 5 s.e. would hold)
+    # C2 and C4 tie for the smallest mean: the first of them is reported
+    assert got["diagonal_min"] == 5.0 and got["diagonal_min_stratagem"] == "C2"
+    assert got["diagonal_min_se"] == 1.0
+    assert got["diagonal_positive"] is False  # 5 is not above 5 x 1
+    # C1 is beaten only by C4 against E4, by exactly 5 s.e.: not significantly
+    assert got["stratagems_losing_somewhere"] == [False, True, True, True]
+    assert got["all_lose"] is False
+    t2.returns[3, 3] = [4.5, 6.5]  # now C4's mean 5.5 is above 5 x 1 and beats C1 by it
+    t2.mean[3, 3] = 5.5
+    again = fitness._diagonal(t2)
+    assert again["stratagems_losing_somewhere"] == [True, True, True, True]
+    assert again["diagonal_min_stratagem"] == "C2" and not again["diagonal_positive"]
+
+
+def _tied_matrices():
+    """Table 2 with ties: against E1 the runners-up C2 and C3 have equal means (integer
+    returns, different episodes); against E(u) C1 and C3 are the best stratagems, equal."""
+    rng = np.random.default_rng(4)
+    r = rng.integers(-5, 5, size=(5, 5, 8)).astype(float)
+    r[0, 0] += 20
+    r[1, 0] = r[2, 0][::-1] + 0.0  # the same mean, another order of episodes
+    r[2, 0, 0] -= 3.0
+    r[2, 0, 1] += 3.0
+    r[3, 0] -= 10.0
+    r[:4, 4] = rng.integers(-5, 5, size=(4, 8))
+    r[2, 4] = r[0, 4][::-1]
+    r[3, 4] -= 10.0
+    r[1, 4] -= 10.0
+    r[4, 4] += 30.0
+    t2 = Matrix(NAMES, COLS, r.mean(2), r.std(2, ddof=1) / np.sqrt(8), 8, r)
+    t3 = Matrix(["C(w-hat)", "C(w)"], ["u0", "u1"], np.zeros((2, 2)), np.ones((2, 2)), 8,
+                rng.normal(size=(2, 2, 8)))
+    assert t2.mean[1, 0] == t2.mean[2, 0] == t2.mean[1:4, 0].max()
+    assert not np.array_equal(r[1, 0], r[2, 0])
+    assert t2.mean[0, 4] == t2.mean[2, 4] == t2.mean[:4, 4].max()
+    return t2, t3
+
+
+def test_a_tie_compares_with_the_first_of_the_equal_stratagems():
+    t2, t3 = _tied_matrices()
+    out = fitness.shape_checks(t2, t3, 0, 1)
+    rec = out["Table 2: C1 beats every other stratagem against E1"]
+    assert rec["versus"] == "C2"
+    assert rec["estimate"] == pytest.approx((t2.returns[0, 0] - t2.returns[1, 0]).mean())
+    assert rec["se"] == pytest.approx(stats.sem(t2.returns[0, 0] - t2.returns[1, 0]))
+    rec = out["Table 2: C(w) beats the best stratagem against E(u)"]
+    assert rec["versus"] == "C1"
+    assert rec["se"] == pytest.approx(stats.sem(t2.returns[4, 4] - t2.returns[0, 4]))
+
+
+def test_a_tie_of_interval_ends_keeps_the_first_beating_stratagem():
+    """C1 loses to C2 against E1 and to C3 against E2 with the same paired interval: the
+    check reports the first found (tactics in order, then stratagems)."""
+    r = np.zeros((5, 5, 4))
+    r[0] = 20.0
+    r[0, 0] = r[0, 1] = [0.0, 1.0, 2.0, 3.0]
+    r[1, 0] = r[2, 1] = [10.0, 10.0, 10.0, 10.0]
+    t2 = Matrix(NAMES, COLS, r.mean(2), r.std(2, ddof=1) / 2, 4, r)
+    t3 = Matrix(["C(w-hat)", "C(w)"], ["u0", "u1"], np.zeros((2, 2)), np.ones((2, 2)), 4,
+                np.random.default_rng(0).normal(size=(2, 2, 4)))
+    rec = fitness.shape_checks(t2, t3, 0, 1)["Table 2: C1 loses significantly against some tactic"]
+    assert rec["versus"] == "C2 on E1" and rec["held"]
+
+
+FIT = {"median_game_steps": 20.0, "fastest_capture_steps": 12,
+       "own_tactic_switch_before_end_fraction": 0.6,
+       "learned_answers_minus_start_only": 35.1, "learned_answers_minus_start_only_se": 2.0,
+       "blind_gap": 51.0, "blind_gap_se": 10.0, "diagonal_positive": True, "all_lose": True,
+       "detection_minus_placebo": 0.2, "detection_minus_placebo_se": 0.01,
+       "cw_minus_no_switch": 10.1, "cw_minus_no_switch_se": 2.0,
+       "fusion_learned_gap_recovered_interval": [0.5, 0.9]}
+
+
+@pytest.mark.parametrize("change, failing", [
+    # a difference exactly FIT_Z standard errors above its threshold does not clear it
+    ({"learned_answers_minus_start_only": 35.0}, "answering is worth points"),
+    ({"blind_gap": 50.0}, "looking is worth points"),
+    ({"cw_minus_no_switch": 10.0}, "fusion's lead comes from switching"),
+    ({"detection_minus_placebo": 0.25, "detection_minus_placebo_se": 0.05}, "fusion detects"),
+    # the fixed thresholds are met at their value (>=)
+    ({"detection_minus_placebo": 0.10, "detection_minus_placebo_se": 0.01}, None),
+    ({"median_game_steps": 20.0, "fastest_capture_steps": 12}, None),
+    ({"fusion_learned_gap_recovered_interval": [0.5, 0.5]}, None),
+])
+def test_each_one_sided_threshold_at_its_exact_edge(change, failing):
+    assert fitness.FIT_Z == 5.0
+    held = fitness.fitness_holds({**FIT, **change})
+    failed = [k for k, v in held.items() if not v]
+    if failing is None:
+        assert not failed
+    else:
+        assert len(failed) == 1 and failed[0].startswith(failing), failed
+
+
+def test_theorem_1_holds_at_its_exact_edge():
+    """V(C(w-hat)) >= V(w*) - gap: the low end of the interval equal to it holds."""
+    assert fitness.theorem1_check({"interval": [0.5, 0.6]}, 0.75, gap=0.25)
+    assert not fitness.theorem1_check({"interval": [0.4999, 0.6]}, 0.75, gap=0.25)
+
+
+
+# --- fitness(): every summary of a small run, recomputed from the engine's episodes ------
+
+U = np.stack([
+    np.array([[0.6, 0.4, 0, 0], [0, 0.7, 0.3, 0], [0, 0, 0.8, 0.2], [0.1, 0, 0, 0.9]]),
+    np.array([[0.9, 0, 0, 0.1], [0.5, 0.5, 0, 0], [0, 0.3, 0.7, 0], [0, 0, 0.2, 0.8]]),
+    np.array([[0.7, 0, 0.3, 0], [0, 0.6, 0, 0.4], [0.2, 0, 0.8, 0], [0, 0.1, 0, 0.9]]),
+])
+
+
+@pytest.fixture(scope="module")
+def small_run():
+    """Four random 2-node stratagems, two fused controllers of them, 48 episodes; Table 2
+    the engine's E(u) episodes of C(w) and, for the stratagems, integer returns of which
+    C2 and C3 tie for the best against E(u). The learned answers are the start-node table
+    (their search is ``test_ctf_answers``'s)."""
+    import sys
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from stratagem.domains import ctf
+    from stratagem.domains.ctf import answers
+    from stratagem.engine import simulate
+    from stratagem.evaluation import EVAL_ITERATION
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_ctf_detection import _fused, _stratagems
+
+    n, seed = 48, 5
+    known = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
+    strats = _stratagems(known, 7, n=4, nodes=2)
+    fused = {"C(w)": _fused(strats, [0, 1, 2], seed=3, cross=0.5),
+             "C(w-hat)": _fused(strats, [1, 1, 3], seed=6, cross=0.5)}
+    rng = np.random.default_rng(1)
+    r = rng.integers(-20, 20, size=(5, 5, n)).astype(float)
+    r[2, 4] = r[1, 4][::-1]
+    r[1, 4] += 15
+    r[2, 4] += 15  # C2 and C3 tie for the best mean against E(u)
+    r[4, 4] = simulate(known, fused["C(w)"], n, seed=seed, iteration=EVAL_ITERATION,
+                       crn=True).returns[0]
+    t2 = Matrix(NAMES, COLS, r.mean(2), r.std(2, ddof=1) / np.sqrt(n), n, r)
+    learned = answers.LearnedAnswers(answers.start_answers(strats), 1.0, 0.5, 1.0, [0.5, 1.0],
+                                     7)
+    mp = pytest.MonkeyPatch()
+    mp.setattr(answers, "learn_answers", lambda *a, **k: learned)
+    try:
+        out, raw = fitness.fitness(
+            SimpleNamespace(eval_episodes=n, seed=seed, answer_episodes=16), {}, known,
+            {f"C{j + 1}": c for j, c in enumerate(strats)}, fused, None, t2)
+    finally:
+        mp.undo()
+    return SimpleNamespace(out=out, raw=raw, known=known, strats=strats, fused=fused, t2=t2,
+                           n=n, seed=seed, it=EVAL_ITERATION, learned=learned)
+
+
+def test_the_games_length_and_switches_summaries(small_run):
+    from stratagem.engine import simulate
+
+    s = small_run
+    games = simulate(s.known, s.fused["C(w)"], s.n, seed=s.seed, iteration=s.it, crn=True)
+    lengths = games.lengths[0]
+    assert s.out["median_game_steps"] == np.median(lengths) != lengths.mean()
+    assert s.out["p90_game_steps"] == np.quantile(lengths, 0.9)
+    m = M.measure(s.known, s.fused["C(w)"], s.n, s.seed, s.it)
+    switched = (m.first_switch >= 0) & (m.first_switch < m.lengths)
+    assert 0 < switched.sum() < s.n  # the share's denominator shows: every episode
+    assert s.out["own_tactic_switch_before_end_fraction"] == switched.sum() / s.n
+    assert s.out["median_first_switch_step"] == np.median(m.first_switch[switched])
+    assert s.out["mean_switches_per_episode"] == m.n_switches.sum() / s.n
+
+
+def test_the_informed_team_against_the_best_stratagem_and_the_start_only_team(small_run):
+    s = small_run
+    assert s.out["best_stratagem"] == "C2"  # tied with C3: the first
+    best = s.t2.returns[1, 4]
+    inf = M.measure_informed(s.known, s.strats, s.n, s.seed, s.it).returns
+    d = inf - best
+    assert s.out["informed_minus_best_stratagem"] == pytest.approx(d.mean())
+    assert s.out["informed_minus_best_stratagem_se"] == pytest.approx(stats.sem(d))
+    start = M.measure(s.known, s.fused["C(w)"], s.n, s.seed, s.it).start_tactic
+    start_only = np.array([s.t2.returns[start[e], 4, e] for e in range(s.n)])
+    assert len(set(start.tolist())) > 1
+    assert s.out["informed_start_only_mean"] == pytest.approx(start_only.mean())
+    d = inf - start_only
+    assert s.out["informed_minus_start_only"] == pytest.approx(d.mean())
+    assert s.out["informed_minus_start_only_se"] == pytest.approx(stats.sem(d))
+    cw = s.t2.returns[4, 4]
+    gap = inf.mean() - best.mean()
+    assert s.out["fusion_gap_recovered"] == pytest.approx((cw.mean() - best.mean()) / gap)
+
+
+def test_the_no_switch_control_and_the_no_switching_opponents(small_run):
+    from stratagem.domains import ctf
+    from stratagem.domains.ctf.detection import no_switch_control
+    from stratagem.engine import simulate
+
+    s = small_run
+    frozen = simulate(s.known, no_switch_control(s.fused["C(w)"], s.strats), s.n,
+                      seed=s.seed, iteration=s.it, crn=True).returns[0]
+    d = s.t2.returns[4, 4] - frozen
+    assert s.out["cw_minus_no_switch"] == pytest.approx(d.mean())
+    assert s.out["cw_minus_no_switch_se"] == pytest.approx(stats.sem(d))
+    calm = ctf.with_switching(s.known, None, -1)
+    got = s.out["no_switching_opponent"]["C3"]
+    r = simulate(calm, s.strats[2], s.n, seed=s.seed, iteration=s.it, crn=True).returns[0]
+    e_u = simulate(s.known, s.strats[2], s.n, seed=s.seed, iteration=s.it, crn=True).returns[0]
+    assert got == pytest.approx({"E(u)": e_u.mean(), "no switch": r.mean(),
+                                 "E(u) se": stats.sem(e_u), "no switch se": stats.sem(r)})
+
+
+def test_the_delays_reported_are_the_measured_ones(small_run):
+    from stratagem.domains.ctf.detection import detection, pair_delays
+
+    s = small_run
+    m = M.measure(s.known, s.fused["C(w)"], s.n, s.seed, s.it, trace=True)
+    assert s.out["detection"]["C(w)"] == fitness._delay_summary(m)
+    d = detection(m)
+    assert s.out["detection_minus_placebo"] == d.difference
+    assert s.out["detection_minus_placebo_se"] == d.se
+    want = pair_delays(m)
+    np.testing.assert_array_equal(s.raw["C(w)"], want[want >= 1])
