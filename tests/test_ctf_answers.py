@@ -102,3 +102,81 @@ def test_learned_answers_leave_the_idle_stratagem_and_pay_on_fresh_episodes(game
     diff = fresh.returns - stay.returns
     assert diff.mean() > 3 * diff.std(ddof=1) / np.sqrt(diff.size)
     assert learned.n_answering == int((learned.answers >= 0).sum()) > 0
+
+
+# --- the search's paired test and its ties, on a scorer written out by hand ---------------
+
+
+def _one_robot_world(monkeypatch, worth):
+    """One robot, C1 of one node (0) and C2 of two (1, 2; its start node 1). An answer
+    table is scored by ``worth(table)`` plus episode noise common to every table (the
+    informed team's episodes are paired), recorded."""
+    from types import SimpleNamespace
+
+    from stratagem.controller import Controller
+
+    strats = [Controller(action=np.zeros((1, q), np.int64), next=np.zeros((1, q, 2), np.int64),
+                         start=np.zeros(1, np.int64)) for q in (1, 2)]
+    common = np.random.default_rng(0).normal(0.0, 50.0, 8)
+    scored = []
+
+    def fake_measure(domain, action, nxt, start, owner, entry, table, *rest):
+        scored.append(table.copy())
+        return SimpleNamespace(returns=common + worth(table))
+
+    monkeypatch.setattr(A, "_measure", fake_measure)
+    monkeypatch.setattr(A, "_check", lambda domain: None)
+    domain = SimpleNamespace(info={"team_tactics": ("E1", "E2")})
+    return domain, strats, scored
+
+
+def _pattern(mean: float, t: float) -> np.ndarray:
+    """8 episodes whose mean is ``mean`` and whose one-sample t statistic is ``t``."""
+    w = np.array([1.0, -1.0, 2.0, -2.0, 0.5, -0.5, 1.5, -1.5])
+    w = w / w.std(ddof=1)
+    return mean + (mean * np.sqrt(8) / t) * w
+
+
+PENALTY = 100.0  # answering from C2 back to C1 costs this on every episode
+
+
+def _worth(a1, a2):
+    """Worth of answering C2 from C1's node with node 1 (``a1``) or node 2 (``a2``)."""
+    def worth(table):
+        out = {-1: np.zeros(8), 1: a1, 2: a2}[int(table[0, 0, 1])]
+        return out - PENALTY * bool((table[0, 1:, 0] >= 0).any())
+    return worth
+
+
+def test_a_move_is_taken_when_its_paired_t_statistic_passes_z():
+    """From the team that never answers: node 1 gains 3 at t = 1.9 (ddof=1; 2.03 with
+    ddof=0), node 2 gains 2 at t = 2.5. At z = 2 only node 2 is taken (scipy's paired t
+    decides), although node 1 looks better on its mean. (An unpaired test, its s.e. swamped
+    by the common noise of s.d. 50, takes neither.)"""
+    from scipy import stats
+
+    a1, a2 = _pattern(3.0, 1.9), _pattern(2.0, 2.5)
+    assert stats.ttest_rel(a1, np.zeros(8)).statistic == pytest.approx(1.9)
+    assert a1.mean() / (a1.std() / np.sqrt(8)) > 2.0  # ddof=0 would take it
+    mp = pytest.MonkeyPatch()
+    domain, strats, scored = _one_robot_world(mp, _worth(a1, a2))
+    try:
+        got = A.learn_answers(domain, strats, 8, seed=0, iteration=0, sweeps=3, z=2.0)
+    finally:
+        mp.undo()
+    assert got.answers.tolist() == [[[-1, 2], [-1, -1], [-1, -1]]]
+    assert got.history == pytest.approx([got.stay_value, got.stay_value + 2.0])
+    assert got.evaluations == len(scored)
+
+
+def test_of_equal_gains_the_first_candidate_is_taken():
+    """Nodes 1 (C2's start node, tried first) and 2 gain the same on every episode: the
+    search keeps the first of them."""
+    gain = _pattern(5.0, 8.0)
+    mp = pytest.MonkeyPatch()
+    domain, strats, _ = _one_robot_world(mp, _worth(gain, gain.copy()))
+    try:
+        got = A.learn_answers(domain, strats, 8, seed=0, iteration=0, sweeps=2, z=2.0)
+    finally:
+        mp.undo()
+    assert got.answers[0, 0, 1] == 1

@@ -263,6 +263,39 @@ def test_select_without_a_choice_returns_the_best_sample_unscored(monkeypatch):
     assert training._select(state, [0], config, None)[1] == "distribution-mode" and len(calls) == 2
 
 
+
+@pytest.mark.parametrize(("scores", "label"), [
+    ([2.0, 2.0, 2.0], "best-sample"),  # all equal: G-DICE's own best sample
+    ([1.0, 3.0, 3.0], "distribution-mode"),  # the mode and the incumbent tie: the mode
+    ([1.0, 2.0, 3.0], "incumbent"),
+    ([4.0, 2.0, 4.0], "best-sample"),
+])
+@pytest.mark.parametrize("exact", [True, False])
+def test_select_with_an_incumbent_breaks_ties_toward_the_earlier_candidate(monkeypatch, scores,
+                                                                          label, exact):
+    """Best sample, mode, incumbent in that order; of equal scores the earlier one wins,
+    scored exactly or on common episodes."""
+    config = gdice.GDiceConfig(n_nodes=3, final_episodes=9, seed=2)
+    state = state_with_best(config)
+    best, mode = gdice.best_batch(state), state.dist.mode()
+    incumbent = SampleBatch(*(t.copy() for t in (mode.action, mode.next, mode.start)))
+    incumbent.start[0, 0] = 2  # differs from both
+    order = [best, mode, incumbent]
+
+    def score_of(batch):
+        return next(v for c, v in zip(order, scores, strict=True) if is_batch(batch, c))
+
+    monkeypatch.setattr(training, "_exact_polish_model",
+                        lambda domains, start: "model" if exact else None)
+    monkeypatch.setattr(exact_module, "exact_values",
+                        lambda model, c, discount, horizon: np.array([score_of(c)]))
+    monkeypatch.setattr(training, "simulate", lambda d, c, n, **kw: SimpleNamespace(
+        mean=np.array([score_of(c)])))
+    domains = [SimpleNamespace(discount=0.9, horizon=10)]
+    got, chosen = training._select(state, domains, config, None, incumbent=incumbent)
+    assert chosen == label and is_batch(got, order[["best-sample", "distribution-mode",
+                                                    "incumbent"].index(label)])
+
 # --- _polish: exact scoring where it fits, else common random numbers; the budgets ----------
 
 class PolishSpy:
