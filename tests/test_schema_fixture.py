@@ -36,3 +36,18 @@ def test_a_schema_1_run_resumes_to_its_uninterrupted_numbers(command, run, refer
     assert got["polish"]["value_after"] == pytest.approx(want["polish_value_after"])
     assert got["polish"]["steps"] == want["polish_steps"]
     assert "schema = 2" in (where / "config.toml").read_text()
+
+
+def test_a_moved_shipped_problem_is_found_only_when_it_is_the_same_file(tmp_path, capsys):
+    """The fixture's problem path (a checkout that is gone) is replaced by the shipped file
+    only when the stored SHA-256 matches; another file is refused, naming the lost path."""
+    where = tmp_path / "solve"
+    shutil.copytree(FIXTURES / "solve-2of4", where)
+    config = where / "config.toml"
+    text = config.read_text()
+    sha = text.split('sha256 = "')[1].split('"')[0]
+    config.write_text(text.replace(sha, "0" * 64))
+    code = cli.main(["solve", "--resume", str(where), "--iterations", "4", "--threads", "1",
+                     "--json"])
+    assert code == cli.EXIT_USAGE
+    assert "is gone" in capsys.readouterr().err

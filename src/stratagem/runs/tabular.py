@@ -123,12 +123,28 @@ def _solve_settings(given: Mapping[str, Any]) -> tuple[dict[str, Any], rundir.Ru
     return settings, run
 
 
+def _shipped_instead(settings: dict[str, Any], gone: Path, run: rundir.RunDir) -> Path:
+    """A run of a shipped problem resumes where the package is now (a new checkout, another
+    virtual environment) when the file there is the stored one, byte for byte."""
+    from stratagem.domains.dpomdp import builtin_problems, problem_path
+
+    name = str(settings.get("problem") or "")
+    if name in builtin_problems() and settings.get("problem_sha256"):
+        here = problem_path(name)
+        if rundir.file_sha256(here) == settings["problem_sha256"]:
+            session.note(f"the run's problem file {gone} is gone; the shipped {name} "
+                         f"({here}) is the same file, used instead")
+            settings["problem_path"] = str(here.resolve())
+            return here
+    raise StratagemError(f"--resume {run.path}: the run's problem file {gone} is gone")
+
+
 def _solve_model(settings: dict[str, Any], run: rundir.RunDir):
     """The run's model: the stored file, unchanged, on resume; else the given one."""
     if run.resumed:
         path = Path(settings["problem_path"])
         if not path.is_file():
-            raise StratagemError(f"--resume {run.path}: the run's problem file {path} is gone")
+            path = _shipped_instead(settings, path, run)
         if settings.get("problem_sha256") and rundir.file_sha256(path) != settings["problem_sha256"]:
             raise StratagemError(f"--resume {run.path}: the problem file {path} changed since "
                                  f"the run started; start a new run")
