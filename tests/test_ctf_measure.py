@@ -12,6 +12,7 @@ from stratagem.domains.ctf import sim
 from stratagem.engine import simulate, trace
 from stratagem.errors import ConfigError
 from stratagem.experiments import paper
+from test_fitness import FIT  # every fitness threshold just clearing its edge
 
 U = np.stack([
     np.array([[0.6, 0.4, 0, 0], [0, 0.7, 0.3, 0], [0, 0, 0.8, 0.2], [0.1, 0, 0, 0.9]]),
@@ -137,13 +138,6 @@ def test_a_blind_domain_observes_nothing():
     assert n_seen > 0
 
 
-FIT = {"median_game_steps": 20.0, "fastest_capture_steps": 12,
-       "own_tactic_switch_before_end_fraction": 0.6,
-       "learned_answers_minus_start_only": 35.1, "learned_answers_minus_start_only_se": 2.0,
-       "blind_gap": 51.0, "blind_gap_se": 10.0, "diagonal_positive": True, "all_lose": True,
-       "detection_minus_placebo": 0.2, "detection_minus_placebo_se": 0.01,
-       "cw_minus_no_switch": 10.1, "cw_minus_no_switch_se": 2.0,
-       "fusion_learned_gap_recovered_interval": [0.5, 0.9]}
 
 
 @pytest.mark.parametrize("change", [
