@@ -265,21 +265,9 @@ def pettingzoo_api(case, tmp: Path) -> None:
     parallel_api_test(MacroActionParallelEnv(d, seed=SEED), num_cycles=case.api_cycles)
     parallel_api_test(MacroActionParallelEnv(d, seed=SEED, pad_actions=True),
                       num_cycles=case.api_cycles)
-    env, team = MacroActionParallelEnv(d, seed=SEED), TeamExecutor(c)
-    agents = env.possible_agents
-    got = []
-    for e in range(REPLAYED):
-        obs, infos = env.reset(seed=SEED) if e == 0 else env.reset()
-        team.reset()
-        total = 0.0
-        while env.agents:
-            actions = {a: team.agents[k].action_index for k, a in enumerate(agents)
-                       if infos[a]["mac_done"]}
-            obs, rewards, _, _, infos = env.step(actions)
-            total += rewards[agents[0]]
-            if env.agents:
-                team.act([obs[a] if infos[a]["mac_done"] else None for a in agents])
-        got.append(total)
+    from test_pettingzoo import run_episodes  # the adapter driven by TeamExecutor
+
+    got = run_episodes(MacroActionParallelEnv(d, seed=SEED), c, REPLAYED, SEED).tolist()
     want = simulate(d, c, REPLAYED, seed=SEED).returns[0]
     assert np.allclose(got, want, rtol=1e-12, atol=1e-12), \
         f"the adapter's episode returns {got}, simulate's {want.tolist()}"
