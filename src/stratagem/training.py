@@ -251,8 +251,10 @@ def recipe_meta(domain: Domain) -> dict:
     """The controller ``meta`` fields that rebuild ``domain`` (``domain_spec``, ``domain_args``,
     ``domain_sha256``, as the command line stores them), for a domain of the registry other
     than capture the flag, whose controllers carry the whole game instead; else none."""
+    from stratagem.domains.registry import CTF
+
     doc = getattr(domain, "recipe", None)
-    if not doc or doc.get("name") == "ctf":
+    if not doc or doc.get("name") == CTF:
         return {}
     out = {"domain_spec": doc["name"], "domain_args": dict(doc.get("args", {}))}
     return out | ({"domain_sha256": doc["sha256"]} if doc.get("sha256") else {})
