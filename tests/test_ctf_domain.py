@@ -228,6 +228,23 @@ def test_render_still_and_gif(tmp_path):
         assert im.format == "GIF" and im.n_frames == len(tr.snapshots)
 
 
+def test_the_gif_frames_are_the_full_redraws_of_each_step(tmp_path):
+    """The GIF draws the field once and only what moves on each frame (blitting): every
+    frame must still be the whole picture of its step, as ``replay_frames`` draws it."""
+    from stratagem.domains.ctf.render import render_gif, replay_frames
+
+    d = domain("E2", horizon=30)
+    tr = trace(d, ctf.scripted_controller(d, "sweep"), seed=0, episode=1)
+    with Image.open(render_gif(d, tr, tmp_path / "replay.gif", dpi=50)) as im:
+        for i, fig in enumerate(replay_frames(d, tr, dpi=50)):
+            fig.canvas.draw()
+            ref = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(int)
+            im.seek(i)
+            got = np.asarray(im.convert("RGB")).astype(int)
+            # the GIF's 256 colours move a pixel a little; a stale artist moves hundreds a lot
+            assert (np.abs(got - ref).max(-1) > 60).sum() < 20, i
+
+
 def test_a_stochastic_policy_runs_on_the_domain():
     from stratagem.engine import simulate_stochastic
 

@@ -95,15 +95,11 @@ class Space:
         reachable node; at worst it calls an unreachable one reachable.
         """
         action, nxt, start = tables
+        n_nodes = action.shape[1]
         reach = np.zeros(action.shape, dtype=bool)
         for k in range(action.shape[0]):
-            todo = [int(start[k])]
-            reach[k, todo[0]] = True
-            while todo:
-                for u in nxt[k, todo.pop()]:
-                    if not reach[k, u]:
-                        reach[k, u] = True
-                        todo.append(int(u))
+            adj = np.stack([np.bincount(nxt[k, q], minlength=n_nodes) > 0 for q in range(n_nodes)])
+            reach[k] = _reach(adj, int(start[k]))
         return reach
 
     def expansions(self, tables: Tables, agent: int, limit: int) -> list[tuple[Tables, list]]:
@@ -122,29 +118,51 @@ class Space:
         out, seen = [], {_key(tables)}
         action, nxt, _ = tables
         n_nodes, n_obs = self.mask_next.shape[1:3]
+        # A split changes two rows of the agent's successor graph (q's, and u's, which
+        # becomes p's as given), so its reachability is found on that (nodes x nodes)
+        # graph, and it depends on (q, the old target) only: cached per frontier entry.
+        given = np.stack([np.bincount(nxt[agent, p], minlength=n_nodes) for p in range(n_nodes)])
+        clone_ok = {}  # p -> may an unreachable node u take p's successors (the masks)
         frontier = [(_copy(tables), [], list(range(n_nodes)))]  # tables, new nodes, origins
         while frontier and len(out) < limit:
             t, new, origin = frontier.pop(0)
-            reach = self.reachable(t)[agent]
+            t_count = np.stack([np.bincount(t[1][agent, q], minlength=n_nodes)
+                                for q in range(n_nodes)])
+            start = int(t[2][agent])
+            reach = _reach(t_count > 0, start)
             lost = np.flatnonzero(~reach)
             if lost.size == 0:
                 continue
             u = int(lost[0])
             for q in np.flatnonzero(reach):
+                keeps = {}  # old target w -> whether redirecting (q, o) from w to u cuts none off
                 for o in range(n_obs):
-                    p = origin[int(t[1][agent, q, o])]  # u becomes a clone of p, as given
-                    if not (self.mask_next[agent, q, o, u]
-                            and self.mask_action[agent, u, action[agent, p]]
-                            and self.mask_next[agent, u, np.arange(n_obs), nxt[agent, p]].all()):
+                    w = int(t[1][agent, q, o])
+                    p = origin[w]  # u becomes a clone of p, as given
+                    if (p, u) not in clone_ok:
+                        clone_ok[p, u] = bool(
+                            self.mask_action[agent, u, action[agent, p]]
+                            and self.mask_next[agent, u, np.arange(n_obs), nxt[agent, p]].all())
+                    if not (self.mask_next[agent, q, o, u] and clone_ok[p, u]):
+                        continue
+                    if w not in keeps:
+                        adj = t_count > 0
+                        row = t_count[q].copy()
+                        row[w] -= 1
+                        row[u] += 1
+                        adj[q] = row > 0
+                        adj[u] = given[p] > 0
+                        keeps[w] = bool(_reach(adj, start)[reach].all())
+                    if not keeps[w]:  # a clone cut off: no gain
                         continue
                     s = _copy(t)
                     s[0][agent, u] = action[agent, p]
                     s[1][agent, u] = nxt[agent, p]
                     s[1][agent, q, o] = u
-                    s_reach = self.reachable(s)[agent]
-                    if _key(s) in seen or not s_reach[reach].all():  # a clone cut off: no gain
+                    key = _key(s)
+                    if key in seen:
                         continue
-                    seen.add(_key(s))
+                    seen.add(key)
                     s_origin = origin.copy()
                     s_origin[u] = p
                     out.append((s, new + [u]))
@@ -172,7 +190,8 @@ class Space:
         total = math.prod(sizes)
         order = (rng.permutation(total) if total <= 4 * limit
                  else rng.integers(total, size=4 * limit))
-        rows: list[Tables] = []
+        bases: list[Tables] = []  # one per joint choice of splits
+        rows: list[tuple] = []  # (base, agent 1, node 1, action 1, agent 2, node 2, action 2)
         for flat in order:
             pick = np.unravel_index(int(flat), sizes)
             if all(int(i) == 0 for i in pick):
@@ -187,22 +206,27 @@ class Space:
                 for u in new:
                     changes += [(a, u, int(b)) for b in np.flatnonzero(self.mask_action[a, u])
                                 if b != base[0][a, u]]
+            b = len(bases)
+            bases.append(base)
             for x in range(len(changes)):
                 for y in range(x, len(changes)):
                     (a1, u1, b1), (a2, u2, b2) = changes[x], changes[y]
                     if y > x and (a1, u1) == (a2, u2):
                         continue
-                    t = _copy(base)
-                    t[0][a1, u1] = b1
-                    t[0][a2, u2] = b2
-                    rows.append(t)
+                    rows.append((b, a1, u1, b1, a2, u2, b2))
             if len(rows) >= limit:
                 break
         if not rows:
             return None
-        rows = rows[:limit]
-        return SampleBatch(np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows]),
-                           np.stack([r[2] for r in rows]))
+        idx = np.array(rows[:limit], dtype=np.int64)
+        which = idx[:, 0]
+        out = SampleBatch(np.stack([t[0] for t in bases])[which],
+                          np.stack([t[1] for t in bases])[which],
+                          np.stack([t[2] for t in bases])[which])
+        n = np.arange(len(idx))
+        out.action[n, idx[:, 1], idx[:, 2]] = idx[:, 3]
+        out.action[n, idx[:, 4], idx[:, 5]] = idx[:, 6]
+        return out
 
     def kicked(self, tables: Tables, n: int, rng: np.random.Generator) -> Tables:
         """``tables`` after ``n`` random single-entry changes (each to a random neighbour)."""
@@ -326,6 +350,17 @@ class Space:
 def _cat(a: SampleBatch, b: SampleBatch) -> SampleBatch:
     return SampleBatch(*(np.concatenate([x, y]) for x, y in zip(
         (a.action, a.next, a.start), (b.action, b.next, b.start), strict=True)))
+
+
+def _reach(adj: np.ndarray, start: int) -> np.ndarray:
+    """(nodes,) bool: the nodes reachable from ``start`` in the graph ``adj[q, p]`` (q -> p)."""
+    reach = np.zeros(adj.shape[0], dtype=bool)
+    reach[start] = True
+    while True:
+        more = reach | adj[reach].any(0)
+        if (more == reach).all():
+            return reach
+        reach = more
 
 
 def _copy(tables: Tables) -> Tables:

@@ -1,7 +1,7 @@
 """The settings of the paper's experiments (``stratagem.experiments.paper.reproduce``).
 
 One frozen dataclass, ``ReproduceConfig``: the game, the G-DICE settings of the
-stratagems and of fusion, pi(u) and the evaluation budget, each field with its
+stratagems and of fusion, the stratagems' polish, pi(u) and the evaluation budget, each field with its
 default and the measurement that chose it. ``stratagem.experiments.paper`` runs
 it and ``stratagem.experiments.fitness`` reads it; both import it from here.
 """
@@ -14,6 +14,7 @@ from stratagem.adversary import DEFAULT_STAY
 from stratagem.domains.ctf import CTFConfig
 from stratagem.fusion import DEFAULT_SWITCH_PRIOR
 from stratagem.gdice import GDiceConfig
+from stratagem.polish import PolishConfig
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,9 @@ class ReproduceConfig:
     fusion: GDiceConfig = field(default_factory=lambda: GDiceConfig(
         iterations=70, n_samples=100, n_elites=10, alpha=0.2, n_episodes=640,
         final_episodes=500, crn=True, restart=False))
+    # The polish after each stratagem's (and the blind twin's) G-DICE, as ``train`` runs it
+    # (its seed is the G-DICE seed; its budget a share of G-DICE's simulations, mc_share).
+    polish: PolishConfig = field(default_factory=PolishConfig)
     switch_prior: float = DEFAULT_SWITCH_PRIOR  # prior mass on inter-controller transitions
     n_training_weights: int = 32  # m: u(1..m) drawn from pi(u) for C(w-hat) (Theorem 1's
     # eps = 0 gap is below 1 from m = 23 on, so its check can fail)
@@ -86,6 +90,9 @@ class ReproduceConfig:
                                   tied_iterations=12),
             fusion=GDiceConfig(iterations=10, n_samples=30, n_elites=4, alpha=0.3,
                                n_episodes=40, final_episodes=200, crn=True, restart=False),
+            # few restarts and node insertions: on this budget most restarts ended at once,
+            # and enumerating 3000 insertions per climb took longer than the climbs
+            polish=PolishConfig(restarts=4, insert_limit=300),
             n_training_weights=4, n_unseen_weights=6, eval_episodes=1000, select_episodes=500,
             answer_episodes=300,
         )

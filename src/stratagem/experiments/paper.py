@@ -243,7 +243,7 @@ def _train_blind(config: ReproduceConfig, run_dir: Path, progress: bool, backend
     def fn(seed, d, resume, label):
         cfg = replace(config.stratagem, seed=seed)
         return train(blind_e1, cfg, run_dir=d, resume=resume, progress=progress, label=label,
-                     backend=backend)
+                     backend=backend, polish=config.polish)
 
     c, curves = _train_seeds("C1 blind vs E1", run_dir / "stratagems" / "C1-blind", config, fn,
                              progress, [blind_e1], backend)
@@ -278,7 +278,7 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
         def fn(seed, d, resume, label, e=e):
             cfg = replace(config.stratagem, seed=seed)
             return train(stationary[e], cfg, run_dir=d, resume=resume, progress=progress,
-                         label=label, backend=backend)
+                         label=label, backend=backend, polish=config.polish)
 
         stratagems[name], fig3[f"{name} vs {e}"] = _train_seeds(
             f"{name} vs {e}", run_dir / "stratagems" / name, config, fn, progress,

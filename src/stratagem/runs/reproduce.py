@@ -14,20 +14,31 @@ from stratagem.runs.specs import ReproduceSpec
 from stratagem.runs.tabular import as_given
 
 
-def _stored_config(doc: Any, where: str):
-    """A ``ReproduceConfig`` back from its stored table.
+def _stored_config(doc: Any, where: str, version: int):
+    """A ``ReproduceConfig`` back from its stored table (of config.toml schema ``version``).
 
     A table without ``game`` was written before the game was a setting, when the only
-    game was version 2 (the touch rule): it resumes as that game."""
+    game was version 2 (the touch rule): it resumes as that game. One without ``polish``
+    was written before the polish was a setting: it resumes with the polish of then (at
+    schema 1 without racing, ``runs.schema.BEFORE``; the default otherwise)."""
     from stratagem.domains.ctf.config import VERSION2
     from stratagem.experiments.config import ReproduceConfig
     from stratagem.gdice import GDiceConfig
+    from stratagem.polish import PolishConfig
+    from stratagem.runs import schema
 
     try:
         d = dict(doc)
         game = _game(d["game"]) if "game" in d else _game(VERSION2)
+        if "polish" in d:
+            polish = PolishConfig(**d["polish"])
+        else:
+            polish = PolishConfig()
+            if version < schema.SCHEMA:
+                polish = PolishConfig(race=schema.before("polish", "race", polish.race))
         return ReproduceConfig(**{**d, "stratagem": GDiceConfig(**d["stratagem"]),
-                                  "fusion": GDiceConfig(**d["fusion"]), "game": game})
+                                  "fusion": GDiceConfig(**d["fusion"]), "game": game,
+                                  "polish": polish.validate()})
     except (TypeError, KeyError, ValueError, ConfigError) as exc:
         raise StratagemError(f"{where}: not a reproduce configuration ({exc})") from None
 
@@ -74,7 +85,10 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
         if given.get("quick") and not quick:
             raise ConfigError(f"--resume {run.path}: --quick contradicts the run's stored "
                               f"config.toml (a full run); leave it out")
-        config = _stored_config(doc.get("experiment", {}), f"{run.config_path} [experiment]")
+        from stratagem.runs import schema
+
+        config = _stored_config(doc.get("experiment", {}), f"{run.config_path} [experiment]",
+                                schema.version_of(doc, str(run.config_path)))
         n_seeds = int(doc.get("reproduce", {}).get("seeds", 1))
     else:
         from dataclasses import replace

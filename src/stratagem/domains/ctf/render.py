@@ -162,11 +162,26 @@ def still_figure(domain: Domain, trace: Trace, title: str | None = None) -> Figu
 
 def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
                trail: int = 6, dpi: int = 100) -> Path:
-    """An animated replay: robots by team with their macro-actions, tags, capture, score."""
+    """An animated replay: robots by team with their macro-actions, tags, capture, score.
+
+    The field, the key and the headings are drawn once; each frame restores them and
+    draws only what moves (matplotlib's blitting); each frame gets its own 256 colours by
+    Pillow's fast octree quantizer (the median cut it uses by default took 4/5 of the time).
+    """
     frames = []
-    for fig in replay_frames(domain, trace, trail, dpi):
-        fig.canvas.draw()
-        frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()))
+    background = None
+    for fig, moving in _frames(domain, trace, trail, dpi):
+        canvas = fig.canvas
+        if background is None:
+            for artist in moving:
+                artist.set_animated(True)  # left out of the full draw: the background
+            canvas.draw()
+            background = canvas.copy_from_bbox(fig.bbox)
+        canvas.restore_region(background)
+        for artist in moving:
+            fig.draw_artist(artist)
+        rgb = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy())
+        frames.append(rgb.quantize(method=Image.Quantize.FASTOCTREE))  # 7x Pillow's default
     path = Path(path)
     with atomic_path(path) as tmp:  # the old GIF survives a full disk
         frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:],
@@ -206,6 +221,12 @@ def _event(s: CTFSnapshot) -> str:
 
 def replay_frames(domain: Domain, trace: Trace, trail: int = 6, dpi: int = 100):
     """The replay's Figure, yielded once per step, drawn up to that step (one Figure, updated)."""
+    for fig, _ in _frames(domain, trace, trail, dpi):
+        yield fig
+
+
+def _frames(domain: Domain, trace: Trace, trail: int, dpi: int):
+    """``replay_frames``'s Figure with, each step, the artists that change (in z-order)."""
     snaps = _decode_all(domain, trace)
     names = _robot_labels(domain)
     teams = snaps[0].team
@@ -261,6 +282,8 @@ def replay_frames(domain: Domain, trace: Trace, trail: int = 6, dpi: int = 100):
     renderer = canvas.get_renderer()
     radius = 0.5 * np.sqrt(110.0) * dpi / 72.0  # the dots' radius in pixels
     flags = ax.transData.transform(snaps[0].flag_pos + (0.22, 0.55))  # (2, 2) flag markers
+    moving = sorted([*trails, dots, *tags_on_field, tag_marks, cap_mark, carried, header,
+                     switch_line, *rows], key=lambda a: a.get_zorder())
     for t, s in enumerate(snaps):
         lo = max(0, t - trail)
         for r in range(len(names)):
@@ -292,4 +315,4 @@ def replay_frames(domain: Domain, trace: Trace, trail: int = 6, dpi: int = 100):
         dot_boxes = [Bbox.from_extents(x - radius, y - radius, x + radius, y + radius)
                      for x, y in marks]
         declutter(tags_on_field, renderer, inside=ax.bbox, avoid=dot_boxes, step=5, rings=16)
-        yield fig
+        yield fig, moving
