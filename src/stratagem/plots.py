@@ -152,14 +152,14 @@ def curve_band(runs: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray,
     The band is the Student t interval of the mean, ± t(0.975, runs - 1) standard errors
     (4.30 for 3 runs, 2.78 for 5: a normal 1.96 would cover the mean only ~81% and ~88% of
     the time)."""
-    from scipy import stats
+    from scipy.special import stdtrit  # the t quantile (scipy.stats imports for a second)
 
     n = min(len(r) for r in runs)
     arr = np.array([list(r)[:n] for r in runs], dtype=float)
     mean = arr.mean(axis=0)
     if arr.shape[0] > 1:
         k = arr.shape[0]
-        half = stats.t.ppf(0.975, k - 1) * arr.std(axis=0, ddof=1) / np.sqrt(k)
+        half = stdtrit(k - 1, 0.975) * arr.std(axis=0, ddof=1) / np.sqrt(k)
     else:
         half = np.zeros(n)
     return mean, mean - half, mean + half

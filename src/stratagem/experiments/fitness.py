@@ -14,7 +14,7 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.stats import t as student_t
+from scipy.special import stdtrit  # Student t quantiles (scipy.stats.t.ppf calls it)
 
 from stratagem.domains.ctf import with_switching
 from stratagem.engine.rng import Draw, Stream
@@ -89,7 +89,7 @@ def shape_checks(t2: Matrix, t3: Matrix, hat_row: int, w_row: int) -> dict[str, 
     m = float(diffs.mean())
     # over a few unseen u (6 quick, 20 full) the t quantile, not the normal one (1.96
     # covered ~89% at 6)
-    q = float(student_t.ppf(0.975, n_u - 1)) if n_u > 1 else Z95  # (one u: s.e. 0)
+    q = float(stdtrit(n_u - 1, 0.975)) if n_u > 1 else Z95  # (one u: s.e. 0)
     out[f"Table 3: C(w-hat) beats C(w) on the mean over {n_u} unseen u"] = check_stat(
         m - q * se > 0, {"estimate": m, "se": se, "interval": [m - q * se, m + q * se],
                          "n": n_u})

@@ -165,23 +165,42 @@ def render_gif(domain: Domain, trace: Trace, path: str | Path, fps: float = 4.0,
     """An animated replay: robots by team with their macro-actions, tags, capture, score.
 
     The field, the key and the headings are drawn once; each frame restores them and
-    draws only what moves (matplotlib's blitting); each frame gets its own 256 colours by
-    Pillow's fast octree quantizer (the median cut it uses by default took 4/5 of the time).
+    draws only what moves (matplotlib's blitting), and the robots' lines on the right
+    only when one of them changed (their text was most of a frame's time). Each frame
+    gets its own 256 colours by Pillow's fast octree quantizer (the median cut it uses
+    by default took 4/5 of the time).
     """
     frames = []
-    background = None
-    for fig, moving in _frames(domain, trace, trail, dpi):
+    background, last = None, None
+    for fig, moving, lines in _frames(domain, trace, trail, dpi):
         canvas = fig.canvas
         if background is None:
             for artist in moving:
                 artist.set_animated(True)  # left out of the full draw: the background
             canvas.draw()
             background = canvas.copy_from_bbox(fig.bbox)
-        canvas.restore_region(background)
-        for artist in moving:
-            fig.draw_artist(artist)
+            # the lines' panel: right of the field, below the header (the buffer's pixel
+            # rows count from the top, as restore_region's boxes do)
+            w, h = int(fig.bbox.width), int(fig.bbox.height)
+            x0 = int(_PANEL_X * w)
+            top = int((1.0 - _PANEL_TOP) * h)
+            bottom = int((1.0 - min(t.get_position()[1] for t in lines) + 0.05) * h)
+            around = [(0, 0, x0, h), (x0, 0, w, top), (x0, bottom, w, h)]
+        texts = [t.get_text() for t in lines]
+        if texts == last:  # the lines stay as drawn: restore and redraw around them
+            for box in around:
+                canvas.restore_region(background, bbox=box, xy=(0, 0))  # xy: the copy's
+                # origin (where the whole copy would go), so the box goes back in place
+            for artist in moving:
+                if artist not in lines:
+                    fig.draw_artist(artist)
+        else:
+            canvas.restore_region(background)
+            for artist in moving:
+                fig.draw_artist(artist)
+        last = texts
         rgb = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy())
-        frames.append(rgb.quantize(method=Image.Quantize.FASTOCTREE))  # 7x Pillow's default
+        frames.append(rgb.quantize(method=Image.Quantize.FASTOCTREE))
     path = Path(path)
     with atomic_path(path) as tmp:  # the old GIF survives a full disk
         frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:],
@@ -219,14 +238,20 @@ def _event(s: CTFSnapshot) -> str:
     return ""
 
 
+_PANEL_X = 0.5  # the replay's robot lines lie right of this share of the width (the field
+_PANEL_TOP = 0.87  # ends at 0.48) and below this share of the height (the header's lines
+# begin at 0.9); no other artist that changes is drawn in that panel
+
+
 def replay_frames(domain: Domain, trace: Trace, trail: int = 6, dpi: int = 100):
     """The replay's Figure, yielded once per step, drawn up to that step (one Figure, updated)."""
-    for fig, _ in _frames(domain, trace, trail, dpi):
+    for fig, _, _ in _frames(domain, trace, trail, dpi):
         yield fig
 
 
 def _frames(domain: Domain, trace: Trace, trail: int, dpi: int):
-    """``replay_frames``'s Figure with, each step, the artists that change (in z-order)."""
+    """``replay_frames``'s Figure with, each step, the artists that change (in z-order) and
+    of them the robots' lines in the panel on the right."""
     snaps = _decode_all(domain, trace)
     names = _robot_labels(domain)
     teams = snaps[0].team
@@ -315,4 +340,4 @@ def _frames(domain: Domain, trace: Trace, trail: int, dpi: int):
         dot_boxes = [Bbox.from_extents(x - radius, y - radius, x + radius, y + radius)
                      for x, y in marks]
         declutter(tags_on_field, renderer, inside=ax.bbox, avoid=dot_boxes, step=5, rings=16)
-        yield fig, moving
+        yield fig, moving, rows
