@@ -82,3 +82,13 @@ def test_a_short_run_prints_no_note(monkeypatch, capsys):
         for i in (1, 2):
             bar.update({"iteration": i, "best_ever": 1.0, "elite_mean": 0.5})
     assert "note:" not in capsys.readouterr().err
+
+
+def test_the_episode_bar_of_a_worker_pool_leaves_nothing_in_a_log_file(capfd):
+    """A bar that erases itself is for terminals: written to a file it left blank lines."""
+    from stratagem.domains.python_pool import _Bar
+
+    with _Bar(True, "episodes of a domain", 10) as bar:
+        bar.advance(10)
+    assert bar._progress is None
+    assert capfd.readouterr().err == ""

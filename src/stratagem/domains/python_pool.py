@@ -330,7 +330,8 @@ def _close_default() -> None:
 
 
 class _Bar:
-    """A rich progress bar over episodes, as the training loop's; silent when disabled."""
+    """A rich progress bar over episodes, as the training loop's; silent when disabled or
+    when stderr is not a terminal."""
 
     def __init__(self, enabled: bool, label: str, total: int):
         self.enabled, self.label, self.total = enabled, label, total
@@ -342,9 +343,12 @@ class _Bar:
             from rich.errors import LiveError
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+            console = Console(stderr=True)
+            if not console.is_terminal:  # a bar that erases itself only leaves blank lines
+                return self  # in a log file
             progress = Progress(TextColumn("{task.description}"), BarColumn(),
                                 MofNCompleteColumn(), TimeElapsedColumn(),
-                                console=Console(stderr=True), transient=True)
+                                console=console, transient=True)
             try:
                 progress.__enter__()
             except LiveError:  # another bar is live (G-DICE's): it shows the progress
