@@ -106,6 +106,7 @@ def test_controller_files_and_executors(tmp_path, tiger, tiger_result):
     assert len(team.reset()) == 2
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_render(tmp_path, tiger, tiger_result):
     png = stratagem.render(tiger, tiger_result.controller, tmp_path / "tiger.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -100,6 +100,7 @@ GIF_ON_FULL_DISK = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_render_over_an_existing_gif_on_a_full_disk_keeps_the_old_gif(tmp_path):
     gif = tmp_path / "episode.gif"
     gif.write_bytes(b"GIF89a old replay")

@@ -71,6 +71,7 @@ def solved(tmp_path_factory) -> dict:
 # --- solve -------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_solve_json_and_run_directory(solved):
     res, run = solved["json"], solved["dir"]
     for key in JSON_KEYS:
@@ -156,6 +157,7 @@ def test_evaluate_rejects_a_broken_controller_file(tmp_path, capsys):
 # --- problems ----------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_problems_lists_the_builtin_problems(capsys):
     code, out, err = run_cli(capsys, "problems")
     assert code == 0, err
@@ -342,6 +344,7 @@ def test_internal_error_exits_1_with_traceback(tmp_path, capsys, monkeypatch):
     assert "Traceback" in err and "internal error: RuntimeError: kaboom" in err
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_sigint_stops_cleanly_and_resumes(tmp_path):
     """A real Ctrl-C: exit 130 after a checkpoint, the resume line, then --resume finishes."""
     run = tmp_path / "long"

@@ -65,6 +65,7 @@ def runs(tmp_path_factory) -> dict[str, Path]:
 # --- train -------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_train_writes_a_stratagem_run_directory(runs):
     run = runs["c1"]
     for name in ("config.toml", "metrics.jsonl", "controller.json", "result.json", "state.json",
@@ -88,6 +89,7 @@ def test_train_writes_a_stratagem_run_directory(runs):
     assert cfg["gdice"]["n_nodes"] == 2 and cfg["domain"]["ctf"]["speed"] == 1.0
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_default_train_against_e1_beats_scripted_and_random_teams(tmp_path, capsys):
     """Issue 3: with default settings, C1 beats both baselines by > 5 s.e. (1000 episodes each)."""
     code, out, err = run_cli(capsys, "train", "--domain", "ctf", "--opponent", "E1",
@@ -107,6 +109,7 @@ def test_train_text_output(tmp_path, capsys):
     assert "s.e.)" in out and str(tmp_path / "r") in out
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_train_json_in_a_subprocess_without_importing_ray(tmp_path):
     argv = ["train", "--opponent", "E2", *TINY, "--no-compare", "--out", str(tmp_path / "r"),
             "--json"]
@@ -255,6 +258,7 @@ def test_evaluate_matrix(runs, tmp_path, capsys):
 # --- render ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_render_png_and_gif(runs, tmp_path, capsys):
     pytest.importorskip("stratagem.domains.ctf.render")
     code, out, err = run_cli(capsys, "render", runs["c1"] / "controller.json", "--opponent",
@@ -274,6 +278,7 @@ def test_render_png_and_gif(runs, tmp_path, capsys):
 # --- reproduce and plot ------------------------------------------------------------------
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_reproduce_quick_writes_the_report_and_plot_remakes_the_figures(tmp_path, capsys):
     run = tmp_path / "demo"
     code, out, err = run_cli(capsys, "reproduce", "--quick", "--out", run, "--json")
@@ -312,6 +317,7 @@ def test_reproduce_quick_writes_the_report_and_plot_remakes_the_figures(tmp_path
     assert again["resumed"] is True and again["checks"] == res["checks"]
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_plot_train_and_matrix_runs(runs, tmp_path, capsys):
     code, out, err = run_cli(capsys, "plot", runs["known"], "--out", tmp_path / "figs")
     assert code == 0, err
@@ -451,6 +457,7 @@ def test_train_on_ray_gives_the_local_numbers(tmp_path, capsys):
     assert not ray_module.is_initialized()  # the local runtime was shut down
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_reproduce_seeds_summarises_every_seed(tmp_path):
     """--seeds N: per check and per fitness threshold, the count of seeds where it held,
     as each seed's own result.json says; per fitness number, each seed's value."""

@@ -110,6 +110,7 @@ def test_train_stores_the_factory_and_resumes_from_it(capsys, tmp_path, sim):
     assert json.loads(stdout)["domain"] == "guess-0.1"
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_pool_workers_give_the_numbers_of_one_worker(capsys, tmp_path, sim):
     one = train(capsys, tmp_path, sim, 0.7, "--backend", "pool", "--workers", "1")
     two = train(capsys, tmp_path, sim, 0.7, "--backend", "pool", "--workers", "2")
@@ -121,6 +122,7 @@ def test_pool_workers_give_the_numbers_of_one_worker(capsys, tmp_path, sim):
     assert ctrl[0]["agents"] == ctrl[1]["agents"]
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_fuse_and_matrix_over_the_factory(capsys, tmp_path, sim):
     low, high = train(capsys, tmp_path, sim, 0.1), train(capsys, tmp_path, sim, 0.9)
     paths = [low["controller_path"], high["controller_path"]]

@@ -126,6 +126,7 @@ def _solve(*args: str) -> subprocess.Popen:
                             text=True)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_two_resumes_of_one_directory_the_second_exits_2_and_nothing_is_lost(tmp_path):
     """Was: both ran, 115 metrics lines for 60 iterations. The first resumer is stopped
     (SIGSTOP) while it holds the lock, so the second meets it however fast either runs."""

@@ -49,6 +49,7 @@ def _traced(domain, batch, i, n_episodes, seed, iteration):
 
 
 @pytest.mark.parametrize("name", ["dectiger", "ctf"])
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_reads_are_those_of_the_traced_episodes(name):
     domain = _domain(name)
     batch = _batch(domain, 3, seed=5)

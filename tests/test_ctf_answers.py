@@ -87,6 +87,7 @@ def test_answer_tables_are_checked(game):
         A.check_answers(bad, teams)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_learned_answers_leave_the_idle_stratagem_and_pay_on_fresh_episodes(game):
     d, teams = game
     learned = A.learn_answers(d, teams, 400, seed=7, iteration=3, sweeps=2)

@@ -215,6 +215,7 @@ def test_other_numbers_need_no_recompilation():
     assert numba.typeof(a) == numba.typeof(b)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_render_still_and_gif(tmp_path):
     from stratagem.domains.ctf.render import render_gif, render_still
 
@@ -228,6 +229,7 @@ def test_render_still_and_gif(tmp_path):
         assert im.format == "GIF" and im.n_frames == len(tr.snapshots)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_the_gif_frames_are_the_full_redraws_of_each_step(tmp_path):
     """The GIF draws the field once and only what moves on each frame (blitting): every
     frame must still be the whole picture of its step, as ``replay_frames`` draws it."""

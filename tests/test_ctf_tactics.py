@@ -79,6 +79,7 @@ def test_a_single_tactic_name_plays_it_for_every_opponent():
 # --- defensive tactics --------------------------------------------------------------------
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_defenders_never_leave_their_flank():
     # the touch rule: no carrier to chase (under the carry rule a defender chases a carrier
     # of its flag anywhere in its territory: test_ctf_carry.py)

@@ -43,6 +43,7 @@ def test_module_is_what_the_engine_imports(exact_west):
     assert exact_west.action_names[0] == ("Move(W)", "Move(C)", "Move(E)", "Watch")
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_hand_worked_catch(exact_west):
     """guard1 Move(W) from C takes 4 steps and catches the intruder at step 3; guard2 Watches.
 
@@ -71,6 +72,7 @@ def test_hand_worked_steal(exact_west):
     assert rec.obs[5].tolist() == [WEST, WEST]
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_functions_called_directly(exact_west):
     """The four functions work from Python too (the PettingZoo adapter calls them so)."""
     d = exact_west
@@ -118,6 +120,7 @@ def test_alternating_intruder_alternates():
     assert firsts == {True, False}  # and the first side is drawn
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_gdice_beats_random_controllers():
     domain = patrol.make_domain(tactic="alternate")
     randoms = ControllerDistribution.uniform(domain.n_agents, 2, domain.n_actions,

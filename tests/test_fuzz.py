@@ -246,6 +246,7 @@ def check_dpomdp(text: str | bytes) -> None:
 
 
 @budgets(quick=60)
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_mutated_dpomdp_files_raise_only_our_errors(budget):
     budget.run(mutated_dpomdp(), check_dpomdp)
 

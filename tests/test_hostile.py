@@ -101,6 +101,7 @@ def one_error(code: int, err: str, phrase: str) -> str:
 # --- several commands in a row ------------------------------------------------------------
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_a_run_that_fails_before_its_first_checkpoint_leaves_nothing(capsys, tmp_path, sim):
     earlier = tmp_path / "earlier"
     code, _, err = train(capsys, sim, earlier)
@@ -193,6 +194,7 @@ def _closed_pipe() -> int:
     (["solve", "--help"], "stdout", 0),
     (["solve", "dectiger", "--nodes", "x"], "stderr", 2),
 ])
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_output_into_a_pipe_whose_reader_is_gone_ends_quietly(argv, closed, code):
     pipe = _closed_pipe()
     streams = {"stdout": pipe} if closed == "stdout" else {"stderr": pipe,
@@ -242,6 +244,7 @@ if _AT:
 
 
 @pytest.mark.parametrize("form", ["console-script", "python -m"])
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_ctrl_c_while_the_command_starts_is_exit_130(tmp_path, form):
     """Ctrl-C delivered at each stage of start-up, from the package's first import on (a
     ``sitecustomize`` sends SIGINT when a module is first imported), then at random moments
@@ -295,6 +298,7 @@ def _can_mount_tmpfs() -> bool:
 
 
 @pytest.mark.skipif(not _can_mount_tmpfs(), reason="needs unshare -rm and a tmpfs mount")
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_evaluate_matrix_on_a_full_disk_names_the_path_and_leaves_nothing(capsys, tmp_path, sim):
     """A real full disk: a tiny tmpfs mounted in a private mount namespace, growing until the
     matrix fits; every run that does not fit is exit 2 naming the file and the reason, and

@@ -179,6 +179,7 @@ LONG_SIMULATION = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_ctrl_c_stops_a_long_simulation_between_chunks():
     p = subprocess.Popen([sys.executable, "-c", LONG_SIMULATION], env=ENV, text=True,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -193,6 +194,7 @@ def test_ctrl_c_stops_a_long_simulation_between_chunks():
     assert p.returncode == 130 and out.strip() == "stopped", (out, err)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_ctrl_c_stops_a_long_gdice_iteration_with_exit_130(tmp_path):
     """One Ctrl-C in an iteration that would take minutes: exit 130 soon, resumable."""
     out = tmp_path / "run"

@@ -72,6 +72,7 @@ def test_every_agent_must_be_ours_or_an_opponent():
         SwitchingTactics(tuple(mpe_tag.EVADER_TACTICS.values()), np.eye(2))
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_the_whole_study_runs_stratagems_both_fusions_and_the_matrix():
     matrix, controllers = mpe_tag.study(n_nodes=2, iterations=1, n_samples=4, n_elites=2,
                                         n_episodes=2, final_episodes=4, fusion_iterations=1,
@@ -106,6 +107,7 @@ def test_a_stratagem_beats_random_controllers_and_scripted_pursuit_by_5_standard
     assert simulate(domain, stratagem, 2, seed=0).returns.shape == (1, 2)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_the_example_runs_through_the_ordinary_commands(tmp_path, capsys):
     """train per tactic, both fusions and the matrix, from the command line (tiny budgets)."""
     import json

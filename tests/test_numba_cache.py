@@ -6,6 +6,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 from stratagem import numba_cache
 
 
@@ -59,6 +61,7 @@ def test_a_cache_folder_that_cannot_be_written_is_no_error(tmp_path, monkeypatch
     assert (pkg / "__pycache__").read_text() == "not a folder"
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_a_stale_caller_of_an_edited_callee_is_recompiled(tmp_path):
     # the real hazard: f in a.py calls g in b.py, both cached; b.py changes alone
     pkg = tmp_path / "hz"

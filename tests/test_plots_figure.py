@@ -30,6 +30,7 @@ assert matplotlib.rcParams["backend"] == sys.argv[2], matplotlib.rcParams["backe
 """
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_drawing_leaves_pyplot_and_the_backend_alone(tmp_path):
     env_backend = "svg"  # a backend plots must not replace with Agg
     proc = subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path), env_backend],
@@ -213,6 +214,7 @@ def test_ctf_still(ctf_episodes):
         assert layout_problems(still_figure(d, tr)) == []
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_ctf_replay_every_frame(ctf_episodes):
     from stratagem.domains.ctf.render import replay_frames
 

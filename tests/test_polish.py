@@ -102,6 +102,7 @@ CASES = [(p, q) for p in SMALL for q in (1, 2)] + [(p, 1) for p in LARGE_ONE_NOD
 
 @pytest.mark.parametrize("name,n_nodes", [
     c if c in FAST else pytest.param(*c, marks=pytest.mark.slow) for c in CASES])
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_default_training_reaches_the_enumerated_optimum(name, n_nodes):
     model = load_problem(name)
     best = optimum(model, n_nodes)
@@ -214,6 +215,7 @@ def test_polish_never_returns_a_worse_controller(seed):
     assert result.evaluations <= config.max_evaluations
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_polish_from_the_optimum_keeps_it_whatever_the_restarts_find():
     model = load_problem("dectiger_skewed")
     space = polish.Space.uniform(2, 2, 3, 2)
@@ -643,6 +645,7 @@ def _recycling_best() -> tuple[float, float]:
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_the_blind_climb_ends_tied_at_a_blind_local_optimum_below_the_blind_best(seed):
     """Recycling robots, 2 nodes: the blind climb's controller ignores what it sees, no
     blind single change (a macro-action, or a node's next node after every observation)
@@ -716,6 +719,7 @@ def test_the_second_climb_of_the_blind_first_polish_meets_fresh_streams():
     assert streams.index(after[0]) == len(before)  # the second climb starts past the first
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_train_after_a_fully_tied_g_dice_opens_the_observations_in_the_polish():
     """Recycling robots, 2 nodes, G-DICE tied throughout: it can only return a blind
     controller; the blind climb keeps to those, the second climb over every observation's

@@ -59,6 +59,7 @@ def _run(script: Path, how: str = "file") -> subprocess.CompletedProcess:
                           input=script.read_text() if how == "stdin" else None)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_a_pasted_pool_snippet_without_the_guard_gets_one_clear_error(tmp_path):
     script = tmp_path / "paste.py"
     script.write_text(SNIPPET + RUN)
@@ -76,6 +77,7 @@ def test_a_pasted_pool_snippet_without_the_guard_gets_one_clear_error(tmp_path):
 @pytest.mark.parametrize("how, says", [
     ("stdin", "the main module is <stdin>, not a file"),
     ("c", "uses code defined in this interactive session")])
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_a_main_module_workers_cannot_import_gets_one_clear_error(tmp_path, how, says):
     script = tmp_path / "paste.py"
     script.write_text(SNIPPET + 'if __name__ == "__main__":\n' + textwrap.indent(RUN, "    "))
@@ -86,6 +88,7 @@ def test_a_main_module_workers_cannot_import_gets_one_clear_error(tmp_path, how,
     assert err.count("Traceback") == 1 and len(err.splitlines()) < 60, err[-3000:]
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_the_same_snippet_under_the_guard_runs(tmp_path):
     script = tmp_path / "guarded.py"
     script.write_text(SNIPPET + 'if __name__ == "__main__":\n' + textwrap.indent(RUN, "    "))

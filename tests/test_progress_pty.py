@@ -12,6 +12,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from stratagem import gdice_loop
 
 ARGS = ["solve", "dectiger", "--nodes", "3", "--iterations", "25", "--samples", "60",
@@ -46,6 +48,7 @@ def _in_terminal(argv: list[str], tmp_path) -> tuple[str, int]:
     return re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", text), code  # the terminal's colours and moves
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_the_progress_line_appears_and_updates_in_a_terminal(tmp_path):
     text, code = _in_terminal(ARGS, tmp_path)
     assert code == 0, text[-2000:]
@@ -55,6 +58,7 @@ def test_the_progress_line_appears_and_updates_in_a_terminal(tmp_path):
     assert re.search(r"elite mean -?\d+\.\d\d  \d+\.\d\d s/it  ETA \d+:\d\d", text), text[-2000:]
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_json_shows_no_progress_line(tmp_path):
     text, code = _in_terminal([*ARGS, "--json"], tmp_path)
     assert code == 0, text[-2000:]

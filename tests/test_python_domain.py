@@ -111,6 +111,7 @@ def test_python_tabular_domain_agrees_with_the_numba_engine():
     assert np.all(python.lengths == 15)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_the_same_seed_gives_the_same_numbers_for_one_and_two_workers():
     domain = relay_domain()
     batch = random_batch(domain, n=3)
@@ -184,6 +185,7 @@ def test_a_faulty_simulator_gets_an_error_naming_episode_step_and_agent(fault, p
         simulate(relay_domain(fault), random_batch(relay_domain()), 3, seed=2)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_a_hung_simulator_is_stopped_by_the_time_limit_here_and_in_a_worker():
     domain = relay_domain("hang", time_limit=0.5)
     pattern = r"episode 0 of sample 0 .*time limit of 0.5 s, in step 2"
@@ -195,6 +197,7 @@ def test_a_hung_simulator_is_stopped_by_the_time_limit_here_and_in_a_worker():
     assert time.monotonic() - t0 < 25  # not the 30 s of the hang
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_a_simulator_hung_in_reset_is_reported_in_reset_here_and_in_a_worker():
     domain = relay_domain("hang-reset", time_limit=0.5)
     pattern = r"episode 0 of sample 0 .*time limit of 0.5 s, in reset;"
@@ -206,6 +209,7 @@ def test_a_simulator_hung_in_reset_is_reported_in_reset_here_and_in_a_worker():
     assert time.monotonic() - t0 < 25  # not the 30 s of the hang
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_a_worker_process_that_dies_gets_a_clear_error_and_the_pool_recovers():
     with PythonPool(2) as pool:
         with pytest.raises(PythonDomainError, match="a worker process died"):

@@ -32,6 +32,7 @@ SLOW_SIM = textwrap.dedent('''
 
 @pytest.mark.parametrize("pool", [[], ["--backend", "pool", "--workers", "2"]],
                          ids=["in-process", "pool"])
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_ctrl_c_in_a_long_python_iteration_stops_within_about_a_second(pool, tmp_path):
     (tmp_path / "slow_sim.py").write_text(SLOW_SIM)
     out = tmp_path / "run"

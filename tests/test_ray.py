@@ -28,6 +28,7 @@ def backend(tmp_path_factory):
     b.shutdown()
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_same_seed_same_numbers_as_local_threads_and_a_lost_worker_is_retried(backend):
     b, marker = backend
     model = load_problem("dectiger", 0.9)
@@ -47,6 +48,7 @@ def test_same_seed_same_numbers_as_local_threads_and_a_lost_worker_is_retried(ba
                                   simulate(domain, batch, 30, seed=2).returns)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_unknown_backend_is_refused():
     with pytest.raises(ConfigError, match="unknown backend"):
         make_backend("mpi")

@@ -156,6 +156,7 @@ def _marked(docs: list[str], slow: set[str]) -> list:
 
 
 @pytest.mark.parametrize("doc", _marked([d for d in DOCUMENTS if blocks(d, PYTHON)], SLOW_PYTHON))
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_python_blocks_run(doc, tmp_path):
     script, lines = python_script(doc)
     status, output = run_from_root(tmp_path, "doc_blocks.py", script, [sys.executable], 900)

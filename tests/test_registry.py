@@ -127,6 +127,7 @@ def test_a_registered_factory_trains_and_evaluates_through_the_api(coin):
     assert score.mean[0] > 1.2  # guessing heads on a 0.9 coin: 2 x 0.9 x 6 steps at best
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_a_registered_factory_trains_and_evaluates_through_the_cli(capsys, tmp_path, coin):
     runs = {}
     for how in (("--backend", "pool", "--workers", "2"), ()):

@@ -112,6 +112,7 @@ def start_and_stop(run: Path, sig: int) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(argv, proc.returncode, out, err)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_sigkill_then_resume_gives_the_uninterrupted_result(reference, tmp_path, capsys):
     ref_run, ref = reference
     run = tmp_path / "killed"
@@ -125,6 +126,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(reference, tmp_path,
     assert_same_result(run, res, ref_run, ref)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_ctrl_c_stops_cleanly_says_how_to_resume_and_resumes_exactly(reference, tmp_path, capsys):
     ref_run, ref = reference
     run = tmp_path / "interrupted"
@@ -150,6 +152,7 @@ def test_resuming_a_finished_run_repeats_its_result(reference, tmp_path, capsys)
     assert_same_result(run, res, ref_run, ref)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_a_checkpoint_torn_between_its_files_resumes_exactly(reference, tmp_path, capsys):
     """A kill between the renames of state.npz and state.json: the .npz (k + 1) wins."""
     ref_run, ref = reference
@@ -170,6 +173,7 @@ def test_a_checkpoint_torn_between_its_files_resumes_exactly(reference, tmp_path
 
 
 @pytest.mark.parametrize("damage", ["garbage-json", "no-json"])
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_the_npz_alone_resumes_whatever_state_json_holds(damage, reference, tmp_path, capsys):
     """state.json is only a readable copy of the counters: garbage there, or no file, does not
     block the checkpoint in state.npz."""

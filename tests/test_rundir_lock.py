@@ -136,6 +136,7 @@ def _race(path: Path, mode: str, n: int = 4) -> list[str]:
     return outs
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_racing_writers_of_one_out_directory_one_wins(tmp_path):
     d = tmp_path / "out"
     outs = _race(d, "out")
@@ -144,6 +145,7 @@ def test_racing_writers_of_one_out_directory_one_wins(tmp_path):
     assert [p.name for p in d.iterdir()] == ["mine"], "the losers wrote nothing"
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_default_run_names_are_unique_within_one_second(tmp_path):
     outs = _race(tmp_path, "default")
     assert all(o.startswith("OK") for o in outs), outs
@@ -175,6 +177,7 @@ def _solve(out: Path, iterations: int, extra=()) -> subprocess.Popen:
         env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_two_solves_into_one_out_at_once(tmp_path):
     d = tmp_path / "out"
     procs = [_solve(d, 40), _solve(d, 40)]

@@ -17,6 +17,7 @@ SHIPPED = ["2generals", "boxPushingUAI07", "broadcastChannel", "dectiger", "dect
 
 
 @pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_no_controller_beats_the_mdp_bound(name):
     model = load_problem(name)
     finite = mdp_upper_bound(model, 0.9, 100)

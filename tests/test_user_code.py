@@ -98,6 +98,7 @@ def test_prints_of_the_factory_and_simulator_go_to_stderr_under_json(capsys, tmp
     assert "factory says hello" in err and "step says hello" in err
 
 
+@pytest.mark.slow  # over a second (docs/testing.md)
 def test_prints_of_pool_workers_go_to_stderr_under_json(tmp_path, sim):
     """Real processes: the workers inherit the descriptors of the command."""
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
