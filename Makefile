@@ -45,14 +45,18 @@ demo: install
 # the slow ones that fit (the docs' shell blocks, the longest command runs).
 # `make test-fast` skips the slow ones; `make test-full` is the full reproduction at the
 # default seed (its fitness thresholds and the paper's shapes), about an hour on 2 cores.
+# -n auto: one pytest worker per core (pytest-xdist); --dist loadfile keeps each test file on
+# one worker, so a file's shared fixtures are built once. Alone the suite used one core.
+PYTEST_PARALLEL ?= -n auto --dist loadfile
+
 test: install
-	$(BIN)/python -m pytest -q -m "not fuzz and not full"
+	$(BIN)/python -m pytest -q $(PYTEST_PARALLEL) -m "not fuzz and not full"
 
 test-full: install
 	$(BIN)/python -m pytest -q -m full
 
 test-fast: install
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(PYTEST_PARALLEL)
 
 test-slow: install
 	$(BIN)/python -m pytest -q -m slow

@@ -97,8 +97,8 @@ def ray_head():
             ray.shutdown()
         with contextlib_suppress():
             os.killpg(head.pid, signal.SIGTERM)  # the head's own session: what we started
-        try:
-            head.wait(timeout=60)
+        try:  # Ray's head takes half a minute to stop on SIGTERM; its temp dir is ours
+            head.wait(timeout=5)
         except subprocess.TimeoutExpired:
             os.killpg(head.pid, signal.SIGKILL)
             head.wait(timeout=30)

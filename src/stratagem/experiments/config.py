@@ -82,7 +82,8 @@ class ReproduceConfig:
 
     @classmethod
     def quick(cls) -> ReproduceConfig:
-        """A small version that shows the pipeline end to end in under 2 minutes."""
+        """A small version that shows the pipeline end to end: 30-40 s on 2 idle cores once
+        numba's cache is warm (five runs, 24 December 2026)."""
         return cls(
             seeds=2,
             stratagem=GDiceConfig(n_nodes=3, iterations=12, n_samples=30, n_elites=4, alpha=0.3,
