@@ -9,8 +9,11 @@ user's ``nohup stratagem ...`` still ignores Ctrl-C, as it should.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import functools
 import signal
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -20,6 +23,41 @@ PROBLEMS = SHARED / "problems" / "dpomdp"
 
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
+
+_RAY_DEPTH = [0]
+
+
+@contextlib.contextmanager
+def ray_turn():
+    """Wait for this machine's turn to start Ray. Two Ray clusters started at once (two
+    pytest workers of ``make test``'s ``-n auto``, or two checkouts' suites) starved each
+    other's worker processes on 2 cores ("Failed to startup worker after retrying 5
+    times"), so every test that starts Ray holds one machine-wide lock (re-entrant here)."""
+    if _RAY_DEPTH[0]:
+        _RAY_DEPTH[0] += 1
+        try:
+            yield
+        finally:
+            _RAY_DEPTH[0] -= 1
+        return
+    with open(Path(tempfile.gettempdir()) / "stratagem-tests-ray.lock", "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        _RAY_DEPTH[0] = 1
+        try:
+            yield
+        finally:
+            _RAY_DEPTH[0] = 0
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+@pytest.fixture(autouse=True)
+def _ray_turn(request):
+    """Tests marked ``ray`` start a Ray cluster: one at a time (``ray_turn``)."""
+    if request.node.get_closest_marker("ray") is None:
+        yield
+    else:
+        with ray_turn():
+            yield
 
 
 @functools.cache

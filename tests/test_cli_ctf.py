@@ -447,6 +447,7 @@ def test_bad_input_exits_2_with_one_line(argv, words, runs, tmp_path, capsys, mo
 
 
 @pytest.mark.slow
+@pytest.mark.ray
 def test_train_on_ray_gives_the_local_numbers(tmp_path, capsys):
     pytest.importorskip("ray")
     local = _train(capsys, tmp_path / "local", "--opponent", "E1", "--no-compare")

@@ -293,6 +293,7 @@ def test_trace_records_a_python_domain_episode_step_by_step():
 
 
 @pytest.mark.slow  # starting Ray takes ~20 s here
+@pytest.mark.ray
 def test_ray_tasks_give_the_numbers_of_local_workers():
     pytest.importorskip("ray", reason="the Ray extra is not installed (pip install 'stratagem[ray]')")
     from stratagem.engine.backends import RayBackend

@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from conftest import load_problem
+from conftest import load_problem, ray_turn
 
 ray = pytest.importorskip("ray", reason="the Ray extra is not installed (pip install 'stratagem[ray]')")
 
@@ -17,15 +17,18 @@ from stratagem.engine.backends import KILL_ONCE_ENV, RayBackend, make_backend  #
 from stratagem.errors import ConfigError  # noqa: E402
 from stratagem.training import train  # noqa: E402
 
+pytestmark = pytest.mark.ray  # one Ray cluster at a time on this machine (conftest.ray_turn)
+
 
 @pytest.fixture(scope="module")
 def backend(tmp_path_factory):
-    marker = tmp_path_factory.mktemp("ray") / "killed-once"
-    os.environ[KILL_ONCE_ENV] = str(marker)  # the first task kills its worker (see below)
-    b = RayBackend(num_cpus=2, chunks=3)
-    yield b, marker
-    os.environ.pop(KILL_ONCE_ENV, None)
-    b.shutdown()
+    with ray_turn():  # the module's cluster lives across its tests
+        marker = tmp_path_factory.mktemp("ray") / "killed-once"
+        os.environ[KILL_ONCE_ENV] = str(marker)  # the first task kills its worker (see below)
+        b = RayBackend(num_cpus=2, chunks=3)
+        yield b, marker
+        os.environ.pop(KILL_ONCE_ENV, None)
+        b.shutdown()
 
 
 @pytest.mark.slow  # over a second (docs/testing.md)

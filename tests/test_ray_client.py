@@ -115,6 +115,7 @@ class contextlib_suppress:
 
 
 @pytest.mark.slow
+@pytest.mark.ray
 def test_a_solve_through_a_ray_client_address_gives_the_local_numbers(ray_head):
     model = load_problem("dectiger", 0.9)
     domain = model.to_domain(horizon=20)

@@ -35,6 +35,7 @@ docs/cli.md's (a Ray run) 46 s and docs/domains.md's (the MPE example's commands
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import subprocess
@@ -42,6 +43,8 @@ import sys
 from pathlib import Path
 
 import pytest
+
+from conftest import ray_turn
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCUMENTS = ["README.md", *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "docs").glob("*.md"))]
@@ -166,6 +169,8 @@ def test_python_blocks_run(doc, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("doc", [d for d in DOCUMENTS if shell_blocks(d)])
 def test_shell_blocks_run(doc, tmp_path):
-    status, output = run_from_root(tmp_path, "doc_blocks.sh", shell_script(doc),
-                                   ["bash", "-euo", "pipefail"], 2400)
+    script = shell_script(doc)
+    with ray_turn() if "--backend ray" in script else contextlib.nullcontext():
+        status, output = run_from_root(tmp_path, "doc_blocks.sh", script,
+                                       ["bash", "-euo", "pipefail"], 2400)
     check(doc, "shell", status, output)

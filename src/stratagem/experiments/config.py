@@ -20,7 +20,7 @@ from stratagem.polish import PolishConfig
 @dataclass(frozen=True)
 class ReproduceConfig:
     """Settings of the paper's experiments (defaults: the full run; on the carry-home game
-    about an hour on 2 shared cores, its games about ten times longer than version 2's)."""
+    about 40 minutes on 2 idle cores, its games about ten times longer than version 2's)."""
 
     team_size: int = 3  # robots per team (3v3 as in the paper); sets the game's n_blue, n_red
     game: CTFConfig = field(default_factory=CTFConfig)  # the capture-the-flag game (today's:
