@@ -129,7 +129,8 @@ class Space:
             t_count = np.stack([np.bincount(t[1][agent, q], minlength=n_nodes)
                                 for q in range(n_nodes)])
             start = int(t[2][agent])
-            reach = _reach(t_count > 0, start)
+            t_adj = t_count > 0
+            reach = _reach(t_adj, start)
             lost = np.flatnonzero(~reach)
             if lost.size == 0:
                 continue
@@ -146,7 +147,7 @@ class Space:
                     if not (self.mask_next[agent, q, o, u] and clone_ok[p, u]):
                         continue
                     if w not in keeps:
-                        adj = t_count > 0
+                        adj = t_adj.copy()
                         row = t_count[q].copy()
                         row[w] -= 1
                         row[u] += 1
