@@ -193,3 +193,27 @@ def test_a_run_stored_before_recipes_resumes(capsys, tmp_path, sim):
                              "--json")
     assert code == 0, err
     assert json.loads(out)["domain_args"] == {"bias": 0.7}
+
+
+@pytest.mark.slow  # starts Ray (~20 s)
+@pytest.mark.ray
+def test_ray_workers_import_the_files_beside_a_simulator_but_no_shadow(capsys, tmp_path):
+    """A simulator importing a neighbour file, beside a ``json.py``: Ray's workers find the
+    neighbour (the folder is on their path) and still import the standard library's json."""
+    pytest.importorskip("ray", reason="the Ray extra is not installed (pip install 'stratagem[ray]')")
+    folder = tmp_path / "sim"
+    folder.mkdir()
+    (folder / "json.py").write_text("raise ImportError('the json.py beside guess.py')\n")
+    (folder / "neighbour.py").write_text("LABEL = 'from-the-neighbour'\n")
+    (folder / "guess.py").write_text(
+        "import neighbour\n" + SIM.replace("float(coin)", "float(coin) * len(neighbour.LABEL)")
+        .replace("label=__name__", "label=neighbour.LABEL"))
+    runs = {}
+    for backend in ("local", "ray"):
+        code, out, err = run_cli(capsys, "train", "--domain", f"{folder / 'guess.py'}:make",
+                                 *TINY, "--backend", backend, "--out", tmp_path / backend,
+                                 "--json")
+        assert code == 0, err
+        runs[backend] = json.loads(out)
+    assert runs["ray"]["domain"] == "from-the-neighbour"
+    assert runs["ray"]["value_mc"] == runs["local"]["value_mc"] != 0

@@ -33,6 +33,17 @@ from stratagem.errors import ConfigError
 KILL_ONCE_ENV = "STRATAGEM_TEST_KILL_WORKER_ONCE"
 
 
+# The driver's extra import folders, for a Ray worker's setup hook to append.
+WORKER_PATH_ENV = "STRATAGEM_RAY_WORKER_PATH"
+
+
+def _extend_worker_path() -> None:
+    """Ray worker setup hook: append the driver's extra import folders, in its order."""
+    for folder in os.environ.get(WORKER_PATH_ENV, "").split(os.pathsep):
+        if folder and folder not in sys.path:
+            sys.path.append(folder)
+
+
 class LocalBackend:
     """Run in this process on numba's thread pool."""
 
@@ -79,10 +90,14 @@ class RayBackend:
                                     if k in (KILL_ONCE_ENV, "STRATAGEM_KERNEL_DIR",
                                              "NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}}
                 # this process's import path, so tasks find modules put on sys.path at run
-                # time (a python domain's file loaded by --domain FILE.py:FACTORY, tests)
-                env["env_vars"]["PYTHONPATH"] = os.pathsep.join(
+                # time (a python domain's file loaded by --domain FILE.py:FACTORY, tests).
+                # Appended by the workers' setup hook, after their own path: as PYTHONPATH
+                # these folders would come before the standard library, and a json.py
+                # beside the user's simulator would break every worker at start.
+                env["env_vars"][WORKER_PATH_ENV] = os.pathsep.join(
                     p for p in sys.path if p and os.path.isdir(p)
                     and not p.startswith((sys.prefix, sys.base_prefix)))
+                env["worker_process_setup_hook"] = f"{__name__}.{_extend_worker_path.__name__}"
                 ray.init(num_cpus=num_cpus or os.cpu_count(), runtime_env=env,
                          **ray_local_init_options(), **kwargs)
         self._cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
