@@ -25,3 +25,11 @@ def test_ray_init_still_reads_node_ip_address():
             f"ray.init no longer reads the private keyword {option} of "
             f"compat.ray_local_init_options (used by stratagem.engine.backends for a "
             f"loopback-only local runtime)")
+
+
+def test_ray_still_has_the_switch_of_a_loopback_runtime():
+    pytest.importorskip("ray")
+    assert compat.ray_loopback_still_works(), (
+        "Ray no longer has ray_constants.ENABLE_RAY_CLUSTER (env "
+        f"{compat.RAY_CLUSTER_ENV}) or no longer reads it in services.get_node_ip_address: "
+        "compat.ray_loopback (a local runtime on 127.0.0.1 only) needs another way")

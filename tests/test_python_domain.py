@@ -204,7 +204,9 @@ def test_a_simulator_hung_in_reset_is_reported_in_reset_here_and_in_a_worker():
     t0 = time.monotonic()
     with pytest.raises(PythonDomainError, match=pattern):
         simulate(domain, random_batch(domain, n=1), 2, seed=2)
-    with PythonPool(2) as pool, pytest.raises(PythonDomainError, match=pattern):
+    # in the pool every episode hangs: whichever worker's limit runs out first is reported
+    in_pool = r"episode [01] of sample [01] .*time limit of 0.5 s, in reset;"
+    with PythonPool(2) as pool, pytest.raises(PythonDomainError, match=in_pool):
         simulate(domain, random_batch(domain, n=2), 2, seed=2, backend=pool)
     assert time.monotonic() - t0 < 25  # not the 30 s of the hang
 

@@ -55,3 +55,20 @@ def test_same_seed_same_numbers_as_local_threads_and_a_lost_worker_is_retried(ba
 def test_unknown_backend_is_refused():
     with pytest.raises(ConfigError, match="unknown backend"):
         make_backend("mpi")
+
+
+def _negate(x):
+    return -x
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/net"), reason="reads sockets from /proc (Linux)")
+def test_the_local_runtime_listens_on_loopback_only(backend):
+    """Every server of the runtime ``RayBackend`` starts (the GCS, the raylet, its agents,
+    the workers, this driver's own) accepts connections on 127.0.0.1 only."""
+    from conftest import listening_addresses, not_loopback
+
+    b, _ = backend
+    assert b.run_tasks(_negate, [(1,), (2,)]) == [-1, -2]  # workers started
+    found = listening_addresses(os.getpid())
+    assert len(found) >= 4, found  # the GCS, the raylet's two, a worker's: we see them
+    assert not not_loopback(found), f"Ray listens beyond loopback: {not_loopback(found)}"

@@ -22,7 +22,7 @@ import sys
 
 import numpy as np
 
-from stratagem.compat import ray_local_init_options
+from stratagem.compat import ray_local_init_options, ray_loopback
 from stratagem.controller import SampleBatch
 from stratagem.engine.domain import Domain
 from stratagem.engine.simulate import SimResult, simulate_local
@@ -98,8 +98,9 @@ class RayBackend:
                     p for p in sys.path if p and os.path.isdir(p)
                     and not p.startswith((sys.prefix, sys.base_prefix)))
                 env["worker_process_setup_hook"] = f"{__name__}.{_extend_worker_path.__name__}"
-                ray.init(num_cpus=num_cpus or os.cpu_count(), runtime_env=env,
-                         **ray_local_init_options(), **kwargs)
+                with ray_loopback():
+                    ray.init(num_cpus=num_cpus or os.cpu_count(), runtime_env=env,
+                             **ray_local_init_options(), **kwargs)
         self._cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self.chunks = chunks or self._cpus
         self._task = ray.remote(max_retries=max_retries, retry_exceptions=False)(_chunk_task)
