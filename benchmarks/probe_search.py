@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/probe_search.py                       # seeds 0-9, racing polish
     .venv/bin/python benchmarks/probe_search.py --seeds 0 1 --polish race=false
     .venv/bin/python benchmarks/probe_search.py --iterations 40 --set carry_home=0
+    .venv/bin/python benchmarks/probe_search.py --nodes 6 --no-blind --seeds 0 1 2
 
 For each G-DICE seed it trains, at the budget of ``ReproduceConfig().stratagem`` (or
 ``--iterations``) and with the polish given by ``--polish FIELD=VALUE`` changes of
@@ -84,6 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seeds", nargs="+", type=int, default=list(range(10)))
     p.add_argument("--iterations", type=int, default=base.stratagem.iterations)
+    p.add_argument("--nodes", type=int, default=base.stratagem.n_nodes,
+                   help="nodes per robot (default: reproduce's)")
     p.add_argument("--episodes", type=int, default=5000, help="validation episodes")
     p.add_argument("--polish", nargs="*", default=[], metavar="FIELD=VALUE")
     p.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
@@ -95,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     pconfig = replace(polish.DEFAULT, **_parse(args.polish, polish.PolishConfig, "--polish", p))
     game = CTFConfig(**{**_parse(args.set, CTFConfig, "--set", p),
                         "n_blue": base.team_size, "n_red": base.team_size})
-    cfg = replace(base.stratagem, iterations=args.iterations,
+    cfg = replace(base.stratagem, iterations=args.iterations, n_nodes=args.nodes,
                   tied_iterations=min(base.stratagem.tied_iterations, args.iterations))
     print(f"machine: {machine()}")
     print(f"C1 vs E1, {'carry-home' if game.carry_home else 'version-2'} game, G-DICE "
