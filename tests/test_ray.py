@@ -72,3 +72,6 @@ def test_the_local_runtime_listens_on_loopback_only(backend):
     found = listening_addresses(os.getpid())
     assert len(found) >= 4, found  # the GCS, the raylet's two, a worker's: we see them
     assert not not_loopback(found), f"Ray listens beyond loopback: {not_loopback(found)}"
+    from test_validation import row_phrase
+
+    assert all(a.startswith(row_phrase("ray-loopback") + ":") for a in found), found

@@ -215,5 +215,7 @@ def test_ray_workers_import_the_files_beside_a_simulator_but_no_shadow(capsys, t
                                  "--json")
         assert code == 0, err
         runs[backend] = json.loads(out)
-    assert runs["ray"]["domain"] == "from-the-neighbour"
+    from test_validation import row_phrase
+
+    assert runs["ray"]["domain"] == row_phrase("ray-worker-shadow")
     assert runs["ray"]["value_mc"] == runs["local"]["value_mc"] != 0
