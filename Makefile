@@ -12,7 +12,7 @@ DEMO_DIR ?= runs/demo
 
 help:
 	@echo "make install    create $(VENV) and install stratagem with all extras (editable)"
-	@echo "make demo       the paper's experiments, quick version (< 2 min): prints where the report is"
+	@echo "make demo       the paper's experiments, quick version (30-40 s once compiled): prints where the report is"
 	@echo "make test       the test suite (all but the long fuzz runs and the full reproduction)"
 	@echo "make test-fast  the fast tests only (~1 min)"
 	@echo "make fuzz       the long hypothesis fuzz runs (~3 min)"

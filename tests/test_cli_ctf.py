@@ -21,6 +21,7 @@ import pytest
 from stratagem import cli
 from stratagem.controller_io import load_controller
 from stratagem.domains.ctf.configfile import load_domain_config, parse_domain_config
+from stratagem.errors import ConfigError
 from stratagem.evaluation import parse_markdown_table
 from test_cli import _env, assert_usage_error, run_cli
 
@@ -179,6 +180,21 @@ def test_shipped_configs():
     assert custom.team_tactic_names[-1] == "E5" and custom.prior.stay == 8.0
     again = parse_domain_config(custom.to_doc(), "doc")
     assert again.to_doc() == custom.to_doc()
+
+
+def test_a_shipped_config_by_its_file_name_unless_a_file_here_has_that_name(tmp_path,
+                                                                           monkeypatch):
+    from stratagem.domains.ctf import version2
+    from stratagem.domains.ctf.configfile import CONFIG_DIR, resolve_config_path
+
+    monkeypatch.chdir(tmp_path)
+    assert resolve_config_path("ctf-v2.toml") == CONFIG_DIR / "ctf-v2.toml"
+    assert load_domain_config("ctf-v2.toml").ctf == load_domain_config("ctf-v2").ctf == version2()
+    (tmp_path / "ctf-v2.toml").write_text((CONFIG_DIR / "ctf-default.toml").read_text())
+    assert resolve_config_path("ctf-v2.toml") == Path("ctf-v2.toml")  # the file here first
+    assert load_domain_config("ctf-v2.toml").ctf != version2()
+    with pytest.raises(ConfigError, match="no-such.toml: cannot read the config file"):
+        load_domain_config("no-such.toml")
 
 
 # --- fuse --------------------------------------------------------------------------------

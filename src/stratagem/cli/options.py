@@ -147,6 +147,8 @@ def add_spec(parser: argparse.ArgumentParser, cls: type, *, exclude: Iterable[st
         doc = field_docs(nest.cls)[name]
         if nest.attr == "gdice":
             doc = (gdice_help or {}).get(name, doc)
+        if g.type in ("bool", bool) and g.default is True:  # the comment says what it does
+            doc = f"{doc}; on by default, this flag switches it off"
         _add(group(nest.group), g, doc, g.default)
     for f in [f for f in own if not f.metadata.get("positional")]:
         default = f.default if f.default is not MISSING else None

@@ -139,4 +139,7 @@ def make_backend(name: str = "local", address: str | None = None, **kwargs):
         return None  # simulate() runs locally when no backend is given
     if name == "ray":
         return RayBackend(address=address, **kwargs)
+    if name == "pool":
+        raise ConfigError("make_backend builds 'local' and 'ray'; the worker processes of a "
+                          "Python domain are stratagem.domains.python_pool.PythonPool(workers=N)")
     raise ConfigError(f"unknown backend {name!r}: expected 'local' or 'ray'")

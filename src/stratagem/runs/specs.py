@@ -183,12 +183,22 @@ def field_docs(cls: type) -> dict[str, str]:
         source = inspect.getsource(cls)
     except (OSError, TypeError):
         return docs
+    last, last_row = None, -1  # the field whose comment the previous line was
     for tok in tokenize.generate_tokens(io.StringIO(source).readline):
-        if tok.type == tokenize.COMMENT:
-            line = tok.line.strip()
-            name = line.split(":", 1)[0].strip()
-            if name in docs and not docs[name]:
-                docs[name] = tok.string.lstrip("#").strip()
+        if tok.type != tokenize.COMMENT:
+            continue
+        line = tok.line.strip()
+        text = tok.string.lstrip("#").strip()
+        name = line.split(":", 1)[0].strip()
+        if name in docs and not docs[name]:
+            docs[name] = text
+            last, last_row = name, tok.start[0]
+        elif (line.startswith("#") and last is not None and tok.start[0] == last_row + 1
+              and text and not text[0].isupper()):
+            docs[last] += " " + text  # the comment goes on, on the next line
+            last_row = tok.start[0]
+        else:
+            last = None
     return docs
 
 
@@ -268,7 +278,7 @@ _CHECKPOINT_SECONDS_DOC = ("checkpoint (and write the buffered metrics lines) wh
                            "passed since the last checkpoint; 0: every iteration")
 _CTF = "capture the flag"
 _CONFIG_DOC = ("domain config file ([ctf] fields, own tactics and team tactics, [switching]; see "
-               "docs/cli.md), or a shipped one by name: ctf-default, ctf-custom-tactic "
+               "docs/cli.md), or a shipped one by name: ctf-default, ctf-custom-tactic, ctf-v2 "
                "(default: the game stored in the (first) controller file, else the default game)")
 
 
@@ -509,7 +519,7 @@ class ReproduceSpec(Session):
 
     SECTION = "reproduce"
 
-    quick: bool = opt(False, "small budgets that show the whole pipeline in under 2 minutes "
+    quick: bool = opt(False, "small budgets that show the whole pipeline in 30-40 s on 2 cores "
                       "(the paper's result shapes are then not expected to hold)")
     seed: int = opt(0, "master seed: the switching weights, the G-DICE training seeds and the "
                     "evaluation streams all derive from it", parse="seed", metavar="S")

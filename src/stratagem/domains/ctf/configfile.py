@@ -241,10 +241,14 @@ class DomainSpec:
 
 
 def resolve_config_path(name: str | os.PathLike) -> Path:
-    """A path, or the name of a shipped config (``ctf-default`` -> data/configs/ctf-default.toml)."""
+    """A path, or the name of a shipped config (``ctf-default`` or ``ctf-default.toml`` ->
+    data/configs/ctf-default.toml; a file of that name in the current folder comes first)."""
     path = Path(name)
-    if path.exists() or os.sep in str(name) or path.suffix:
+    if path.exists() or os.sep in str(name):
         return path
+    if path.suffix:  # a file name: here, else a shipped config of that file name
+        shipped = CONFIG_DIR / path.name
+        return shipped if path.suffix == ".toml" and shipped.is_file() else path
     shipped = CONFIG_DIR / f"{name}.toml"
     if shipped.is_file():
         return shipped
