@@ -210,6 +210,7 @@ def _label(key: str, f: Field | None) -> str:
 def add_output_options(p: argparse.ArgumentParser, quiet: bool = True) -> None:
     """``--json`` (one JSON object on stdout, nothing else) and ``--quiet``."""
     p.add_argument("--json", action="store_true",
-                   help="print exactly one JSON object on stdout (implies --quiet)")
+                   help="print exactly one JSON object on stdout"
+                   + (" (implies --quiet)" if quiet else ""))
     if quiet:
         p.add_argument("--quiet", action="store_true", help="no progress display")
