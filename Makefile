@@ -18,7 +18,7 @@ help:
 	@echo "make fuzz       the long hypothesis fuzz runs (~3 min)"
 	@echo "make test-slow  only the slow tests (the full reproduction included)"
 	@echo "make test-full  the full reproduction's fitness and shape checks (~1 h on 2 cores)"
-	@echo "make mutate     mutation testing of the core modules, one module at a time (~45 min on 2 cores)"
+	@echo "make mutate     mutation testing of the core modules, one module at a time (~1.5 h on 2 cores)"
 	@echo "                (MUTATE_MODULES=\"bounds executor\" for some of them; docs/testing.md)"
 	@echo "make bench      the benchmarks (benchmarks/run_all.py)"
 	@echo "make lint       ruff"
@@ -68,7 +68,7 @@ fuzz: install
 # mutates one module at a time and runs only the selected fast tests that reach each
 # mutated function. Not part of `make test`. MUTATE_JOBS caps the worker processes.
 # Runs with the sources mutmut copies into mutants/ (PYTHONPATH must not point elsewhere).
-MUTATE_MODULES ?= bounds adversary executor evaluation gdice controller domains.tabular engine.exact fusion training domains.dpomdp engine.simulate
+MUTATE_MODULES ?= bounds adversary executor evaluation gdice controller domains.tabular engine.exact fusion training domains.dpomdp engine.simulate limits atomic runs.runlock search_space upper_bound
 MUTATE_JOBS ?= 2
 
 mutate: install

@@ -197,3 +197,93 @@ def test_the_strata_are_the_grouped_neighbourhood_in_order_coarse_bits_fine(seed
     assert multiset(by_bits) == want_bits and len(want_bits)
     for i in range(len(by_bits)):
         space.check(by_bits.take(i))
+
+
+# --- reachable, kicked, embed (brute force and by hand) ----------------------------------
+
+
+def _reach_brute(nxt_k, start):
+    """Every node a walk from ``start`` along any observation's edge gets to."""
+    seen, todo = {int(start)}, [int(start)]
+    while todo:
+        q = todo.pop()
+        for r in nxt_k[q]:
+            if int(r) not in seen:
+                seen.add(int(r))
+                todo.append(int(r))
+    return seen
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_reachable_nodes_are_those_a_walk_along_any_edge_reaches(seed):
+    rng = np.random.default_rng(seed)
+    space = random_space(rng, agents=3, nodes=5, obs=2)
+    tables = random_tables(space, rng)
+    reach = space.reachable(tables)
+    assert reach.shape == (3, 5) and reach.dtype == bool
+    for k in range(3):
+        want = _reach_brute(tables[1][k], tables[2][k])
+        assert set(np.flatnonzero(reach[k]).tolist()) == want, (k, tables[1][k], tables[2][k])
+
+
+def test_reachable_by_hand_with_agents_that_differ():
+    space = Space.uniform(2, 4, 2, 2, learn_start=True)
+    action = np.zeros((2, 4), dtype=np.int64)
+    nxt = np.array([[[1, 1], [1, 1], [3, 0], [3, 3]],     # agent 0: 0 -> 1 -> 1
+                    [[0, 0], [2, 2], [2, 3], [0, 3]]])    # agent 1 from 1: 1 -> 2 -> 3 -> 0
+    start = np.array([0, 1])
+    np.testing.assert_array_equal(space.reachable((action, nxt, start)),
+                                  [[True, True, False, False], [True, True, True, True]])
+
+
+@pytest.mark.parametrize("n", [0, 1, 3])
+def test_a_kick_makes_n_single_changes_inside_the_space(n):
+    rng = np.random.default_rng(4)
+    space = random_space(rng, agents=2, nodes=3, obs=2)
+    tables = random_tables(space, rng)
+    before = tuple(t.copy() for t in tables)
+    out = space.kicked(tables, n, np.random.default_rng(9))
+    for t, b in zip(tables, before, strict=True):
+        np.testing.assert_array_equal(t, b)  # the input is left as it was
+    space.check(out)
+    changed = sum(int((a != b).sum()) for a, b in zip(out, before, strict=True))
+    assert changed <= n and (n == 0) == (changed == 0)
+    again = space.kicked(tables, n, np.random.default_rng(9))
+    assert _key(again) == _key(out)  # the generator decides
+    if n == 1:
+        assert changed == 1
+
+
+def test_a_kick_stops_where_the_space_has_no_neighbour():
+    space = Space(np.ones((1, 1, 1), bool), np.ones((1, 1, 1, 1), bool), np.ones((1, 1), bool))
+    one = (np.zeros((1, 1), np.int64), np.zeros((1, 1, 1), np.int64), np.zeros(1, np.int64))
+    assert _key(space.kicked(one, 5, np.random.default_rng(0))) == _key(one)
+
+
+def test_embed_keeps_the_controller_and_copies_node_0_into_the_new_nodes():
+    from stratagem.controller import Controller, SampleBatch
+    from stratagem.errors import ConfigError
+    from stratagem.search_space import embed
+
+    action = np.array([[2, 1], [0, 3]])
+    nxt = np.array([[[1, 0], [1, 1]], [[0, 1], [1, 0]]])
+    start = np.array([1, 0])
+    for given in ((action, nxt, start), Controller(action, nxt, start),
+                  SampleBatch(action[None], nxt[None], start[None])):
+        out = embed(given, 4)
+        assert len(out) == 1
+        np.testing.assert_array_equal(out.action[0], [[2, 1, 2, 2], [0, 3, 0, 0]])
+        np.testing.assert_array_equal(out.next[0][:, :2], nxt)
+        np.testing.assert_array_equal(out.next[0][:, 2:], np.repeat(nxt[:, :1], 2, axis=1))
+        np.testing.assert_array_equal(out.start[0], start)
+        assert out.action.dtype == np.int64
+    assert len(embed((action, nxt, start), 2)) == 1  # as many nodes: itself
+    np.testing.assert_array_equal(embed((action, nxt, start), 2).next[0], nxt)
+    with pytest.raises(ConfigError, match="a 2-node controller does not fit in 1 nodes"):
+        embed((action, nxt, start), 1)
+    with pytest.raises(ConfigError, match="embed takes one controller, got a batch of 2"):
+        embed(SampleBatch(np.stack([action] * 2), np.stack([nxt] * 2), np.stack([start] * 2)), 3)
+    with pytest.raises(ConfigError, match=r"embed: tables \(2, 2\), \(2, 3, 2\), \(2,\) are not"):
+        embed((action, np.zeros((2, 3, 2), np.int64), start), 3)
+    with pytest.raises(ConfigError, match="are not one controller's"):
+        embed((action, nxt, np.array([0])), 3)
