@@ -49,9 +49,10 @@ def test_check_target_gives_a_path_and_refuses_links_with_the_reason(tmp_path):
         f"cannot write {link}: it is a symbolic link; stratagem does not write through links "
         f"it did not create (remove the link or choose another path)")
     assert info.value.path == link
+    long = tmp_path / ("x" * 300)
     with pytest.raises(UserEnvironmentError) as info:  # is_symlink itself fails
-        atomic.check_target(tmp_path / ("x" * 300))
-    assert info.value.reason == "File name too long"
+        atomic.check_target(long)
+    assert info.value.reason == "File name too long" and info.value.path == long
 
 
 def test_text_that_cannot_be_encoded_leaves_the_old_file(tmp_path):

@@ -102,6 +102,7 @@ def test_check_steps_counts_pairs_times_horizon_and_shows_the_time(monkeypatch):
 @pytest.mark.parametrize("seconds, shown", [
     (0, "0 s"), (119.4, "119 s"), (120, "2 min"), (7199, "120 min"), (7200, "2 h"),
     (2 * 86400 - 1, "48 h"), (2 * 86400, "2 days"), (10 * 86400, "10 days"),
+    (3.5 * 3600, "4 h"), (3.5 * 86400, "4 days"),  # exactly halfway: the divisor matters
 ])
 def test_durations_change_unit_at_their_edges(seconds, shown):
     assert limits._duration(seconds) == shown
