@@ -24,28 +24,39 @@ from stratagem.experiments.config import ReproduceConfig
 from stratagem.experiments.paper import _domains
 from stratagem.fusion import fuse
 
-run = Path(sys.argv[1]); variant = json.loads(sys.argv[2]); seed = int(sys.argv[3]) if len(sys.argv) > 3 else 0
-cfg = ReproduceConfig(seed=1)
-stationary, known_domain, *_ = _domains(cfg)
-u = np.load(run / "switching_weights.npz")["known"]
-assert np.allclose(u, _domains(cfg)[4][0])
-strat = []
-for j in range(4):
-    d = run / "stratagems" / f"C{j+1}"
-    chosen = json.loads((d / "selection.json").read_text())["chosen"]
-    strat.append(load_controller(d / chosen / "controller.json"))
-base = load_controller(run / "fusion" / "known" / f"seed{seed}" / "controller.json")
-t = time.perf_counter()
-res = fuse(strat, [known_domain], replace(cfg.fusion, seed=seed, **variant), names=["C1","C2","C3","C4"],
-           switch_prior=cfg.switch_prior)
-print(f"variant {variant}: trained in {time.perf_counter()-t:.0f} s, value {res.value:.1f}")
-n = 20000
-mb = measure(known_domain, base, n, seed=123, iteration=7, trace=True)
-mv = measure(known_domain, res.controller, n, seed=123, iteration=7, trace=True)
-d = mv.returns - mb.returns
-print(f"value on {n} common episodes: base {mb.returns.mean():.1f}, variant {mv.returns.mean():.1f}, "
-      f"variant - base {d.mean():+.1f} ± {d.std(ddof=1)/np.sqrt(n):.1f}")
-for name, m in (("base", mb), ("variant", mv)):
-    det = detection(m)
-    print(f"{name}: detection share {det.share:.3f} placebo {det.placebo_share:.3f} "
-          f"difference {det.difference:+.4f} ± {det.se:.4f} (pairs {det.pairs}, never {det.never_fraction:.2f})")
+EPISODES = 20000
+
+
+def main(argv: list[str]) -> int:
+    run, variant = Path(argv[0]), json.loads(argv[1])
+    seed = int(argv[2]) if len(argv) > 2 else 0
+    cfg = ReproduceConfig(seed=1)
+    _, known_domain, _, _, weights = _domains(cfg)
+    assert np.allclose(np.load(run / "switching_weights.npz")["known"], weights[0]), \
+        "the run's known u is not master seed 1's"
+    stratagems = []
+    for j in range(4):
+        d = run / "stratagems" / f"C{j + 1}"
+        chosen = json.loads((d / "selection.json").read_text())["chosen"]
+        stratagems.append(load_controller(d / chosen / "controller.json"))
+    base = load_controller(run / "fusion" / "known" / f"seed{seed}" / "controller.json")
+    t = time.perf_counter()
+    res = fuse(stratagems, [known_domain], replace(cfg.fusion, seed=seed, **variant),
+               names=["C1", "C2", "C3", "C4"], switch_prior=cfg.switch_prior)
+    print(f"variant {variant}: trained in {time.perf_counter() - t:.0f} s, value {res.value:.1f}")
+    mb = measure(known_domain, base, EPISODES, seed=123, iteration=7, trace=True)
+    mv = measure(known_domain, res.controller, EPISODES, seed=123, iteration=7, trace=True)
+    d = mv.returns - mb.returns
+    print(f"value on {EPISODES} common episodes: base {mb.returns.mean():.1f}, variant "
+          f"{mv.returns.mean():.1f}, variant - base {d.mean():+.1f} ± "
+          f"{d.std(ddof=1) / np.sqrt(EPISODES):.1f}")
+    for name, m in (("base", mb), ("variant", mv)):
+        det = detection(m)
+        print(f"{name}: detection share {det.share:.3f} placebo {det.placebo_share:.3f} "
+              f"difference {det.difference:+.4f} ± {det.se:.4f} (pairs {det.pairs}, never "
+              f"{det.never_fraction:.2f})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
