@@ -50,8 +50,13 @@ def test_a_lock_held_elsewhere_is_reported_with_its_owner(tmp_path):
             f"robot-7, started 2026-12-24T10:00:00+00:00); only one process may write a run "
             f"directory at a time: wait for that run to finish or stop it, or choose another "
             f"--out (a lock left by a process that died is taken over automatically)")
-        with pytest.raises(RunLockedError, match="is in use by 'stratagem fuse a b'"):
+        with pytest.raises(RunLockedError) as again:
+            runlock.check_unlocked(tmp_path)  # no prefix by default
+        assert str(again.value).startswith(f"run directory {tmp_path} is in use by 'stratagem")
+        with pytest.raises(RunLockedError) as taken:
             runlock._Lock.acquire(tmp_path, "train")
+        assert str(taken.value).startswith(f"run directory {tmp_path} is in use by 'stratagem "
+                                           f"fuse a b' (pid 4242 on robot-7")
         assert json.loads(path.read_text()) == owner  # the live owner's lock untouched
     finally:
         os.close(fd)
@@ -104,3 +109,40 @@ def test_a_stale_lock_is_replaced_only_while_it_is_the_same_file(tmp_path):
     assert path.read_text() == '{"pid": 1}' and not tmp.exists()
     path.unlink()
     assert runlock._Lock._take_over_stale(path, str(tmp), tmp_path) is False  # gone meanwhile
+
+
+def test_a_stale_lock_that_changed_meanwhile_is_looked_at_again(tmp_path, monkeypatch):
+    path = tmp_path / runlock.LOCK
+    path.write_text("{}")
+    tmp = tmp_path / "ours.tmp"
+    tmp.write_text("{}")
+    real_stat = os.stat
+
+    def gone(p, *a, **k):
+        if str(p) == str(path):
+            raise FileNotFoundError(p)
+        return real_stat(p, *a, **k)
+
+    monkeypatch.setattr(runlock.os, "stat", gone)  # removed after we opened it
+    assert runlock._Lock._take_over_stale(path, str(tmp), tmp_path) is False
+    other = tmp_path / "other"
+    other.write_text("{}")
+
+    def replaced(p, *a, **k):
+        return real_stat(other if str(p) == str(path) else p, *a, **k)
+
+    monkeypatch.setattr(runlock.os, "stat", replaced)  # another file there now
+    assert runlock._Lock._take_over_stale(path, str(tmp), tmp_path) is False
+    assert tmp.exists() and path.read_text() == "{}"  # nothing replaced
+
+
+def test_a_lock_that_cannot_be_written_names_the_file_and_the_reason(tmp_path, monkeypatch):
+    def full(fd, data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(runlock.os, "write", full)
+    with pytest.raises(StratagemError) as info:
+        runlock._Lock.acquire(tmp_path, "train")
+    assert str(info.value) == (f"cannot lock run directory {tmp_path}: cannot write "
+                               f"{tmp_path / runlock.LOCK}: No space left on device")
+    assert sorted(tmp_path.iterdir()) == []  # the private file removed
