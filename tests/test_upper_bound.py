@@ -57,3 +57,21 @@ def test_bound_refuses_an_infinite_horizon_without_discount():
         mdp_upper_bound(load_problem("dectiger"), 1.0)
     with pytest.raises(ValidationError, match="discount"):
         mdp_upper_bound(load_problem("dectiger"), 1.5, 10)
+
+
+def test_mdp_values_arguments_and_messages():
+    model = load_problem("dectiger")
+    np.testing.assert_array_equal(mdp_values(model, horizon=3),
+                                  mdp_values(model, model.discount, 3))  # None: the model's
+    np.testing.assert_allclose(mdp_values(model, 0.0), model.R.max(axis=1) + 1e-9)  # myopic
+    np.testing.assert_array_equal(mdp_values(model, 1.0, 0), np.zeros(model.n_states))
+    for kwargs, message in (
+            ({"discount": 1.5}, "discount must lie in [0, 1], got 1.5"),
+            ({"discount": 0.9, "horizon": -1}, "horizon must be non-negative, got -1"),
+            ({"discount": 1.0}, "the infinite-horizon bound needs a discount below 1; give a "
+                                "horizon instead"),
+            ({"discount": 0.9, "max_iterations": 2},
+             "value iteration did not reach 1e-09 in 2 sweeps")):
+        with pytest.raises(ValidationError) as info:
+            mdp_values(model, **kwargs)
+        assert str(info.value) == message, kwargs
