@@ -85,11 +85,13 @@ def test_the_whole_study_runs_stratagems_both_fusions_and_the_matrix():
     assert "|" in matrix.to_markdown()
 
 
-# Each tactic trains for ~4 minutes on 2 cores (a Python simulator): make test runs the
-# first, make test-full all three.
+# Each tactic trains for ~3-4 minutes on 2 cores (a Python simulator): a long check, so
+# make test-full runs all three and make test none (it keeps make test within 15 minutes;
+# the example's whole pipeline runs in make test through the ordinary commands, below, and
+# the README's block).
 @pytest.mark.slow
-@pytest.mark.parametrize("tactic", [t if i == 0 else pytest.param(t, marks=pytest.mark.full)
-                                    for i, t in enumerate(mpe_tag.TACTICS)])
+@pytest.mark.full
+@pytest.mark.parametrize("tactic", mpe_tag.TACTICS)
 def test_a_stratagem_beats_random_controllers_and_scripted_pursuit_by_5_standard_errors(tactic):
     domain = mpe_tag.make_domain(tactic)
     # measured (300 episodes a cell, s.e. of the difference): z vs chase / vs random controllers
