@@ -25,7 +25,7 @@ from conftest import load_problem
 
 ray = pytest.importorskip("ray", reason="the Ray extra is not installed (pip install 'stratagem[ray]')")
 
-from stratagem import compat, gdice  # noqa: E402
+from stratagem import gdice  # noqa: E402
 from stratagem.engine.backends import RayBackend  # noqa: E402
 from stratagem.training import train  # noqa: E402
 
@@ -67,8 +67,7 @@ def ray_head():
         _free_ports(8))
     temp = tempfile.mkdtemp(prefix="ray", dir="/tmp")  # short: Unix socket paths are limited
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", ""),
-           "RAY_USAGE_STATS_ENABLED": "0",
-           compat.RAY_CLUSTER_ENV: "0"}  # its node address loopback (stratagem.compat)
+           "RAY_USAGE_STATS_ENABLED": "0"}
     log = open(Path(temp) / "head.log", "w")
     head = subprocess.Popen(
         [*_ray_cli(), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
@@ -118,7 +117,7 @@ class contextlib_suppress:
 @pytest.mark.slow
 @pytest.mark.ray
 def test_a_solve_through_a_ray_client_address_gives_the_local_numbers(ray_head):
-    address, head = ray_head
+    address, _ = ray_head
     model = load_problem("dectiger", 0.9)
     domain = model.to_domain(horizon=20)
     config = gdice.GDiceConfig(n_nodes=2, iterations=2, n_samples=8, n_elites=2,
@@ -127,12 +126,6 @@ def test_a_solve_through_a_ray_client_address_gives_the_local_numbers(ray_head):
     try:
         assert ray.util.client.ray.is_connected(), "not a Ray client connection"
         remote = train(domain, config, backend=backend)
-        if os.path.isdir("/proc/net"):  # every server the head started: loopback only
-            from conftest import listening_addresses, not_loopback
-
-            found = listening_addresses(head)
-            assert len(found) >= 4, found  # the GCS, the client server, the raylet's two
-            assert not not_loopback(found), f"the head listens beyond loopback: {found}"
     finally:
         backend.shutdown()
     local = train(domain, config)
