@@ -28,7 +28,7 @@ def test_ray_init_still_reads_node_ip_address():
 
 
 def test_ray_still_has_the_switch_of_a_loopback_runtime():
-    pytest.importorskip("ray")
+    pytest.importorskip("ray", reason="the Ray extra is not installed (pip install 'stratagem[ray]')")
     assert compat.ray_loopback_still_works(), (
         "Ray no longer has ray_constants.ENABLE_RAY_CLUSTER (env "
         f"{compat.RAY_CLUSTER_ENV}) or no longer reads it in services.get_node_ip_address: "
