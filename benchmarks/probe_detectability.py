@@ -99,6 +99,18 @@ def main(argv: list[str] | None = None) -> int:
                      else "-" for t in tactics]
             print(f"| {s} | " + " | ".join(cells) + " |")
         print()
+    # the placebo: the same observer on the same episodes with the tactic labels shuffled
+    # between each pair's episodes; it must come out near 0.5
+    rng = np.random.default_rng(0)
+    shuffled = []
+    for k in range(controller.n_agents):
+        for i, s in enumerate(tactics):
+            for t in tactics[i + 1:]:
+                both = np.concatenate([data[s][:, k], data[t][:, k]])
+                both = both[rng.permutation(len(both))]
+                shuffled.append(held_out_accuracy(both[:args.episodes], both[args.episodes:]))
+    print(f"placebo (labels shuffled): held-out accuracy {np.mean(shuffled):.3f} on average, "
+          f"{min(shuffled):.2f} to {max(shuffled):.2f} over the robot x pair cells")
     print(f"{time.perf_counter() - t0:.0f} s")
     return 0
 
