@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import functools
+import ipaddress
 import signal
 import tempfile
 from pathlib import Path
@@ -101,8 +102,6 @@ def listening_addresses(root: int) -> dict[str, list[int]]:
             raw = bytes.fromhex(hexip)
             # /proc prints each 32-bit word in host (little-endian) order
             raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
-            import ipaddress
-
             ip = ipaddress.ip_address(raw)
             if v6 and ip.ipv4_mapped is not None:
                 ip = ip.ipv4_mapped
@@ -112,8 +111,6 @@ def listening_addresses(root: int) -> dict[str, list[int]]:
 
 def not_loopback(addresses: dict[str, list[int]]) -> dict[str, list[int]]:
     """The entries of ``listening_addresses`` on any address but the loopback one."""
-    import ipaddress
-
     return {a: p for a, p in addresses.items()
             if not ipaddress.ip_address(a.rsplit(":", 1)[0]).is_loopback}
 
