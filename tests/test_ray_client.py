@@ -91,7 +91,7 @@ def ray_head():
                 if time.monotonic() > deadline:
                     pytest.fail("the Ray head did not open its client port in 120 s")
                 time.sleep(0.5)
-        yield f"ray://127.0.0.1:{client}", head.pid
+        yield f"ray://127.0.0.1:{client}", Path(temp)
     finally:
         if ray.is_initialized():
             ray.shutdown()
@@ -103,6 +103,10 @@ def ray_head():
             os.killpg(head.pid, signal.SIGKILL)
             head.wait(timeout=30)
         log.close()
+        keep = os.environ.get("STRATAGEM_KEEP_RAY_LOGS")
+        if keep:
+            shutil.copytree(temp, Path(keep) / Path(temp).name, ignore_dangling_symlinks=True,
+                            ignore=shutil.ignore_patterns("*.sock", "sockets"), dirs_exist_ok=True)
         shutil.rmtree(temp, ignore_errors=True)
 
 
@@ -114,15 +118,47 @@ class contextlib_suppress:
         return exc_type is not None and issubclass(exc_type, ProcessLookupError)
 
 
+def _server_logs(temp: Path) -> str:
+    """The tails of the head's client-server logs (the proxy's and each client's own)."""
+    out = []
+    for f in sorted(temp.glob("session_*/logs/ray_client_server*.err")):
+        out.append(f"--- {f.name}\n{f.read_text(errors='replace')[-1500:]}")
+    return "\n".join(out) or "(no client-server logs)"
+
+
+def _connect(address: str, temp: Path) -> RayBackend:
+    """A Ray client backend; one retry when the head fails to start this client's server.
+
+    Ray's client proxy starts a server process per client and, under load, loses about
+    one start in ten (``proxier.start_specific_server``: the new process is already a
+    zombie when it reads its command line, "Initialization failure from server"). That is
+    the head's, not stratagem's, so the connection is tried once more (the next client
+    gets a new server) and the first failure is reported as a warning with the logs."""
+    import warnings
+
+    try:
+        return RayBackend(address=address)
+    except ConnectionError as exc:  # ConnectionAbortedError from the client's Init
+        if ray.is_initialized():
+            ray.shutdown()
+        warnings.warn(f"the Ray head failed to start a client server, retrying once: "
+                      f"{str(exc)[-300:]}\n{_server_logs(temp)}", stacklevel=2)
+    try:
+        return RayBackend(address=address)
+    except ConnectionError as exc:
+        pytest.fail(f"the Ray head failed to start a client server twice: {exc}\n"
+                    f"{_server_logs(temp)}")
+
+
 @pytest.mark.slow
 @pytest.mark.ray
 def test_a_solve_through_a_ray_client_address_gives_the_local_numbers(ray_head):
-    address, _ = ray_head
+    address, temp = ray_head
     model = load_problem("dectiger", 0.9)
     domain = model.to_domain(horizon=20)
     config = gdice.GDiceConfig(n_nodes=2, iterations=2, n_samples=8, n_elites=2,
                                n_episodes=20, final_episodes=50, seed=3)
-    backend = RayBackend(address=address)
+    backend = _connect(address, temp)
     try:
         assert ray.util.client.ray.is_connected(), "not a Ray client connection"
         remote = train(domain, config, backend=backend)

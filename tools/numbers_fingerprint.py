@@ -4,14 +4,14 @@ Prints one hash per item: simulations (tabular problems, common random numbers,
 the stochastic kernel), exact values (finite and infinite horizon, repeated
 controllers), G-DICE runs with Monte Carlo and exact scoring (with collapse
 restarts, and with the entropy floor; the distribution, the best sample and the
-whole metric history but its timings) and ``train``. Run it on two trees and
-compare::
+whole metric history but its timings) and ``train``; capture the flag's kernels on
+both games and an asymmetric one. Run it on two trees and compare::
 
     PYTHONPATH=old/src python tools/numbers_fingerprint.py > old.txt
     PYTHONPATH=new/src python tools/numbers_fingerprint.py > new.txt
     diff old.txt new.txt   # no output: the same numbers, to the bit
 
-``--quick`` runs 8 G-DICE iterations instead of 40.
+``--quick`` runs 8 G-DICE iterations instead of 40; ``--ctf`` only capture the flag.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import sys
 import numpy as np
 
 from stratagem import gdice
-from stratagem.controller import ControllerDistribution, SampleBatch
+from stratagem.controller import Controller, ControllerDistribution, SampleBatch
 from stratagem.domains.dpomdp import load_dpomdp, problem_path
 from stratagem.engine import simulate, simulate_stochastic
 from stratagem.engine.exact import exact_scorer, exact_values
@@ -65,6 +65,10 @@ def gdice_run(model, domain, scorer_kind, restart, iterations):
 def main() -> None:
     iterations = 8 if "--quick" in sys.argv else 40
     out = {}
+    if "--ctf" in sys.argv:
+        for key, value in ctf_fingerprints().items():
+            print(f"{key:45s} {value}")
+        return
     for name in MAIN:
         model = load_dpomdp(problem_path(name))
         d = model.to_domain(horizon=100)
@@ -97,8 +101,44 @@ def main() -> None:
             out[f"{name} q={q} exact"] = digest(
                 exact_values(model, rep, d.discount, 30), exact_values(model, rep, 0.9, None),
                 exact_values(model, rep, 0.5, 7), exact_values(model, b.slice(0, 3), 0.95, None))
+    out.update(ctf_fingerprints())
     for key, value in out.items():
         print(f"{key:45s} {value}")
+
+
+def ctf_fingerprints() -> dict[str, str]:
+    """Capture the flag: both games, every team tactic, a switching E(u), an asymmetric 2 v 3
+    game; deterministic batches (with and without common random numbers), the stochastic
+    kernel, the read counts and one recorded episode each."""
+    from stratagem.adversary import SwitchingPrior
+    from stratagem.domains import ctf
+    from stratagem.engine import count_reads, trace
+
+    out = {}
+    u = SwitchingPrior(3, 4, 1.0, 14.0).draw(np.random.default_rng(5))
+    games = {"v3": ctf.CTFConfig(), "v2": ctf.version2(),
+             "v3 2v3": ctf.CTFConfig(n_blue=2, n_red=3, noise=0.05, tag_range=1.2)}
+    for gname, cfg in games.items():
+        domains = {e: ctf.make_domain(cfg, e) for e in ("E1", "E2", "E3", "E4")}
+        if cfg.n_red == 3:
+            domains["E(u)"] = ctf.make_domain(cfg, "E1", switching=u, initial_tactic=-1)
+        for oname, d in domains.items():
+            dist = ControllerDistribution.uniform(d.n_agents, 4, d.n_actions, d.n_obs,
+                                                  d.action_mask(), d.obs_counts())
+            b = dist.sample(6, np.random.default_rng(3))
+            r1 = simulate(d, b, 41, seed=3, iteration=5)
+            r2 = simulate(d, b, 30, seed=4, crn=True)
+            reads = count_reads(d, b, 17, seed=6, iteration=2)
+            tr = trace(d, Controller(action=b.action[0], next=b.next[0], start=b.start[0]),
+                       seed=8, episode=3)
+            out[f"ctf {gname} {oname} sim"] = digest(r1.returns, r1.lengths, r2.returns,
+                                                     r2.lengths)
+            out[f"ctf {gname} {oname} stoch"] = digest(
+                simulate_stochastic(d, dist, 61, seed=2).returns)
+            out[f"ctf {gname} {oname} reads+trace"] = digest(
+                reads.entries, reads.reads, tr.snapshots, tr.actions, tr.nodes, tr.obs,
+                tr.rewards)
+    return out
 
 
 if __name__ == "__main__":
