@@ -26,7 +26,7 @@ Runs (what the commands do, into a run directory; the same numbers as the CLI)
     TrainSpec        the settings of ``stratagem train``
     FuseSpec         the settings of ``stratagem fuse``
     MatrixSpec       the settings of ``stratagem evaluate-matrix``
-    run_solve        run a ``SolveSpec``; returns what its result.json holds
+    run_solve        run a ``SolveSpec``; returns a frozen result (``stratagem.runs.results``)
     run_train        run a ``TrainSpec`` (a stratagem, compared with baselines)
     run_fuse         run a ``FuseSpec`` (a fused controller)
     run_matrix       run a ``MatrixSpec`` (matrix.md, matrix.csv, heatmap.png)

@@ -11,8 +11,10 @@ directory (``rundir``, its lock in ``runlock``), and one module per flow:
 - ``ctf``: the game of a run, controllers that fit it, baselines.
 
 Every flow takes its spec (or its settings by field name, None meaning "not
-given", plus ``out`` / ``resume``) and returns the object ``result.json``
-holds; ``stratagem.cli`` only parses, calls it and prints.
+given", plus ``out`` / ``resume``) and returns a frozen result dataclass
+(``results``: typed fields such as ``value_mc`` and ``controller_path``, and every key
+``result.json`` holds readable as a read-only mapping); ``stratagem.cli`` only parses,
+calls it and prints.
 """
 
 from __future__ import annotations

@@ -11,6 +11,7 @@ from typing import Any
 from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError
 from stratagem.runs import ctf, pydomain, rundir, session
+from stratagem.runs.results import RunResult
 from stratagem.runs.specs import DEFAULT_WEIGHTS_SAMPLES, FuseSpec
 from stratagem.runs.tabular import as_given
 
@@ -162,8 +163,8 @@ def _settings(given: Mapping[str, Any]):
 
 
 def fuse(given: Mapping[str, Any] | FuseSpec, say: Callable[[str], None] | None = None,
-         progress: bool = False) -> dict[str, Any]:
-    """A fused controller into a run directory; returns what result.json holds."""
+         progress: bool = False) -> RunResult:
+    """A fused controller into a run directory; returns its result (``runs.results``)."""
     from stratagem.domains.ctf.configfile import weights_doc
 
     t_start = time.perf_counter()
@@ -237,4 +238,4 @@ def fuse(given: Mapping[str, Any] | FuseSpec, say: Callable[[str], None] | None 
         "learning_curve_path": str(curve) if curve else None,
     }
     run.write_result(out)
-    return out
+    return RunResult.of(out)

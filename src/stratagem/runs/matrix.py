@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from stratagem.runs import ctf, pydomain, session
+from stratagem.runs.results import RunResult
 from stratagem.runs.specs import MatrixSpec, defaults
 from stratagem.runs.tabular import as_given
 
@@ -62,8 +63,8 @@ def factory_columns(s: Mapping[str, Any], recipe):
     return cols, args, pydomain.Recipe(made.name, recipe.args, made.sha256)
 
 
-def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
-    """The matrix into a run directory; returns what result.json holds."""
+def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> RunResult:
+    """The matrix into a run directory; returns its result (``runs.results``)."""
     import numpy as np
 
     from stratagem import plots
@@ -143,4 +144,4 @@ def evaluate_matrix(given: Mapping[str, Any] | MatrixSpec) -> dict[str, Any]:
                 "result_path": str(run.result_path),
             }
             run.write_result(out)
-    return out
+    return RunResult.of(out)

@@ -10,6 +10,7 @@ from typing import Any
 
 from stratagem.errors import StratagemError
 from stratagem.runs import rundir, session
+from stratagem.runs.results import RunResult
 from stratagem.runs.specs import PlotSpec
 from stratagem.runs.tabular import as_given
 
@@ -58,7 +59,7 @@ def _controller_graphs(run: Path, out: Path) -> list[Path]:
     return written
 
 
-def plot(given: Mapping[str, Any] | PlotSpec) -> dict[str, Any]:
+def plot(given: Mapping[str, Any] | PlotSpec) -> RunResult:
     """Learning curves, controller graphs, heatmaps (and Figures 3-4 for reproduce runs)."""
     from stratagem import plots
 
@@ -96,5 +97,5 @@ def plot(given: Mapping[str, Any] | PlotSpec) -> dict[str, Any]:
         raise StratagemError(f"{run} is not a run directory with anything to plot: it holds no "
                              f"metrics.jsonl, controller.json, matrix.csv or table*.csv, and no "
                              f"stratagems/ or fusion/ sub-runs (found: {found})")
-    return {"command": "plot", "run_dir": str(run), "out": str(out),
-            "figures": [str(p) for p in written]}
+    return RunResult.of({"command": "plot", "run_dir": str(run), "out": str(out),
+                         "figures": [str(p) for p in written]})

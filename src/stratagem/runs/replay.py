@@ -10,6 +10,7 @@ from typing import Any
 
 from stratagem.errors import StratagemError
 from stratagem.runs import ctf, session
+from stratagem.runs.results import RunResult
 from stratagem.runs.specs import RenderSpec, defaults
 from stratagem.runs.tabular import as_given
 
@@ -33,7 +34,7 @@ def check_out_file(path: Path, suffixes: Sequence[str]) -> None:
         raise StratagemError(f"--out {path}: {parent} is not writable")
 
 
-def render(given: Mapping[str, Any] | RenderSpec) -> dict[str, Any]:
+def render(given: Mapping[str, Any] | RenderSpec) -> RunResult:
     """Trace episode ``episode`` (the one ``evaluate`` counts as that number) and draw it."""
     from stratagem.domains import ctf as ctf_domain
     from stratagem.engine import trace
@@ -78,4 +79,4 @@ def render(given: Mapping[str, Any] | RenderSpec) -> dict[str, Any]:
         owner = stratagem_of(controller, tr.nodes)  # (T, agents)
         names = list(controller.stratagem_names)
         out["stratagem_share"] = {n: float(np.mean(owner == i)) for i, n in enumerate(names)}
-    return out
+    return RunResult.of(out)

@@ -10,6 +10,7 @@ from typing import Any
 
 from stratagem.errors import ConfigError, StratagemError
 from stratagem.runs import session
+from stratagem.runs.results import RunResult
 from stratagem.runs.specs import ReproduceSpec
 from stratagem.runs.tabular import as_given
 
@@ -71,7 +72,7 @@ def _file_game(path: str):
 
 def reproduce(given: Mapping[str, Any] | ReproduceSpec,
               say: Callable[[str], None] | None = None, progress: bool = False
-              ) -> dict[str, Any]:
+              ) -> RunResult:
     """Stratagems, fusion, Tables 2-3, Figures 3-4, Theorem 1 and the report."""
     from stratagem.experiments import paper
 
@@ -157,11 +158,11 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
         "result_path": str(run.result_path),
     }
     run.write_result(out)
-    return out
+    return RunResult.of(out)
 
 
 def _write_summary(run, quick: bool, summary: dict, n_seeds: int, t_start: float, threads: int,
-                   sim) -> dict[str, Any]:
+                   sim) -> RunResult:
     """result.json of a ``--seeds N`` run: the summary across master seeds."""
     held = summary["checks_held"]
     out = {
@@ -181,4 +182,4 @@ def _write_summary(run, quick: bool, summary: dict, n_seeds: int, t_start: float
     }
     out["n_seeds"] = n_seeds
     run.write_result(out)
-    return out
+    return RunResult.of(out)

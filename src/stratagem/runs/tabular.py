@@ -13,6 +13,7 @@ from typing import Any
 from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError
 from stratagem.runs import rundir, session
+from stratagem.runs.results import RunResult
 from stratagem.runs.specs import DEFAULT_HORIZON, EvaluateSpec, SolveSpec, defaults, fixed, nested
 
 EXACT_REPORT_PAIRS = 200_000  # (state, joint node) pairs up to which the exact value is reported
@@ -74,7 +75,7 @@ def exact_values(model, controller, discount: float, horizon: int) -> dict[str, 
     return out
 
 
-def problems(given: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def problems(given: Mapping[str, Any] | None = None) -> RunResult:
     """One row per built-in problem: its sizes and discount, or why it does not validate."""
     from stratagem.domains.dpomdp import builtin_problems, load_dpomdp, problem_path
 
@@ -89,7 +90,7 @@ def problems(given: Mapping[str, Any] | None = None) -> dict[str, Any]:
         except StratagemError as exc:
             row.update(valid=False, error=" ".join(str(exc).split()))
         rows.append(row)
-    return {"command": "problems", "problems": rows}
+    return RunResult.of({"command": "problems", "problems": rows})
 
 
 # --- solve ------------------------------------------------------------------------------
@@ -161,8 +162,8 @@ def _solve_model(settings: dict[str, Any], run: rundir.RunDir):
 
 
 def solve(given: Mapping[str, Any] | SolveSpec, say: Callable[[str], None] | None = None,
-          progress: bool = False) -> dict[str, Any]:
-    """G-DICE on a tabular Dec-POMDP into a run directory; returns what result.json holds.
+          progress: bool = False) -> RunResult:
+    """G-DICE on a tabular Dec-POMDP into a run directory; returns its result (``runs.results``).
 
     ``given``: a ``SolveSpec`` or its settings by field name (None: not given), with
     ``out`` / ``resume``. ``say``: where the progress lines go (None: nowhere).
@@ -224,7 +225,7 @@ def solve(given: Mapping[str, Any] | SolveSpec, say: Callable[[str], None] | Non
         **session.optimisation_result(run, result, config, t_start, threads, sim),
     }
     run.write_result(out)
-    return out
+    return RunResult.of(out)
 
 
 def upper_bounds(model, discount: float, horizon: int) -> dict[str, float | None]:
@@ -325,7 +326,7 @@ def horizon_discount(s: Mapping[str, Any], meta: Mapping[str, Any], model,
     return int(horizon), float(discount)
 
 
-def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
+def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> RunResult:
     """Score a saved controller on a model: Monte Carlo mean ± SE, and exact where tabular."""
     from stratagem.controller import Controller
     from stratagem.controller_io import check_matches, load_controller
@@ -367,7 +368,7 @@ def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
                                   iteration=Stream.FINAL)
         exact = {"value_exact": None, "value_exact_infinite": None,
                  "exact_skipped": "a stochastic controller has no exact value here"}
-    return {
+    return RunResult.of({
         "command": "evaluate",
         "problem": s["problem"],
         "problem_path": str(path.resolve()),
@@ -381,7 +382,7 @@ def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> dict[str, Any]:
         "backend": sim.backend or "local",
         "seconds": time.perf_counter() - t_start,
         "_model": model.name,  # for the text output, not the JSON object
-    }
+    })
 
 
 def _scored(controller, res, episodes: int) -> dict[str, Any]:
@@ -393,7 +394,7 @@ def _scored(controller, res, episodes: int) -> dict[str, Any]:
             "episodes": episodes}
 
 
-def _evaluate_factory(s: Mapping[str, Any], sim, threads: int, t_start: float) -> dict[str, Any]:
+def _evaluate_factory(s: Mapping[str, Any], sim, threads: int, t_start: float) -> RunResult:
     """``evaluate CONTROLLER.json``: a controller of a factory domain on that domain (stored in
     its meta, or ``--domain``), with the stream of the training run's final re-scoring."""
     from stratagem.controller import Controller
@@ -428,7 +429,7 @@ def _evaluate_factory(s: Mapping[str, Any], sim, threads: int, t_start: float) -
     else:
         res = simulate_stochastic(domain, controller, s["episodes"], seed=s["seed"],
                                   iteration=Stream.FINAL)
-    return {
+    return RunResult.of({
         "command": "evaluate",
         "problem": None,
         "domain": domain.name,
@@ -446,4 +447,4 @@ def _evaluate_factory(s: Mapping[str, Any], sim, threads: int, t_start: float) -
         "backend": sim.backend or "local",
         "seconds": time.perf_counter() - t_start,
         "_model": domain.name,
-    }
+    })

@@ -9,6 +9,7 @@ from typing import Any
 
 from stratagem.errors import StratagemError
 from stratagem.runs import ctf, pydomain, rundir, session
+from stratagem.runs.results import RunResult
 from stratagem.runs.specs import TrainSpec
 from stratagem.runs.tabular import as_given
 
@@ -75,8 +76,8 @@ def _python_settings(given: Mapping[str, Any]):
 
 
 def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | None = None,
-          progress: bool = False) -> dict[str, Any]:
-    """A stratagem into a run directory; returns what result.json holds."""
+          progress: bool = False) -> RunResult:
+    """A stratagem into a run directory; returns its result (``runs.results``)."""
     t_start = time.perf_counter()
     given = as_given(given)
     sim = session.sim_options(given)
@@ -128,4 +129,4 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
         "learning_curve_path": str(curve) if curve else None,
     }
     run.write_result(out)
-    return out
+    return RunResult.of(out)
