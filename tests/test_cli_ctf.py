@@ -326,6 +326,18 @@ def test_reproduce_quick_writes_the_report_and_plot_remakes_the_figures(tmp_path
                              "--out", tmp_path / "m", "--json")
     assert code == 0, err
     assert json.loads(out)["cols"] == [f"E(u{i})" for i in range(1, 7)]
+    # each fusion seed is a `fuse` run directory: its controller stores the game, and
+    # evaluate-matrix, given nothing but the u, gives Table 2's C(w) cell against E(u)
+    chosen = json.loads((run / "fusion" / "known" / "selection.json").read_text())["chosen"]
+    seed_dir = run / "fusion" / "known" / chosen
+    assert json.loads((seed_dir / "result.json").read_text())["command"] == "fuse"
+    code, out, err = run_cli(capsys, "evaluate-matrix", seed_dir / "controller.json",
+                             "--switching-weights", f"{run}/switching_weights.npz:known",
+                             "--episodes", "1000", "--out", tmp_path / "m2", "--json")
+    assert code == 0, err
+    cell = next(line.split(",")[2] for line in (run / "table2.csv").read_text().splitlines()
+                if line.startswith("C(w),E(u),"))
+    assert json.loads(out)["mean"][0][0] == pytest.approx(float(cell), abs=1e-6)
     # everything is done: --resume only remakes tables and report, with the same result
     code, out, err = run_cli(capsys, "reproduce", "--resume", run, "--json")
     assert code == 0, err

@@ -51,3 +51,26 @@ def test_a_moved_shipped_problem_is_found_only_when_it_is_the_same_file(tmp_path
                      "--json"])
     assert code == cli.EXIT_USAGE
     assert "is gone" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # over a second (docs/testing.md)
+def test_a_reproduction_from_before_fusion_ran_as_a_flow_resumes_to_its_numbers(tmp_path,
+                                                                               capsys):
+    """Its fusion seeds have checkpoints and no config.toml: seed 1 resumes as it began (the
+    library's fusion), seed 0 runs through the fuse flow; the tables and every fitness
+    number are those of the uninterrupted run (tests/fixtures/reproduce-before-flows)."""
+    fixture = Path(__file__).parent / "fixtures" / "reproduce-before-flows"
+    where = tmp_path / "run"
+    shutil.copytree(fixture / "run", where)
+    code = cli.main(["reproduce", "--resume", str(where), "--json"])
+    out, err = capsys.readouterr()
+    assert code == cli.EXIT_OK, err
+    for name in ("table2.csv", "table3_all.csv"):
+        assert (where / name).read_text() == (fixture / name).read_text(), name
+    got = json.loads((where / "result.json").read_text())
+    want = json.loads((fixture / "reference.json").read_text())
+    assert got["checks"] == want["checks"]
+    assert got["fitness"] == want["fitness"] and got["theory"] == want["theory"]
+    # the new seed is a fuse run directory, the resumed one stays as it was
+    assert '[run]\ncommand = "fuse"' in (where / "fusion/sampled/seed0/config.toml").read_text()
+    assert not (where / "fusion/sampled/seed1/config.toml").exists()

@@ -7,7 +7,9 @@
    the best seed of each (by its fresh re-evaluation) is the stratagem;
 2. fusion into C(w) against one known E(u) (good-for-one, m = 1) and into
    C(w-hat) against u(1..m) drawn from pi(u) (good-for-all), over ``seeds``
-   seeds (Figure 4);
+   seeds (Figure 4), each seed through the ``fuse`` flow of ``stratagem fuse``
+   (``stratagem.runs.fuse``: a fuse run directory per seed, fed the chosen
+   stratagems' files, ``game.toml`` and ``switching_weights.npz``);
 3. Table 2: C1..C4 and C(w) against E1..E4 and E(u); Table 3: C(w) and C(w-hat)
    (and the stratagems) against ``n_unseen_weights`` unseen u drawn from pi(u);
    ``eval_episodes`` episodes per cell, the same episodes for every controller of a
@@ -169,7 +171,9 @@ def _train_seeds(label: str, root: Path, config: ReproduceConfig, fn, progress: 
         if not _done(d):
             resume = (d / "state.json").exists()
             d.mkdir(parents=True, exist_ok=True)
-            _finish(d, fn(config.seed * 1000 + s, d, resume, f"{label} seed {s}"))
+            result = fn(config.seed * 1000 + s, d, resume, f"{label} seed {s}")
+            if result is not None:  # a flow writes its own controller and result
+                _finish(d, result)
         curves.append(_history(d))
         controllers.append(load_controller(d / "controller.json"))
     per = max(2, config.select_episodes // len(domains))
@@ -182,6 +186,52 @@ def _train_seeds(label: str, root: Path, config: ReproduceConfig, fn, progress: 
         {"episodes_per_domain": per, "domains": len(domains), "values": values,
          "chosen": f"seed{best}"}))
     return controllers[best], curves
+
+
+def _chosen(root: Path) -> str:
+    """The controller file of the training seed ``_train_seeds`` chose under ``root``."""
+    chosen = json.loads((root / "selection.json").read_text())["chosen"]
+    return str((root / chosen / "controller.json").resolve())
+
+
+def _game_file(config: ReproduceConfig, run_dir: Path) -> str:
+    """``game.toml``: the game played (``[ctf]``, with the horizon), for the fuse flow."""
+    import tomli_w
+
+    from stratagem.domains.ctf.configfile import DomainSpec
+
+    path = run_dir / "game.toml"
+    spec = DomainSpec(replace(config.ctf(), horizon=config.horizon))
+    atomic_write_text(path, tomli_w.dumps(spec.to_doc()))
+    return str(path.resolve())
+
+
+def _fuse_flow(config: ReproduceConfig, d: Path, key: str, label: str, seed: int,
+               files: list[str], game: str, run_dir: Path, resume: bool, progress: bool,
+               backend) -> None:
+    """One fusion seed through the ``fuse`` flow (``stratagem.runs.fuse``) into ``d``: the
+    stratagems' files, the game file and the switching weights of switching_weights.npz
+    (``known`` or ``training``), fusion's G-DICE with ``seed``, no comparison; a seed
+    directory interrupted before its first checkpoint starts again."""
+    import shutil
+
+    import numba
+
+    from stratagem.runs.fuse import fuse as fuse_flow
+    from stratagem.runs.specs import FuseSpec
+
+    if not resume and d.exists():
+        shutil.rmtree(d)  # nothing to resume from in it (reproduce's own sub-directory)
+    weights = f"{(run_dir / 'switching_weights.npz').resolve()}:" + (
+        "known" if key == "known" else "training")
+    spec = FuseSpec(stratagems=None if resume else files, opponent_switching=key,
+                    weights=None if resume else weights, config=None if resume else game,
+                    names=None if resume else [f"C{j + 1}" for j in range(len(files))],
+                    name=label, compare=False, switch_prior=config.switch_prior,
+                    gdice=replace(config.fusion, seed=seed), threads=numba.get_num_threads(),
+                    backend=getattr(backend, "name", None),
+                    out=None if resume else str(d), resume=str(d) if resume else None)
+    fuse_flow(spec, progress=progress, backend=backend)
 
 
 def _figure_groups(run_dir: Path) -> tuple[dict[str, list[Path]], dict[str, list[Path]]]:
@@ -286,15 +336,20 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
     ordered = [stratagems[f"C{j + 1}"] for j in range(4)]
     blind = _train_blind(config, run_dir, progress, backend)[0] if config.blind_control else None
 
-    # 2. fusion
+    # 2. fusion: what `stratagem fuse` does, one run directory per seed
     fused, fig4 = {}, {}
+    files = [_chosen(run_dir / "stratagems" / f"C{j + 1}") for j in range(4)]
+    game = _game_file(config, run_dir)
     for key, label, domains in (("known", "C(w)", [known_domain]),
                                 ("sampled", "C(w-hat)", training_domains)):
-        def fn(seed, d, resume, lab, domains=domains):
-            cfg = replace(config.fusion, seed=seed)
-            return fuse(ordered, domains, cfg, names=list(stratagems), run_dir=d, resume=resume,
-                        progress=progress, label=lab, switch_prior=config.switch_prior,
-                        backend=backend)
+        def fn(seed, d, resume, lab, key=key, label=label, domains=domains):
+            if not (d / "config.toml").exists() and resume:  # a seed begun before fusion ran
+                cfg = replace(config.fusion, seed=seed)  # as a flow: it resumes as it began
+                return fuse(ordered, domains, cfg, names=list(stratagems), run_dir=d,
+                            resume=resume, progress=progress, label=lab,
+                            switch_prior=config.switch_prior, backend=backend)
+            return _fuse_flow(config, d, key, label, seed, files, game, run_dir, resume,
+                              progress, backend)
 
         fused[label], fig4[f"{label} ({key} u)"] = _train_seeds(
             label, run_dir / "fusion" / key, config, fn, progress, domains, backend)

@@ -163,8 +163,11 @@ def _settings(given: Mapping[str, Any]):
 
 
 def fuse(given: Mapping[str, Any] | FuseSpec, say: Callable[[str], None] | None = None,
-         progress: bool = False) -> RunResult:
-    """A fused controller into a run directory; returns its result (``runs.results``)."""
+         progress: bool = False, backend: Any = None) -> RunResult:
+    """A fused controller into a run directory; returns its result (``runs.results``).
+
+    ``backend``: an open backend to run on (``reproduce`` passes its own); None opens the
+    one the spec names."""
     from stratagem.domains.ctf.configfile import weights_doc
 
     t_start = time.perf_counter()
@@ -203,7 +206,7 @@ def fuse(given: Mapping[str, Any] | FuseSpec, say: Callable[[str], None] | None 
               f"weight{'s' if len(ws) > 1 else ''} ({mode}) on {domains[0].name}, "
               f"{config.n_nodes} nodes per agent")
     (result, compare), threads = session.optimise(run, sim, doc, "fuse", header, work, say,
-                                                  before=write_weights)
+                                                  before=write_weights, backend=backend)
     controller = result.controller
     fusion_meta = {**controller.meta.get("fusion", {}), "mode": mode}
     if factory:

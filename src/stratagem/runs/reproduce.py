@@ -120,10 +120,11 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
             else:
                 result = paper.reproduce(config, run.path, progress=progress, quick=quick,
                                          backend=backend)
-        except (StratagemError, KeyboardInterrupt) as exc:
+        except (StratagemError, KeyboardInterrupt, session.RunInterrupted) as exc:
             from stratagem.training import Interrupted
 
-            if isinstance(exc, Interrupted | KeyboardInterrupt):
+            # (a fusion seed runs the fuse flow, which reports its own sub-run's resume)
+            if isinstance(exc, Interrupted | KeyboardInterrupt | session.RunInterrupted):
                 raise session.RunInterrupted("interrupted; every finished part of the "
                                              "reproduction is saved in the run directory",
                                              session.resume_command(run)) from None

@@ -11,6 +11,7 @@ work, turning Ctrl-C into ``RunInterrupted`` with the command that resumes.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import shlex
 import sys
@@ -251,13 +252,15 @@ def interruptible(run: rundir.RunDir, fn: Callable[[], Any]) -> Any:
 
 def optimise(run: rundir.RunDir, sim: Simulation, doc: dict[str, dict], section: str,
              header: str, work: Callable[[Any], Any], say: Callable[[str], None] | None = None,
-             before: Callable[[], None] | None = None) -> tuple[Any, int]:
-    """Open the backend, create the run directory, write ``config.toml`` (``doc``, with the
-    thread count and backend in ``[section]``), then ``work(backend)``; returns its value and
-    the thread count."""
+             before: Callable[[], None] | None = None, backend: Any = None) -> tuple[Any, int]:
+    """Open the backend (or use ``backend``, one already open: a flow called by another,
+    as ``reproduce`` calls ``fuse``), create the run directory, write ``config.toml``
+    (``doc``, with the thread count and backend in ``[section]``), then ``work(backend)``;
+    returns its value and the thread count."""
     threads = set_threads(sim.threads)
     doc.setdefault(section, {}).update(threads=threads, backend=sim.backend or "local")
-    with open_backend(sim) as backend:
+    opened = open_backend(sim) if backend is None else contextlib.nullcontext(backend)
+    with opened as backend:
         run.ensure()
         with run.kept_if_resumable():  # a new run that fails before its first checkpoint: gone
             run.write_config(doc)
