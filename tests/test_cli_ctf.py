@@ -527,3 +527,24 @@ def test_reproduce_seeds_summarises_every_seed(tmp_path):
     text = (tmp_path / "summary.md").read_text()
     assert "| fitness: looking is worth points: blind_gap > 5 s.e. |" in text
     assert "| seed 3 | seed 4 |" in text and "| detection_minus_placebo |" in text
+
+
+@pytest.mark.slow  # over a second (docs/testing.md)
+def test_train_blind_saves_a_controller_that_ignores_what_it_sees(tmp_path, capsys):
+    """--blind trains on the game with every observation 0 and saves the tied tables, so the
+    file plays in the full game as it played blind; a factory domain refuses it."""
+    from stratagem.domains.ctf import make_domain
+    from stratagem.engine import simulate
+
+    res = _train(capsys, tmp_path / "b", "--opponent", "E2", "--blind", "--no-compare")
+    c = load_controller(tmp_path / "b" / "controller.json")
+    assert c.meta["blind"] is True and "blind" in res["domain"]
+    np.testing.assert_array_equal(c.next, np.repeat(c.next[:, :, :1], c.next.shape[2], axis=2))
+    full, blind = make_domain(opponent="E2"), make_domain(opponent="E2", blind=True)
+    a, b = (simulate(d, c, 200, seed=5).returns for d in (full, blind))
+    np.testing.assert_array_equal(a, b)  # what it sees changes nothing
+    cfg = tomllib.loads((tmp_path / "b" / "config.toml").read_text())
+    assert cfg["train"]["blind"] is True
+    code, out, err = run_cli(capsys, "train", "--domain", "dectiger", "--blind", "--out",
+                             tmp_path / "t")
+    assert code == 2 and "--blind is an option of capture the flag" in err

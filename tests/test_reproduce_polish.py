@@ -11,6 +11,7 @@ from dataclasses import replace
 
 import pytest
 
+from stratagem import training
 from stratagem.errors import StratagemError
 from stratagem.experiments import paper
 from stratagem.experiments.config import ReproduceConfig
@@ -30,7 +31,8 @@ def test_every_training_gets_the_configured_polish(tmp_path, monkeypatch, blind)
         seen.append((domain.name, kw.get("polish")))
         raise _Stop
 
-    monkeypatch.setattr(paper, "train", fake_train)
+    monkeypatch.setattr(paper, "train", fake_train)  # a seed begun before the train flow
+    monkeypatch.setattr(training, "train", fake_train)  # the train flow's G-DICE and polish
     polish = PolishConfig(restarts=3, insert_limit=7, z=2.5)
     config = replace(ReproduceConfig.quick(), polish=polish)
     if blind:  # the blind twin's training (reproduce trains it after the four stratagems)

@@ -31,6 +31,7 @@ import pytest
 
 from stratagem import cli, gdice
 from stratagem.checkpoint import load_state, save_state
+from stratagem.runs.schema import SCHEMA
 
 ITERATIONS = 24
 SETTINGS = ["recycling", "--horizon", "50", "--nodes", "3", "--samples", "20", "--elites", "4",
@@ -244,11 +245,12 @@ def test_a_run_stored_before_a_g_dice_field_existed_resumes_with_its_old_behavio
     assert code == cli.EXIT_OK, err
     assert "schema 1" in err and "[gdice] share_rows = 0.0" in err
     assert_same_result(run, json.loads(out), ref_run, ref)
-    assert "schema = 2" in config.read_text()
+    assert f"schema = {SCHEMA}" in config.read_text()
 
 
 def test_a_run_of_todays_schema_that_lacks_a_setting_is_refused(reference, tmp_path, capsys):
-    """A schema-2 config.toml stores every setting: one missing means the file was edited."""
+    """A config.toml of today's schema stores every setting: one missing means the file was
+    edited."""
     ref_run, _ = reference
     run = tmp_path / "edited"
     shutil.copytree(ref_run, run)
@@ -265,7 +267,8 @@ def test_a_run_of_a_newer_schema_is_refused(reference, tmp_path, capsys):
     run = tmp_path / "newer"
     shutil.copytree(ref_run, run)
     config = run / "config.toml"
-    config.write_text(config.read_text().replace("schema = 2", "schema = 3"))
+    config.write_text(config.read_text().replace(f"schema = {SCHEMA}",
+                                                 f"schema = {SCHEMA + 1}"))
     code = cli.main(["solve", "--resume", str(run), "--threads", THREADS, "--json"])
     assert code == cli.EXIT_USAGE
     assert "newer stratagem" in capsys.readouterr().err

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from stratagem import cli
+from stratagem.runs.schema import SCHEMA
 
 FIXTURES = Path(__file__).parent / "fixtures" / "schema1"
 
@@ -35,7 +36,7 @@ def test_a_schema_1_run_resumes_to_its_uninterrupted_numbers(command, run, refer
         assert got[key] == pytest.approx(want[key]), key
     assert got["polish"]["value_after"] == pytest.approx(want["polish_value_after"])
     assert got["polish"]["steps"] == want["polish_steps"]
-    assert "schema = 2" in (where / "config.toml").read_text()
+    assert f"schema = {SCHEMA}" in (where / "config.toml").read_text()
 
 
 def test_a_moved_shipped_problem_is_found_only_when_it_is_the_same_file(tmp_path, capsys):
@@ -74,3 +75,27 @@ def test_a_reproduction_from_before_fusion_ran_as_a_flow_resumes_to_its_numbers(
     # the new seed is a fuse run directory, the resumed one stays as it was
     assert '[run]\ncommand = "fuse"' in (where / "fusion/sampled/seed0/config.toml").read_text()
     assert not (where / "fusion/sampled/seed1/config.toml").exists()
+
+
+@pytest.mark.slow  # over a second (docs/testing.md)
+def test_a_setting_added_at_schema_3_is_filled_for_older_runs_only(tmp_path, capsys):
+    """``[train] blind`` came with schema 3: a schema-2 train run without it resumes seeing
+    (and says so); a schema-3 one without it was edited and is refused."""
+    tiny = ["--nodes", "2", "--samples", "6", "--elites", "2", "--episodes", "4",
+            "--final-episodes", "20", "--threads", "1", "--no-compare", "--json"]
+    run = tmp_path / "t"
+    assert cli.main(["train", "--opponent", "E3", "--iterations", "1", "--out", str(run),
+                     *tiny]) == cli.EXIT_OK
+    capsys.readouterr()
+    config = run / "config.toml"
+    text = config.read_text()
+    assert "blind = false" in text and f"schema = {SCHEMA}" in text
+    without = "\n".join(ln for ln in text.splitlines() if not ln.startswith("blind")) + "\n"
+    config.write_text(without)
+    assert cli.main(["train", "--resume", str(run), "--iterations", "2", "--json"]) == 2
+    assert "lacks the settings blind" in capsys.readouterr().err
+    config.write_text(without.replace(f"schema = {SCHEMA}", "schema = 2"))
+    assert cli.main(["train", "--resume", str(run), "--iterations", "2", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert "[train] blind = False" in err and json.loads(out)["iterations"] == 2
+    assert "blind = false" in config.read_text()

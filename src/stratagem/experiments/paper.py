@@ -4,7 +4,8 @@
 
 1. four stratagems C1..C4, each trained by G-DICE against team tactic E1..E4
    (Table 1), over ``seeds`` seeds (Figure 3: learning curves with a band);
-   the best seed of each (by its fresh re-evaluation) is the stratagem;
+   the best seed of each (by its fresh re-evaluation) is the stratagem; each seed
+   through the ``train`` flow of ``stratagem train`` (a train run directory);
 2. fusion into C(w) against one known E(u) (good-for-one, m = 1) and into
    C(w-hat) against u(1..m) drawn from pi(u) (good-for-all), over ``seeds``
    seeds (Figure 4), each seed through the ``fuse`` flow of ``stratagem fuse``
@@ -206,6 +207,32 @@ def _game_file(config: ReproduceConfig, run_dir: Path) -> str:
     return str(path.resolve())
 
 
+def _fresh(d: Path, resume: bool) -> None:
+    """A seed directory with nothing to resume from starts again (reproduce's own)."""
+    import shutil
+
+    if not resume and d.exists():
+        shutil.rmtree(d)
+
+
+def _train_flow(config: ReproduceConfig, d: Path, opponent: str, seed: int, game: str,
+                resume: bool, progress: bool, backend, blind: bool = False) -> None:
+    """One stratagem seed through the ``train`` flow (``stratagem.runs.train``) into ``d``:
+    G-DICE with ``seed`` and the polish of ``config``, no comparison with baselines."""
+    import numba
+
+    from stratagem.runs.specs import TrainSpec
+    from stratagem.runs.train import train as train_flow
+
+    _fresh(d, resume)
+    spec = TrainSpec(opponent=None if resume else opponent, config=None if resume else game,
+                     compare=False, blind=blind, gdice=replace(config.stratagem, seed=seed),
+                     polish_config=config.polish, threads=numba.get_num_threads(),
+                     backend=getattr(backend, "name", None),
+                     out=None if resume else str(d), resume=str(d) if resume else None)
+    train_flow(spec, progress=progress, backend=backend)
+
+
 def _fuse_flow(config: ReproduceConfig, d: Path, key: str, label: str, seed: int,
                files: list[str], game: str, run_dir: Path, resume: bool, progress: bool,
                backend) -> None:
@@ -213,15 +240,12 @@ def _fuse_flow(config: ReproduceConfig, d: Path, key: str, label: str, seed: int
     stratagems' files, the game file and the switching weights of switching_weights.npz
     (``known`` or ``training``), fusion's G-DICE with ``seed``, no comparison; a seed
     directory interrupted before its first checkpoint starts again."""
-    import shutil
-
     import numba
 
     from stratagem.runs.fuse import fuse as fuse_flow
     from stratagem.runs.specs import FuseSpec
 
-    if not resume and d.exists():
-        shutil.rmtree(d)  # nothing to resume from in it (reproduce's own sub-directory)
+    _fresh(d, resume)
     weights = f"{(run_dir / 'switching_weights.npz').resolve()}:" + (
         "known" if key == "known" else "training")
     spec = FuseSpec(stratagems=None if resume else files, opponent_switching=key,
@@ -289,11 +313,14 @@ def _train_blind(config: ReproduceConfig, run_dir: Path, progress: bool, backend
     next-node table then ignores the observation (column 0 copied to all)."""
     ctf = config.ctf()
     blind_e1 = make_domain(ctf, "E1", horizon=config.horizon, blind=True)
+    game = _game_file(config, run_dir)
 
     def fn(seed, d, resume, label):
-        cfg = replace(config.stratagem, seed=seed)
-        return train(blind_e1, cfg, run_dir=d, resume=resume, progress=progress, label=label,
-                     backend=backend, polish=config.polish)
+        if resume and not (d / "config.toml").exists():  # a seed begun before it ran as a flow
+            cfg = replace(config.stratagem, seed=seed)
+            return train(blind_e1, cfg, run_dir=d, resume=resume, progress=progress,
+                         label=label, backend=backend, polish=config.polish)
+        return _train_flow(config, d, "E1", seed, game, resume, progress, backend, blind=True)
 
     c, curves = _train_seeds("C1 blind vs E1", run_dir / "stratagems" / "C1-blind", config, fn,
                              progress, [blind_e1], backend)
@@ -320,15 +347,19 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
     np.savez(run_dir / "switching_weights.npz", known=known, training=np.array(training),
              unseen=np.array(unseen))
 
-    # 1. stratagems (and C1's blind twin, the fitness control)
+    # 1. stratagems (and C1's blind twin, the fitness control): what `stratagem train`
+    # does, one run directory per seed
     stratagems, fig3 = {}, {}
+    game = _game_file(config, run_dir)
     for j, e in enumerate(TACTIC_NAMES):
         name = f"C{j + 1}"
 
         def fn(seed, d, resume, label, e=e):
-            cfg = replace(config.stratagem, seed=seed)
-            return train(stationary[e], cfg, run_dir=d, resume=resume, progress=progress,
-                         label=label, backend=backend, polish=config.polish)
+            if resume and not (d / "config.toml").exists():  # begun before it ran as a flow
+                cfg = replace(config.stratagem, seed=seed)
+                return train(stationary[e], cfg, run_dir=d, resume=resume, progress=progress,
+                             label=label, backend=backend, polish=config.polish)
+            return _train_flow(config, d, e, seed, game, resume, progress, backend)
 
         stratagems[name], fig3[f"{name} vs {e}"] = _train_seeds(
             f"{name} vs {e}", run_dir / "stratagems" / name, config, fn, progress,
@@ -339,7 +370,6 @@ def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
     # 2. fusion: what `stratagem fuse` does, one run directory per seed
     fused, fig4 = {}, {}
     files = [_chosen(run_dir / "stratagems" / f"C{j + 1}") for j in range(4)]
-    game = _game_file(config, run_dir)
     for key, label, domains in (("known", "C(w)", [known_domain]),
                                 ("sampled", "C(w-hat)", training_domains)):
         def fn(seed, d, resume, lab, key=key, label=label, domains=domains):

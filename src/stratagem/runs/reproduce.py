@@ -35,7 +35,7 @@ def _stored_config(doc: Any, where: str, version: int):
             polish = PolishConfig(**d["polish"])
         else:
             polish = PolishConfig()
-            if version < schema.SCHEMA:
+            if version < 2:  # stored whole from schema 2 on
                 polish = PolishConfig(race=schema.before("polish", "race", polish.race))
         return ReproduceConfig(**{**d, "stratagem": GDiceConfig(**d["stratagem"]),
                                   "fusion": GDiceConfig(**d["fusion"]), "game": game,

@@ -10,9 +10,13 @@ runs stored before it lack it; they resume with the value that reproduces how th
   fields that existed when the run was made; it has no ``[polish]`` table.
 - schema 2: ``[run] schema = 2``; ``[polish]`` holds the whole ``PolishConfig`` of a run
   that polishes, ``[gdice]`` the whole ``GDiceConfig``.
+- schema 3: ``[train] blind`` (a stratagem trained with every observation 0); runs before
+  it trained seeing.
 
-A setting added later goes into ``BEFORE`` with the value that the code before it behaved
-as, and ``SCHEMA`` goes up by one.
+A setting added later goes into ``ADDED`` with the schema that first stores it (and into
+``BEFORE`` with the value the code before it behaved as, where that is not its default),
+and ``SCHEMA`` goes up by one. A run of a schema that stores a setting and lacks it was
+edited: it is refused.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from typing import Any
 
 from stratagem.errors import ConfigError
 
-SCHEMA = 2
+SCHEMA = 3
 
 # (config.toml table, key) -> its value for a run stored before the key existed, where
 # that differs from today's default (any other missing key of an older run takes its
@@ -31,6 +35,18 @@ BEFORE: dict[tuple[str, str], Any] = {
     ("gdice", "restart"): False,  # G-DICE had no collapse restart
     ("polish", "race"): False,  # the black-box polish screened every neighbour on all episodes
 }
+
+
+# (config.toml table, key) -> the schema that first stored it; every other setting is
+# stored from schema 2 on (schema 1 stored the G-DICE fields of its day and no polish)
+ADDED: dict[tuple[str, str], int] = {
+    ("train", "blind"): 3,
+}
+
+
+def stored_since(section: str, key: str) -> int:
+    """The first schema whose config.toml holds ``[section] key``."""
+    return ADDED.get((section, key), 2)
 
 
 def version_of(doc: Mapping[str, Any], where: str) -> int:

@@ -97,16 +97,19 @@ def open_run(cls: type, command: str, given: Mapping[str, Any], *, need_checkpoi
     settings = rundir.reconcile(stored, settings_given,
                                 labels={k: v[2] for k, v in fields.items()},
                                 free=getattr(cls, "FREE", ()), where=f"--resume {run.path}: ")
-    # a nested setting (G-DICE, polish) added after an older run was stored takes the value
-    # the run computed with then (runs.schema), and the user is told
+    # a setting (of the command, of G-DICE, of the polish) added after an older run was
+    # stored takes the value the run computed with then (runs.schema), and the user is told
     version = schema.version_of(doc, str(run.config_path))
     if version < schema.SCHEMA:
         filled = {}
-        for f in nested_fields(cls):
-            if f.name not in settings:
-                section, key = f.metadata["section"], f.metadata["key"]
-                settings[f.name] = filled[f"[{section}] {key}"] = schema.before(
-                    section, key, f.default)
+        nested_keys = {f.name for f in nested_fields(cls)}
+        for name, default in defaults(cls).items():
+            if name in fields and name not in settings and (
+                    name in nested_keys or default is not None) and (
+                    version < schema.stored_since(*fields[name][:2])):
+                section, key, _ = fields[name]
+                settings[name] = filled[f"[{section}] {key}"] = schema.before(
+                    section, key, default)
         if filled:
             note(f"{run.config_path} is of schema {version} (this stratagem writes "
                  f"{schema.SCHEMA}); it lacks settings added since, resumed as the run began: "

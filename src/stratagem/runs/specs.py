@@ -426,6 +426,9 @@ class TrainSpec(Polished, Simulator, Game, Checkpointed):
     name: str | None = opt(None, "the stratagem's name in its file (default: C1 for E1 ... "
                            "C[NAME] for other opponents)", metavar="NAME")
     compare: bool = opt(True, "skip the comparison with scripted teams and random controllers")
+    blind: bool = opt(False, "train with every macro-observation of ours read as 0 (capture "
+                      "the flag): the blind twin that says whether looking is worth points; "
+                      "the saved controller ignores what it sees")
 
 
 @dataclass(frozen=True)

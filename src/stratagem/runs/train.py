@@ -3,6 +3,7 @@ Section III), compared with scripted teams and random controllers."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -36,7 +37,7 @@ def _settings(given: Mapping[str, Any]):
         spec = ctf.game(raw)
         if settings["opponent"] == SWITCHING:  # fix u now, so that the run directory holds it
             spec = spec.with_weights(spec.known_weights(config.seed))
-        domain = spec.opponent(settings["opponent"], config.seed)
+        domain = spec.opponent(settings["opponent"], config.seed, blind=bool(settings["blind"]))
         settings.update(team_size=spec.ctf.n_blue, horizon=spec.ctf.horizon,
                         config=given.get("config") or "",
                         name=settings.get("name") or ctf.stratagem_name(settings["opponent"]))
@@ -47,12 +48,16 @@ def _settings(given: Mapping[str, Any]):
         raise StratagemError(f"{run.config_path}: lacks the settings [domain]")
     session.gdice_config(settings)
     spec = parse_domain_config(doc["domain"], f"{run.config_path} [domain]")
-    return settings, run, spec, spec.opponent(settings["opponent"], settings["seed"])
+    return settings, run, spec, spec.opponent(settings["opponent"], settings["seed"],
+                                              blind=bool(settings.get("blind")))
 
 
 def _python_settings(given: Mapping[str, Any]):
     """``_settings`` for ``--domain NAME`` of the registry (new) or a run that stored one
     (resume); the game is the domain's ``Recipe``."""
+    if given.get("blind"):
+        raise session.UsageError("--blind is an option of capture the flag (a factory "
+                                 "domain's observations are its own)")
     if given.get("resume") is None:
         pydomain.refuse_ctf_options(given, ("opponent", "config", "team_size", "horizon"))
         found = pydomain.game_of(given)
@@ -75,9 +80,26 @@ def _python_settings(given: Mapping[str, Any]):
     return settings, run, recipe, domain
 
 
+def tied(controller):
+    """The controller whose next node after every observation is its next node after
+    observation 0 (what a controller trained blind, which saw only 0, does anywhere)."""
+    import numpy as np
+
+    from stratagem.controller import Controller
+
+    nxt = np.repeat(controller.next[:, :, :1], controller.next.shape[2], axis=2)
+    return Controller(action=controller.action, next=np.ascontiguousarray(nxt),
+                      start=controller.start, agent_names=controller.agent_names,
+                      action_names=controller.action_names, obs_names=controller.obs_names,
+                      meta={**controller.meta, "blind": True})
+
+
 def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | None = None,
-          progress: bool = False) -> RunResult:
-    """A stratagem into a run directory; returns its result (``runs.results``)."""
+          progress: bool = False, backend: Any = None) -> RunResult:
+    """A stratagem into a run directory; returns its result (``runs.results``).
+
+    ``backend``: an open backend to run on (``reproduce`` passes its own); None opens the
+    one the spec names."""
     t_start = time.perf_counter()
     given = as_given(given)
     sim = session.sim_options(given)
@@ -104,7 +126,10 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
 
     header = (f"{name}: G-DICE against {opponent} on {domain.name} (horizon {domain.horizon}), "
               f"{config.n_nodes} nodes per agent")
-    (result, compare), threads = session.optimise(run, sim, doc, "train", header, work, say)
+    (result, compare), threads = session.optimise(run, sim, doc, "train", header, work, say,
+                                                  backend=backend)
+    if settings.get("blind"):  # it saw only 0: its tables after 0, for whatever it sees
+        result = dataclasses.replace(result, controller=tied(result.controller))
     if factory:
         pydomain.save_controller(run, result.controller, spec, name=name,
                                  opponent=opponent, domain=domain)

@@ -118,10 +118,11 @@ class DomainSpec:
 
     # --- domains ----------------------------------------------------------------------
 
-    def opponent(self, name: str, seed: int = 0):
-        """The Domain against ``name``: a team tactic, an individual tactic, or ``E(u)``."""
+    def opponent(self, name: str, seed: int = 0, blind: bool = False):
+        """The Domain against ``name``: a team tactic, an individual tactic, or ``E(u)``
+        (``blind``: every macro-observation of ours reads 0, ``make_domain``'s control)."""
         if name == SWITCHING:
-            return self.switching(self.known_weights(seed))
+            return self.switching(self.known_weights(seed), blind=blind)
         if name not in self.teams() and name not in self.library():
             raise ConfigError(f"unknown opponent {name!r}: expected a team tactic "
                               f"({', '.join(self.teams())}), an individual tactic "
@@ -131,16 +132,17 @@ class DomainSpec:
         from stratagem.domains import ctf
 
         return ctf.make_domain(self.ctf, name, tactics=self.library(),
-                               team_tactics=self.teams())
+                               team_tactics=self.teams(), blind=blind)
 
-    def switching(self, u: np.ndarray, initial_tactic: int | Sequence[int] | None = None):
+    def switching(self, u: np.ndarray, initial_tactic: int | Sequence[int] | None = None,
+                  blind: bool = False):
         """The Domain against E(u): opponents switch between the team tactics with weights u."""
         from stratagem.domains import ctf
 
         init = self.initial_tactic if initial_tactic is None else initial_tactic
         return ctf.make_domain(self.ctf, self.team_tactic_names[0], switching=u,
                                initial_tactic=init, tactics=self.library(),
-                               team_tactics=self.teams())
+                               team_tactics=self.teams(), blind=blind)
 
     def switching_prior(self, concentration: float | None = None, stay: float | None = None):
         """pi(u): arguments first, then ``[switching.prior]``, then the defaults."""
