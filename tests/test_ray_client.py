@@ -26,6 +26,7 @@ from conftest import load_problem
 ray = pytest.importorskip("ray", reason="the Ray extra is not installed (pip install 'stratagem[ray]')")
 
 from stratagem import gdice  # noqa: E402
+from stratagem.compat import RAY_CLUSTER_ENV  # noqa: E402
 from stratagem.engine.backends import RayBackend  # noqa: E402
 from stratagem.training import train  # noqa: E402
 
@@ -66,8 +67,11 @@ def ray_head():
     gcs, client, node_manager, object_manager, agent, agent_grpc, runtime_env, metrics = (
         _free_ports(8))
     temp = tempfile.mkdtemp(prefix="ray", dir="/tmp")  # short: Unix socket paths are limited
+    # Ray's cluster switch off (as stratagem's own local runtime, compat.ray_loopback): with
+    # it on, Ray turns 127.0.0.1 into the machine's address and every server of the head,
+    # its client server too, listens beyond loopback
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", ""),
-           "RAY_USAGE_STATS_ENABLED": "0"}
+           "RAY_USAGE_STATS_ENABLED": "0", RAY_CLUSTER_ENV: "0"}
     log = open(Path(temp) / "head.log", "w")
     head = subprocess.Popen(
         [*_ray_cli(), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
@@ -91,7 +95,7 @@ def ray_head():
                 if time.monotonic() > deadline:
                     pytest.fail("the Ray head did not open its client port in 120 s")
                 time.sleep(0.5)
-        yield f"ray://127.0.0.1:{client}", Path(temp)
+        yield f"ray://127.0.0.1:{client}", Path(temp), head.pid
     finally:
         if ray.is_initialized():
             ray.shutdown()
@@ -153,7 +157,9 @@ def _connect(address: str, temp: Path) -> RayBackend:
 @pytest.mark.slow
 @pytest.mark.ray
 def test_a_solve_through_a_ray_client_address_gives_the_local_numbers(ray_head):
-    address, temp = ray_head
+    from conftest import listening_addresses, not_loopback
+
+    address, temp, head_pid = ray_head
     model = load_problem("dectiger", 0.9)
     domain = model.to_domain(horizon=20)
     config = gdice.GDiceConfig(n_nodes=2, iterations=2, n_samples=8, n_elites=2,
@@ -162,6 +168,15 @@ def test_a_solve_through_a_ray_client_address_gives_the_local_numbers(ray_head):
     try:
         assert ray.util.client.ray.is_connected(), "not a Ray client connection"
         remote = train(domain, config, backend=backend)
+        # every server of the head (GCS, raylet, agents, the client proxy and this client's
+        # own server, the workers) listens on 127.0.0.1 only
+        found = listening_addresses(head_pid)
+        assert len(found) >= 5, found
+        assert not not_loopback(found), f"the Ray head listens beyond loopback: " \
+                                        f"{not_loopback(found)}"
+        from test_validation import row_phrase
+
+        assert all(a.startswith(row_phrase("ray-client-loopback") + ":") for a in found), found
     finally:
         backend.shutdown()
     local = train(domain, config)
