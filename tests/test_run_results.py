@@ -64,21 +64,21 @@ def _frozen(res: results.RunResult) -> None:
 def test_solve_and_evaluate_return_their_results(tmp_path):
     res = solve(stratagem.SolveSpec(problem="dectiger", discount=0.9, out=str(tmp_path / "s"),
                                     gdice=stratagem.GDiceConfig(**TINY)))
-    assert type(res) is results.SolveResult and res.command == "solve"
+    assert type(res) is results.SolveRun and res.command == "solve"
     _typed_fields_match_the_file(res)
     _frozen(res)
     assert res.controller_path == tmp_path / "s" / "controller.json"
     assert res.value_exact is not None and res.upper_bound_mdp >= res.value_exact - 1e-9
     ev = evaluate({"problem": "dectiger", "controller": str(res.controller_path),
                    "episodes": 300})
-    assert type(ev) is results.EvaluateResult and ev.episodes == 300
+    assert type(ev) is results.EvaluateRun and ev.episodes == 300
     _typed_fields_match_the_file(ev)
     assert ev.value_exact == pytest.approx(res.value_exact)
 
 
 def test_problems_returns_its_result():
     res = problems()
-    assert type(res) is results.ProblemsResult
+    assert type(res) is results.ProblemsRun
     assert len(res.problems) == len(res["problems"]) > 5
     _frozen(res)
 
@@ -90,7 +90,7 @@ def test_train_fuse_matrix_render_and_plot_return_their_results(tmp_path):
     for opp in ("E1", "E4"):  # two stratagems, trained against different tactics
         res = train(stratagem.TrainSpec(opponent=opp, out=str(tmp_path / opp), compare=False,
                                         gdice=gd))
-        assert type(res) is results.TrainRunResult and res.opponent == opp
+        assert type(res) is results.TrainRun and res.opponent == opp
         _typed_fields_match_the_file(res)
         _frozen(res)
         paths.append(str(res.controller_path))
@@ -99,21 +99,21 @@ def test_train_fuse_matrix_render_and_plot_return_their_results(tmp_path):
                                     gdice=stratagem.GDiceConfig(iterations=1, n_samples=4,
                                                                 n_elites=2, n_episodes=4,
                                                                 final_episodes=10)))
-    assert type(fused) is results.FuseResult and fused.opponent_switching == "sampled"
+    assert type(fused) is results.FuseRun and fused.opponent_switching == "sampled"
     assert fused.stratagem_names == tuple(fused["stratagem_names"]) and len(paths) == 2
     _typed_fields_match_the_file(fused)
     m = evaluate_matrix(stratagem.MatrixSpec(controllers=[*paths, str(fused.controller_path)],
                                              opponents=["E1", "E2"], episodes=20,
                                              out=str(tmp_path / "m")))
-    assert type(m) is results.MatrixResult and m.mean.shape == (3, 2) == m.stderr.shape
+    assert type(m) is results.MatrixRun and m.mean.shape == (3, 2) == m.stderr.shape
     assert m.cols == ("E1", "E2")
     _typed_fields_match_the_file(m)
     _frozen(m)
     r = render({"controller": paths[0], "opponent": "E2", "out": str(tmp_path / "r.png")})
-    assert type(r) is results.RenderResult and r.path.is_file()
+    assert type(r) is results.RenderRun and r.path.is_file()
     assert r.outcome == r["outcome"] and r.outcome["steps"] >= 1
     p = plot({"run_dir": str(tmp_path / "E1")})
-    assert type(p) is results.PlotResult and p.figures and all(f.is_file() for f in p.figures)
+    assert type(p) is results.PlotRun and p.figures and all(f.is_file() for f in p.figures)
 
 
 def test_a_record_missing_a_field_of_its_class_fails_by_name():

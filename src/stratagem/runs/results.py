@@ -2,7 +2,8 @@
 
 Every flow of the run layer (``solve``, ``evaluate``, ``train``, ``fuse``,
 ``evaluate-matrix``, ``render``, ``reproduce``, ``plot``, ``problems``) returns one of
-the classes below. Its typed fields are the numbers and paths a caller reads most
+the classes below, named for their command (``SolveRun``, ``TrainRun``...: a finished
+run; ``RunResult`` is their base). Its typed fields are the numbers and paths a caller reads most
 (``value_mc``, ``controller_path`` as a ``Path``, a matrix's ``mean`` as a numpy
 array); the whole record, every key ``result.json`` holds, stays readable by key
 (``result["compare"]``), so a result is also a read-only ``Mapping``. The record is a
@@ -111,7 +112,7 @@ class _Optimised(RunResult):
 
 
 @dataclass(frozen=True)
-class SolveResult(_Optimised):
+class SolveRun(_Optimised):
     """``solve``: G-DICE on a tabular Dec-POMDP."""
 
     COMMAND: ClassVar[str] = "solve"
@@ -122,7 +123,7 @@ class SolveResult(_Optimised):
 
 
 @dataclass(frozen=True)
-class TrainRunResult(_Optimised):
+class TrainRun(_Optimised):
     """``train``: a stratagem against one opponent, with its baselines (``compare``)."""
 
     COMMAND: ClassVar[str] = "train"
@@ -133,7 +134,7 @@ class TrainRunResult(_Optimised):
 
 
 @dataclass(frozen=True)
-class FuseResult(_Optimised):
+class FuseRun(_Optimised):
     """``fuse``: a fused controller C(w) (known) or C(w-hat) (sampled)."""
 
     COMMAND: ClassVar[str] = "fuse"
@@ -145,7 +146,7 @@ class FuseResult(_Optimised):
 
 
 @dataclass(frozen=True)
-class EvaluateResult(RunResult):
+class EvaluateRun(RunResult):
     """``evaluate``: one saved controller's score (and exact value, where there is one)."""
 
     COMMAND: ClassVar[str] = "evaluate"
@@ -159,7 +160,7 @@ class EvaluateResult(RunResult):
 
 
 @dataclass(frozen=True)
-class MatrixResult(RunResult):
+class MatrixRun(RunResult):
     """``evaluate-matrix``: every controller against every opponent (read-only arrays)."""
 
     COMMAND: ClassVar[str] = "evaluate-matrix"
@@ -175,7 +176,7 @@ class MatrixResult(RunResult):
 
 
 @dataclass(frozen=True)
-class RenderResult(RunResult):
+class RenderRun(RunResult):
     """``render``: a replay picture of one episode."""
 
     COMMAND: ClassVar[str] = "render"
@@ -186,7 +187,7 @@ class RenderResult(RunResult):
 
 
 @dataclass(frozen=True)
-class ReproduceResult(RunResult):
+class ReproduceRun(RunResult):
     """``reproduce``: the paper's experiments (one master seed, or a ``--seeds`` summary)."""
 
     COMMAND: ClassVar[str] = "reproduce"
@@ -204,7 +205,7 @@ class ReproduceResult(RunResult):
 
 
 @dataclass(frozen=True)
-class PlotResult(RunResult):
+class PlotRun(RunResult):
     """``plot``: a run's figures remade from its files."""
 
     COMMAND: ClassVar[str] = "plot"
@@ -214,7 +215,7 @@ class PlotResult(RunResult):
 
 
 @dataclass(frozen=True)
-class ProblemsResult(RunResult):
+class ProblemsRun(RunResult):
     """``problems``: the shipped tabular problems."""
 
     COMMAND: ClassVar[str] = "problems"
@@ -223,5 +224,5 @@ class ProblemsResult(RunResult):
 
 
 _BY_COMMAND: dict[str, type[RunResult]] = {
-    c.COMMAND: c for c in (SolveResult, TrainRunResult, FuseResult, EvaluateResult, MatrixResult,
-                           RenderResult, ReproduceResult, PlotResult, ProblemsResult)}
+    c.COMMAND: c for c in (SolveRun, TrainRun, FuseRun, EvaluateRun, MatrixRun,
+                           RenderRun, ReproduceRun, PlotRun, ProblemsRun)}
