@@ -99,3 +99,27 @@ def test_a_setting_added_at_schema_3_is_filled_for_older_runs_only(tmp_path, cap
     out, err = capsys.readouterr()
     assert "[train] blind = False" in err and json.loads(out)["iterations"] == 2
     assert "blind = false" in config.read_text()
+
+
+@pytest.mark.slow  # over a second (docs/testing.md)
+def test_ctrl_c_in_a_fusion_seed_says_how_to_resume_the_reproduction(tmp_path, capsys,
+                                                                      monkeypatch):
+    """A fusion seed runs as a fuse flow, whose Ctrl-C names its own sub-run; reproduce
+    reports its own resume command instead, and that resume finishes the run."""
+    from stratagem import fusion
+
+    real = fusion.fuse
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(fusion, "fuse", interrupted)
+    run = tmp_path / "r"
+    code = cli.main(["reproduce", "--quick", "--out", str(run)])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_INTERRUPTED, err
+    assert f"stratagem reproduce --resume {run}" in err and "fuse --resume" not in err
+    assert (run / "stratagems" / "C4" / "selection.json").is_file()  # the stratagems kept
+    monkeypatch.setattr(fusion, "fuse", real)
+    assert cli.main(["reproduce", "--resume", str(run), "--json"]) == cli.EXIT_OK
+    assert json.loads(capsys.readouterr().out)["resumed"] is True
