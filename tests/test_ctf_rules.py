@@ -334,3 +334,37 @@ def test_noise_flips_bits_b_to_f_at_the_configured_rate():
     for j in range(1, 6):
         z = (flips[j] - rate * count) / math.sqrt(count * rate * (1 - rate))
         assert abs(z) < 4.5, (j, flips[j], count)
+
+
+def test_an_opponent_rules_out_exactly_the_candidates_in_sight_at_any_distance():
+    """What a red robot learns of our flag matches a brute-force check of every candidate's
+    distance (the sensing skips the candidates when the nearest row is out of sight: that
+    shortcut must never change what is seen), sight's edge included."""
+    domain = ctf.make_domain(opponent="E1")
+    cfg = domain.info["config"]
+    points = cfg.own_points()  # blue's: (x, -depth)
+    labels = cfg.point_labels()
+    rng = np.random.default_rng(11)
+    edge = [(5.0, cfg.sight_range - cfg.front_depth),  # F3 exactly at sight range
+            (5.0, cfg.sight_range - cfg.front_depth + 1e-9), (5.0, cfg.sight_range - 2.0 + 1e-6)]
+    spots = edge + [(float(x), float(y)) for x, y in zip(rng.uniform(0, cfg.width, 200),
+                                                         rng.uniform(-cfg.half_depth, 3.0, 200),
+                                                         strict=True)]
+    for i, (x, y) in enumerate(spots):
+        sc = Scenario(domain, seed=i)
+        sc.set_flags(blue="F3" if i < len(edge) else int(rng.integers(len(labels))))
+        r = sc.robot("red1")
+        sc.state[0][r, sim.I_CAND] = (1 << len(labels)) - 1  # nothing ruled out yet
+        sc.state[0][r, sim.I_KNOWN] = -1
+        sc.place("red1", x, y)
+        flag = int(sc.state[2][sim.G_FLAG_BLUE])
+        d2 = (points[:, 0] - x) ** 2 + (points[:, 1] - y) ** 2
+        seen = d2 <= cfg.sight_range ** 2 + 1e-9
+        cand = int(sc.state[0][r, sim.I_CAND])
+        for c in range(len(labels)):
+            if c != flag:
+                assert bool((cand >> c) & 1) == (not seen[c]), (x, y, labels[c])
+        known = int(sc.state[0][r, sim.I_KNOWN])
+        assert (known == flag) == (seen[flag] or bin(cand).count("1") == 1), (x, y, known)
+        if i < len(edge):  # F3 exactly at sight range is seen, a micron further it is not
+            assert (known == labels.index("F3")) == (i == 0), (i, known)

@@ -28,7 +28,8 @@ PF_TAGGED_PENALTY = 10
 PF_CAPTURE_REWARD = 11
 PF_CAPTURED_PENALTY = 12
 PF_CHASE2 = 13  # squared range within which a Tag pursues the carrier of its own flag
-N_PF = 14
+PF_NEAR_DEPTH = 14  # |y| of the vantage points nearest the boundary (a bound for sight)
+N_PF = 15
 # pi (int64) header: sizes, then the offsets of the blocks (shapes use the sizes).
 PI_N_BLUE = 0  # n: our robots (robots 0..n-1)
 PI_N_RED = 1  # m: opponents (robots n..n+m-1)

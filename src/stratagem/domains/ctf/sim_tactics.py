@@ -286,13 +286,18 @@ def _sense(pf, pi, ist, fst, g):
                 bits |= 1 << C_CARRIER_NEAR
         if not blue and ist[r, I_KNOWN] < 0:  # the opponents remember what they have seen
             cand = ist[r, I_CAND]
-            for c in range(k):
-                if (cand >> c) & 1:
-                    if _d2_to(pf, pi, team, k + c, x, y) <= sight2 + _EPS:
-                        if c == enemy_flag:
-                            ist[r, I_KNOWN] = c
-                        else:
-                            cand &= ~(1 << c)
+            # every enemy point is at least ``reach`` away in y alone: when that is beyond
+            # sight, no candidate is in sight (the rounded distances below are never
+            # smaller than its square, so the same points are seen as without the bound)
+            reach = y + pf[PF_NEAR_DEPTH]
+            if reach <= 0.0 or reach * reach <= sight2 + _EPS:
+                for c in range(k):
+                    if (cand >> c) & 1:
+                        if _d2_to(pf, pi, team, k + c, x, y) <= sight2 + _EPS:
+                            if c == enemy_flag:
+                                ist[r, I_KNOWN] = c
+                            else:
+                                cand &= ~(1 << c)
             ist[r, I_CAND] = cand
             if ist[r, I_KNOWN] < 0 and cand != 0 and (cand & (cand - 1)) == 0:
                 for c in range(k):
