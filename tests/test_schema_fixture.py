@@ -55,14 +55,30 @@ def test_a_moved_shipped_problem_is_found_only_when_it_is_the_same_file(tmp_path
 
 
 @pytest.mark.slow  # over a second (docs/testing.md)
-def test_a_reproduction_from_before_fusion_ran_as_a_flow_resumes_to_its_numbers(tmp_path,
-                                                                               capsys):
+def test_a_reproduction_from_before_fusion_ran_as_a_flow_resumes_to_its_numbers(
+        tmp_path, capsys, monkeypatch):
     """Its fusion seeds have checkpoints and no config.toml: seed 1 resumes as it began (the
     library's fusion), seed 0 runs through the fuse flow; the tables and every fitness
-    number are those of the uninterrupted run (tests/fixtures/reproduce-before-flows)."""
+    number are those of the uninterrupted run (tests/fixtures/reproduce-before-flows).
+    First a Ctrl-C inside that fuse flow: the flow names its own sub-run, reproduce
+    reports its own resume command instead."""
+    from stratagem import fusion
+    from stratagem.experiments import paper  # bound to the real fusion before the patch
+
+    assert paper.fuse is fusion.fuse
     fixture = Path(__file__).parent / "fixtures" / "reproduce-before-flows"
     where = tmp_path / "run"
     shutil.copytree(fixture / "run", where)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(fusion, "fuse", interrupted)
+        code = cli.main(["reproduce", "--resume", str(where)])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_INTERRUPTED, err
+    assert f"stratagem reproduce --resume {where}" in err and "fuse --resume" not in err
     code = cli.main(["reproduce", "--resume", str(where), "--json"])
     out, err = capsys.readouterr()
     assert code == cli.EXIT_OK, err
@@ -100,26 +116,3 @@ def test_a_setting_added_at_schema_3_is_filled_for_older_runs_only(tmp_path, cap
     assert "[train] blind = False" in err and json.loads(out)["iterations"] == 2
     assert "blind = false" in config.read_text()
 
-
-@pytest.mark.slow  # over a second (docs/testing.md)
-def test_ctrl_c_in_a_fusion_seed_says_how_to_resume_the_reproduction(tmp_path, capsys,
-                                                                      monkeypatch):
-    """A fusion seed runs as a fuse flow, whose Ctrl-C names its own sub-run; reproduce
-    reports its own resume command instead, and that resume finishes the run."""
-    from stratagem import fusion
-
-    real = fusion.fuse
-
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(fusion, "fuse", interrupted)
-    run = tmp_path / "r"
-    code = cli.main(["reproduce", "--quick", "--out", str(run)])
-    err = capsys.readouterr().err
-    assert code == cli.EXIT_INTERRUPTED, err
-    assert f"stratagem reproduce --resume {run}" in err and "fuse --resume" not in err
-    assert (run / "stratagems" / "C4" / "selection.json").is_file()  # the stratagems kept
-    monkeypatch.setattr(fusion, "fuse", real)
-    assert cli.main(["reproduce", "--resume", str(run), "--json"]) == cli.EXIT_OK
-    assert json.loads(capsys.readouterr().out)["resumed"] is True
