@@ -324,10 +324,9 @@ def _train_blind(config: ReproduceConfig, run_dir: Path, progress: bool, backend
 
     c, curves = _train_seeds("C1 blind vs E1", run_dir / "stratagems" / "C1-blind", config, fn,
                              progress, [blind_e1], backend)
-    nxt = np.repeat(c.next[:, :, :1], c.next.shape[2], axis=2)
-    return Controller(action=c.action, next=np.ascontiguousarray(nxt), start=c.start,
-                      agent_names=c.agent_names, action_names=c.action_names,
-                      obs_names=c.obs_names, meta={**c.meta, "blind": True}), curves
+    from stratagem.runs.train import tied
+
+    return tied(c), curves  # (a seed trained before the flow saved its tables untied)
 
 
 def reproduce(config: ReproduceConfig, run_dir: Path, progress: bool = True,
