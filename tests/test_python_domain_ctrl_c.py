@@ -1,5 +1,5 @@
 """Ctrl-C on a Python-domain run stops it within about a second, even in the middle of a long
-iteration (in this process and with a worker pool), and the run resumes from its checkpoint."""
+iteration: in this process, with a worker pool, and on the MPE example."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
@@ -30,21 +31,39 @@ SLOW_SIM = textwrap.dedent('''
 ''')
 
 
-@pytest.mark.parametrize("pool", [[], ["--backend", "pool", "--workers", "2"]],
-                         ids=["in-process", "pool"])
+ROOT = Path(__file__).resolve().parents[1]
+SLOW = ["--domain", "slow_sim.py:make", "--nodes", "2", "--iterations", "3", "--samples", "20",
+        "--elites", "2", "--episodes", "20", "--final-episodes", "10", "--no-polish",
+        "--no-compare"]
+CASES = {
+    # one iteration: 20 samples x 20 episodes x 10 steps x 10 ms = 40 s of simulation
+    "in-process": SLOW,
+    "pool": [*SLOW, "--backend", "pool", "--workers", "2"],
+    # the docs' MPE command at its default budgets: an iteration takes about a minute
+    "mpe": ["--domain", f"{ROOT / 'examples' / 'mpe_tag.py'}:tag_domain", "--domain-arg",
+            "tactic=flee"],
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.slow  # over a second (docs/testing.md)
-def test_ctrl_c_in_a_long_python_iteration_stops_within_about_a_second(pool, tmp_path):
+def test_ctrl_c_in_a_long_python_iteration_stops_within_about_a_second(case, tmp_path):
+    """Exit 130 within a generous bound (4 s; benchmarks/bench_ctrl_c.py prints the
+    distribution over 10 tries)."""
+    if case == "mpe":
+        pytest.importorskip("mpe2", reason="the mpe extra is not installed")
     (tmp_path / "slow_sim.py").write_text(SLOW_SIM)
     out = tmp_path / "run"
-    # one iteration: 20 samples x 20 episodes x 10 steps x 10 ms = 40 s of simulation
-    argv = [sys.executable, "-m", "stratagem", "train", "--domain", "slow_sim.py:make",
-            "--nodes", "2", "--iterations", "3", "--samples", "20", "--elites", "2",
-            "--episodes", "20", "--final-episodes", "10", "--no-polish", "--no-compare",
-            "--out", str(out), "--quiet", *pool]
+    argv = [sys.executable, "-m", "stratagem", "train", *CASES[case], "--out", str(out),
+            "--quiet"]
     p = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:
-        time.sleep(6.0)  # started (imports, workers) and inside the first iteration
+        deadline = time.monotonic() + 120
+        while not (out / "config.toml").exists():  # started: inside the first iteration
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+            time.sleep(0.05)
+        time.sleep(1.0)
         assert p.poll() is None, p.communicate()
         sent = time.monotonic()
         p.send_signal(signal.SIGINT)

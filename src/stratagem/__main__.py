@@ -56,11 +56,33 @@ def entry() -> None:
     except KeyboardInterrupt:
         code = 130
     _quiet_exit_on_sigint()
+    if code == 130:
+        _exit_now(code)
     # CPython (3.11, 3.12) remembers a KeyboardInterrupt raised inside code run by exec()
     # of a string (dataclasses makes its methods so) even when it was caught, and then
     # exits by SIGINT instead of with our code; running exec() once more clears the mark.
     exec("pass")  # noqa: S102 - a constant
     sys.exit(code)
+
+
+def _exit_now(code: int) -> None:
+    """After Ctrl-C: flush, run the exit handlers (worker pools, Ray, temporary files), and
+    end the process without the interpreter's own teardown of every module, which takes
+    0.3-0.6 s after numba and the simulators are loaded (``benchmarks/bench_ctrl_c.py``).
+    Everything a run keeps is on disk by then: checkpoints and outputs are written
+    atomically before the interrupt is reported."""
+    import atexit
+    import os
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more can reach it
+            pass
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        os._exit(code)
 
 
 def _quiet_exit_on_sigint() -> None:

@@ -40,7 +40,9 @@ class Interrupted(StratagemError):
     """The run was stopped by Ctrl-C after a checkpoint; it can be resumed."""
 
 
-STOP_GRACE_S = 1.0  # a Ctrl-C lets the iteration finish (and checkpoint) for this long
+STOP_GRACE_S = 0.25  # a Ctrl-C lets the iteration finish (and checkpoint) for this long:
+# a short iteration ends in its grace and nothing is lost; a long one is abandoned so
+# that the command exits within about a second (benchmarks/bench_ctrl_c.py)
 
 
 @contextmanager

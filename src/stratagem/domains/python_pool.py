@@ -22,8 +22,9 @@ Either way the run stops with a ``PythonDomainError`` naming the episode; a
 G-DICE run checkpointed up to the last whole iteration resumes from there.
 
 Ctrl-C: the run loop's interrupt checks (``engine.simulate.interrupt_check``) run between
-in-process chunks of ``LOCAL_CHUNK`` episodes and every ``POLL_S`` while a pool's workers
-run, so a long iteration stops about a second after Ctrl-C, as the numba kernels do.
+two in-process episodes and every ``POLL_S`` while a pool's workers run, so a long
+iteration stops within about a second after Ctrl-C (one episode, the run loop's grace
+and the exit: ``benchmarks/bench_ctrl_c.py`` measures it), as the numba kernels do.
 
 Workers are spawned: each re-runs the top level of the script that started the
 pool (multiprocessing's ``spawn`` start method). A script that starts the pool
@@ -42,6 +43,7 @@ import pickle
 import signal
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
@@ -73,7 +75,7 @@ from stratagem.errors import ConfigError
 WORKERS_ENV = "STRATAGEM_WORKERS"  # default worker count of Python-domain episodes (1: this process)
 CHUNKS_PER_WORKER = 4  # chunks per worker and call, for load balance
 CHUNK_SLACK_S = 60.0  # parent-side grace on top of time_limit x episodes per chunk
-LOCAL_CHUNK = 8  # in-process episodes between two interrupt checks (numbers do not depend on it)
+LOCAL_CHUNK = 8  # in-process episodes between two progress-bar updates (numbers do not depend on it)
 POLL_S = 0.25  # a pool's wait for its workers wakes this often to run the interrupt checks
 
 
@@ -141,12 +143,14 @@ def _domain_of(sent, key: str) -> Domain:
 
 
 def run_chunk(domain, key: str, kind: str, tables: tuple, lo: int, hi: int, n_episodes: int,
-              seed: int, iteration: int, crn: bool, offset: int) -> tuple[np.ndarray, np.ndarray]:
+              seed: int, iteration: int, crn: bool, offset: int,
+              between: Callable[[], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Episodes ``lo..hi-1`` (flat index ``i * n_episodes + e``) of a call.
 
     ``domain`` is the domain (sent by the pool's transport); ``kind`` is ``"batch"`` (tables:
     action, next, start of the N samples) or ``"stochastic"`` (tables: the three
-    cumulative distributions).
+    cumulative distributions). ``between`` runs after each episode (in this process: the
+    interrupt checks; it may raise).
     """
     domain = _domain_of(domain, key)
     env = env_for(domain, key)
@@ -166,6 +170,8 @@ def run_chunk(domain, key: str, kind: str, tables: tuple, lo: int, hi: int, n_ep
                  f"iteration {iteration})")
         returns[j - lo], lengths[j - lo] = run_episode(
             env, domain, policy, episode_seed(seed, iteration, sample, e), where)
+        if between is not None:
+            between()
     return returns, lengths
 
 
@@ -225,9 +231,9 @@ class PythonPool:
                 key = f"local-{id(domain.factory)}"
                 for lo, hi in pieces:
                     returns[lo:hi], lengths[lo:hi] = run_chunk(
-                        domain, key, kind, tables, lo, hi, n_episodes, seed, iteration, crn, 0)
+                        domain, key, kind, tables, lo, hi, n_episodes, seed, iteration, crn, 0,
+                        check_interrupts)  # Ctrl-C: a long iteration stops within an episode
                     bar.advance(hi - lo)
-                    check_interrupts()  # Ctrl-C: a long iteration stops within a chunk
                 return returns, lengths
             sent, key = _sendable(domain)
             executor = self._pool()
