@@ -68,6 +68,7 @@ from stratagem.domains.python_episode import (
     run_episode,
 )
 from stratagem.domains.python_sim import PythonDomainError, env_for
+from stratagem.engine.backends import LocalBackend, RayBackend
 from stratagem.engine.domain import Domain
 from stratagem.engine.simulate import SimResult, check_interrupts, simulate_local
 from stratagem.errors import ConfigError
@@ -397,9 +398,9 @@ def _runner(backend):
         return default_pool().run
     if isinstance(backend, PythonPool):
         return backend.run
-    if getattr(backend, "name", None) == "ray":
+    if isinstance(backend, RayBackend):
         return lambda *args: _run_ray(backend, *args)
-    if getattr(backend, "name", None) == "local":
+    if isinstance(backend, LocalBackend):
         return default_pool().run
     raise ConfigError(f"backend {getattr(backend, 'name', backend)!r} cannot run a python domain "
                       "(use a PythonPool, the Ray backend or none)")
