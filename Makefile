@@ -11,7 +11,7 @@ DEMO_DIR ?= runs/demo
 .PHONY: help install demo test test-fast test-slow test-full fuzz mutate mutate-score bench lint clean distclean
 
 help:
-	@echo "make install    create $(VENV) and install stratagem with all extras (editable)"
+	@echo "make install    create $(VENV), install stratagem with all extras (editable), compile its kernels"
 	@echo "make demo       the paper's experiments, quick version (30-40 s once compiled): prints where the report is"
 	@echo "make test       the test suite (all but the long fuzz runs and the full reproduction)"
 	@echo "make test-fast  the fast tests only (~1 min)"
@@ -31,8 +31,11 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 # Reinstalls only when pyproject.toml changes (or the venv is new).
+# Then compiles the simulation kernels once (stratagem/warm.py, about a minute on 2 cores),
+# so that the first `make demo` on a new machine takes the 30-40 s of the later ones.
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --disable-pip-version-check -e '.[all]'
+	env -u PYTHONPATH $(BIN)/python -m stratagem.warm
 	@touch $@
 
 # Replaces $(DEMO_DIR) each time (stratagem itself never overwrites a run).

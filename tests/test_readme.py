@@ -138,8 +138,8 @@ def test_every_fence_says_whether_it_runs():
 def test_only_the_install_block_is_left_out():
     left_out = [(doc, b.splitlines()[0]) for doc in DOCUMENTS for b in blocks(doc, SHELL)
                 if b not in shell_blocks(doc)]
-    assert left_out == [("README.md", "make install   # creates .venv and installs stratagem "
-                                      "with all its extras into it (editable)")]
+    assert left_out == [("README.md", "make install   # creates .venv, installs stratagem with "
+                                      "all its extras (editable), compiles its kernels")]
 
 
 def test_the_readme_has_the_two_commands_and_code_to_run():
