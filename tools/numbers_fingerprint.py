@@ -65,8 +65,10 @@ def gdice_run(model, domain, scorer_kind, restart, iterations):
 def main() -> None:
     iterations = 8 if "--quick" in sys.argv else 40
     out = {}
-    if "--ctf" in sys.argv:
-        for key, value in ctf_fingerprints().items():
+    if "--ctf" in sys.argv or "--measure" in sys.argv:
+        found = ctf_fingerprints() if "--ctf" in sys.argv else {}
+        found.update(measure_fingerprints() if "--measure" in sys.argv else {})
+        for key, value in found.items():
             print(f"{key:45s} {value}")
         return
     for name in MAIN:
@@ -138,6 +140,53 @@ def ctf_fingerprints() -> dict[str, str]:
             out[f"ctf {gname} {oname} reads+trace"] = digest(
                 reads.entries, reads.reads, tr.snapshots, tr.actions, tr.nodes, tr.obs,
                 tr.rewards)
+    return out
+
+
+def measure_fingerprints() -> dict[str, str]:
+    """Capture the flag's measurements that read the opponents' hidden state
+    (``domains.ctf.measure``): a plain and a fused controller, the informed team with its
+    default, stay and random answers, traced and not, on both games and a 2 v 3 game, each
+    against a switching E(u); every field of the result."""
+    from dataclasses import fields
+
+    from stratagem.adversary import SwitchingPrior
+    from stratagem.domains import ctf
+    from stratagem.domains.ctf import measure
+
+    def whole(m) -> str:
+        return digest(*[np.asarray(getattr(m, f.name)) for f in fields(m)
+                        if getattr(m, f.name) is not None])
+
+    out = {}
+    u = SwitchingPrior(3, 4, 1.0, 3.0).draw(np.random.default_rng(7))
+    games = {"v3": ctf.CTFConfig(), "v2": ctf.version2(),
+             "v3 2v3": ctf.CTFConfig(n_blue=2, n_red=3, noise=0.05, tag_range=1.2)}
+    for gname, cfg in games.items():
+        d = ctf.make_domain(cfg, "E1", switching=u, initial_tactic=-1)
+        dist = ControllerDistribution.uniform(d.n_agents, 3, d.n_actions, d.n_obs,
+                                              d.action_mask(), d.obs_counts())
+        b = dist.sample(4, np.random.default_rng(11))
+        parts = [Controller(action=b.action[i], next=b.next[i], start=b.start[i])
+                 for i in range(4)]
+        rng = np.random.default_rng(13)
+        action, nxt, owner, entry = measure.informed_tables(parts)
+        cross = rng.random(nxt.shape) < 0.2  # some edges into other stratagems' nodes
+        nxt = np.where(cross, rng.integers(0, nxt.shape[1], nxt.shape), nxt)
+        fused = Controller(action=action, next=nxt, start=entry[1], node_owner=owner)
+        out[f"measure {gname} plain"] = whole(measure.measure(d, parts[0], 37, 3, 5))
+        out[f"measure {gname} plain trace"] = whole(measure.measure(d, parts[2], 23, 4, 1,
+                                                                    trace=True))
+        out[f"measure {gname} fused trace"] = whole(measure.measure(d, fused, 41, 5, 2,
+                                                                    match=[3, 2, 1, 0],
+                                                                    trace=True))
+        # an answer toward stratagem t: -1 (its own edge) or one of t's three nodes
+        pick = rng.integers(-1, 3, (d.n_agents, 12, 4))
+        random_answers = np.where(pick < 0, -1, 3 * np.arange(4)[None, None, :] + pick)
+        for aname, answers in (("start", None), ("stay", measure.stay_answers(parts)),
+                               ("random", random_answers)):
+            out[f"measure {gname} informed {aname}"] = whole(measure.measure_informed(
+                d, parts, 43, 6, 3, answers=answers, trace=aname != "stay"))
     return out
 
 
