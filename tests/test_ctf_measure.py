@@ -92,18 +92,33 @@ def test_informed_team_against_a_stationary_tactic_plays_its_stratagem(s):
 
 
 def test_matching_is_the_plurality_then_the_latest_entered():
+    from stratagem.engine.kernel import kernels_for
+
+    d = ctf.make_domain(None, "E1", switching=U)
+    plurality = kernels_for(d.module)._plurality
+    state = sim.make_state(d.params)
+    ist = state[0]
     n_blue, n_red, n_s = 3, 3, 4
-    ist = np.zeros((6, sim.N_I), dtype=np.int64)
     last = np.full(n_s, -1, dtype=np.int64)
-    ist[3:, sim.I_TEAMTAC] = [2, 1, 2]
-    assert M._matching(ist, n_blue, n_red, n_s, last) == 2
-    ist[3:, sim.I_TEAMTAC] = [0, 1, 3]  # all different: the one entered last
+    ist[n_blue:, sim.I_TEAMTAC] = [2, 1, 2]
+    assert plurality(d.params, state, n_red, n_s, last) == 2
+    ist[n_blue:, sim.I_TEAMTAC] = [0, 1, 3]  # all different: the one entered last
     last[:] = [-1, 5, -1, 9]
-    assert M._matching(ist, n_blue, n_red, n_s, last) == 3
+    assert plurality(d.params, state, n_red, n_s, last) == 3
     last[:] = [-1, 12, -1, 9]
-    assert M._matching(ist, n_blue, n_red, n_s, last) == 1
+    assert plurality(d.params, state, n_red, n_s, last) == 1
     last[:] = -1  # no switch yet: the lowest index
-    assert M._matching(ist, n_blue, n_red, n_s, last) == 0
+    assert plurality(d.params, state, n_red, n_s, last) == 0
+
+
+def test_only_a_domain_with_regimes_gets_the_regime_loop():
+    from stratagem.domains import make
+    from stratagem.engine.kernel import kernels_for
+
+    assert hasattr(kernels_for(ctf.make_domain(None, "E1").module), "regime_episodes")
+    tiger, _ = make("dectiger")
+    assert not hasattr(kernels_for(tiger.module), "regime_episodes")
+    assert hasattr(kernels_for(tiger.module), "evaluate")
 
 
 def test_a_plain_controller_detects_switches_to_e1_at_once_and_never_others():

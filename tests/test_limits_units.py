@@ -62,32 +62,25 @@ def test_check_refuses_only_above_the_limit(monkeypatch):
         "STRATAGEM_MAX_STEPS to raise it (or stratagem.limits.MAX_STEPS in Python)")
 
 
-def test_check_horizon_at_its_edges(monkeypatch):
-    monkeypatch.setenv("STRATAGEM_MAX_HORIZON", "50")
-    for ok in (1, 50, np.int64(7)):
-        limits.check_horizon(ok)
-    for bad in (0, -1, 2.5, True, "5", None):
-        assert _message(limits.check_horizon, bad, "--horizon") == (
-            f"--horizon must be a positive integer, got "
-            f"{limits._integer(bad)!r}")
-    assert _message(limits.check_horizon, 51) == (
-        "horizon 51 is more than the limit 50 (each episode may run that many primitive "
-        "steps; a snapshot per step is kept when an episode is recorded); set the "
-        "environment variable STRATAGEM_MAX_HORIZON to raise it (or "
-        "stratagem.limits.MAX_HORIZON in Python)")
-
-
-def test_check_workers_at_its_edges(monkeypatch):
-    monkeypatch.setenv("STRATAGEM_MAX_WORKERS", "4")
-    for ok in (1, 4, np.int32(2)):
-        limits.check_workers(ok)
-    for bad in (0, -2, 1.5, False, "3"):
-        assert _message(limits.check_workers, bad, "--workers") == (
-            f"--workers must be a positive integer, got {bad!r}")
-    assert _message(limits.check_workers, 5) == (
-        "workers 5 is more than the limit 4 (each is a Python process of 50 MB and more, "
-        "started at once); set the environment variable STRATAGEM_MAX_WORKERS to raise it "
-        "(or stratagem.limits.MAX_WORKERS in Python)")
+@pytest.mark.parametrize(("fn", "name", "cap", "oks", "bads", "option", "cost"), [
+    (limits.check_horizon, "MAX_HORIZON", 50, (1, 50, np.int64(7)),
+     (0, -1, 2.5, True, "5", None), "horizon",
+     "each episode may run that many primitive steps; a snapshot per step is kept when an "
+     "episode is recorded"),
+    (limits.check_workers, "MAX_WORKERS", 4, (1, 4, np.int32(2)), (0, -2, 1.5, False, "3"),
+     "workers", "each is a Python process of 50 MB and more, started at once"),
+], ids=["horizon", "workers"])
+def test_a_count_limit_at_its_edges(fn, name, cap, oks, bads, option, cost, monkeypatch):
+    """Positive integers up to the limit pass; anything else names what it was given."""
+    monkeypatch.setenv(f"STRATAGEM_{name}", str(cap))
+    for ok in oks:
+        fn(ok)
+    for bad in bads:
+        assert _message(fn, bad, f"--{option}") == (
+            f"--{option} must be a positive integer, got {bad!r}")
+    assert _message(fn, cap + 1) == (
+        f"{option} {cap + 1} is more than the limit {cap} ({cost}); set the environment "
+        f"variable STRATAGEM_{name} to raise it (or stratagem.limits.{name} in Python)")
 
 
 def test_check_steps_counts_pairs_times_horizon_and_shows_the_time(monkeypatch):

@@ -79,14 +79,19 @@ def check(name: str, value: int, what: str, cost: str = "") -> None:
                           f"{how_to_raise(name)}")
 
 
+def _check_count(name: str, given, what: str, cost: str) -> None:
+    """A count must be a positive integer no larger than the limit ``name``."""
+    value = _integer(given)
+    if value is None or value < 1:
+        raise ConfigError(f"{what} must be a positive integer, got {given!r}")
+    check(name, value, what, cost)
+
+
 def check_horizon(horizon: int, where: str = "horizon") -> None:
     """A horizon must be a positive integer no larger than the horizon limit."""
-    horizon = _integer(horizon)
-    if horizon is None or horizon < 1:
-        raise ConfigError(f"{where} must be a positive integer, got {horizon!r}")
-    check("MAX_HORIZON", horizon, where,
-          "each episode may run that many primitive steps; a snapshot per step is kept "
-          "when an episode is recorded")
+    _check_count("MAX_HORIZON", horizon, where,
+                 "each episode may run that many primitive steps; a snapshot per step is kept "
+                 "when an episode is recorded")
 
 
 def check_steps(n_pairs: int, horizon: int, what: str = "simulation") -> None:
@@ -99,11 +104,8 @@ def check_steps(n_pairs: int, horizon: int, what: str = "simulation") -> None:
 
 def check_workers(workers: int, what: str = "workers") -> None:
     """A worker count must be a positive integer no larger than the worker limit."""
-    value = _integer(workers)
-    if value is None or value < 1:
-        raise ConfigError(f"{what} must be a positive integer, got {workers!r}")
-    check("MAX_WORKERS", value, what,
-          "each is a Python process of 50 MB and more, started at once")
+    _check_count("MAX_WORKERS", workers, what,
+                 "each is a Python process of 50 MB and more, started at once")
 
 
 def check_stream_index(value: int, what: str) -> None:

@@ -15,6 +15,11 @@ own folder should keep them there, or the hash will miss their edits.
 
 The cache directory is ``$STRATAGEM_KERNEL_DIR``, else
 ``$XDG_CACHE_HOME/stratagem/kernels`` (``~/.cache/stratagem/kernels``).
+
+The template's last part, ``regime_episodes`` (episodes that also follow the opponents'
+hidden regimes: the measurements of detection and the informed team), is kept only for a
+domain module that defines the three functions of ``REGIME_HOOKS``; for any other it is
+cut, so its import line never names what the domain lacks.
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ from stratagem.numba_cache import files_digest
 
 _TEMPLATE = Path(__file__).with_name("kernel_template.py")
 _PLACEHOLDER = "\nfrom DOMAIN_MODULE import"
+_REGIMES = "\n# === regimes:"  # the template's optional last part (``regime_episodes``)
+REGIME_HOOKS = ("regime_counts", "opponent_regime", "opponent_behaviour")
 _LOCK = threading.Lock()
 _LOADED: dict[str, ModuleType] = {}
 
@@ -56,15 +63,18 @@ def _source_digest(domain_file: str | None) -> str:
 
 
 def kernels_for(module_name: str) -> ModuleType:
-    """The kernel module (``evaluate``, ``evaluate_stochastic``, ``trace``) of a domain."""
+    """The kernel module (``evaluate``, ``evaluate_stochastic``, ``trace``, ``count_reads``,
+    and ``regime_episodes`` where the domain has regimes) of a domain."""
     with _LOCK:
         if module_name in _LOADED:
             return _LOADED[module_name]
         domain_mod = importlib.import_module(module_name)
         source = _TEMPLATE.read_text()
-        if _PLACEHOLDER not in source:  # pragma: no cover - guards the template itself
+        if _PLACEHOLDER not in source or _REGIMES not in source:  # pragma: no cover
             raise RuntimeError("kernel template lost its DOMAIN_MODULE import line")
-        source = source.replace(_PLACEHOLDER, f"\nfrom {module_name} import", 1)
+        if not all(callable(getattr(domain_mod, name, None)) for name in REGIME_HOOKS):
+            source = source[:source.index(_REGIMES)] + "\n"  # no regimes: no regime loop
+        source = source.replace(_PLACEHOLDER, f"\nfrom {module_name} import")
         h = hashlib.sha256(source.encode())
         h.update(_source_digest(getattr(domain_mod, "__file__", None)).encode())
         safe = module_name.replace(".", "_")

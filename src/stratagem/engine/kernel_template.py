@@ -15,11 +15,13 @@ writes its own output slot, so the results are the same for any thread count.
 
 The loop is written out four times (a batch of deterministic controllers, one
 stochastic controller, one recorded episode, the node and row reads of a batch:
-``count_reads``; the first runs two episodes side by side, ``evaluate``) on
+``count_reads``; the first runs two episodes side by side, ``evaluate``), and a fifth
+time for domains whose opponents switch among hidden regimes (``regime_episodes``, the
+template's last part, kept only where the domain module has the regime functions) on
 purpose: folding them into one loop that takes the policy as a function argument
 makes numba refuse to cache the kernels ("uses dynamic globals", probed with numba
 0.68), and a loop with flags for each case puts branches in the hot path. Change
-all four together.
+them all together.
 
 Table indices read from arrays (nodes, observations) are cast to ``np.uintp``
 before indexing: numba then skips the negative-index wrap-around it adds for
@@ -311,3 +313,177 @@ def trace(params, action, nxt, start, horizon, discount, seed, iteration, episod
                 started[k] = False
     snapshot(params, state, snaps[t])
     return snaps, acts, nodes, starts, dones, obss, rewards, t
+
+
+# === regimes: for domains whose opponents switch among hidden regimes ===
+# ``stratagem.engine.kernel`` keeps this part only for a domain module that defines the
+# three functions imported below (capture the flag: ``domains.ctf.sim``):
+# ``regime_counts(params)`` -> (opponents, regimes), ``opponent_regime(params, state, j)``
+# (opponent j's regime: its team tactic) and ``opponent_behaviour(params, state, j)`` (what
+# it plays in it: a regime change that keeps it changes nothing on the field).
+from DOMAIN_MODULE import opponent_behaviour, opponent_regime, regime_counts  # noqa: E402, F401
+
+
+@njit(cache=True)
+def _plurality(params, state, n_opp, n_s, last_entry):
+    """The regime most opponents are in (ties: the one entered last, then the lowest)."""
+    best, best_n, best_last = 0, -1, -1
+    for s in range(n_s):
+        c = 0
+        for j in range(n_opp):
+            if opponent_regime(params, state, j) == s:
+                c += 1
+        if c > best_n or (c == best_n and last_entry[s] > best_last):
+            best, best_n, best_last = s, c, last_entry[s]
+    return best
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def regime_episodes(params, action, nxt, start, owner, entry, answer, match, informed,
+                    n_episodes, horizon, discount, seed, iteration, trace, MAX_EVENTS):
+    """Episodes of one joint controller that also follow the opponents' regimes.
+
+    The episodes of ``evaluate`` (sample 0's streams, as with common random numbers) of the
+    controller ``action`` (agents, nodes), ``nxt``, ``start`` whose nodes belong to
+    stratagems (``owner`` (agents, nodes)); per episode the return, the length, every change
+    of an opponent's regime and of the plurality, and each robot's delay until it plays
+    the stratagem ``match`` gives the new regime. With ``informed`` the team reads the
+    plurality at every decision and moves to ``answer[k, node, target]`` (-1: its own
+    edge) whenever its node is not in the matching stratagem; it starts in
+    ``entry[match[s]]`` for the starting regime s. ``trace`` keeps each robot's stratagem
+    after every step. ``stratagem.domains.ctf.measure`` documents every output.
+    """
+    n_agents = action.shape[0]
+    n_red, n_s = regime_counts(params)
+    returns = np.empty(n_episodes, dtype=np.float64)
+    lengths = np.empty(n_episodes, dtype=np.int64)
+    first = np.full(n_episodes, -1, dtype=np.int64)
+    n_switch = np.zeros(n_episodes, dtype=np.int64)
+    n_index = np.zeros(n_episodes, dtype=np.int64)  # team-index changes, own tactic or not
+    delays = np.full((n_episodes, MAX_EVENTS, n_agents), -2, dtype=np.int64)
+    ev_from = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    ev_to = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    ev_step = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    team_step = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    team_to = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
+    team_own = np.zeros((n_episodes, MAX_EVENTS), dtype=np.bool_)
+    start_tactic = np.empty(n_episodes, dtype=np.int64)
+    # owner of each robot's node after the decisions of step t (t = 0: the start); -1 after
+    # the end. Only when ``trace`` (the placebo detection measure needs it)
+    owners = np.full((n_episodes if trace else 1, horizon + 1, n_agents), -1, dtype=np.int8)
+    for e in prange(n_episodes):
+        rng = np.empty(1, dtype=np.uint64)
+        rng[0] = stream_key(seed, iteration, 0, e)
+        state = make_state(params)
+        reset(params, state, rng)
+        node = np.empty(n_agents, dtype=np.int64)
+        act = np.empty(n_agents, dtype=np.int64)
+        started = np.ones(n_agents, dtype=np.bool_)
+        obs = np.zeros(n_agents, dtype=np.int64)
+        done = np.zeros(n_agents, dtype=np.bool_)
+        prev = np.empty(n_red, dtype=np.int64)
+        prev_tac = np.empty(n_red, dtype=np.int64)
+        last_entry = np.full(n_s, -1, dtype=np.int64)
+        for j in range(n_red):
+            prev[j] = opponent_regime(params, state, j)
+            prev_tac[j] = opponent_behaviour(params, state, j)
+        start_tactic[e] = _plurality(params, state, n_red, n_s, last_entry)
+        playing = start_tactic[e]  # the opponents' team tactic (the plurality) now
+        n_team = 0
+        target = match[start_tactic[e]]
+        for k in range(n_agents):
+            node[k] = entry[target, k] if informed else start[k]
+            act[k] = action[k, node[k]]
+            if trace:
+                owners[e, 0, k] = owner[k, node[k]]
+        # open detection events: (event slot, opponent, target stratagem, step)
+        ev_open = np.zeros(MAX_EVENTS, dtype=np.bool_)
+        ev_opp = np.zeros(MAX_EVENTS, dtype=np.int64)
+        ev_tgt = np.zeros(MAX_EVENTS, dtype=np.int64)
+        ev_t = np.zeros(MAX_EVENTS, dtype=np.int64)
+        n_ev = 0
+        total = 0.0
+        weight = 1.0
+        t = 0
+        while t < horizon:
+            reward, terminal = step(params, state, act, started, obs, done, rng)
+            total += weight * reward
+            weight *= discount
+            t += 1
+            own_changed = False
+            for j in range(n_red):
+                s_now = opponent_regime(params, state, j)
+                if s_now != prev[j]:
+                    last_entry[s_now] = t
+                    n_index[e] += 1
+                    tac_now = opponent_behaviour(params, state, j)
+                    if tac_now == prev_tac[j]:  # a new team index, the same own tactic:
+                        prev[j] = s_now  # nothing changed on the field, no switch counted
+                        continue
+                    prev_tac[j] = tac_now
+                    own_changed = True
+                    if first[e] < 0:
+                        first[e] = t
+                    n_switch[e] += 1
+                    for v in range(n_ev):  # opponent j switched again: censor its open events
+                        if ev_open[v] and ev_opp[v] == j:
+                            ev_open[v] = False
+                            for k in range(n_agents):
+                                if delays[e, v, k] == -2:
+                                    delays[e, v, k] = -1
+                    if n_ev < MAX_EVENTS:
+                        ev_open[n_ev] = True
+                        ev_opp[n_ev] = j
+                        ev_tgt[n_ev] = match[s_now]
+                        ev_t[n_ev] = t
+                        ev_from[e, n_ev] = prev[j]
+                        ev_to[e, n_ev] = s_now
+                        ev_step[e, n_ev] = t
+                        for k in range(n_agents):  # already there
+                            if owner[k, node[k]] == ev_tgt[n_ev]:
+                                delays[e, n_ev, k] = 0
+                        n_ev += 1
+                    prev[j] = s_now
+            now = _plurality(params, state, n_red, n_s, last_entry)
+            if now != playing:  # the opponents' team tactic changed (a team switch where
+                if n_team < MAX_EVENTS:  # some opponent's own tactic changed with it)
+                    team_step[e, n_team] = t
+                    team_to[e, n_team] = now
+                    team_own[e, n_team] = own_changed
+                    n_team += 1
+                playing = now
+            if terminal or t == horizon:  # no decision after the game's last step
+                break
+            if informed:
+                target = match[now]
+            for k in range(n_agents):
+                if done[k]:
+                    if (informed and owner[k, node[k]] != target
+                            and answer[k, node[k], target] >= 0):
+                        node[k] = answer[k, node[k], target]
+                    else:
+                        node[k] = nxt[k, node[k], obs[k]]
+                    act[k] = action[k, node[k]]
+                    started[k] = True
+                else:
+                    started[k] = False
+                if trace:
+                    owners[e, t, k] = owner[k, node[k]]
+            for v in range(n_ev):
+                if ev_open[v]:
+                    still = False
+                    for k in range(n_agents):
+                        if delays[e, v, k] == -2:
+                            if owner[k, node[k]] == ev_tgt[v]:  # plays it from t + 1
+                                delays[e, v, k] = t - ev_t[v] + 1
+                            else:
+                                still = True
+                    ev_open[v] = still
+        for v in range(n_ev):  # the game ended first
+            for k in range(n_agents):
+                if delays[e, v, k] == -2:
+                    delays[e, v, k] = -1
+        returns[e] = total
+        lengths[e] = t
+    return (returns, lengths, first, n_switch, delays, ev_from, ev_to, start_tactic, ev_step,
+            team_step, team_to, team_own, owners, n_index)

@@ -1,12 +1,14 @@
 """Measurements that need the opponents' hidden state: the informed reference team,
 switch timing and detection delays (DESIGN.md §7 "what makes the domain fit", §8).
 
-The engine's rollout loop (``stratagem.engine``) sees only what our robots see. The
-numbers here need what they do not: the opponents' current team tactic. So this
-module runs its own copy of that loop over the capture-the-flag simulator, with the
-same random streams (``stream_key(seed, iteration, 0, e)``, common random numbers),
-so an episode here is the same episode as in ``simulate(..., crn=True)``: for a
-plain controller its returns equal the engine's exactly (a test checks it).
+The engine's ``simulate`` sees only what our robots see. The numbers here need what they
+do not: the opponents' current team tactic. The engine's rollout template has a variant
+for that, ``regime_episodes``, compiled for domains that expose their opponents' regimes
+(capture the flag's ``sim.opponent_regime`` and ``sim.opponent_behaviour``); it runs the
+same random streams (``stream_key(seed, iteration, 0, e)``, common random numbers), so an
+episode here is the same episode as in ``simulate(..., crn=True)``: for a plain
+controller its returns equal the engine's exactly (a test checks it). This module builds
+its tables and reads its results.
 
 **Informed reference team.** It holds the nodes of all r stratagems (as a fused
 controller does, blocks in stratagem order) and always knows every opponent's
@@ -45,173 +47,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
 
 from stratagem.controller import Controller
 from stratagem.domains.base import Domain
-from stratagem.domains.ctf import sim
-from stratagem.engine.rng import stream_key
+from stratagem.engine.kernel import kernels_for
 from stratagem.errors import ValidationError
 
 MAX_EVENTS = 48  # switches followed per episode for detection delays
 STAY = -1  # an answer table's entry: follow the own stratagem's edge
-
-
-@njit(cache=True)
-def _matching(ist, n_blue, n_red, n_s, last_entry):
-    """The team tactic most opponents play (ties: the one entered last, then lowest)."""
-    best, best_n, best_last = 0, -1, -1
-    for s in range(n_s):
-        c = 0
-        for j in range(n_red):
-            if ist[n_blue + j, sim.I_TEAMTAC] == s:
-                c += 1
-        if c > best_n or (c == best_n and last_entry[s] > best_last):
-            best, best_n, best_last = s, c, last_entry[s]
-    return best
-
-
-@njit(parallel=True, cache=True, error_model="numpy")
-def _run(params, action, nxt, start, owner, entry, answer, match, informed, n_episodes, horizon,
-         discount, seed, iteration, trace):
-    n_agents = action.shape[0]
-    pi = params[1]
-    n_blue = pi[sim.PI_N_BLUE]
-    n_red = pi[sim.PI_N_RED]
-    n_s = pi[sim.PI_N_TEAM]
-    returns = np.empty(n_episodes, dtype=np.float64)
-    lengths = np.empty(n_episodes, dtype=np.int64)
-    first = np.full(n_episodes, -1, dtype=np.int64)
-    n_switch = np.zeros(n_episodes, dtype=np.int64)
-    n_index = np.zeros(n_episodes, dtype=np.int64)  # team-index changes, own tactic or not
-    delays = np.full((n_episodes, MAX_EVENTS, n_agents), -2, dtype=np.int64)
-    ev_from = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
-    ev_to = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
-    ev_step = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
-    team_step = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
-    team_to = np.full((n_episodes, MAX_EVENTS), -1, dtype=np.int64)
-    team_own = np.zeros((n_episodes, MAX_EVENTS), dtype=np.bool_)
-    start_tactic = np.empty(n_episodes, dtype=np.int64)
-    # owner of each robot's node after the decisions of step t (t = 0: the start); -1 after
-    # the end. Only when ``trace`` (the placebo detection measure needs it)
-    owners = np.full((n_episodes if trace else 1, horizon + 1, n_agents), -1, dtype=np.int8)
-    for e in prange(n_episodes):
-        rng = np.empty(1, dtype=np.uint64)
-        rng[0] = stream_key(seed, iteration, 0, e)
-        state = sim.make_state(params)
-        sim.reset(params, state, rng)
-        ist = state[0]
-        node = np.empty(n_agents, dtype=np.int64)
-        act = np.empty(n_agents, dtype=np.int64)
-        started = np.ones(n_agents, dtype=np.bool_)
-        obs = np.zeros(n_agents, dtype=np.int64)
-        done = np.zeros(n_agents, dtype=np.bool_)
-        prev = np.empty(n_red, dtype=np.int64)
-        prev_tac = np.empty(n_red, dtype=np.int64)
-        last_entry = np.full(n_s, -1, dtype=np.int64)
-        for j in range(n_red):
-            prev[j] = ist[n_blue + j, sim.I_TEAMTAC]
-            prev_tac[j] = ist[n_blue + j, sim.I_TACTIC]
-        start_tactic[e] = _matching(ist, n_blue, n_red, n_s, last_entry)
-        playing = start_tactic[e]  # the opponents' team tactic (the plurality) now
-        n_team = 0
-        target = match[start_tactic[e]]
-        for k in range(n_agents):
-            node[k] = entry[target, k] if informed else start[k]
-            act[k] = action[k, node[k]]
-            if trace:
-                owners[e, 0, k] = owner[k, node[k]]
-        # open detection events: (event slot, opponent, target stratagem, step)
-        ev_open = np.zeros(MAX_EVENTS, dtype=np.bool_)
-        ev_opp = np.zeros(MAX_EVENTS, dtype=np.int64)
-        ev_tgt = np.zeros(MAX_EVENTS, dtype=np.int64)
-        ev_t = np.zeros(MAX_EVENTS, dtype=np.int64)
-        n_ev = 0
-        total = 0.0
-        weight = 1.0
-        t = 0
-        while t < horizon:
-            reward, terminal = sim.step(params, state, act, started, obs, done, rng)
-            total += weight * reward
-            weight *= discount
-            t += 1
-            own_changed = False
-            for j in range(n_red):
-                s_now = ist[n_blue + j, sim.I_TEAMTAC]
-                if s_now != prev[j]:
-                    last_entry[s_now] = t
-                    n_index[e] += 1
-                    tac_now = ist[n_blue + j, sim.I_TACTIC]
-                    if tac_now == prev_tac[j]:  # a new team index, the same own tactic:
-                        prev[j] = s_now  # nothing changed on the field, no switch counted
-                        continue
-                    prev_tac[j] = tac_now
-                    own_changed = True
-                    if first[e] < 0:
-                        first[e] = t
-                    n_switch[e] += 1
-                    for v in range(n_ev):  # opponent j switched again: censor its open events
-                        if ev_open[v] and ev_opp[v] == j:
-                            ev_open[v] = False
-                            for k in range(n_agents):
-                                if delays[e, v, k] == -2:
-                                    delays[e, v, k] = -1
-                    if n_ev < MAX_EVENTS:
-                        ev_open[n_ev] = True
-                        ev_opp[n_ev] = j
-                        ev_tgt[n_ev] = match[s_now]
-                        ev_t[n_ev] = t
-                        ev_from[e, n_ev] = prev[j]
-                        ev_to[e, n_ev] = s_now
-                        ev_step[e, n_ev] = t
-                        for k in range(n_agents):  # already there
-                            if owner[k, node[k]] == ev_tgt[n_ev]:
-                                delays[e, n_ev, k] = 0
-                        n_ev += 1
-                    prev[j] = s_now
-            now = _matching(ist, n_blue, n_red, n_s, last_entry)
-            if now != playing:  # the opponents' team tactic changed (a team switch where
-                if n_team < MAX_EVENTS:  # some opponent's own tactic changed with it)
-                    team_step[e, n_team] = t
-                    team_to[e, n_team] = now
-                    team_own[e, n_team] = own_changed
-                    n_team += 1
-                playing = now
-            if terminal or t == horizon:  # no decision after the game's last step
-                break
-            if informed:
-                target = match[now]
-            for k in range(n_agents):
-                if done[k]:
-                    if (informed and owner[k, node[k]] != target
-                            and answer[k, node[k], target] >= 0):
-                        node[k] = answer[k, node[k], target]
-                    else:
-                        node[k] = nxt[k, node[k], obs[k]]
-                    act[k] = action[k, node[k]]
-                    started[k] = True
-                else:
-                    started[k] = False
-                if trace:
-                    owners[e, t, k] = owner[k, node[k]]
-            for v in range(n_ev):
-                if ev_open[v]:
-                    still = False
-                    for k in range(n_agents):
-                        if delays[e, v, k] == -2:
-                            if owner[k, node[k]] == ev_tgt[v]:  # plays it from t + 1
-                                delays[e, v, k] = t - ev_t[v] + 1
-                            else:
-                                still = True
-                    ev_open[v] = still
-        for v in range(n_ev):  # the game ended first
-            for k in range(n_agents):
-                if delays[e, v, k] == -2:
-                    delays[e, v, k] = -1
-        returns[e] = total
-        lengths[e] = t
-    return (returns, lengths, first, n_switch, delays, ev_from, ev_to, start_tactic, ev_step,
-            team_step, team_to, team_own, owners, n_index)
 
 
 @dataclass
@@ -373,7 +216,8 @@ def _measure(domain, action, nxt, start, owner, entry, answer, match, informed, 
              seed, iteration, trace=False) -> Measured:
     if n_episodes < 1:
         raise ValidationError(f"n_episodes must be at least 1, got {n_episodes}")
-    out = _run(domain.params, np.ascontiguousarray(action, dtype=np.int64),
+    out = kernels_for(domain.module).regime_episodes(
+               domain.params, np.ascontiguousarray(action, dtype=np.int64),
                np.ascontiguousarray(nxt, dtype=np.int64),
                np.ascontiguousarray(start, dtype=np.int64),
                np.ascontiguousarray(owner, dtype=np.int64),
@@ -381,5 +225,5 @@ def _measure(domain, action, nxt, start, owner, entry, answer, match, informed, 
                np.ascontiguousarray(answer, dtype=np.int64),
                np.ascontiguousarray(match, dtype=np.int64), bool(informed), int(n_episodes),
                int(domain.horizon), float(domain.discount), int(seed), int(iteration),
-               bool(trace))
+               bool(trace), MAX_EVENTS)
     return Measured(*out, match=np.asarray(match, dtype=np.int64))

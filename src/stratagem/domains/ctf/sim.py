@@ -392,3 +392,25 @@ def snapshot(params, state, out):
         out[base + 8] = ist[r, I_TACTIC]
         out[base + 9] = ist[r, I_FSM]
 
+
+# --- the opponents' hidden regimes, for the engine's regime loop (``regime_episodes``) ---
+
+
+@njit(cache=True)
+def regime_counts(params):
+    """(opponents, regimes): the red robots, and the team tactics they switch among."""
+    pi = params[1]
+    return pi[PI_N_RED], pi[PI_N_TEAM]
+
+
+@njit(cache=True)
+def opponent_regime(params, state, j):
+    """Opponent j's regime: the index of the team tactic it plays a role of now."""
+    return state[0][params[1][PI_N_BLUE] + j, I_TEAMTAC]
+
+
+@njit(cache=True)
+def opponent_behaviour(params, state, j):
+    """Opponent j's own tactic now (a regime change that keeps it changes nothing on the
+    field: E1 -> E2 leaves R1 on DL)."""
+    return state[0][params[1][PI_N_BLUE] + j, I_TACTIC]
