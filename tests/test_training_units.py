@@ -11,6 +11,7 @@ import re
 import signal
 import sys
 import threading
+import time
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -735,6 +736,68 @@ def test_run_gdice_ctrl_c_message(tmp_path, with_dir):
 
 @pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
                     reason="signal handlers need the main thread")
+def test_ctrl_c_in_a_long_iteration_drops_it_keeps_the_others_and_resumes_exactly(
+        tmp_path, monkeypatch):
+    """An iteration still running past the grace is dropped: Interrupted, the iterations
+    before it checkpointed (none due by time or count), and the resume ends as the run
+    that never stopped."""
+    from stratagem.engine.simulate import check_interrupts
+
+    monkeypatch.setattr(gdice_loop, "STOP_GRACE_S", 0.0)
+
+    def interrupting(batch, iteration):
+        if iteration == 2:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.002)
+            check_interrupts()  # between two chunks of a long simulation: past the grace
+        return table_scorer(batch, iteration)
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    whole = training.run_gdice(table_scorer, fresh_state(), RUN_CONFIG, run_dir=tmp_path / "a",
+                               checkpoint_seconds=None, progress=False)
+    with pytest.raises(training.Interrupted) as err:
+        training.run_gdice(interrupting, fresh_state(), RUN_CONFIG, run_dir=tmp_path / "b",
+                           checkpoint_seconds=None, progress=False)
+    assert str(err.value) == (
+        "interrupted during iteration 3/4, which was dropped (still running 0 s after the "
+        f"Ctrl-C); 2 iterations done; checkpoint saved. Continue with the same command and "
+        f"--resume {tmp_path / 'b'}")
+    from stratagem.checkpoint import load_state
+
+    state, _ = load_state(tmp_path / "b")
+    assert state.iteration == 2
+    assert [r["iteration"] for r in metric_rows(tmp_path / "b")] == [1, 2]
+    resumed = training.run_gdice(table_scorer, state, RUN_CONFIG, run_dir=tmp_path / "b",
+                                 checkpoint_seconds=None, progress=False)
+    assert resumed.best_value == whole.best_value
+    for key in ("p_action", "p_next", "p_start"):
+        assert np.array_equal(getattr(resumed.dist, key), getattr(whole.dist, key))
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
+                    reason="signal handlers need the main thread")
+def test_ctrl_c_dropping_the_first_iteration_is_a_plain_interrupt(tmp_path, monkeypatch):
+    """Nothing done, nothing kept: no checkpoint is claimed (the command then removes the
+    new run directory, so that the same command line can be run again)."""
+    from stratagem.engine.simulate import check_interrupts
+
+    monkeypatch.setattr(gdice_loop, "STOP_GRACE_S", 0.0)
+
+    def interrupting(batch, iteration):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.002)
+        check_interrupts()
+        return table_scorer(batch, iteration)
+
+    with pytest.raises(KeyboardInterrupt):
+        training.run_gdice(interrupting, fresh_state(), RUN_CONFIG, run_dir=tmp_path,
+                           checkpoint_seconds=None, progress=False)
+    assert not (tmp_path / "state.npz").exists()
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
+                    reason="signal handlers need the main thread")
 def test_ctrl_c_in_the_last_iteration_finishes_the_run(tmp_path):
     def interrupting(batch, iteration):
         if iteration == 3:
@@ -755,16 +818,17 @@ def test_sigint_flag_second_ctrl_c_and_grace_period(monkeypatch):
     monkeypatch.setattr(gdice_loop, "interrupt_check", _recording_check(checks))
     before = signal.getsignal(signal.SIGINT)
     with gdice_loop._sigint_flag() as flag:
-        assert flag == {"stop": False, "when": 0.0}
+        assert flag == {"stop": False, "when": 0.0, "abandoned": False}
         (between,) = checks
         between()  # no Ctrl-C yet: nothing
         os.kill(os.getpid(), signal.SIGINT)
-        assert flag == {"stop": True, "when": 50.0}
+        assert flag == {"stop": True, "when": 50.0, "abandoned": False}
         clock.now = 50.0 + gdice_loop.STOP_GRACE_S
         between()  # within the grace period: the iteration may finish
         clock.now += 0.01
         with pytest.raises(KeyboardInterrupt):
             between()
+        assert flag["abandoned"]
         with pytest.raises(KeyboardInterrupt):  # a second Ctrl-C stops at once
             os.kill(os.getpid(), signal.SIGINT)
     assert signal.getsignal(signal.SIGINT) is before
@@ -793,7 +857,7 @@ def test_sigint_flag_off_the_main_thread_is_a_plain_flag():
     t = threading.Thread(target=body)
     t.start()
     t.join()
-    assert out == {"flag": {"stop": False, "when": 0.0}, "handler": before}
+    assert out == {"flag": {"stop": False, "when": 0.0, "abandoned": False}, "handler": before}
 
 
 def test_run_gdice_times_each_iteration_and_checkpoints_when_the_interval_is_reached(

@@ -5,7 +5,9 @@ one JSON line per iteration to ``metrics.jsonl``, checkpoints (atomically, see
 ``stratagem.checkpoint``) once ``checkpoint_seconds`` of wall time have passed
 since the last one (10 s by default), every ``checkpoint_every`` iterations if
 that is given, and always at the end; on Ctrl-C (SIGINT) it finishes the
-current iteration, checkpoints and raises ``Interrupted``. Metric lines are
+current iteration, checkpoints and raises ``Interrupted`` (an iteration still running
+``STOP_GRACE_S`` after the Ctrl-C is dropped instead, and the checkpoint holds the
+iterations before it: either way the run resumes to the uninterrupted result). Metric lines are
 buffered and written just before each checkpoint (and at any exit), so the
 metrics file never runs behind the checkpoint: lines past it, left by a crash,
 are dropped on resume. Writing both every iteration cost about 4 ms, 40% of a
@@ -53,7 +55,7 @@ def _sigint_flag():
     abandoned between two simulation chunks (``KeyboardInterrupt``): the run
     then resumes from the previous iteration's checkpoint.
     """
-    flag = {"stop": False, "when": 0.0}
+    flag = {"stop": False, "when": 0.0, "abandoned": False}
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return
@@ -66,6 +68,7 @@ def _sigint_flag():
 
     def between_chunks():
         if flag["stop"] and time.monotonic() - flag["when"] > STOP_GRACE_S:
+            flag["abandoned"] = True
             raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGINT, handler)
@@ -109,6 +112,7 @@ def run_gdice(
     bar = _Progress(label, config.iterations, state.iteration, enabled=progress)
     last_save = time.monotonic()
     saved = state.iteration  # the iteration of the last checkpoint on disk
+    flag = {"abandoned": False}
     try:
         with _sigint_flag() as flag, bar:
             while state.iteration < config.iterations:
@@ -140,12 +144,20 @@ def run_gdice(
                         if run_dir is not None else
                         f"interrupted after iteration {state.iteration}/{config.iterations}"
                     )
-    except Exception:
-        # A simulator that raised (a Python domain, a lost cluster): keep the iterations done
-        # so far, so that the run can be resumed from the last completed one.
+    except BaseException as exc:
+        # A simulator that raised (a Python domain, a lost cluster) or Ctrl-C inside a long
+        # iteration: keep the iterations done so far, so that the run resumes from the last
+        # completed one.
         if run_dir is not None and state.iteration > saved:
             _write_lines(metrics, pending)
             save_state(run_dir, state, extra)
+        if isinstance(exc, KeyboardInterrupt) and flag["abandoned"] and state.iteration > 0:
+            where = (f"; checkpoint saved. Continue with the same command and --resume {run_dir}"
+                     if run_dir is not None else "")
+            raise Interrupted(
+                f"interrupted during iteration {state.iteration + 1}/{config.iterations}, "
+                f"which was dropped (still running {STOP_GRACE_S:g} s after the Ctrl-C); "
+                f"{state.iteration} iterations done{where}") from None
         raise
     finally:
         if metrics is not None:

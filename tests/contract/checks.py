@@ -184,7 +184,7 @@ def _metrics(run: Path) -> list[dict]:
 
 
 def interrupted_run_resumes(case, tmp: Path) -> None:
-    """G-DICE interrupted by Ctrl-C after ``STOP_AFTER`` iterations, then resumed from its run
+    """G-DICE interrupted by Ctrl-C in iteration ``STOP_AFTER``, then resumed from its run
     directory: the controller, its value, the optimiser state and the metrics of the run
     that was never stopped."""
     d = case.domain
@@ -201,7 +201,10 @@ def interrupted_run_resumes(case, tmp: Path) -> None:
         pass
     else:
         raise AssertionError("the Ctrl-C did not stop the run")
-    assert load_state(cut_dir)[0].iteration == STOP_AFTER, "not stopped where the Ctrl-C was"
+    # the iteration the Ctrl-C came in ends within the run loop's grace, or is dropped
+    # (a slow simulator): the checkpoint holds the iterations completed either way
+    assert load_state(cut_dir)[0].iteration in (STOP_AFTER - 1, STOP_AFTER), \
+        "not stopped where the Ctrl-C was"
     resumed = train(d, config, run_dir=cut_dir, resume=True, polish=None)
     for key in ("action", "next", "start"):
         assert np.array_equal(getattr(whole.controller, key), getattr(resumed.controller, key)), \
