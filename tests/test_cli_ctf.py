@@ -243,6 +243,38 @@ def test_fuse_resume(runs, tmp_path, capsys):
     assert json.loads(out)["value_mc"] == json.loads(out2)["value_mc"]
 
 
+def test_fuse_resumes_after_the_run_and_its_stratagems_moved_together(runs, tmp_path, capsys):
+    """A project folder moved (reproduce's layout: the stratagems beside the fusion run):
+    the stored absolute paths are gone, the files are found where they moved with the run,
+    by their hashes; a moved file with other bytes is not taken."""
+    import shutil
+
+    root = tmp_path / "project"
+    (root / "strats").mkdir(parents=True)
+    for name in ("c1", "c4"):
+        shutil.copy(runs[name] / "controller.json", root / "strats" / f"{name}.json")
+    argv = ["fuse", root / "strats" / "c1.json", root / "strats" / "c4.json",
+            "--opponent-switching", "known", *FUSE_TINY, "--quiet"]
+    assert run_cli(capsys, *argv, "--out", root / "run")[0] == 0
+    moved = tmp_path / "moved"
+    root.rename(moved)
+    code, out, err = run_cli(capsys, "fuse", "--resume", moved / "run", "--iterations", "3",
+                             "--json")
+    assert code == 0, err
+    whole = [moved / "strats" / "c1.json", moved / "strats" / "c4.json", *argv[3:]]
+    code, out2, err = run_cli(capsys, "fuse", *_with(whole, "--iterations", "3"), "--out",
+                              tmp_path / "whole", "--json")
+    assert code == 0, err
+    assert json.loads(out)["value_mc"] == json.loads(out2)["value_mc"]
+    stored = (moved / "run" / "config.toml").read_text()
+    assert str(moved / "strats" / "c1.json") in stored and str(root) not in stored
+    moved.rename(root := tmp_path / "again")
+    (root / "strats" / "c4.json").write_text((root / "strats" / "c1.json").read_text())
+    code, _, err = run_cli(capsys, "fuse", "--resume", root / "run", "--iterations", "4",
+                           "--quiet")
+    assert code == 2 and "is gone" in err, err
+
+
 # --- evaluate-matrix ---------------------------------------------------------------------
 
 

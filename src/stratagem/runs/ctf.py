@@ -177,6 +177,26 @@ def unique(names: Sequence[str]) -> list[str]:
     return out
 
 
+def relocated(run: rundir.RunDir, paths: Sequence[str], digests: Sequence[str]) -> list[str]:
+    """The stored input ``paths``, each one that is gone looked for where it would be had
+    it moved with the run directory (its place relative to the run's stored ``[run] path``,
+    taken from the run's new place); a file found there counts only with the stored hash.
+    ``reproduce`` moved to another folder so resumes its fusion seeds."""
+    import os
+
+    old = run.read_config().get("run", {}).get("path")
+    here = run.path.resolve()
+    if not isinstance(old, str) or Path(old) == here:
+        return list(paths)
+    out = []
+    for path, digest in zip(paths, digests, strict=True):
+        moved = here / os.path.relpath(path, old)
+        if not Path(path).is_file() and moved.is_file() and rundir.file_sha256(moved) == digest:
+            path = str(moved.resolve())
+        out.append(path)
+    return out
+
+
 def check_unchanged(run: rundir.RunDir, paths: Sequence[str], digests: Sequence[str]) -> None:
     """On resume: every input file is still there, with the bytes the run started from."""
     from stratagem.errors import StratagemError

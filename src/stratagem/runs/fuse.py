@@ -67,6 +67,8 @@ def _python_settings(given: Mapping[str, Any], typed: dict[str, Any], found, con
         recipe = pydomain.recipe_of(doc, f"{run.config_path} [domain]")
         variants = doc.get("variants") or [recipe.args]
         pydomain.check_same(given, recipe, f"--resume {run.path}")
+        settings["stratagems"] = ctf.relocated(run, settings["stratagems"],
+                                               settings["stratagem_sha256"])
         ctf.check_unchanged(run, settings["stratagems"], settings["stratagem_sha256"])
         controllers = ctf.load_controllers(settings["stratagems"])
     ctf.check_team(controllers, "fusion")
@@ -141,6 +143,8 @@ def _settings(given: Mapping[str, Any]):
             required=("opponent_switching", "stratagems", "names", "stratagem_sha256"))
         if not isinstance(doc.get("domain"), dict):
             raise StratagemError(f"{run.config_path}: lacks the settings [domain]")
+        settings["stratagems"] = ctf.relocated(run, settings["stratagems"],
+                                               settings["stratagem_sha256"])
         ctf.check_unchanged(run, settings["stratagems"], settings["stratagem_sha256"])
         controllers = ctf.load_controllers(settings["stratagems"])
     ctf.check_team(controllers, "fusion")

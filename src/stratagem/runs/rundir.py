@@ -230,8 +230,10 @@ class RunDir:
         now = _dt.datetime.now(_dt.UTC).astimezone().isoformat(timespec="seconds")
         from stratagem.runs.schema import SCHEMA
 
+        # path: where the run was (last) written, so that inputs stored by absolute path can
+        # be found beside it after the run and its inputs moved together (ctf.relocated)
         return {"command": self.command, "schema": SCHEMA, "stratagem_version": __version__,
-                "created": now, "updated": now, "resumed": 0}
+                "created": now, "updated": now, "resumed": 0, "path": str(self.path.resolve())}
 
 
 def default_path(command: str, root: Path = DEFAULT_ROOT, now: _dt.datetime | None = None) -> Path:
