@@ -32,10 +32,11 @@ $(BIN)/python:
 
 # Reinstalls only when pyproject.toml changes (or the venv is new).
 # Then compiles the simulation kernels once (stratagem/warm.py, about a minute on 2 cores),
-# so that the first `make demo` on a new machine takes the 30-40 s of the later ones.
+# so that the first `make demo` on a new machine takes the 30-40 s of the later ones; if
+# that fails the install still stands (the kernels then compile on first use).
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --disable-pip-version-check -e '.[all]'
-	env -u PYTHONPATH $(BIN)/python -m stratagem.warm
+	-env -u PYTHONPATH $(BIN)/python -m stratagem.warm
 	@touch $@
 
 # Replaces $(DEMO_DIR) each time (stratagem itself never overwrites a run).

@@ -121,6 +121,20 @@ def test_only_a_domain_with_regimes_gets_the_regime_loop():
     assert hasattr(kernels_for(tiger.module), "evaluate")
 
 
+def test_a_domain_with_some_regime_functions_but_not_all_is_refused(tmp_path, monkeypatch):
+    from stratagem.engine.kernel import kernels_for
+    from stratagem.errors import ConfigError
+
+    (tmp_path / "half_regimes.py").write_text(
+        "def make_state(params): pass\ndef reset(params, state, rng): pass\n"
+        "def snapshot(params, state, out): pass\ndef step(*args): pass\n"
+        "def regime_counts(params): return 1, 2\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ConfigError, match="defines regime_counts but not opponent_regime, "
+                                          "opponent_behaviour"):
+        kernels_for("half_regimes")
+
+
 def test_a_plain_controller_detects_switches_to_e1_at_once_and_never_others():
     d = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
     m = M.measure(d, ctf.scripted_controller(d, "sweep"), 300, seed=1, iteration=2)

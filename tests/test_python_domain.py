@@ -362,3 +362,21 @@ def test_a_domain_with_closures_reaches_workers_as_its_recipe(tmp_path):
         bare = domain.__class__(**{**domain.__dict__, "info": {}})
         with pytest.raises(ConfigError, match="cannot be sent to worker processes"):
             simulate(bare, batch, 40, seed=2, backend=two)
+
+
+def test_a_backend_is_taken_by_its_type_not_by_a_name_it_claims():
+    """A PythonPool runs itself, the local backend the default pool; anything else, even
+    an object named "ray" or "local", is refused with the kinds that work."""
+    from types import SimpleNamespace
+
+    from stratagem.domains import python_pool
+    from stratagem.engine.backends import LocalBackend
+    from stratagem.errors import ConfigError
+
+    pool = python_pool.PythonPool(workers=1)
+    assert python_pool._runner(pool) == pool.run
+    assert python_pool._runner(LocalBackend()) == python_pool.default_pool().run
+    assert python_pool._runner(None) == python_pool.default_pool().run
+    for name in ("ray", "local", "pool"):
+        with pytest.raises(ConfigError, match=f"backend '{name}' cannot run a python domain"):
+            python_pool._runner(SimpleNamespace(name=name))

@@ -3,6 +3,7 @@ iteration: in this process, with a worker pool, and on the MPE example."""
 
 from __future__ import annotations
 
+import io
 import os
 import signal
 import subprocess
@@ -14,8 +15,11 @@ from pathlib import Path
 import pytest
 
 SLOW_SIM = textwrap.dedent('''
+    import os
     import time
     from stratagem.domains.python import python_domain
+
+    LOG = open(os.environ["SLOW_SIM_LOG"] + str(os.getpid()), "w")  # a simulator's own log
 
     class Slow:
         def reset(self, seed):
@@ -23,6 +27,7 @@ SLOW_SIM = textwrap.dedent('''
         def step(self, actions):
             time.sleep(0.01)
             self.t += 1
+            LOG.write("step\\n")  # buffered: on disk only when flushed
             return {"a": 0, "b": 0}, 1.0, False
 
     def make():
@@ -56,8 +61,10 @@ def test_ctrl_c_in_a_long_python_iteration_stops_within_about_a_second(case, tmp
     out = tmp_path / "run"
     argv = [sys.executable, "-m", "stratagem", "train", *CASES[case], "--out", str(out),
             "--quiet"]
+    log = tmp_path / "sim.log."
     p = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                         text=True, env={**os.environ, "PYTHONUNBUFFERED": "1",
+                                         "SLOW_SIM_LOG": str(log)})
     try:
         deadline = time.monotonic() + 120
         while not (out / "config.toml").exists():  # started: inside the first iteration
@@ -74,5 +81,10 @@ def test_ctrl_c_in_a_long_python_iteration_stops_within_about_a_second(case, tmp
             p.kill()
             p.communicate()
     assert p.returncode == 130, err
-    assert "Traceback" not in err
+    assert "Traceback" not in err and "interrupted" in err, err
     assert took < 4.0, f"{took:.1f} s from Ctrl-C to exit"
+    assert not out.exists(), "the first iteration was dropped: nothing to keep, nothing left"
+    if case == "in-process":  # the process's open files are flushed on the way out
+        (own,) = [f for f in tmp_path.glob("sim.log.*") if f.name.endswith(str(p.pid))]
+        text = own.read_text()  # less than one buffer: without the flush it would be empty
+        assert text.count("step\n") > 10 and len(text) < io.DEFAULT_BUFFER_SIZE, len(text)

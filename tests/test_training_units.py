@@ -778,8 +778,8 @@ def test_ctrl_c_in_a_long_iteration_drops_it_keeps_the_others_and_resumes_exactl
 @pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
                     reason="signal handlers need the main thread")
 def test_ctrl_c_dropping_the_first_iteration_is_a_plain_interrupt(tmp_path, monkeypatch):
-    """Nothing done, nothing kept: no checkpoint is claimed (the command then removes the
-    new run directory, so that the same command line can be run again)."""
+    """Nothing done, nothing kept: no checkpoint is claimed, a plain KeyboardInterrupt
+    (the command line then removes the new run directory: tests/test_python_domain_ctrl_c.py)."""
     from stratagem.engine.simulate import check_interrupts
 
     monkeypatch.setattr(gdice_loop, "STOP_GRACE_S", 0.0)

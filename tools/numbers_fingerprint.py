@@ -11,7 +11,9 @@ both games and an asymmetric one. Run it on two trees and compare::
     PYTHONPATH=new/src python tools/numbers_fingerprint.py > new.txt
     diff old.txt new.txt   # no output: the same numbers, to the bit
 
-``--quick`` runs 8 G-DICE iterations instead of 40; ``--ctf`` only capture the flag.
+``--quick`` runs 8 G-DICE iterations instead of 40; ``--ctf`` only capture the flag's
+kernels; ``--measure`` only its measurements that read the opponents' hidden state
+(``domains.ctf.measure``: plain, fused and informed teams, traced); both flags, both.
 """
 
 from __future__ import annotations

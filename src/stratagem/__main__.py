@@ -66,18 +66,27 @@ def entry() -> None:
 
 
 def _exit_now(code: int) -> None:
-    """After Ctrl-C: flush, run the exit handlers (worker pools, Ray, temporary files), and
-    end the process without the interpreter's own teardown of every module, which takes
-    0.3-0.6 s after numba and the simulators are loaded (``benchmarks/bench_ctrl_c.py``).
-    Everything a run keeps is on disk by then: checkpoints and outputs are written
-    atomically before the interrupt is reported."""
+    """After Ctrl-C: flush every open file of the process (a simulator's own logs
+    included), run the exit handlers (the run lock, worker pools, Ray, temporary files),
+    and end the process without the interpreter's teardown of every module, which takes
+    0.3-0.6 s once numba and the simulators are loaded (``benchmarks/bench_ctrl_c.py``).
+    What a run keeps is on disk by then: checkpoints and outputs are written atomically
+    before the interrupt is reported, and worker pools were ended when it was."""
     import atexit
+    import gc
+    import io
     import os
 
-    for stream in (sys.stdout, sys.stderr):
+    streams = [sys.stdout, sys.stderr]
+    try:
+        streams += [f for f in gc.get_objects() if isinstance(f, io.IOBase)]
+    except Exception:  # noqa: BLE001 - flushing what can be found is all this is for
+        pass
+    for stream in streams:
         try:
-            stream.flush()
-        except (OSError, ValueError):  # a closed pipe or stream: nothing more can reach it
+            if not stream.closed and stream.writable():
+                stream.flush()
+        except (OSError, ValueError, AttributeError):  # a closed pipe, a detached stream
             pass
     try:
         atexit._run_exitfuncs()

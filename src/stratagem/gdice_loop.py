@@ -146,12 +146,16 @@ def run_gdice(
                     )
     except BaseException as exc:
         # A simulator that raised (a Python domain, a lost cluster) or Ctrl-C inside a long
-        # iteration: keep the iterations done so far, so that the run resumes from the last
-        # completed one.
-        if run_dir is not None and state.iteration > saved:
+        # iteration (raised between two simulation chunks, inside the scorer, so the state
+        # is that of the last completed iteration): keep the iterations done so far, so that
+        # the run resumes from the last completed one. A second Ctrl-C may land anywhere
+        # (between tell and the history, say): nothing is saved then.
+        dropped = isinstance(exc, KeyboardInterrupt) and flag["abandoned"]
+        if run_dir is not None and state.iteration > saved and (
+                dropped or isinstance(exc, Exception)):
             _write_lines(metrics, pending)
             save_state(run_dir, state, extra)
-        if isinstance(exc, KeyboardInterrupt) and flag["abandoned"] and state.iteration > 0:
+        if dropped and state.iteration > 0:
             where = (f"; checkpoint saved. Continue with the same command and --resume {run_dir}"
                      if run_dir is not None else "")
             raise Interrupted(

@@ -3,18 +3,19 @@
 numba compiles a jitted function the first time it runs and keeps the result on disk
 (``cache=True``: next to the sources, and ``~/.cache/stratagem/kernels`` for the rollout
 kernels), so only the first run on a machine pays for it. On a fresh 2-core machine
-that is about 75 s for capture the flag's kernels (the rollout loop, read counting, the
-traced and informed loops, detection) and G-DICE's tables: the first ``make demo`` took
-about 115 s, the next ones 35-40 s. ``make install`` runs ``python -m stratagem.warm``
-once after installing, so that a new user's first command does not.
+that is about 75 s of one core for capture the flag's kernels (the rollout loop, read
+counting, the traced and regime loops, detection) and G-DICE's tables: the first
+``make demo`` took 114 s, the next ones 29-41 s. ``make install`` runs ``python -m
+stratagem.warm`` once after installing (55 s on 2 idle cores), so that a new user's
+first command does not.
 
 Two processes compile at once (a core each): one runs a reproduction of the paper's
 experiments on a budget too small to mean anything, in a temporary folder, which reaches
 every kernel ``reproduce`` uses; the other compiles the kernels that reproduction reaches
 last (the informed and traced loops, detection) and those of the tabular problems
 (``solve``). Nothing is kept but numba's cache; the numbers of later runs do not depend on
-it. ``--quiet`` prints nothing; the exit code is 1 if a part failed (the install still
-works: those kernels compile on first use).
+it. ``--quiet`` prints nothing; the exit code is 1 if a part failed (``make install``
+goes on: those kernels then compile on first use).
 """
 
 from __future__ import annotations

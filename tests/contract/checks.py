@@ -197,13 +197,13 @@ def interrupted_run_resumes(case, tmp: Path) -> None:
     try:
         train(d, config, run_dir=cut_dir, polish=None,
               scorer=_ctrl_c_during(mc_scorer(d, config), STOP_AFTER - 1))
-    except Interrupted:
-        pass
+    except Interrupted as exc:
+        dropped = "dropped" in str(exc)
     else:
         raise AssertionError("the Ctrl-C did not stop the run")
     # the iteration the Ctrl-C came in ends within the run loop's grace, or is dropped
-    # (a slow simulator): the checkpoint holds the iterations completed either way
-    assert load_state(cut_dir)[0].iteration in (STOP_AFTER - 1, STOP_AFTER), \
+    # (a slow simulator) and said so: the checkpoint holds the iterations completed
+    assert load_state(cut_dir)[0].iteration == STOP_AFTER - dropped, \
         "not stopped where the Ctrl-C was"
     resumed = train(d, config, run_dir=cut_dir, resume=True, polish=None)
     for key in ("action", "next", "start"):

@@ -302,7 +302,7 @@ class PythonPool:
 
 
 def _worker_init() -> None:
-    """Workers leave Ctrl-C to the parent (the training loop finishes its iteration)."""
+    """Workers leave Ctrl-C to the parent (which ends them when it drops the iteration)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 

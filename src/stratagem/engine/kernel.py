@@ -34,6 +34,7 @@ import threading
 from pathlib import Path
 from types import ModuleType
 
+from stratagem.errors import ConfigError
 from stratagem.numba_cache import files_digest
 
 _TEMPLATE = Path(__file__).with_name("kernel_template.py")
@@ -70,9 +71,15 @@ def kernels_for(module_name: str) -> ModuleType:
             return _LOADED[module_name]
         domain_mod = importlib.import_module(module_name)
         source = _TEMPLATE.read_text()
-        if _PLACEHOLDER not in source or _REGIMES not in source:  # pragma: no cover
-            raise RuntimeError("kernel template lost its DOMAIN_MODULE import line")
-        if not all(callable(getattr(domain_mod, name, None)) for name in REGIME_HOOKS):
+        if _PLACEHOLDER not in source or source.count(_REGIMES) != 1:  # pragma: no cover
+            raise RuntimeError("kernel template lost its DOMAIN_MODULE import line or its "
+                               "one regimes part")
+        hooks = [name for name in REGIME_HOOKS if hasattr(domain_mod, name)]
+        if hooks and len(hooks) < len(REGIME_HOOKS):
+            raise ConfigError(f"domain module {module_name} defines {', '.join(hooks)} but "
+                              f"not {', '.join(n for n in REGIME_HOOKS if n not in hooks)}: "
+                              f"the regime loop needs all of {', '.join(REGIME_HOOKS)}")
+        if not hooks:
             source = source[:source.index(_REGIMES)] + "\n"  # no regimes: no regime loop
         source = source.replace(_PLACEHOLDER, f"\nfrom {module_name} import")
         h = hashlib.sha256(source.encode())
