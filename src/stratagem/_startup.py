@@ -1,4 +1,4 @@
-"""Ctrl-C while the ``stratagem`` command is starting: held, then exit code 130 (issue 26).
+"""Ctrl-C while the ``stratagem`` command is starting: held, then exit code 130.
 
 The command's first lines of Python (the package, ``stratagem.__main__``, the
 command line's imports) take some tens of milliseconds; a Ctrl-C there used to

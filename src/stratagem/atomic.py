@@ -4,7 +4,7 @@ Write to a temporary file in the same folder, fsync it, rename it over the
 target, and fsync the folder. Standard library only, so the numba-free modules
 (``controller_io``, used by the on-robot executor) can use it too.
 
-Every file a command writes goes through here (issue 12):
+Every file a command writes goes through here:
 
 * a target that is a symbolic link is refused (``UserEnvironmentError``):
   stratagem never creates links, so one at an output path was put there by

@@ -1,4 +1,4 @@
-"""Reading input files, every one with a size limit (issue 26).
+"""Reading input files, every one with a size limit.
 
 ``--config /dev/zero`` used to read without bound (9 GB in 6 s, then
 ``MemoryError``). Every file a command reads (config files, ``config.toml`` of a

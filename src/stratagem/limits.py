@@ -1,4 +1,4 @@
-"""Checked limits on every size that multiplies work or memory (issue 12).
+"""Checked limits on every size that multiplies work or memory.
 
 A horizon of 10**9, a million switching-weight draws or an episode index of
 10**20 used to hang, eat gigabytes or crash with a traceback. Each such size

@@ -101,7 +101,7 @@ def metric_events(rows: Sequence[Mapping]) -> list[tuple[int, str]]:
             if row.get("restarted") is True]
 
 
-MAX_PLOT_VALUE = 1e300  # larger values overflow when averaged over runs (issue 12)
+MAX_PLOT_VALUE = 1e300  # larger values overflow when averaged over runs
 
 
 def read_metrics(path: Path, numbers: Sequence[str] = ("elite_mean",)) -> list[dict]:
@@ -110,7 +110,7 @@ def read_metrics(path: Path, numbers: Sequence[str] = ("elite_mean",)) -> list[d
 
     Every row must be an object whose ``numbers`` fields (the ones drawn) are finite
     numbers no larger than ``MAX_PLOT_VALUE`` in magnitude; anything else (``"high"``,
-    NaN, ``1e308``) is a ``StratagemError`` naming the file and line (issue 12).
+    NaN, ``1e308``) is a ``StratagemError`` naming the file and line.
     """
     from stratagem.inputfile import read_bytes
 

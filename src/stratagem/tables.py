@@ -1,4 +1,4 @@
-"""Compiled helpers for G-DICE's per-iteration table work (issue 14).
+"""Compiled helpers for G-DICE's per-iteration table work.
 
 ``ask`` draws every table entry of ``n_samples`` controllers and ``tell`` counts
 the elites' entries, mixes them into the distribution and renormalises its rows.

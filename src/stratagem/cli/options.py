@@ -162,7 +162,7 @@ def given(args: argparse.Namespace, cls: type) -> dict[str, Any]:
 
 
 def check_utf8(given: dict[str, Any], cls: type) -> None:
-    """Every name given is UTF-8 text (issue 12): a file name with a stray byte (``\\xff``)
+    """Every name given is UTF-8 text: a file name with a stray byte (``\\xff``)
     cannot be stored in config.toml or result.json, nor printed; refuse it before any work."""
     from stratagem.errors import show_path
     from stratagem.runs.session import UsageError

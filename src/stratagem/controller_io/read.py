@@ -158,7 +158,7 @@ def controller_from_dict(d: Any, where: str = "controller") -> Controller | Stoc
     return _stochastic(r, parsed, n_nodes, width_a, width_o, names)
 
 
-# The meta fields the commands read back, and what each must be (issue 12: a bad
+# The meta fields the commands read back, and what each must be (a bad
 # one used to be replaced silently by a default).
 _META_INT = {"horizon": "primitive steps per episode", "team_size": "robots per team",
              "final_episodes": "episodes of the reported value"}

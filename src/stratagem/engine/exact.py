@@ -22,7 +22,7 @@ that can occur. The infinite-horizon value is a dense LU solve of
 1e-12 relative bound otherwise. A controller drawn several times in one batch is
 valued once.
 
-Speed (issue 14): each thread works through chunks of samples with buffers reused
+Speed: each thread works through chunks of samples with buffers reused
 from sample to sample; a sample's reached chain is copied into flat per-node
 tables (``_flat_chain``) and swept with two and four states as vectors of states
 (``_sweep_flat``, ``engine.simd``); range checks and the grouping of repeated
@@ -60,7 +60,7 @@ VI_MAX_SWEEPS = 10_000_000  # value-iteration sweeps beyond which the batched sc
 _CHUNKS_PER_THREAD = 4  # sample chunks per numba thread of the batched scorer (balance)
 DEDUP_MIN = 8  # batches of at least this many samples are valued once per distinct controller
 # Batches of at most this many (distinct) controllers run on one thread: waking a second one
-# costs more than it gains there (issue 14, 3-node controllers x 100 steps, 1 / 2 threads:
+# costs more than it gains there (3-node controllers x 100 steps, 1 / 2 threads:
 # 1 sample 11.3 / 13.1 us, 2 samples 13.2 / 13.6 us, 4 samples 20.0 / 18.4 us)
 SERIAL_MAX_SAMPLES = 2
 

@@ -122,7 +122,7 @@ def _reach(Ot_nz, split, mult, action, nxt, start, i, index, order, ja, ptr, obs
     and is left so. Returns (m, n_edges), or (-1, 0) if ``order`` (and ``ja``, ``ptr``)
     or (-2, 0) if ``obs`` (and ``dest``) is too small: the caller grows it
     (``_grow_reach``) and calls again. (Growing the buffers in here, inside the loop,
-    made numba keep reference counts in the loop: 13x slower, issue 14.)
+    made numba keep reference counts in the loop: 13x slower.)
     """
     n_agents = action.shape[1]
     n_nodes = action.shape[2]

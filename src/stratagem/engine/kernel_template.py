@@ -36,7 +36,7 @@ hot loop (measured on Dec-Tiger: 13 -> 22 M steps/s on one thread); a domain's
 ``step`` compiled with ``inline="always"`` gains again (22 -> 25 M, 43 -> 58 M on
 two threads), because numba then optimises it together with the loop.
 
-``evaluate`` steps two episodes in turn in one loop (issue 14): one episode's step
+``evaluate`` steps two episodes in turn in one loop: one episode's step
 is a chain of dependent loads (node, action, state, draw, observation, next node)
 that leaves the core idle; a second, independent chain fills it. With the tabular
 domain's branch-free draws (``domains.tabular._count_draw``, without which a

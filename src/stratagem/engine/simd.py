@@ -11,7 +11,7 @@ step is, for every end state s' and start state s,
 first). The S values of u, and those of v', are S independent chains of the same
 operations: one vector operation each. numba compiles with LLVM's SLP vectorizer
 off, and its loop vectorizer leaves loops of 2 or 4 iterations alone, so the scalar
-form ran one state at a time (issue 14: 3.7x slower on four states). The intrinsics
+form ran one state at a time (3.7x slower on four states). The intrinsics
 here emit the vector operations themselves. Each lane does the scalar form's
 operations in its order: a multiply, then an add to the running sum from 0.0, no
 fused multiply-add (no fast-math flags are set), so the numbers are those of the

@@ -4,7 +4,7 @@ A spec field names its check in ``opt(parse=...)``. The command line parses the
 text to a number and applies the check (``stratagem.cli.options.PARSERS``);
 ``--resume`` applies the same check to each value ``config.toml`` stores
 (``check_stored``), so an edited ``discount = 5.0`` or ``backend = "gpu"`` is
-refused, naming the file, line, table and key, before any work (issue 26).
+refused, naming the file, line, table and key, before any work.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ except for options listed as free to change (thread count, output flags, and
 for G-DICE a larger iteration count, which extends the run exactly as an
 uninterrupted longer run would have gone).
 
-One process at a time (issue 12): ``RunDir.ensure`` takes the directory's lock
+One process at a time: ``RunDir.ensure`` takes the directory's lock
 file ``.lock`` before anything is written, and a second writer or resumer gets
 a ``RunLockedError`` naming the owner (pid, host, command, start time); how the
 lock is made, held and taken over from a dead process is ``stratagem.runs.runlock``
@@ -172,7 +172,7 @@ class RunDir:
     def kept_if_resumable(self) -> Iterator[RunDir]:
         """The work of a new run: if it fails (an error, Ctrl-C) before the run has a checkpoint
         to resume from, what it wrote is removed again, so that nothing half-made is left and
-        the same command line can simply be run again (issue 26). A resumed run, or one with a
+        the same command line can simply be run again. A resumed run, or one with a
         checkpoint, is kept as it is: ``--resume`` continues it."""
         try:
             yield self

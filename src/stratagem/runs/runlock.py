@@ -1,4 +1,4 @@
-"""The lock of a run directory: one process at a time writes or resumes it (issue 12).
+"""The lock of a run directory: one process at a time writes or resumes it.
 
 ``RunDir.ensure`` (``stratagem.runs.rundir``) takes the directory's lock file
 ``.lock`` before anything is written, and a second writer or resumer gets a

@@ -9,7 +9,7 @@ stratagem's edge. Two tables are fixed (defined with ``measure_informed``, which
 them, and importable from here too):
 
 - ``start_answers``: enter C_t's start node (the reference ``measure_informed`` plays by
-  default, the one issue 9's fitness threshold uses);
+  default, the one the fitness threshold uses);
 - ``stay_answers``: never answer. That is the team *told only the starting tactic*
   (C_s for the opponents' starting E_s, to the end).
 
