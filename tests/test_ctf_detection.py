@@ -293,3 +293,109 @@ def test_the_standard_error_is_scipys_sem_of_the_paired_linearisation(seed, n):
     q = stats.norm.ppf(0.975)
     assert d.interval == pytest.approx((d.difference - q * d.se, d.difference + q * d.se),
                                        rel=1e-6)
+
+
+# --- what a detection result says when there is little to measure, and the error paths ---
+
+
+def _silent(fn, *args, **kwargs):
+    """``fn(...)`` with every warning an error: an empty share or s.e. must not be a 0 / 0."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return fn(*args, **kwargs)
+
+
+def test_a_window_must_be_a_positive_whole_number_of_steps():
+    m = two_episodes()
+    for bad in (True, False, 0, -3, 2.5, "10", None):
+        with pytest.raises(ValidationError) as err:
+            detection(m, window=bad)
+        assert str(err.value) == f"window must be a positive number of steps, got {bad!r}"
+    assert detection(m, window=np.int64(7)).window == 7
+    assert detection(m).window == 10  # the default, DESIGN §8
+
+
+def test_pair_delays_default_to_the_real_switches():
+    m = two_episodes()
+    np.testing.assert_array_equal(pair_delays(m), pair_delays(m, 0))
+    assert not np.array_equal(pair_delays(m), pair_delays(m, 1))
+
+
+def test_no_switch_at_all_gives_nan_shares_and_no_delays():
+    m = hand([[[0] * 10, [1] * 10], [[0] * 10, [0] * 10]], [10, 10], [[], []])
+    d = _silent(detection, m)
+    assert (d.pairs, d.placebo_pairs) == (0, 0)
+    for value in (d.share, d.placebo_share, d.difference, d.se):
+        assert isinstance(value, float) and np.isnan(value)
+    assert (d.median_delay, d.mean_delay, d.never_fraction, d.placebo_never_fraction) == (
+        None, None, None, None)
+
+
+def test_pairs_that_never_enter_and_a_placebo_without_pairs():
+    # episode 0: both robots in C1 when the opponents switch to E2 at step 3, neither ever
+    # enters C2; episode 1: no switch, both robots in C2. The placebo of episode 0 is
+    # episode 1's (no switch), that of episode 1 episode 0's switch, where both robots are
+    # already in C2: no placebo pair at all
+    m = hand([[[0] * 10, [0] * 10], [[1] * 10, [1] * 10]], [10, 10], [[(3, 1, True)], []])
+    d = _silent(detection, m)
+    assert (d.pairs, d.placebo_pairs) == (2, 0)
+    assert d.share == 0.0 and d.never_fraction == 1.0
+    assert np.isnan(d.placebo_share) and np.isnan(d.se) and d.placebo_never_fraction is None
+    assert d.median_delay is None and d.mean_delay is None  # pairs, but none entered
+
+
+def test_the_standard_error_needs_two_episodes_and_has_one_with_two():
+    one = hand([[[0] * 10, [1] * 10]], [10], [[(3, 1, True)]])
+    d = _silent(detection, one)  # its placebo is itself: exactly 0, and no s.e.
+    assert d.difference == 0.0 and np.isnan(d.se)
+    two = _silent(detection, two_episodes())
+    assert np.isfinite(two.se) and two.se > 0
+
+
+def test_the_error_messages_say_what_is_missing():
+    d = ctf.make_domain(None, "E1")
+    untraced = M.measure(d, ctf.scripted_controller(d, "sweep"), 5, seed=0, iteration=0)
+    with pytest.raises(ValidationError) as err:
+        pair_delays(untraced)
+    assert str(err.value) == ("detection needs the robots' stratagems at every step: measure "
+                              "with trace=True")
+    m = two_episodes()
+    m.match = None
+    with pytest.raises(ValidationError) as err:
+        pair_delays(m)
+    assert str(err.value) == "detection needs the measurement's match table"
+    strats = _stratagems(d, 1)
+    with pytest.raises(ValidationError) as err:
+        no_switch_control(strats[0], strats)
+    assert str(err.value) == "the no-switch control needs a fused controller (node_owner)"
+    with pytest.raises(ValidationError) as err:
+        no_switch_control(_fused(strats, [0, 0, 0], seed=2), strats[::-1])
+    assert str(err.value) == ("the fused controller's node blocks are not these stratagems' "
+                              "(in stratagem order)")
+
+
+def test_the_no_switch_control_checks_the_blocks_even_where_the_actions_agree():
+    """Stratagems of 2 and 4 nodes whose every node plays the same macro-action: the actions
+    cannot tell the order, the node blocks can."""
+    d = ctf.make_domain(None, "E1")
+    a, b = (_stratagems(d, s, n=1, nodes=q)[0] for s, q in ((3, 2), (4, 4)))
+    for c in (a, b):
+        c.action[:] = 0
+    fused = _fused([a, b], [0, 1, 0], seed=6)
+    with pytest.raises(ValidationError, match="node blocks"):
+        no_switch_control(fused, [b, a])
+
+
+def test_the_no_switch_control_is_a_new_fused_controller_with_its_own_record():
+    d = ctf.make_domain(None, "E2")
+    strats = _stratagems(d, 7)
+    fused = _fused(strats, [1, 0, 1], seed=8)
+    fused.meta = {"value_mc": 12.5}
+    frozen = no_switch_control(fused, strats)
+    assert frozen.next.dtype == np.int64
+    np.testing.assert_array_equal(frozen.node_owner, fused.node_owner)
+    assert frozen.node_owner is not fused.node_owner  # a copy: editing one leaves the other
+    assert frozen.meta == {"value_mc": 12.5, "no_switch_control": True}
+    assert fused.meta == {"value_mc": 12.5}
