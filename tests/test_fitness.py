@@ -282,3 +282,72 @@ def test_the_delays_reported_are_the_measured_ones(small_run):
     assert s.out["detection_minus_placebo_se"] == d.se
     want = pair_delays(m)
     np.testing.assert_array_equal(s.raw["C(w)"], want[want >= 1])
+
+
+# --- the helpers behind the thresholds: edges the mutation run found untested -----------
+
+
+def test_a_threshold_with_a_missing_or_non_finite_number_never_holds():
+    ok = {"x": 10.0, "x_se": 1.0}
+    assert fitness._clears(ok, "x", 4.0) and not fitness._clears(ok, "x", 5.0)
+    for est, se in ((None, 1.0), (10.0, None), (float("nan"), 1.0), (10.0, float("nan")),
+                    (float("inf"), 1.0), (10.0, float("inf")), (None, None)):
+        assert fitness._clears({"x": est, "x_se": se}, "x", -1e9) is False, (est, se)
+    assert fitness._clears({}, "x") is False
+
+
+def test_a_check_with_a_plain_number_has_no_se_or_interval():
+    assert fitness.check_stat(True, 3, extra=1) == {"held": True, "estimate": 3.0, "se": None,
+                                                   "interval": None, "extra": 1}
+    st = {"estimate": 2.0, "se": 0.5, "interval": [1.0, 3.0], "n": 9}
+    assert fitness.check_stat(0, st) == {"held": False, **st}
+
+
+def test_the_diagonal_holds_between_five_and_six_standard_errors_and_every_stratagem_loses():
+    t2 = _two_episode_table()
+    for j in range(4):  # every C_j: (4.5, 6.5) on its own tactic, 5.5 = 5.5 s.e.
+        t2.returns[j, j] = [4.5, 6.5]
+    got = fitness._diagonal(t2)
+    assert got["diagonal_positive"] is True
+    assert got["stratagems_losing_somewhere"] == [True] * 4 and got["all_lose"] is True
+    t2.returns[3, 3] = [4.0, 6.0]  # 5.0: not above 5 s.e.
+    assert fitness._diagonal(t2)["diagonal_positive"] is False
+
+
+def test_a_stratagem_loses_where_some_beating_is_significant_not_where_it_is_largest():
+    """Against C1, C2 wins by 100 on E1 with an s.e. of 50 (not significant) and C3 by 30
+    on E2 with an s.e. of 1 (significant): C1 loses somewhere. Choosing the largest upper
+    end, or the largest mean, would miss it."""
+    n = 100
+    z = np.random.default_rng(0).standard_normal(n)
+    z = (z - z.mean()) / z.std(ddof=1)
+    r = np.full((5, 5, n), -1000.0)
+    r[0] = 0.0
+    r[1, 0] = 100 + 500 * z
+    r[2, 1] = 30 + 10 * z
+    t2 = Matrix(NAMES, COLS, r.mean(2), r.std(2, ddof=1) / np.sqrt(n), n, r)
+    assert fitness._diagonal(t2)["stratagems_losing_somewhere"][0] is True
+    r[2, 1] = 30 + 200 * z  # now neither is significant
+    assert fitness._diagonal(t2)["stratagems_losing_somewhere"][0] is False
+
+
+def test_an_empty_delay_summary_is_none_everywhere():
+    none = fitness._delay_summary(_measured([[-1, -1, -1]]))
+    assert {k: none[k] for k in ("median", "mean", "median_when_not_already",
+                                 "already_fraction")} == dict.fromkeys(
+        ("median", "mean", "median_when_not_already", "already_fraction"))
+    assert none["detected"] == 0
+    only_there = fitness._delay_summary(_measured([[0, 0, -1]]))  # answered, none later
+    assert only_there["median_when_not_already"] is None and only_there["median"] == 0.0
+
+
+def test_the_bootstrap_ratio_resamples_every_episode_and_drops_zero_denominators():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a zero denominator is dropped, never divided by
+        assert fitness._bootstrap_ratio(np.array([10.0, 0.0]), np.ones(2), 0) == [0.0, 10.0]
+        assert fitness._bootstrap_ratio(np.full(3, 0.25), np.full(3, 0.5), 1) == [0.5, 0.5]
+        lo, hi = fitness._bootstrap_ratio(np.array([1.0, 1.0]), np.array([1.0, -1.0]), 2)
+    assert (lo, hi) == (-1.0, 1.0)  # resamples whose denominator is 0 left out
+    assert all(np.isnan(fitness._bootstrap_ratio(np.ones(2), np.zeros(2), 3)))
