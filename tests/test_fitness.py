@@ -351,3 +351,18 @@ def test_the_bootstrap_ratio_resamples_every_episode_and_drops_zero_denominators
         lo, hi = fitness._bootstrap_ratio(np.array([1.0, 1.0]), np.array([1.0, -1.0]), 2)
     assert (lo, hi) == (-1.0, 1.0)  # resamples whose denominator is 0 left out
     assert all(np.isnan(fitness._bootstrap_ratio(np.ones(2), np.zeros(2), 3)))
+
+
+def test_the_fitness_checks_are_named_as_the_report_and_result_json_name_them():
+    assert list(fitness.fitness_holds(FIT)) == [
+        "median game >= 20 steps and fastest capture-and-return >= 12",
+        "an opponent's own tactic changes while the game is open in >= 60% of E(u) episodes",
+        "answering is worth points: learned answers minus told-only-the-start >= +25",
+        "looking is worth points: blind_gap > 5 s.e.",
+        "every C_j beats 0 against its own E_j and loses to another stratagem somewhere",
+        "fusion detects: detection minus placebo >= 0.10 and > 5 s.e.",
+        "fusion's lead comes from switching: C(w) minus its no-switch control > 5 s.e.",
+        "fusion recovers >= half of the learned-answers lead (95% interval)",
+    ]
+    assert "looking is worth points: blind_gap > 5 s.e." not in fitness.fitness_holds(
+        {k: v for k, v in FIT.items() if not k.startswith("blind_gap")})
