@@ -56,7 +56,8 @@ def test_ctrl_c_in_a_long_python_iteration_stops_within_about_a_second(case, tmp
     """Exit 130 within a generous bound (4 s; benchmarks/bench_ctrl_c.py prints the
     distribution over 10 tries)."""
     if case == "mpe":
-        pytest.importorskip("mpe2", reason="the mpe extra is not installed")
+        pytest.importorskip("mpe2", reason="the mpe extra is not installed (pip install "
+                                           "'stratagem[mpe]'; make install installs it)")
     (tmp_path / "slow_sim.py").write_text(SLOW_SIM)
     out = tmp_path / "run"
     argv = [sys.executable, "-m", "stratagem", "train", *CASES[case], "--out", str(out),
