@@ -3,7 +3,6 @@ C(w-hat) against u(1..m) drawn from pi(u)."""
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -13,7 +12,7 @@ from stratagem.errors import ConfigError, StratagemError
 from stratagem.runs import ctf, pydomain, rundir, session
 from stratagem.runs.results import RunResult
 from stratagem.runs.specs import DEFAULT_WEIGHTS_SAMPLES, FuseSpec
-from stratagem.runs.tabular import as_given
+from stratagem.runs.tabular import begin
 
 
 def _weights(given: Mapping[str, Any], settings: dict[str, Any], spec, seed: int):
@@ -168,15 +167,12 @@ def _settings(given: Mapping[str, Any]):
 
 def fuse(given: Mapping[str, Any] | FuseSpec, say: Callable[[str], None] | None = None,
          progress: bool = False, backend: Any = None) -> RunResult:
-    """A fused controller into a run directory; returns its result (``runs.results``).
+    """Fuse a run's stratagems into one controller (DESIGN §8); returns the run's result.
 
-    ``backend``: an open backend to run on (``reproduce`` passes its own); None opens the
-    one the spec names."""
+    ``backend`` as for ``train``."""
     from stratagem.domains.ctf.configfile import weights_doc
 
-    t_start = time.perf_counter()
-    given = as_given(given)
-    sim = session.sim_options(given)
+    t_start, given, sim = begin(given)
     settings, run, spec, controllers, ws, config = _settings(given)
     factory = pydomain.is_doc(spec)  # then spec is the [domain] table, ws the domains
     stratagems = [c for _, c in controllers]

@@ -12,7 +12,7 @@ from stratagem.errors import ConfigError, StratagemError
 from stratagem.runs import session
 from stratagem.runs.results import RunResult
 from stratagem.runs.specs import ReproduceSpec
-from stratagem.runs.tabular import as_given
+from stratagem.runs.tabular import begin
 
 
 def _stored_config(doc: Any, where: str, version: int):
@@ -76,9 +76,7 @@ def reproduce(given: Mapping[str, Any] | ReproduceSpec,
     """Stratagems, fusion, Tables 2-3, Figures 3-4, Theorem 1 and the report."""
     from stratagem.experiments import paper
 
-    t_start = time.perf_counter()
-    given = as_given(given)
-    sim = session.sim_options(given)
+    t_start, given, sim = begin(given)
     settings, run, doc = session.open_run(ReproduceSpec, "reproduce", given,
                                           need_checkpoint=False)
     if run.resumed:

@@ -14,7 +14,15 @@ from stratagem import limits
 from stratagem.errors import ConfigError, StratagemError
 from stratagem.runs import rundir, session
 from stratagem.runs.results import RunResult
-from stratagem.runs.specs import DEFAULT_HORIZON, EvaluateSpec, SolveSpec, defaults, fixed, nested
+from stratagem.runs.specs import (
+    DEFAULT_HORIZON,
+    EvaluateSpec,
+    Simulation,
+    SolveSpec,
+    defaults,
+    fixed,
+    nested,
+)
 
 EXACT_REPORT_PAIRS = 200_000  # (state, joint node) pairs up to which the exact value is reported
 EXACT_MAX_ENTRIES = 2**24  # S x joint nodes x S x joint obs: the dense table exact.py builds
@@ -168,9 +176,7 @@ def solve(given: Mapping[str, Any] | SolveSpec, say: Callable[[str], None] | Non
     ``given``: a ``SolveSpec`` or its settings by field name (None: not given), with
     ``out`` / ``resume``. ``say``: where the progress lines go (None: nowhere).
     """
-    t_start = time.perf_counter()
-    given = as_given(given)
-    sim = session.sim_options(given)
+    t_start, given, sim = begin(given)
     settings, run = _solve_settings(given)
     config = session.gdice_config(settings)
     model = _solve_model(settings, run)
@@ -236,6 +242,14 @@ def upper_bounds(model, discount: float, horizon: int) -> dict[str, float | None
     return {"upper_bound_mdp": mdp_upper_bound(model, discount, horizon),
             "upper_bound_mdp_infinite": (mdp_upper_bound(model, discount) if discount < 1
                                          else None)}
+
+
+def begin(given: Mapping[str, Any] | Any) -> tuple[float, dict[str, Any], Simulation]:
+    """What every flow starts with: its clock, its settings by name (``as_given``) and its
+    simulation options (backend, threads, workers), checked."""
+    start = time.perf_counter()
+    settings = as_given(given)
+    return start, settings, session.sim_options(settings)
 
 
 def as_given(spec: Mapping[str, Any] | Any) -> dict[str, Any]:
@@ -333,9 +347,7 @@ def evaluate(given: Mapping[str, Any] | EvaluateSpec) -> RunResult:
     from stratagem.engine import simulate, simulate_stochastic
     from stratagem.engine.rng import Stream
 
-    t_start = time.perf_counter()
-    given = as_given(given)
-    sim = session.sim_options(given)
+    t_start, given, sim = begin(given)
     s = defaults(EvaluateSpec) | session.given_only(given)
     if s["horizon"] is not None:  # before anything is loaded
         limits.check_horizon(s["horizon"], "--horizon")

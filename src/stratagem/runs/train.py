@@ -4,7 +4,6 @@ Section III), compared with scripted teams and random controllers."""
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -12,7 +11,7 @@ from stratagem.errors import StratagemError
 from stratagem.runs import ctf, pydomain, rundir, session
 from stratagem.runs.results import RunResult
 from stratagem.runs.specs import TrainSpec
-from stratagem.runs.tabular import as_given
+from stratagem.runs.tabular import begin
 
 
 def _settings(given: Mapping[str, Any]):
@@ -100,9 +99,7 @@ def train(given: Mapping[str, Any] | TrainSpec, say: Callable[[str], None] | Non
 
     ``backend``: an open backend to run on (``reproduce`` passes its own); None opens the
     one the spec names."""
-    t_start = time.perf_counter()
-    given = as_given(given)
-    sim = session.sim_options(given)
+    t_start, given, sim = begin(given)
     settings, run, spec, domain = _settings(given)
     config = session.gdice_config(settings)
     name, opponent = settings["name"], settings["opponent"]

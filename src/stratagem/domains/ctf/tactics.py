@@ -85,40 +85,26 @@ class Tactic:
     description: str = ""  # one line for reports
 
 
-TACTICS: dict[str, Tactic] = {
-    "DL": Tactic(
-        "DL",
+def _defender(name: str, zone: str, where: str, inside: str) -> Tactic:
+    """A defender: Sentry over its zone, Tag an intruder in it or a carrier of the own flag
+    in sight, then back to the Sentry."""
+    return Tactic(
+        name,
         (
-            TacticState("patrol", "Sentry(left)",
+            TacticState("patrol", f"Sentry({zone})",
                         interrupts=(("carrier_near", "tag"), ("intruder_in_zone", "tag"))),
             TacticState("tag", "Tag", on_end=(("always", "patrol"),)),
         ),
-        zone="left",
-        description="defend the left flank: Sentry(left), Tag any intruder in the flank, chase a "
+        zone=zone,
+        description=f"defend {where}: Sentry({zone}), Tag any intruder in {inside}, chase a "
                     "carrier of the own flag in sight",
-    ),
-    "DR": Tactic(
-        "DR",
-        (
-            TacticState("patrol", "Sentry(right)",
-                        interrupts=(("carrier_near", "tag"), ("intruder_in_zone", "tag"))),
-            TacticState("tag", "Tag", on_end=(("always", "patrol"),)),
-        ),
-        zone="right",
-        description="defend the right flank: Sentry(right), Tag any intruder in the flank, chase "
-                    "a carrier of the own flag in sight",
-    ),
-    "DC": Tactic(
-        "DC",
-        (
-            TacticState("patrol", "Sentry(centre)",
-                        interrupts=(("carrier_near", "tag"), ("intruder_in_zone", "tag"))),
-            TacticState("tag", "Tag", on_end=(("always", "patrol"),)),
-        ),
-        zone="centre",
-        description="defend the middle front: Sentry(centre), Tag any intruder in the centre, "
-                    "chase a carrier of the own flag in sight",
-    ),
+    )
+
+
+TACTICS: dict[str, Tactic] = {
+    "DL": _defender("DL", "left", "the left flank", "the flank"),
+    "DR": _defender("DR", "right", "the right flank", "the flank"),
+    "DC": _defender("DC", "centre", "the middle front", "the centre"),
     "AS": Tactic(
         "AS",
         (
