@@ -366,3 +366,336 @@ def test_the_fitness_checks_are_named_as_the_report_and_result_json_name_them():
     ]
     assert "looking is worth points: blind_gap > 5 s.e." not in fitness.fitness_holds(
         {k: v for k, v in FIT.items() if not k.startswith("blind_gap")})
+
+
+# -- the one-sided tests of shape_checks at their edges: each builds returns where the
+# wrong end of the interval, a non-strict comparison, a loop over C(w) or E(u), or the
+# n = 1 / n = 2 cases of Table 3 give another answer
+
+
+def _matrices(r: np.ndarray, t3r: np.ndarray | None = None):
+    """Table 2 from (5, 5, n) returns; Table 3 from (2, n_u, n) returns (default 2 u of 0)."""
+    n = r.shape[2]
+    se = r.std(2, ddof=1) / np.sqrt(n)
+    t2 = Matrix(NAMES, COLS, r.mean(2), se, n, r)
+    if t3r is None:
+        t3r = np.zeros((2, 2, n))
+    t3 = Matrix(["C(w-hat)", "C(w)"], [f"u{k}" for k in range(t3r.shape[1])], t3r.mean(2),
+                t3r.std(2, ddof=1) / np.sqrt(t3r.shape[2]), t3r.shape[2], t3r)
+    return t2, t3
+
+
+def _checks(r: np.ndarray, t3r: np.ndarray | None = None) -> dict:
+    return fitness.shape_checks(*_matrices(r, t3r), 0, 1)
+
+
+def _plain_returns(n: int = 6) -> np.ndarray:
+    """Every cell 0 on every episode but a spread that gives each paired difference an s.e."""
+    return np.zeros((5, 5, n))
+
+
+def test_c_j_beats_needs_the_lower_end_above_zero_not_the_upper():
+    r = _plain_returns()
+    r[0, 0] = [1.0, -1.0, 2.0, -2.0, 1.5, 0.5]  # mean 1/3: the interval straddles 0
+    r[4, 4] = r[0, 0]  # C(w) against the best stratagem on E(u): the same
+    for key in ("Table 2: C1 beats every other stratagem against E1",
+                "Table 2: C(w) beats the best stratagem against E(u)"):
+        out = _checks(r)[key]
+        assert out["interval"][0] < 0 < out["interval"][1] and not out["held"], key
+
+
+def test_c_j_equal_to_its_runner_up_does_not_beat_it():
+    r = _plain_returns()  # C1 and every other stratagem the same on E1: interval [0, 0]
+    out = _checks(r)
+    rec = out["Table 2: C1 beats every other stratagem against E1"]
+    assert rec["interval"] == [0.0, 0.0] and not rec["held"]
+    rec = out["Table 2: C1 loses significantly against some tactic"]
+    assert rec["interval"] == [0.0, 0.0] and not rec["held"]
+    rec = out["Table 2: C(w) beats the best stratagem against E(u)"]
+    assert rec["interval"] == [0.0, 0.0] and not rec["held"]
+
+
+def test_a_small_sure_lead_is_held_whatever_its_size():
+    """A lead of 0.5 with a lower end of about 0.4: above 0 (not above 1) is what counts."""
+    r = _plain_returns()
+    lead = np.array([0.5, 0.45, 0.55, 0.5, 0.48, 0.52])
+    r[0, 0] = lead  # C1 beats the rest on E1
+    r[4, 4] = lead  # C(w) beats every stratagem on E(u)
+    r[1, 2] = 1.2 * lead  # C2 beats C3 on E3 (by more than C1 on E1): C3 loses somewhere
+    t2, t3 = _matrices(r)
+    out = fitness.shape_checks(t2, t3, 0, 1)
+    for key in ("Table 2: C1 beats every other stratagem against E1",
+                "Table 2: C(w) beats the best stratagem against E(u)",
+                "Table 2: C3 loses significantly against some tactic"):
+        assert 0 < out[key]["interval"][0] < 1 and out[key]["held"], key
+    assert out["Table 2: C3 loses significantly against some tactic"]["versus"] == "C2 on E3"
+
+
+def test_losing_somewhere_counts_stratagems_against_e1_to_e4_only():
+    """C1 is beaten only by C(w) (on E1) and only on E(u) (by C2): neither is a stratagem
+    beating it on a tactic, so it does not lose significantly anywhere; and C(w) has no
+    check of its own."""
+    r = _plain_returns()
+    beat = np.array([5.0, 5.2, 4.8, 5.1, 4.9, 5.0])
+    r[4, 0] = beat  # C(w) beats C1 on E1
+    r[1, 4] = beat  # C2 beats C1 on E(u)
+    out = _checks(r)
+    rec = out["Table 2: C1 loses significantly against some tactic"]
+    assert not rec["held"] and rec["interval"][0] == 0.0
+    assert sorted(k for k in out if "loses significantly" in k) == [
+        f"Table 2: C{i} loses significantly against some tactic" for i in range(1, 5)]
+
+
+def test_losing_somewhere_reports_the_comparison_with_the_highest_lower_end():
+    """Against a brute force over (stratagem, tactic): the reported interval is the one with
+    the highest lower end, not the highest upper end; a lower end below 0 with an upper end
+    above 0 is not held."""
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        r = rng.normal(0, 1, (5, 5, 6)) * rng.uniform(0.1, 3.0, (5, 5, 1))
+        out = _checks(r)
+        for i in range(4):
+            cands = []
+            for j in range(4):
+                for i2 in range(4):
+                    if i2 != i:
+                        d = r[i2, j] - r[i, j]
+                        lo = d.mean() - fitness.Z95 * stats.sem(d)
+                        cands.append((lo, f"C{i2 + 1} on E{j + 1}"))
+            lo, versus = max(cands, key=lambda c: c[0])
+            rec = out[f"Table 2: C{i + 1} loses significantly against some tactic"]
+            assert rec["versus"] == versus and rec["interval"][0] == pytest.approx(lo)
+            assert rec["held"] == (lo > 0)
+
+
+@pytest.mark.parametrize("n_u", [1, 2])
+def test_table3_mean_with_one_or_two_unseen_u(n_u):
+    """One u: s.e. 0 and the interval the point (no t quantile of 0 degrees of freedom); two
+    u: the s.e. of the two and t(1)'s quantile 12.71."""
+    gains = np.array([2.0, 1.0])[:n_u]
+    base = np.zeros((n_u, 6))
+    t3r = np.stack([base + gains[:, None], base])
+    t2, t3 = _matrices(_plain_returns(), t3r)
+    rec = fitness.shape_checks(t2, t3, 0, 1)[
+        f"Table 3: C(w-hat) beats C(w) on the mean over {n_u} unseen u"]
+    assert rec["n"] == n_u and rec["estimate"] == pytest.approx(gains.mean())
+    if n_u == 1:
+        assert rec["se"] == 0.0 and rec["interval"] == [2.0, 2.0] and rec["held"]
+    else:
+        se = stats.sem(gains)
+        q = stats.t.ppf(0.975, 1)
+        assert rec["se"] == pytest.approx(se) and q == pytest.approx(12.706, abs=1e-3)
+        assert rec["interval"] == pytest.approx([1.5 - q * se, 1.5 + q * se])
+        assert not rec["held"]  # 1.5 - 12.7 * 0.5 < 0
+
+
+def test_table3_mean_exactly_at_zero_is_not_held_and_a_tie_is_no_win():
+    """Every u the same for both controllers: the mean's interval is [0, 0] (not held) and
+    the sign test counts no win (a difference of 0 is not a win), p = 1."""
+    t3r = np.zeros((2, 5, 6))
+    out = _checks(_plain_returns(), t3r)
+    rec = out["Table 3: C(w-hat) beats C(w) on the mean over 5 unseen u"]
+    assert rec["interval"] == [0.0, 0.0] and not rec["held"]
+    rec = out["Table 3: C(w-hat) beats C(w) on more unseen u than not (sign test)"]
+    assert rec["estimate"] == 0.0 and rec["p_value"] == 1.0 and rec["n"] == 5
+
+
+def test_sign_test_at_its_edge():
+    """5 of 5 u won: p = 1/32 (held); 4 of 5 with one tie: p = 6/32 (not held); the record
+    names the number of u."""
+    for gains, p in (([1.0, 2.0, 1.0, 3.0, 1.0], 1 / 32), ([1.0, 2.0, 0.0, 3.0, 1.0], 6 / 32)):
+        t3r = np.stack([np.zeros((5, 6)) + np.array(gains)[:, None], np.zeros((5, 6))])
+        rec = _checks(_plain_returns(), t3r)[
+            "Table 3: C(w-hat) beats C(w) on more unseen u than not (sign test)"]
+        assert rec["p_value"] == pytest.approx(p) and rec["n"] == 5
+        assert rec["held"] == (p < 0.05)
+
+
+# -- fitness() whole: the blind twin, the learned answers, every team's detection and
+# no-switch numbers, each recomputed here from the engine and scipy
+
+
+@pytest.fixture(scope="module")
+def whole_run():
+    """As ``small_run``, with C1's blind twin given (every observation's row tied to the
+    first) and learned answers that stay on about half of the start-node table's entries,
+    so that every team fitness() measures plays differently."""
+    import sys
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from stratagem.domains import ctf
+    from stratagem.domains.ctf import answers
+    from stratagem.engine import simulate
+    from stratagem.evaluation import EVAL_ITERATION
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_ctf_detection import _fused, _stratagems
+
+    n, seed = 40, 8
+    known = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
+    e1 = ctf.make_domain(None, "E1")
+    strats = _stratagems(known, 4, n=4, nodes=2)
+    fused = {"C(w)": _fused(strats, [0, 1, 2], seed=2, cross=0.5),
+             "C(w-hat)": _fused(strats, [2, 0, 3], seed=9, cross=0.5)}
+    c1 = strats[0]
+    blind = type(c1)(action=c1.action, next=np.repeat(c1.next[:, :, :1], c1.next.shape[2], 2),
+                     start=c1.start, agent_names=c1.agent_names, action_names=c1.action_names,
+                     obs_names=c1.obs_names, meta={"blind": True})
+    r = np.random.default_rng(3).integers(-30, 30, size=(5, 5, n)).astype(float)
+    r[0, 0] = simulate(e1, c1, n, seed=seed, iteration=EVAL_ITERATION, crn=True).returns[0]
+    r[4, 4] = simulate(known, fused["C(w)"], n, seed=seed, iteration=EVAL_ITERATION,
+                       crn=True).returns[0]
+    r[2, 4] += 25  # C3 the best against E(u)
+    t2 = Matrix(NAMES, COLS, r.mean(2), r.std(2, ddof=1) / np.sqrt(n), n, r)
+    table = M.start_answers(strats).copy()
+    stay = np.random.default_rng(5).random(table.shape) < 0.5
+    table[stay & (table >= 0)] = M.STAY
+    learned = answers.LearnedAnswers(table, 2.0, 1.5, 1.0, [1.0, 1.5, 2.0], 11)
+    calls = []
+    mp = pytest.MonkeyPatch()
+    mp.setattr(answers, "learn_answers", lambda *a, **k: calls.append((a, k)) or learned)
+    try:
+        out, raw = fitness.fitness(
+            SimpleNamespace(eval_episodes=n, seed=seed, answer_episodes=24), {"E1": e1}, known,
+            {f"C{j + 1}": c for j, c in enumerate(strats)}, fused, blind, t2)
+    finally:
+        mp.undo()
+    return SimpleNamespace(out=out, raw=raw, known=known, e1=e1, strats=strats, fused=fused,
+                           blind=blind, t2=t2, n=n, seed=seed, it=EVAL_ITERATION,
+                           learned=learned, calls=calls)
+
+
+def _st(d: np.ndarray) -> tuple[float, float, list[float]]:
+    se = float(stats.sem(d))
+    return float(d.mean()), se, list(stats.norm.interval(0.95, loc=d.mean(), scale=se))
+
+
+def test_fitness_blind_gap_is_c1_minus_its_blind_twin_on_e1(whole_run):
+    from stratagem.engine import simulate
+
+    s = whole_run
+    b = simulate(s.e1, s.blind, s.n, seed=s.seed, iteration=s.it, crn=True).returns[0]
+    d = s.t2.returns[0, 0] - b
+    assert d.std() > 0  # the twin plays otherwise on some episode
+    est, se, iv = _st(d)
+    assert s.out["blind_gap"] == pytest.approx(est) and s.out["blind_gap_se"] == pytest.approx(se)
+    assert s.out["blind_gap_interval"] == pytest.approx(iv)
+    assert s.out["blind_mean"] == pytest.approx(b.mean())
+    assert s.out["episodes"] == s.n
+
+
+def test_fitness_learned_answers_numbers(whole_run):
+    s = whole_run
+    (args, kw), = s.calls
+    assert args[2] == 24 and args[3] == s.seed  # the answers' own episodes and seed
+    ans = M.measure_informed(s.known, s.strats, s.n, s.seed, s.it,
+                             answers=s.learned.answers).returns
+    inf = M.measure_informed(s.known, s.strats, s.n, s.seed, s.it).returns
+    assert not np.array_equal(ans, inf)  # the answers differ from the start-node ones
+    start = M.measure(s.known, s.fused["C(w)"], s.n, s.seed, s.it).start_tactic
+    start_only = s.t2.returns[start, 4, np.arange(s.n)]
+    best = s.t2.returns[2, 4]
+    assert s.out["best_stratagem"] == "C3"
+    assert s.out["learned_answers_mean"] == pytest.approx(ans.mean())
+    est, se, iv = _st(ans - start_only)
+    assert s.out["learned_answers_minus_start_only"] == pytest.approx(est)
+    assert s.out["learned_answers_minus_start_only_se"] == pytest.approx(se)
+    assert s.out["learned_answers_minus_start_only_interval"] == pytest.approx(iv)
+    est, se, _ = _st(ans - best)
+    assert s.out["learned_answers_minus_best_stratagem"] == pytest.approx(est)
+    assert s.out["learned_answers_minus_best_stratagem_se"] == pytest.approx(se)
+    assert s.out["learned_answers_entries"] == s.learned.n_answering > 0
+    assert s.out["learned_answers_training"] == {
+        "episodes": 24, "learned": 2.0, "stay": 1.5, "start": 1.0, "moves": 2,
+        "evaluations": 11}
+    est, se, iv = _st(inf - best)
+    assert s.out["informed_mean"] == pytest.approx(inf.mean())
+    assert s.out["best_stratagem_mean"] == pytest.approx(best.mean())
+    assert s.out["informed_minus_best_stratagem_interval"] == pytest.approx(iv)
+    est, se, iv = _st(inf - start_only)
+    assert s.out["informed_minus_start_only_interval"] == pytest.approx(iv)
+    d = start_only - best
+    assert s.out["start_only_minus_best_stratagem"] == pytest.approx(d.mean())
+    assert s.out["start_only_minus_best_stratagem_se"] == pytest.approx(stats.sem(d))
+    cw = s.t2.returns[4, 4]
+    for key, ref in (("fusion_gap_recovered", inf), ("fusion_learned_gap_recovered", ans)):
+        assert s.out[key] == pytest.approx((cw.mean() - best.mean()) / (ref.mean() - best.mean()))
+        assert s.out[f"{key}_interval"] == fitness._bootstrap_ratio(cw - best, ref - best, s.seed)
+
+
+def test_fitness_game_summaries_and_the_diagonal(whole_run):
+    s = whole_run
+    m = M.measure(s.known, s.fused["C(w)"], s.n, s.seed, s.it)
+    switched = (m.first_switch >= 0) & (m.first_switch < m.lengths)
+    assert s.out["fastest_capture_steps"] == s.known.info.config.min_capture_steps() == 13
+    assert s.out["switch_before_end_fraction"] == switched.mean()
+    assert s.out["median_episode_steps"] == np.median(m.lengths)
+    assert {k: s.out[k] for k in fitness._diagonal(s.t2)} == fitness._diagonal(s.t2)
+
+
+def test_fitness_no_switch_controls_of_both_fused_controllers(whole_run):
+    from stratagem.domains import ctf
+    from stratagem.domains.ctf.detection import no_switch_control
+    from stratagem.engine import simulate
+
+    s = whole_run
+    for key, name in (("cw", "C(w)"), ("cw_hat", "C(w-hat)")):
+        own = simulate(s.known, s.fused[name], s.n, seed=s.seed, iteration=s.it,
+                       crn=True).returns[0]
+        frozen = simulate(s.known, no_switch_control(s.fused[name], s.strats), s.n,
+                          seed=s.seed, iteration=s.it, crn=True).returns[0]
+        est, se, iv = _st(own - frozen)
+        assert s.out[f"{key}_minus_no_switch"] == pytest.approx(est), key
+        assert s.out[f"{key}_minus_no_switch_se"] == pytest.approx(se), key
+        assert s.out[f"{key}_minus_no_switch_interval"] == pytest.approx(iv), key
+        assert s.out[f"{key}_no_switch_mean"] == pytest.approx(frozen.mean()), key
+    calm = ctf.with_switching(s.known, None, -1)
+    control = s.out["no_switching_opponent"]
+    assert list(control) == ["C1", "C2", "C3", "C4", "C(w)", "C(w-hat)", "informed"]
+    teams = {**{f"C{j + 1}": c for j, c in enumerate(s.strats)}, **s.fused}
+    for name, c in teams.items():
+        r = simulate(calm, c, s.n, seed=s.seed, iteration=s.it, crn=True).returns[0]
+        e_u = simulate(s.known, c, s.n, seed=s.seed, iteration=s.it, crn=True).returns[0]
+        assert control[name] == pytest.approx({"E(u)": e_u.mean(), "no switch": r.mean(),
+                                               "E(u) se": stats.sem(e_u),
+                                               "no switch se": stats.sem(r)}), name
+    r = M.measure_informed(calm, s.strats, s.n, s.seed, s.it).returns
+    inf = M.measure_informed(s.known, s.strats, s.n, s.seed, s.it).returns
+    assert control["informed"] == pytest.approx({"E(u)": inf.mean(), "no switch": r.mean(),
+                                                 "E(u) se": stats.sem(inf),
+                                                 "no switch se": stats.sem(r)})
+
+
+def test_fitness_detection_of_every_team_and_the_raw_delays(whole_run):
+    from stratagem.domains.ctf.detection import detection, pair_delays
+
+    s = whole_run
+    m_w = M.measure(s.known, s.fused["C(w)"], s.n, s.seed, s.it, trace=True)
+    m_hat = M.measure(s.known, s.fused["C(w-hat)"], s.n, s.seed, s.it, trace=True)
+    m_inf = M.measure_informed(s.known, s.strats, s.n, s.seed, s.it, trace=True)
+    m_ans = M.measure_informed(s.known, s.strats, s.n, s.seed, s.it,
+                               answers=s.learned.answers, trace=True)
+    want = {"C(w)": m_w, "C(w-hat)": m_hat, "informed, start-node answers": m_inf,
+            "informed, learned answers": m_ans}
+    got = s.out["detection_placebo"]
+    assert list(got) == list(want)
+    for name, m in want.items():
+        assert got[name] == detection(m).as_dict(), name
+    assert len({(v["share"], v["pairs"]) for v in got.values()}) == 4  # all differ
+    d = detection(m_w)
+    assert s.out["detection_minus_placebo_interval"] == list(d.interval)
+    assert (s.out["detection_share"], s.out["detection_placebo_share"]) == (d.share,
+                                                                            d.placebo_share)
+    assert s.out["detection_window"] == d.window == 10
+    assert s.out["detection_median_delay"] == d.median_delay
+    assert s.out["detection_never_fraction"] == d.never_fraction
+    delays = {"C(w)": fitness._delay_summary(m_w), "C(w-hat)": fitness._delay_summary(m_hat),
+              "informed": fitness._delay_summary(m_inf)}
+    assert s.out["detection"] == delays
+    assert s.out["detection_median_steps"] == {k: v["median"] for k, v in delays.items()}
+    assert s.out["fit"] == fitness.fitness_holds(s.out)
+    assert list(s.raw) == ["C(w)", "C(w-hat)", "informed, learned answers"]
+    for name, m in (("C(w)", m_w), ("C(w-hat)", m_hat), ("informed, learned answers", m_ans)):
+        p = pair_delays(m)
+        np.testing.assert_array_equal(s.raw[name], p[p >= 1])
