@@ -171,7 +171,7 @@ U = np.stack([
 ])
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture  # per test: mutmut credits a fixture's calls to the test that set it up
 def small_run():
     """Four random 2-node stratagems, two fused controllers of them, 48 episodes; Table 2
     the engine's E(u) episodes of C(w) and, for the stratagems, integer returns of which
@@ -515,7 +515,7 @@ def test_sign_test_at_its_edge():
 # no-switch numbers, each recomputed here from the engine and scipy
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture  # per test: mutmut credits a fixture's calls to the test that set it up
 def whole_run():
     """As ``small_run``, with C1's blind twin given (every observation's row tied to the
     first) and learned answers that stay on about half of the start-node table's entries,
