@@ -72,7 +72,7 @@ fuzz: install
 # mutates one module at a time and runs only the selected fast tests that reach each
 # mutated function. Not part of `make test`. MUTATE_JOBS caps the worker processes.
 # Runs with the sources mutmut copies into mutants/ (PYTHONPATH must not point elsewhere).
-MUTATE_MODULES ?= bounds adversary executor evaluation gdice controller domains.tabular engine.exact fusion training domains.dpomdp engine.simulate limits atomic runs.runlock search_space upper_bound domains.ctf.detection experiments.fitness
+MUTATE_MODULES ?= bounds adversary executor evaluation gdice controller domains.tabular engine.exact fusion training domains.dpomdp engine.simulate limits atomic runs.runlock search_space upper_bound domains.ctf.detection experiments.fitness polish
 MUTATE_JOBS ?= 2
 
 mutate: install

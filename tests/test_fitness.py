@@ -546,7 +546,8 @@ def whole_run():
     r[0, 0] = simulate(e1, c1, n, seed=seed, iteration=EVAL_ITERATION, crn=True).returns[0]
     r[4, 4] = simulate(known, fused["C(w)"], n, seed=seed, iteration=EVAL_ITERATION,
                        crn=True).returns[0]
-    r[2, 4] += 25  # C3 the best against E(u)
+    r[:4, 4] -= 1000  # C(w) far above every stratagem against E(u): the best is a stratagem
+    r[2, 4] += 25  # C3 the best stratagem against E(u)
     t2 = Matrix(NAMES, COLS, r.mean(2), r.std(2, ddof=1) / np.sqrt(n), n, r)
     table = M.start_answers(strats).copy()
     stay = np.random.default_rng(5).random(table.shape) < 0.5
@@ -563,7 +564,11 @@ def whole_run():
         mp.undo()
     return SimpleNamespace(out=out, raw=raw, known=known, e1=e1, strats=strats, fused=fused,
                            blind=blind, t2=t2, n=n, seed=seed, it=EVAL_ITERATION,
-                           learned=learned, calls=calls)
+                           learned=learned, calls=calls, run=lambda **kw: fitness.fitness(
+                               SimpleNamespace(eval_episodes=n, seed=seed, answer_episodes=24),
+                               {"E1": e1}, kw.pop("known", known),
+                               {f"C{j + 1}": c for j, c in enumerate(strats)}, fused, blind, t2,
+                               **kw))
 
 
 def _st(d: np.ndarray) -> tuple[float, float, list[float]]:
@@ -587,8 +592,11 @@ def test_fitness_blind_gap_is_c1_minus_its_blind_twin_on_e1(whole_run):
 
 def test_fitness_learned_answers_numbers(whole_run):
     s = whole_run
+    from stratagem.engine.rng import Stream
+
     (args, kw), = s.calls
-    assert args[2] == 24 and args[3] == s.seed  # the answers' own episodes and seed
+    assert args[0] is s.known and list(args[1]) == s.strats  # the stratagems in tactic order
+    assert args[2:] == (24, s.seed, int(Stream.ANSWERS)) and not kw  # their own stream
     ans = M.measure_informed(s.known, s.strats, s.n, s.seed, s.it,
                              answers=s.learned.answers).returns
     inf = M.measure_informed(s.known, s.strats, s.n, s.seed, s.it).returns
@@ -699,3 +707,84 @@ def test_fitness_detection_of_every_team_and_the_raw_delays(whole_run):
     for name, m in (("C(w)", m_w), ("C(w-hat)", m_hat), ("informed, learned answers", m_ans)):
         p = pair_delays(m)
         np.testing.assert_array_equal(s.raw[name], p[p >= 1])
+
+
+class _RecordingBackend:
+    """The local backend, recording how every simulation was asked for."""
+
+    name = "recording"
+
+    def __init__(self):
+        self.calls = []
+
+    def simulate(self, domain, batch, n_episodes, seed, iteration, crn):
+        from stratagem.engine.simulate import simulate_local
+
+        self.calls.append((n_episodes, seed, iteration, crn))
+        return simulate_local(domain, batch, n_episodes, seed, iteration, crn)
+
+
+def test_fitness_runs_every_simulation_on_the_backend_it_is_given(whole_run):
+    """reproduce passes its backend (Ray, a pool): every engine simulation of fitness() goes
+    through it, on the evaluation stream with common random numbers, to the same numbers."""
+    s = whole_run
+    backend = _RecordingBackend()
+    from stratagem.domains.ctf import answers
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(answers, "learn_answers", lambda *a, **k: s.learned)
+    try:
+        out, _ = s.run(backend=backend)
+    finally:
+        mp.undo()
+    # the blind twin, two no-switch controls, C(w-hat) on E(u), and 7 teams x 2 opponents
+    assert len(backend.calls) == 1 + 2 + 1 + 2 * 6
+    assert set(backend.calls) == {(s.n, s.seed, s.it, True)}
+    assert out == s.out
+
+
+def test_fitness_refuses_a_measurement_that_disagrees_with_table_2(whole_run):
+    import dataclasses
+
+    from stratagem.domains.ctf import answers
+    from stratagem.domains.ctf import measure as measure_module
+
+    s = whole_run
+    real = measure_module.measure
+    mp = pytest.MonkeyPatch()
+    mp.setattr(answers, "learn_answers", lambda *a, **k: s.learned)
+    mp.setattr(measure_module, "measure", lambda *a, **k: dataclasses.replace(
+        real(*a, **k), returns=real(*a, **k).returns + 1.0))
+    try:
+        with pytest.raises(RuntimeError, match=r"^measure\(\) and the engine disagree on "
+                                               r"C\(w\)'s E\(u\) episodes$"):
+            s.run()
+    finally:
+        mp.undo()
+
+
+def test_fitness_against_opponents_that_never_switch(whole_run):
+    """No switch in any episode: the share is 0 and the first switch's step is None."""
+    from stratagem.domains import ctf
+    from stratagem.domains.ctf import answers
+
+    s = whole_run
+    calm = ctf.with_switching(s.known, None, -1)
+    t2 = s.t2
+    from stratagem.engine import simulate
+
+    r = t2.returns.copy()
+    r[4, 4] = simulate(calm, s.fused["C(w)"], s.n, seed=s.seed, iteration=s.it,
+                       crn=True).returns[0]
+    mp = pytest.MonkeyPatch()
+    mp.setattr(answers, "learn_answers", lambda *a, **k: s.learned)
+    try:
+        out, _ = fitness.fitness(
+            __import__("types").SimpleNamespace(eval_episodes=s.n, seed=s.seed,
+                                                answer_episodes=24),
+            {"E1": s.e1}, calm, {f"C{j + 1}": c for j, c in enumerate(s.strats)}, s.fused,
+            s.blind, Matrix(NAMES, COLS, r.mean(2), r.std(2, ddof=1) / np.sqrt(s.n), s.n, r))
+    finally:
+        mp.undo()
+    assert out["own_tactic_switch_before_end_fraction"] == 0.0
+    assert out["median_first_switch_step"] is None
