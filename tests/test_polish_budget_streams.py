@@ -273,3 +273,74 @@ def test_the_second_climb_of_the_blind_first_polish_restarts_from_controllers_of
     first, second = starts[1][1:], starts[2][1:]  # each climb's restarts (tied, both)
     assert len(first) == len(second) == 3
     assert not set(first) & set(second)
+
+
+# -- how many neighbours fit what is left of the budget (``_Paired._fit``), at its edges
+
+
+def _fit_climb(race: bool, episodes: int = 4, confirm: int = 8, budget: int = 40):
+    space = polish.Space.uniform(1, 3, 2, 2)
+    config = polish.PolishConfig(restarts=0, episodes=episodes, confirm_episodes=confirm,
+                                 max_evaluations=budget, race=race, race_first=1,
+                                 race_keep=0.5, candidates=1)
+    return polish._Paired(lambda b, s, n: np.zeros((len(b), n)), config, space)
+
+
+def _neighbourhood(n: int):
+    from stratagem.controller import SampleBatch
+
+    return SampleBatch(np.zeros((n, 1, 3), np.int64), np.zeros((n, 1, 3, 2), np.int64),
+                       np.zeros((n, 1), np.int64))
+
+
+@pytest.mark.parametrize("spent", [0, 3, 40, 100, 156, 159, 160])
+def test_full_screening_takes_the_most_neighbours_whose_screening_fits(spent):
+    """Without racing a screening of n neighbours costs (n + 1) x episodes (the incumbent
+    too); the largest n within what is left is kept, exactly at the edge included."""
+    climb = _fit_climb(race=False)  # 40 evaluations x 4 episodes = 160 controller-episodes
+    climb.simulated = spent
+    left = 160 - spent
+    want = max((n for n in range(0, 60) if (n + 1) * 4 <= left), default=0)
+    got = climb._fit(_neighbourhood(50))
+    assert (0 if got is None else len(got)) == min(want, 50)
+    if want and want < 50:
+        assert (want + 1) * 4 <= left < (want + 2) * 4
+
+
+@pytest.mark.parametrize("spent", [0, 20, 60, 100, 121, 130, 140, 143, 144])
+def test_a_race_takes_the_most_neighbours_whose_race_and_one_confirmation_fit(spent):
+    """With racing the room kept is one confirmation (candidate and incumbent on
+    ``confirm_episodes``); the race's own cost is ``_race_episodes``, checked here by
+    brute force over n."""
+    climb = _fit_climb(race=True)
+    climb.simulated = spent
+    left = 160 - spent - 2 * 8
+
+    def race_cost(n):  # rounds of 1, 2, 4 episodes, half kept (at least 1), incumbent too
+        cost, alive = 0, n
+        for e in (1, 2, 4):
+            cost += (alive + 1) * e
+            alive = min(alive, max(1, -(-alive // 2)))
+        return cost
+
+    want = max((n for n in range(0, 60) if race_cost(n) <= left), default=0)
+    got = climb._fit(_neighbourhood(50))
+    assert (0 if got is None else len(got)) == min(want, 50), (spent, want)
+    assert [climb._race_episodes(n) for n in range(1, 12)] == [race_cost(n) for n in range(1, 12)]
+
+
+def test_a_confirmed_move_takes_the_candidates_value():
+    """Deterministic returns (each controller worth its own constant): one move to the
+    better macro-action, whose value is the candidate's mean on the confirmation, not the
+    incumbent's."""
+    space = polish.Space.uniform(1, 2, 2, 2)
+    start = (np.zeros((1, 2), np.int64), np.zeros((1, 2, 2), np.int64), np.zeros(1, np.int64))
+
+    def returns(batch, stream, n):
+        worth = 3.0 * (batch.action[:, 0, 0] == 1) + 0.5 * (batch.action[:, 0, 1] == 1)
+        return np.repeat(worth[:, None], n, axis=1)
+
+    r = polish.polish(start, space, polish.PolishConfig(restarts=0, episodes=4,
+                                                        confirm_episodes=8),
+                      returns=returns)
+    assert r.value_before == 0.0 and r.value == 3.5 and r.steps == 2
