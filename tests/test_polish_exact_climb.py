@@ -161,3 +161,34 @@ def test_the_scorer_must_return_one_finite_value_per_controller(bad):
     with pytest.raises(ConfigError) as err:
         polish.polish(_start([0, 0, 0]), _space(), _config(), scorer=score)
     assert str(err.value) == "polish: the scorer must return one finite value per controller"
+
+
+def test_steepest_ascent_takes_the_best_neighbour_not_the_first():
+    def weighted(actions):  # node 2's change is worth most, node 0's least
+        return 1.0 * (actions[0] == 1) + 2.0 * (actions[1] == 1) + 4.0 * (actions[2] == 1)
+
+    calls = []
+    r = polish.polish(_start([0, 0, 0]), _space(), _config(max_evaluations=4),
+                      scorer=_scorer(weighted, calls))
+    # the budget of 4 is the start and one neighbourhood of 3: one step, the best one
+    assert calls == [1, 3] and r.steps == 1 and r.value == 4.0
+    np.testing.assert_array_equal(r.tables[0], [[0, 0, 1]])
+
+
+def test_a_space_with_one_neighbour_still_climbs():
+    r = polish.polish(_start([0]), _space(n_nodes=1), _config(),
+                      scorer=_scorer(lambda actions: float(actions[0])))
+    assert r.steps == 1 and r.value == 1.0
+
+
+def test_sideways_draws_follow_the_seed():
+    """The plateau walk of a 3-node flat space draws its ties from the polish's seed: the
+    same seed, the same walk; over seeds, more than one walk."""
+    walks = {}
+    for seed in range(6):
+        runs = [polish.polish(_start([0, 0, 0]), _space(), _config(seed=seed, sideways=4),
+                              scorer=_scorer(lambda actions: 0.0)).tables[0].tobytes()
+                for _ in range(2)]
+        assert runs[0] == runs[1], seed
+        walks[seed] = runs[0]
+    assert len(set(walks.values())) > 1
