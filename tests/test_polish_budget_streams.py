@@ -19,6 +19,7 @@ import pytest
 
 from stratagem import polish, training
 from stratagem.engine.simulate import Reads
+from stratagem.errors import ConfigError
 
 E, CONFIRM = 40, 200  # screening and confirmation episodes: a confirmation is 2 x 5 evaluations
 ROOM = 2 * CONFIRM / E
@@ -289,8 +290,9 @@ def _fit_climb(race: bool, episodes: int = 4, confirm: int = 8, budget: int = 40
 def _neighbourhood(n: int):
     from stratagem.controller import SampleBatch
 
-    return SampleBatch(np.zeros((n, 1, 3), np.int64), np.zeros((n, 1, 3, 2), np.int64),
-                       np.zeros((n, 1), np.int64))
+    action = np.zeros((n, 1, 3), np.int64)
+    action[:, 0, 0] = np.arange(n)  # each neighbour tells itself apart (_fit reads no entry)
+    return SampleBatch(action, np.zeros((n, 1, 3, 2), np.int64), np.zeros((n, 1), np.int64))
 
 
 @pytest.mark.parametrize("spent", [0, 3, 40, 100, 156, 159, 160])
@@ -326,6 +328,9 @@ def test_a_race_takes_the_most_neighbours_whose_race_and_one_confirmation_fit(sp
     want = max((n for n in range(0, 60) if race_cost(n) <= left), default=0)
     got = climb._fit(_neighbourhood(50))
     assert (0 if got is None else len(got)) == min(want, 50), (spent, want)
+    if got is not None:  # a random subset of distinct neighbours, in their order
+        ids = got.action[:, 0, 0]
+        assert len(set(ids.tolist())) == len(ids) and np.all(np.diff(ids) > 0)
     assert [climb._race_episodes(n) for n in range(1, 12)] == [race_cost(n) for n in range(1, 12)]
 
 
@@ -344,3 +349,29 @@ def test_a_confirmed_move_takes_the_candidates_value():
                                                         confirm_episodes=8),
                       returns=returns)
     assert r.value_before == 0.0 and r.value == 3.5 and r.steps == 2
+
+
+@pytest.mark.parametrize("bad", ["one episode", "rows", "flat", "nan"])
+def test_black_box_returns_must_be_finite_controllers_by_episodes(bad):
+    """Returns of the wrong shape, of a single episode, or not finite are refused with one
+    message; exactly two episodes per controller are enough."""
+    space = polish.Space.uniform(1, 2, 2, 2)
+    start = (np.zeros((1, 2), np.int64), np.zeros((1, 2, 2), np.int64), np.zeros(1, np.int64))
+
+    def returns(batch, stream, n):
+        r = np.zeros((len(batch), n))
+        return {"one episode": r[:, :1], "rows": r[:-1], "flat": r.ravel(),
+                "nan": np.where(r == 0, np.nan, r), "two": r}[bad]
+
+    with pytest.raises(ConfigError) as err:
+        polish.polish(start, space, polish.PolishConfig(restarts=0, episodes=2), returns=returns)
+    assert str(err.value) == "polish: returns must give finite (controllers, episodes) returns"
+
+
+def test_two_episodes_per_controller_are_enough():
+    space = polish.Space.uniform(1, 2, 2, 2)
+    start = (np.zeros((1, 2), np.int64), np.zeros((1, 2, 2), np.int64), np.zeros(1, np.int64))
+    r = polish.polish(start, space, polish.PolishConfig(restarts=0, episodes=2,
+                                                        confirm_episodes=2, race=False),
+                      returns=lambda b, s, n: np.ones((len(b), n)))
+    assert r.value == 1.0 and r.steps == 0
