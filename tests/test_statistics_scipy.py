@@ -242,3 +242,15 @@ def test_the_bootstrap_is_reproducible_and_seeded():
     assert a[0] < num.mean() / den.mean() < a[1]
     # a denominator that is zero on every resample: no interval
     assert np.isnan(fitness._bootstrap_ratio(num, np.zeros(30), seed=5)).all()
+
+
+def test_paired_better_at_its_edges():
+    """Two episodes are a test (an s.e. of 1 here, not infinity); a mean of exactly z
+    standard errors is not past z; an s.e. of exactly 1 is no free pass."""
+    inc = np.zeros(2)
+    assert polish.paired_better(np.array([3.0, 5.0]), inc, 3.0)  # mean 4 > 3 x 1
+    assert not polish.paired_better(np.array([1.0, 3.0]), inc, 2.0)  # mean 2 = 2 x 1
+    assert not polish.paired_better(np.array([-0.5, 1.5]), inc, 3.0)  # se 1, mean 0.5
+    assert stats.sem([1.0, 3.0]) == 1.0 and stats.sem([-0.5, 1.5]) == 1.0
+    assert not polish.paired_better(np.array([5.0]), np.array([0.0]), 3.0)  # one episode
+    assert polish.paired_better(np.full(4, 2.0), np.full(4, 1.0), 3.0)  # no noise at all
