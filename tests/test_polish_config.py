@@ -1,5 +1,6 @@
-"""``PolishConfig.validate`` at every edge: the smallest value each field takes, the
-largest it refuses, the wrong types, and the exact message naming the field."""
+"""``PolishConfig.validate`` at every edge (the smallest value each field takes, the
+largest it refuses, the wrong types, the exact message naming the field) and
+``polish()``'s argument checks."""
 
 from __future__ import annotations
 
@@ -62,3 +63,21 @@ def test_non_negative_finite_numbers(name):
         PolishConfig(**{name: ok}).validate()
     for bad in (-1e-12, math.inf, math.nan, True, "1"):
         _refused(f"polish {name} must be a finite number >= 0, got {bad!r}", **{name: bad})
+
+
+def test_polish_needs_one_scorer_and_reads_only_with_returns():
+    from stratagem import polish
+
+    space = polish.Space.uniform(1, 2, 2, 2)
+    start = (np.zeros((1, 2), np.int64), np.zeros((1, 2, 2), np.int64), np.zeros(1, np.int64))
+    score = lambda b, i: np.zeros(len(b))  # noqa: E731
+    returns = lambda b, s, n: np.zeros((len(b), n))  # noqa: E731
+    both = ("polish needs exactly one of scorer= (deterministic) or returns= (black box, "
+            "per-episode returns)")
+    for kw in ({}, {"scorer": score, "returns": returns}):
+        with pytest.raises(ConfigError) as err:
+            polish.polish(start, space, **kw)
+        assert str(err.value) == both
+    with pytest.raises(ConfigError) as err:
+        polish.polish(start, space, scorer=score, reads=lambda b, s, n: None)
+    assert str(err.value) == "polish: reads= goes with returns= (the black-box screening)"
