@@ -9,6 +9,8 @@ value is a function of its action row alone.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -192,3 +194,46 @@ def test_sideways_draws_follow_the_seed():
         assert runs[0] == runs[1], seed
         walks[seed] = runs[0]
     assert len(set(walks.values())) > 1
+
+
+def test_a_restart_that_finds_a_better_peak_is_kept_and_counted():
+    """(0, 0, 0) is a local optimum worth 1; (1, 1, 1) is worth 10 and reached by a climb
+    from any controller with two 1s. Of 20 uniform restarts some land there: the result is
+    from a restart, and every climb is counted (the first and the 20 restarts)."""
+    def peaks(actions):
+        ones = sum(actions)
+        return {0: 1.0, 1: 0.0, 2: 0.5, 3: 10.0}[ones]
+
+    r = polish.polish(_start([0, 0, 0]), _space(), _config(restarts=20, seed=3),
+                      scorer=_scorer(peaks))
+    assert r.value == 10.0 and r.from_restart is True and r.climbs == 21
+    assert r.value_before == 1.0
+    alone = polish.polish(_start([0, 0, 0]), _space(), _config(restarts=0), scorer=_scorer(peaks))
+    assert alone.value == 1.0 and alone.from_restart is False and alone.climbs == 1
+    assert alone.streams == 0 and r.streams == 0  # the exact climb uses no random stream
+
+
+def test_a_racing_black_box_polish_is_reproducible_from_its_seed():
+    """The same seed, the same climb (racing permutations, subsets and restarts drawn from
+    it); noisy returns keyed by (stream, episode) as common random numbers are."""
+    space = polish.Space.uniform(1, 3, 2, 2)
+    start = (np.zeros((1, 3), np.int64), np.zeros((1, 3, 2), np.int64), np.zeros(1, np.int64))
+
+    def returns(batch, stream, n):
+        noise = np.random.default_rng([stream, 7]).normal(0, 1.0, n)
+        worth = batch.action[:, 0, :].sum(axis=1) + 0.5 * (batch.next[:, 0, 0, 0] == 1)
+        return worth[:, None] + noise[None, :]
+
+    # the three single action changes tie, so which is tried first is the seed's draw; a
+    # budget of one move shows it
+    cfg = polish.PolishConfig(restarts=0, episodes=16, confirm_episodes=32, race_first=2,
+                              max_evaluations=12, candidates=1)
+    ends = {}
+    for seed in range(8):
+        runs = [polish.polish(start, space, replace(cfg, seed=seed), returns=returns)
+                for _ in range(2)]
+        for a, b in zip(runs[0].tables, runs[1].tables, strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert runs[0].to_dict() == runs[1].to_dict() and runs[0].steps == 1
+        ends[seed] = runs[0].tables[0].tobytes()
+    assert len(set(ends.values())) > 1  # the seeds draw different first moves
