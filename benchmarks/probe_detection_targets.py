@@ -20,7 +20,6 @@ It changes nothing in the run directory. Not part of ``make bench``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -29,23 +28,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import reproduction  # noqa: E402
 from bench_engine import machine  # noqa: E402
 
-from stratagem.controller_io import load_controller  # noqa: E402
 from stratagem.domains.ctf.answers import learn_answers  # noqa: E402
 from stratagem.domains.ctf.detection import DEFAULT_WINDOW, pair_delays  # noqa: E402
 from stratagem.domains.ctf.measure import measure, measure_informed  # noqa: E402
-from stratagem.experiments.paper import _domains  # noqa: E402
-from stratagem.runs.reproduce import _stored_config  # noqa: E402
-from stratagem.runs.schema import version_of  # noqa: E402
-from stratagem.tomlfile import read_toml  # noqa: E402
 
 CHECK_ITERATION = 14  # an evaluation stream no training, selection or reproduce stream uses
 ANSWERS_ITERATION = 15  # the learned answers' own episodes
-
-
-def _chosen(folder: Path) -> Path:
-    return folder / json.loads((folder / "selection.json").read_text())["chosen"]
 
 
 def by_target(measured, window: int, placebo_shift: int = 1) -> list[tuple[int, float, float]]:
@@ -77,13 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--window", type=int, default=DEFAULT_WINDOW)
     args = parser.parse_args(argv)
     print(machine())
-    doc = read_toml(args.run_dir / "config.toml")
-    config = _stored_config(doc["experiment"], str(args.run_dir / "config.toml"),
-                            version_of(doc, "config.toml"))
-    _, known, _, _, _ = _domains(config)
-    cw = load_controller(_chosen(args.run_dir / "fusion" / "known") / "controller.json")
-    stratagems = [load_controller(_chosen(args.run_dir / "stratagems" / f"C{j}")
-                                  / "controller.json") for j in range(1, 5)]
+    run = reproduction.load(args.run_dir)
+    config, known, cw, stratagems = run.config, run.known, run.cw, run.stratagems
     t0 = time.perf_counter()
     ep, seed = args.episodes, config.seed
     learned = learn_answers(known, stratagems, config.answer_episodes, seed,

@@ -27,27 +27,17 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import reproduction  # noqa: E402
 from bench_engine import machine  # noqa: E402
 
 from stratagem import polish  # noqa: E402
-from stratagem.controller_io import load_controller  # noqa: E402
 from stratagem.domains.ctf.detection import detection, no_switch_control  # noqa: E402
 from stratagem.domains.ctf.measure import measure  # noqa: E402
 from stratagem.engine import simulate  # noqa: E402
-from stratagem.experiments.paper import _domains  # noqa: E402
 from stratagem.fusion import fusion_prior  # noqa: E402
-from stratagem.runs.reproduce import _stored_config  # noqa: E402
-from stratagem.runs.schema import version_of  # noqa: E402
-from stratagem.tomlfile import read_toml  # noqa: E402
 from stratagem.training import crn_reads, crn_returns  # noqa: E402
 
 CHECK_ITERATION = 13  # an evaluation stream no training, selection or reproduce stream uses
-
-
-def _chosen(folder: Path) -> Path:
-    import json
-
-    return folder / json.loads((folder / "selection.json").read_text())["chosen"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,14 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="the polish's seed")
     args = parser.parse_args(argv)
     print(machine())
-    doc = read_toml(args.run_dir / "config.toml")
-    config = _stored_config(doc["experiment"], str(args.run_dir / "config.toml"),
-                            version_of(doc, "config.toml"))
-    _, known_domain, _, _, _ = _domains(config)
-    cw_dir = _chosen(args.run_dir / "fusion" / "known")
-    cw = load_controller(cw_dir / "controller.json")
-    stratagems = [load_controller(_chosen(args.run_dir / "stratagems" / f"C{j}")
-                                  / "controller.json") for j in range(1, 5)]
+    run = reproduction.load(args.run_dir)
+    config, known_domain, cw, stratagems = run.config, run.known, run.cw, run.stratagems
+    cw_dir = run.cw_dir
     prior, owner = fusion_prior(stratagems, known_domain.n_actions, known_domain.obs_counts(),
                                 config.switch_prior)
     space = polish.Space.of(prior)
