@@ -765,13 +765,15 @@ def test_fitness_refuses_a_measurement_that_disagrees_with_table_2(whole_run):
 
 def test_fitness_against_opponents_that_never_switch(whole_run):
     """No switch in any episode: the share is 0 and the first switch's step is None."""
+    from types import SimpleNamespace
+
     from stratagem.domains import ctf
     from stratagem.domains.ctf import answers
+    from stratagem.engine import simulate
 
     s = whole_run
     calm = ctf.with_switching(s.known, None, -1)
     t2 = s.t2
-    from stratagem.engine import simulate
 
     r = t2.returns.copy()
     r[4, 4] = simulate(calm, s.fused["C(w)"], s.n, seed=s.seed, iteration=s.it,
@@ -780,8 +782,7 @@ def test_fitness_against_opponents_that_never_switch(whole_run):
     mp.setattr(answers, "learn_answers", lambda *a, **k: s.learned)
     try:
         out, _ = fitness.fitness(
-            __import__("types").SimpleNamespace(eval_episodes=s.n, seed=s.seed,
-                                                answer_episodes=24),
+            SimpleNamespace(eval_episodes=s.n, seed=s.seed, answer_episodes=24),
             {"E1": s.e1}, calm, {f"C{j + 1}": c for j, c in enumerate(s.strats)}, s.fused,
             s.blind, Matrix(NAMES, COLS, r.mean(2), r.std(2, ddof=1) / np.sqrt(s.n), s.n, r))
     finally:
