@@ -32,7 +32,6 @@ from hypothesis import strategies as st
 
 from stratagem.controller import Controller, ControllerDistribution
 from stratagem.controller_io import (
-    PROB_ATOL,
     StochasticController,
     controller_from_dict,
     controller_to_dict,
@@ -40,6 +39,7 @@ from stratagem.controller_io import (
     load_controller,
     parse_json,
 )
+from stratagem.controller_io.schema import PROB_ATOL
 from stratagem.domains import ctf
 from stratagem.domains.ctf import configfile
 from stratagem.domains.dpomdp import DATA_DIR, parse_dpomdp

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import tomllib
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 
 import pytest
 
@@ -94,6 +94,24 @@ def test_every_nested_field_has_a_command_line_form_and_a_test_value(cls, option
     assert set(other) | fixed == names, f"give each new {cls.__name__} field a test value here"
     for name, change in other.items():
         assert getattr(replace(base, **change), name) != getattr(base, name), name
+
+
+def test_an_options_table_names_every_field_once_in_field_order():
+    @dataclass(frozen=True)
+    class Small:
+        count: int = 1
+        on: bool = False
+        share: float = 0.5
+
+    table = specs.options(Small, share="share:S", flag="on", positive_int="count")
+    assert list(table.items()) == [("count", ("positive_int", "N")), ("on", (None, None)),
+                                   ("share", ("share", "S"))]
+    with pytest.raises(TypeError, match=r"missing \['share'\]"):  # a field left unwired
+        specs.options(Small, flag="on", positive_int="count")
+    with pytest.raises(TypeError, match=r"unknown \['size'\]"):
+        specs.options(Small, share="share", flag="on", positive_int="count size")
+    with pytest.raises(TypeError, match="Small.count is given two parsers"):
+        specs.options(Small, share="share count", flag="on", positive_int="count")
 
 
 @pytest.mark.parametrize("spec", [specs.SolveSpec, specs.TrainSpec, specs.FuseSpec],

@@ -44,7 +44,8 @@ ever unpickled or evaluated. This package (like ``controller``) imports only
 the standard library, numpy and ``stratagem.errors``: the on-robot executor
 runs on it.
 
-Its modules: ``schema`` (the version, the keys and limits, ``StochasticController``),
+Its modules: ``schema`` (the version, the keys and the limits such as
+``schema.MAX_FILE_BYTES`` and ``schema.MAX_DEPTH``, ``StochasticController``),
 ``write`` (``save_controller``, ``controller_to_dict``, ``dumps``), ``read``
 (``load_controller``, ``parse_json``, ``controller_from_dict``, ``check_matches``)
 and ``checks`` (the type and range checks whose errors name the JSON path).
@@ -56,21 +57,10 @@ from stratagem.controller_io.read import (
     load_controller,
     parse_json,
 )
-from stratagem.controller_io.schema import (
-    FORMAT,
-    FORMAT_NAME,
-    KINDS,
-    LINE_WIDTH,
-    MAX_DEPTH,
-    MAX_FILE_BYTES,
-    PROB_ATOL,
-    VERSION,
-    StochasticController,
-)
+from stratagem.controller_io.schema import FORMAT, VERSION, StochasticController
 from stratagem.controller_io.write import controller_to_dict, dumps, save_controller
 
 __all__ = [
-    "FORMAT", "FORMAT_NAME", "KINDS", "LINE_WIDTH", "MAX_DEPTH", "MAX_FILE_BYTES", "PROB_ATOL",
-    "VERSION", "StochasticController", "check_matches", "controller_from_dict",
+    "FORMAT", "VERSION", "StochasticController", "check_matches", "controller_from_dict",
     "controller_to_dict", "dumps", "load_controller", "parse_json", "save_controller",
 ]

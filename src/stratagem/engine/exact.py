@@ -175,13 +175,8 @@ class _Tables:
         self.sizes_checked: set = set()  # (n_nodes, horizon) that passed check_exact_size
 
 
-def exact_values(
-    model: TabularModel,
-    batch: SampleBatch,
-    discount: float | None = None,
-    horizon: int | None = None,
-    tables: _Tables | None = None,
-) -> np.ndarray:
+def exact_values(model: TabularModel, batch: SampleBatch, discount: float | None = None,
+                 horizon: int | None = None, tables: _Tables | None = None) -> np.ndarray:
     """(N,) exact values of every joint controller of ``batch``, in one parallel numba call.
 
     The same numbers as ``exact_value`` of each sample (to rounding, ~1e-12 relative).

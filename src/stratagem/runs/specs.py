@@ -35,54 +35,44 @@ DEFAULT_EVAL_EPISODES = 1000  # episodes of `evaluate` (DESIGN.md §9: 1000 per 
 DEFAULT_WEIGHTS_SAMPLES = 8  # m: training weights of good-for-all fusion (reproduce draws 32
 # for Theorem 1's check; each one is a game per sample, so the command's default is smaller)
 
-# How the command line checks and shows each G-DICE field (names, defaults and help are
-# GDiceConfig's own): field -> (parser name, metavar). Every field of GDiceConfig is here
-# (a test checks it): a command takes each one (its spec's ``GDICE``) or says that its flow
-# sets it itself (``GDICE_FIXED``), so no setting given through the API can go unused.
-GDICE_OPTIONS = {
-    "n_nodes": ("positive_int", "K"),
-    "iterations": ("positive_int", "N"),
-    "n_samples": ("positive_int", "N"),
-    "n_elites": ("positive_int", "N"),
-    "n_episodes": ("positive_int", "N"),
-    "alpha": ("alpha", "A"),
-    "seed": ("seed", "S"),
-    "final_episodes": ("positive_int", "N"),
-    "entropy_floor": ("floor", "E"),
-    "crn": (None, None),
-    "update": ("update", "{all,read}"),
-    "tied_iterations": ("nonneg_int", "N"),
-    "share_rows": ("nonneg_float", "K"),
-    "learn_start": (None, None),
-    "restart": (None, None),
-    "collapse_entropy": ("share", "C"),
-    "stall_iterations": ("positive_int", "N"),
-    "restart_width": ("share", "W"),
-}
+def options(cls: type, **by_parser: str) -> dict[str, tuple[str | None, str | None]]:
+    """How the command line checks and shows each field of ``cls``: field -> (parser name,
+    metavar), written grouped by parser (a name of ``stratagem.cli.options.PARSERS``, or
+    ``flag`` for a true/false switch) as ``"field[:METAVAR] ..."``; the metavar defaults
+    to ``N``. Every field of ``cls`` must be named exactly once (else ``TypeError`` at
+    import), so no setting given through the API can go unused by the command line."""
+    given: dict[str, tuple[str | None, str | None]] = {}
+    for parser, names in by_parser.items():
+        for word in names.split():
+            name, _, metavar = word.partition(":")
+            if name in given:
+                raise TypeError(f"{cls.__name__}.{name} is given two parsers")
+            given[name] = (None, None) if parser == "flag" else (parser, metavar or "N")
+    names = [f.name for f in fields(cls)]
+    if set(given) != set(names):
+        raise TypeError(f"{cls.__name__} options: missing {sorted(set(names) - set(given))}, "
+                        f"unknown {sorted(set(given) - set(names))}")
+    return {name: given[name] for name in names}
+
+
+# The G-DICE fields (names, defaults and help are GDiceConfig's own): a command takes each
+# one (its spec's ``GDICE``) or says that its flow sets it itself (``GDICE_FIXED``).
+GDICE_OPTIONS = options(
+    GDiceConfig,
+    positive_int="n_nodes:K iterations n_samples n_elites n_episodes final_episodes "
+                 "stall_iterations",
+    nonneg_int="tied_iterations", nonneg_float="share_rows:K", alpha="alpha:A", seed="seed:S",
+    floor="entropy_floor:E", share="collapse_entropy:C restart_width:W",
+    update="update:{all,read}", flag="crn learn_start restart")
 
 # The same for the polish after G-DICE (``PolishConfig``), whose options are spelt
 # ``--polish-NAME`` and whose settings sit in config.toml's ``[polish]`` table.
-POLISH_OPTIONS = {
-    "restarts": ("nonneg_int", "N"),
-    "kick": ("nonneg_int", "N"),
-    "max_evaluations": ("nonneg_int", "N"),
-    "max_work": ("nonneg_float", "W"),
-    "seed": ("seed", "S"),
-    "rel_tol": ("nonneg_float", "T"),
-    "episodes": ("count2", "N"),
-    "confirm_episodes": ("count2", "N"),
-    "confirm_ratio": ("positive_int", "R"),
-    "mc_share": ("nonneg_float", "F"),
-    "z": ("nonneg_float", "Z"),
-    "candidates": ("positive_int", "N"),
-    "sideways": ("nonneg_int", "N"),
-    "pair_limit": ("nonneg_int", "N"),
-    "insert_limit": ("nonneg_int", "N"),
-    "node_moves": (None, None),
-    "race": (None, None),
-    "race_first": ("count2", "N"),
-    "race_keep": ("open_share", "F"),
-}
+POLISH_OPTIONS = options(
+    PolishConfig,
+    nonneg_int="restarts kick max_evaluations sideways pair_limit insert_limit",
+    positive_int="confirm_ratio:R candidates", count2="episodes confirm_episodes race_first",
+    nonneg_float="max_work:W rel_tol:T mc_share:F z:Z", open_share="race_keep:F", seed="seed:S",
+    flag="node_moves race")
 
 
 @dataclass(frozen=True)
