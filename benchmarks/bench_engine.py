@@ -42,7 +42,7 @@ REPEATS = 3  # timed engine calls per thread count (the best is reported)
 THREADS = (1, 2)  # numba thread counts to time
 REF_CONTROLLERS = 5  # controllers the plain-Python reference runs
 REF_EPISODES = 200  # episodes per controller for the reference
-TARGET_STEPS = 100e6  # steps/s wanted from the engine with 2 threads (issue 14; was 50 M)
+TARGET_STEPS = 100e6  # steps/s wanted from the engine with 2 threads (was 50 M)
 TARGET_RATIO = 200.0  # engine (2 threads) / reference speed wanted
 BUSY_LOAD = 0.5  # 1-minute load average above which the figures are flagged as disturbed
 

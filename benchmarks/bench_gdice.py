@@ -1,4 +1,4 @@
-"""Seconds per G-DICE iteration, Monte Carlo and exact scoring (issue 14).
+"""Seconds per G-DICE iteration, Monte Carlo and exact scoring.
 
 The settings are those of the public Python port of G-DICE that the issue compared
 against: 2 agents, 3 nodes per agent, 50 samples x 100 episodes x 100 steps, on
@@ -21,12 +21,12 @@ the default checkpoint policy) after one warm-up iteration, and prints
   the figure least disturbed by other processes on a shared machine, and the
   ratio of the two scorers' medians is printed as well,
 - the old exact scorer for comparison (scipy, one controller at a time, as it was
-  before issue 14),
-- the ratio against the port's 1.34 s per iteration: a figure RECORDED in issue 14
-  (measured there with the port's numpy path and 2 worker processes on this machine
+  before the batched one),
+- the ratio against the port's 1.34 s per iteration: a RECORDED figure
+  (measured once with the port's numpy path and 2 worker processes on this machine
   kind), not a run made here.
 
-The targets of issue 14 are printed beside the figures. Takes about a minute::
+The targets are printed beside the figures. Takes about a minute::
 
     .venv/bin/python benchmarks/bench_gdice.py
     .venv/bin/python benchmarks/bench_gdice.py --threads 1 --iterations 10
@@ -59,14 +59,14 @@ N_EPISODES = 100
 HORIZON = 100
 ITERATIONS = 30  # timed iterations per problem and scorer
 OLD_EXACT_ITERATIONS = 3  # the old per-controller exact scorer is slow: fewer iterations
-PORT_SECONDS = 1.34  # RECORDED in issue 14: the Python port, numpy path, 2 processes; not run here
+PORT_SECONDS = 1.34  # RECORDED once: the Python port, numpy path, 2 processes; not run here
 TARGET_MC_SECONDS = 5e-3
 TARGET_EXACT_SPEEDUP = 10.0
 TARGET_OVERHEAD = 0.05
 
 
 def old_exact_scorer(model, discount, horizon):
-    """The exact scorer as it was before issue 14: scipy, one controller at a time."""
+    """The exact scorer as it was before the batched scorer: scipy, one controller at a time."""
 
     def score(batch, iteration):
         return np.array([exact_value(model, batch.take(i), discount, horizon)
@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"settings: 2 agents, {N_NODES} nodes, {N_SAMPLES} samples x {N_EPISODES} episodes x "
           f"{HORIZON} steps; {args.iterations} iterations after a warm-up, into a run directory "
           f"(default checkpoint policy)")
-    print(f"port: {PORT_SECONDS} s per iteration is the figure RECORDED in issue 14 for the "
+    print(f"port: {PORT_SECONDS} s per iteration is the figure RECORDED once for the "
           f"public Python G-DICE port (numpy, 2 processes), not a run made here\n")
     missed = []
     header = (f"{'problem':18s} {'scorer':14s} {'s/iter (med)':>12s} {'(mean, all)':>13s} "

@@ -1,4 +1,4 @@
-"""Does G-DICE's collapse restart help fusion? (issue 9's Figure 4 diagnosis)
+"""Does G-DICE's collapse restart help fusion? (a diagnosis of Figure 4)
 
     .venv/bin/python benchmarks/probe_fusion_restart.py RUN_DIR [RUN_DIR ...]
 

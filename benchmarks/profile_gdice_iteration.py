@@ -1,4 +1,4 @@
-"""Where one G-DICE iteration's time goes outside the scorer (issue 14).
+"""Where one G-DICE iteration's time goes outside the scorer.
 
 At ``bench_gdice.py``'s settings (2 agents, 3 nodes, 50 samples x 100 episodes x 100
 steps) this runs the pieces of ``training.run_gdice``'s loop one after another, as

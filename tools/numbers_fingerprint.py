@@ -1,4 +1,4 @@
-"""Fingerprints of the numbers a speed change must not move (issue 14).
+"""Fingerprints of the numbers a speed change must not move.
 
 Prints one hash per item: simulations (tabular problems, common random numbers,
 the stochastic kernel), exact values (finite and infinite horizon, repeated

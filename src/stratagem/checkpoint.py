@@ -1,4 +1,4 @@
-"""Atomic, pickle-free checkpoints of a G-DICE state (issue: nothing lost).
+"""Atomic, pickle-free checkpoints of a G-DICE state: an interrupted run loses nothing.
 
 A checkpoint is two files written with write -> fsync -> rename:
 ``state.npz`` (the distribution tables, the best controller, and the counters,

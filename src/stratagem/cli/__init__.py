@@ -1,4 +1,4 @@
-"""The command line: ``stratagem <command> ...`` (issues 2-6; DESIGN.md §9 for run directories).
+"""The command line: ``stratagem <command> ...`` (DESIGN.md §9 for run directories).
 
 Each command is one module of this package (listed in ``COMMANDS``, imported only
 when it runs or its ``--help`` is asked for) that parses its options (generated

@@ -2,7 +2,7 @@
 
 DESIGN.md §9: a run directory per command holds the config used (TOML), the
 per-iteration metrics (JSON lines), the best controllers (JSON), the result and
-the checkpoint. Issue 6: output paths are checked *before* any work starts, a
+the checkpoint. Output paths are checked *before* any work starts, a
 run that already wrote something is never overwritten, and ``--resume DIR``
 continues a run with the settings stored in its ``config.toml``.
 
