@@ -11,6 +11,7 @@ another, changes the multiset.
 from __future__ import annotations
 
 import itertools
+import math
 from collections import Counter
 
 import numpy as np
@@ -287,3 +288,162 @@ def test_embed_keeps_the_controller_and_copies_node_0_into_the_new_nodes():
         embed((action, np.zeros((2, 3, 2), np.int64), start), 3)
     with pytest.raises(ConfigError, match="are not one controller's"):
         embed((action, nxt, np.array([0])), 3)
+
+
+# --- node splits and insertions, against their definitions -------------------------------
+
+
+def _splits_brute(space: Space, tables, agent: int) -> list[tuple[bytes, list[int]]]:
+    """Every controller one or more splits in a row make of ``agent``'s controller, in the
+    order of a breadth-first walk: each step fills the lowest unreachable node u with a
+    clone of the target p's original (its macro-action and successors in ``tables``) and
+    redirects one edge (q, o) of a reachable q to it; a split the masks forbid, or one
+    after which a node reachable before is not, is left out; a controller met before too."""
+    action, nxt, _ = tables
+    n_nodes, n_obs = space.mask_next.shape[1:3]
+    out, seen = [], {_key(tables)}
+    todo = [(tuple(np.array(t, copy=True) for t in tables), [], list(range(n_nodes)))]
+    while todo:
+        t, new, origin = todo.pop(0)
+        reach = _reach_brute(t[1][agent], t[2][agent])
+        lost = [u for u in range(n_nodes) if u not in reach]
+        if not lost:
+            continue
+        u = lost[0]
+        for q in sorted(reach):
+            for o in range(n_obs):
+                p = origin[int(t[1][agent, q, o])]
+                if not (space.mask_next[agent, q, o, u]
+                        and space.mask_action[agent, u, action[agent, p]]
+                        and all(space.mask_next[agent, u, x, nxt[agent, p, x]]
+                                for x in range(n_obs))):
+                    continue
+                s = tuple(np.array(x, copy=True) for x in t)
+                s[0][agent, u] = action[agent, p]
+                s[1][agent, u] = nxt[agent, p]
+                s[1][agent, q, o] = u
+                if not reach <= _reach_brute(s[1][agent], s[2][agent]):
+                    continue
+                if _key(s) in seen:
+                    continue
+                seen.add(_key(s))
+                out.append((_key(s), new + [u]))
+                todo.append((s, new + [u], [*origin[:u], p, *origin[u + 1:]]))
+    return out
+
+
+def _with_unreachable(rng, agents=2, nodes=4, actions=3, obs=2):
+    """A space and a controller inside it in which each agent's last nodes are off its
+    paths (it starts at node 0; its reachable nodes, 1 or 2 as the agents differ, point
+    among themselves). The masks are open but for some forbidden macro-actions and next
+    nodes, and a frozen row (one allowed next node), so that splits exist and some are
+    forbidden."""
+    mask_action = rng.random((agents, nodes, actions)) < 0.7
+    mask_action[:, :, :2] = True  # at least two macro-actions a new node may take
+    mask_next = rng.random((agents, nodes, obs, nodes)) < 0.85
+    mask_start = np.zeros((agents, nodes), dtype=bool)
+    mask_start[:, 0] = True
+    action = np.zeros((agents, nodes), dtype=np.int64)
+    nxt = np.zeros((agents, nodes, obs), dtype=np.int64)
+    for k in range(agents):
+        keep = 1 + k % 2
+        for q in range(nodes):
+            action[k, q] = rng.choice(np.flatnonzero(mask_action[k, q]))
+            for o in range(obs):
+                v = int(rng.integers(0, keep if q < keep else nodes))
+                mask_next[k, q, o, v] = True
+                nxt[k, q, o] = v
+        q, o = int(rng.integers(0, keep)), int(rng.integers(0, obs))
+        mask_next[k, q, o] = np.arange(nodes) == nxt[k, q, o]  # a frozen row
+    space = Space(mask_action, mask_next, mask_start)
+    return space, (action, nxt, np.zeros(agents, dtype=np.int64))
+
+
+def _actions_along(tables, agent: int, obs_seq) -> list[int]:
+    action, nxt, start = tables
+    q, out = int(start[agent]), []
+    for o in obs_seq:
+        out.append(int(action[agent, q]))
+        q = int(nxt[agent, q, o])
+    return out
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_node_splits_are_every_split_sequence_in_breadth_first_order(seed):
+    rng = np.random.default_rng(100 + seed)
+    space, tables = _with_unreachable(rng)
+    while min(len(_splits_brute(space, tables, a)) for a in range(2)) < 2:
+        space, tables = _with_unreachable(rng)  # an example with splits for both agents
+    walks = rng.integers(0, 2, size=(20, 8))
+    for agent in range(2):
+        want = _splits_brute(space, tables, agent)
+        got = space.expansions(tables, agent, 10_000)
+        assert [(_key(t), new) for t, new in got] == want
+        for t, new in got:
+            space.check(t)
+            assert space.reachable(t)[agent, new].all()
+            for other in range(2):  # the other agent's tables are left as they were
+                if other != agent:
+                    for a, b in zip(t, tables, strict=True):
+                        np.testing.assert_array_equal(a[other], b[other])
+            for w in walks:  # value-neutral: the same macro-actions after any observations
+                assert _actions_along(t, agent, w) == _actions_along(tables, agent, w)
+        for limit in (1, 2, 5):  # a limit keeps the first ones
+            assert [(_key(t), new) for t, new in space.expansions(tables, agent, limit)] \
+                == want[:limit]
+
+
+def _insertions_brute(space: Space, tables) -> Counter:
+    """Every controller of a joint choice of splits (per agent: none, or one of its split
+    sequences; not none for all) in which one or two of the new nodes (of any agents) take
+    another macro-action their mask allows (two changes: two different nodes)."""
+    k = tables[0].shape[0]
+    per_agent = [[None] + space.expansions(tables, a, 10_000) for a in range(k)]
+    out = Counter()
+    for pick in itertools.product(*per_agent):
+        if all(p is None for p in pick):
+            continue
+        base = tuple(np.array(t, copy=True) for t in tables)
+        changes = []
+        for a, p in enumerate(pick):
+            if p is None:
+                continue
+            t, new = p
+            base[0][a], base[1][a] = t[0][a], t[1][a]
+            changes += [(a, u, b) for u in new for b in range(space.mask_action.shape[-1])
+                        if space.mask_action[a, u, b] and b != base[0][a, u]]
+        for x, y in itertools.combinations_with_replacement(range(len(changes)), 2):
+            (a1, u1, b1), (a2, u2, b2) = changes[x], changes[y]
+            if x != y and (a1, u1) == (a2, u2):
+                continue
+            s = tuple(np.array(t, copy=True) for t in base)
+            s[0][a1, u1] = b1
+            s[0][a2, u2] = b2
+            out[_key(s)] += 1
+    return out
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_node_insertions_are_every_one_or_two_new_macro_actions_on_every_split(seed):
+    rng = np.random.default_rng(200 + seed)
+    space, tables = _with_unreachable(rng)
+    while min(len(space.expansions(tables, a, 10_000)) for a in range(2)) < 1:
+        space, tables = _with_unreachable(rng)  # splits for both agents: joint choices
+    want = _insertions_brute(space, tables)
+    total = sum(want.values())
+    got = space.insertions(tables, total, np.random.default_rng(seed))
+    assert multiset(got) == want  # all of them, each once per way it arises
+    some = space.insertions(tables, max(1, total // 3), np.random.default_rng(seed))
+    assert len(some) == max(1, total // 3)
+    assert not multiset(some) - want  # each joint choice of splits tried once at most
+    for i in range(len(some)):
+        space.check(some.take(i))
+    picks = math.prod(1 + len(space.expansions(tables, a, 10_000)) for a in range(2))
+    for draw in range(30):  # fewer rows than joint choices: still no choice tried twice
+        few = space.insertions(tables, max(1, picks - 1), np.random.default_rng(draw))
+        assert not multiset(few) - want, draw
+    other = space.insertions(tables, max(1, total // 3), np.random.default_rng(seed + 50))
+    same = space.insertions(tables, max(1, total // 3), np.random.default_rng(seed))
+    assert multiset(same) == multiset(some)  # the generator decides which
+    if total // 3 > 4:
+        assert multiset(other) != multiset(some)

@@ -115,7 +115,9 @@ class Space:
         with its list of new nodes, at most ``limit`` of them; splits the masks
         forbid are skipped.
         """
-        out, seen = [], {_key(tables)}
+        # No two sequences of splits give one controller: each new node has one edge in
+        # (its clone's successors are originals), so the sequence can be read back.
+        out = []
         action, nxt, _ = tables
         n_nodes, n_obs = self.mask_next.shape[1:3]
         # A split changes two rows of the agent's successor graph (q's, and u's, which
@@ -160,10 +162,6 @@ class Space:
                     s[0][agent, u] = action[agent, p]
                     s[1][agent, u] = nxt[agent, p]
                     s[1][agent, q, o] = u
-                    key = _key(s)
-                    if key in seen:
-                        continue
-                    seen.add(key)
                     s_origin = origin.copy()
                     s_origin[u] = p
                     out.append((s, new + [u]))
