@@ -447,3 +447,15 @@ def test_node_insertions_are_every_one_or_two_new_macro_actions_on_every_split(s
     assert multiset(same) == multiset(some)  # the generator decides which
     if total // 3 > 4:
         assert multiset(other) != multiset(some)
+
+
+def test_node_insertions_when_each_agent_has_a_single_split():
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        space, tables = _with_unreachable(rng, nodes=3)
+        if [len(space.expansions(tables, a, 10)) for a in range(2)] == [1, 1]:
+            break
+    else:
+        pytest.fail("no example with one split per agent")
+    want = _insertions_brute(space, tables)
+    assert want and multiset(space.insertions(tables, 10_000, rng)) == want
