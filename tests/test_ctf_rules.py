@@ -211,6 +211,38 @@ def test_tagged_robot_goes_home_and_is_out_of_action():
     assert not np.allclose(sc.position("blue1"), home)  # moving again
 
 
+@pytest.mark.parametrize("cooldown", [0, 2, 4])
+def test_a_tagger_sits_out_its_cooldown_where_it_made_the_catch(cooldown):
+    """``tag_cooldown``: after a catch the tagger stays put and cannot tag for that many
+    steps, so a second intruder right behind the first gets through; 0 is the old rule."""
+    config = ctf.version2(noise=0.0, tag_cooldown=cooldown)
+    sc = frozen(config)
+    sc.place("blue1", 5.0, -2.0)
+    sc.place("red1", 5.0, -0.5)
+    sc.place("red2", 5.5, -0.5)  # a second intruder, also in reach
+    sc.state[0][4, sim.I_OUT] = 0
+    sc.freeze("red2")  # it stands still (frozen), but can be tagged
+    sc.step({"blue1": "Tag"})
+    snap = sc.snapshot()
+    assert snap.tagged.tolist()[3:5] == [True, False]
+    assert snap.out[0] == cooldown  # the tagger's own out-of-action count
+    caught_at = sc.position("blue1")
+    for k in range(cooldown):  # frozen where it is, whatever it is told
+        res = sc.step({"blue1": "Tag"})
+        np.testing.assert_allclose(sc.position("blue1"), caught_at)
+        assert not sc.snapshot().tagged.any(), k
+        assert not res.done[0]
+    sc.step({"blue1": "Tag"})  # free again: the second intruder is caught
+    assert sc.snapshot().tagged[4]
+
+
+def test_the_tag_cooldown_is_checked():
+    from stratagem.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="tag_cooldown must lie in"):
+        ctf.CTFConfig(tag_cooldown=-1)
+
+
 # --- capture, rewards ---------------------------------------------------------------------
 
 

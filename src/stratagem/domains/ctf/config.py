@@ -79,6 +79,8 @@ class CTFConfig:
     capture_range: float = 0.5  # a robot this close to the enemy flag captures it
     noise: float = 0.01  # probability that each of bits b-f of a macro-observation flips
     out_steps: int = 3  # primitive steps a tagged robot is out of action after respawning
+    tag_cooldown: int = 0  # steps a robot that tags sits out where it made the catch (0:
+    # none; with some, two intruders at once beat one defender: the paper's pincer)
     retreat_depth: float = 2.5  # a retreat goes to an own vantage point at least this deep
     step_cost: float = 1.0  # cost per robot of ours per primitive step
     tag_reward: float = 10.0  # reward when one of ours tags an enemy
@@ -112,9 +114,10 @@ class CTFConfig:
                 raise ConfigError(f"CTFConfig.{name} must be >= 1, got {value}")
             if value > high:
                 raise ConfigError(f"CTFConfig.{name} must lie in [1, {high}], got {value}")
-        if not 0 <= self.out_steps <= MAX_STEPS:
-            raise ConfigError(f"CTFConfig.out_steps must lie in [0, {MAX_STEPS}], got "
-                              f"{self.out_steps}")
+        for name in ("out_steps", "tag_cooldown"):
+            if not 0 <= getattr(self, name) <= MAX_STEPS:
+                raise ConfigError(f"CTFConfig.{name} must lie in [0, {MAX_STEPS}], got "
+                                  f"{getattr(self, name)}")
         crossing = 2 * self.half_depth / MAX_STEPS  # slowest speed that crosses in MAX_STEPS
         if self.speed < crossing:
             raise ConfigError(f"CTFConfig.speed must be at least 2 * half_depth / MAX_STEPS = "

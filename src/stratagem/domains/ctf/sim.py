@@ -24,8 +24,9 @@ One primitive step, in order:
 5. catches: a Tag whose target is now within ``tag_range`` and still in the
    tagger's territory tags it: the victim respawns at its start, is out of
    action for ``out_steps`` steps and its macro-action ends, as does the Tag;
-   a tagged carrier drops the flag, which goes back to its point; Tags also
-   end after ``tag_steps`` steps;
+   a tagged carrier drops the flag, which goes back to its point; the tagger
+   sits out ``tag_cooldown`` steps where it is (0 by default); Tags also end
+   after ``tag_steps`` steps;
 6. captures. The carry rule (``carry_home``, version 3, RoboFlag's): a robot
    within ``capture_range`` of the enemy flag lying at its point picks it up
    (one carrier per flag, the lowest index first), and the team scores when its
@@ -300,6 +301,7 @@ def step(params, state, actions, started, obs, done, rng):
         fst[v, F_X] = pf[o_home + 2 * v]
         fst[v, F_Y] = pf[o_home + 2 * v + 1]
         ist[r, I_DONE] = 1
+        ist[r, I_OUT] = pi[PI_TAG_COOL]  # the tagger sits out where it is (0: not at all)
         if r < n_blue:
             g[G_TAGS_BLUE] += 1
             reward += pf[PF_TAG_REWARD]

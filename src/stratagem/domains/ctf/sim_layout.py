@@ -69,7 +69,8 @@ PO_SCDF = 34  # pf block (S,): cumulative start distribution of the team tactic 
 PI_CAND_MASK = 35  # bit mask of the own points that may hold a flag (positive weight)
 PI_OBS_MASK = 36  # bits of our macro-observations kept (63 or 127: all; 0: blind, the control)
 PI_CARRY = 37  # 1: a capture is the enemy flag carried home (version 3); 0: touching it (v2)
-N_PI = 38
+PI_TAG_COOL = 38  # steps a robot that tags sits out where it made the catch
+N_PI = 39
 
 # --- state = (ist, fst, g) -----------------------------------------------------------------
 # ist (R, N_I) int64 per robot:
