@@ -176,6 +176,11 @@ def test_shipped_configs():
 
     default = load_domain_config("ctf-default")
     assert default.ctf == CTFConfig() and not default.tactics and default.weights is None
+    import dataclasses
+    import tomllib
+
+    listed = tomllib.loads((CONFIG_DIR / "ctf-default.toml").read_text())["ctf"]
+    assert set(listed) == {f.name for f in dataclasses.fields(CTFConfig)}  # it names them all
     custom = load_domain_config("ctf-custom-tactic")
     assert custom.team_tactic_names[-1] == "E5" and custom.prior.stay == 8.0
     again = parse_domain_config(custom.to_doc(), "doc")
