@@ -179,6 +179,8 @@ def test_shipped_configs():
     import dataclasses
     import tomllib
 
+    from stratagem.domains.ctf.configfile import CONFIG_DIR
+
     listed = tomllib.loads((CONFIG_DIR / "ctf-default.toml").read_text())["ctf"]
     assert set(listed) == {f.name for f in dataclasses.fields(CTFConfig)}  # it names them all
     custom = load_domain_config("ctf-custom-tactic")
