@@ -53,6 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--opponent", default="E1", help="team tactic to train against (default E1)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0], help="G-DICE seeds (default 0)")
     p.add_argument("--iterations", type=int, default=base.stratagem.iterations)
+    p.add_argument("--nodes", type=int, default=base.stratagem.n_nodes,
+                   help="controller nodes per robot (default: reproduce's)")
     p.add_argument("--episodes", type=int, default=5000, help="evaluation episodes per row")
     p.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
                    help="CTFConfig fields to change, e.g. tag_range=1.0 noise=0.05 (numbers)")
@@ -67,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         ctf = CTFConfig(n_blue=base.team_size, n_red=base.team_size, **changes)
     except ConfigError as exc:
         p.error(str(exc))
-    cfg = replace(base.stratagem, iterations=args.iterations)
+    cfg = replace(base.stratagem, iterations=args.iterations, n_nodes=args.nodes)
     print(f"{args.opponent}, {changes or 'default config'}, G-DICE {cfg.n_nodes} nodes, "
           f"{cfg.iterations} iterations x "
           f"{cfg.n_samples} samples x {cfg.n_episodes} episodes, crn={cfg.crn}; "
