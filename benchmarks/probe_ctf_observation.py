@@ -36,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_engine import machine  # noqa: E402
 
 from stratagem.domains.ctf import CTFConfig, make_domain  # noqa: E402
+from stratagem.domains.ctf.configfile import load_domain_config  # noqa: E402
 from stratagem.engine import simulate  # noqa: E402
 from stratagem.errors import ConfigError  # noqa: E402
 from stratagem.experiments.paper import ReproduceConfig  # noqa: E402
@@ -56,6 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--nodes", type=int, default=base.stratagem.n_nodes,
                    help="controller nodes per robot (default: reproduce's)")
     p.add_argument("--episodes", type=int, default=5000, help="evaluation episodes per row")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="a domain config file: its game, tactics and team tactics (with "
+                        "--bits abcdefg or the blind '' only)")
     p.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
                    help="CTFConfig fields to change, e.g. tag_range=1.0 noise=0.05 (numbers)")
     args = p.parse_args(argv)
@@ -65,12 +69,19 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, AttributeError) as exc:
         p.error(f"--set takes FIELD=NUMBER pairs of CTFConfig fields: {exc}")
     print(f"machine: {machine()}")
+    spec = None
     try:
         ctf = CTFConfig(n_blue=base.team_size, n_red=base.team_size, **changes)
+        if args.config:
+            spec = load_domain_config(args.config).resize(base.team_size, base.horizon)
+            spec = replace(spec, ctf=replace(spec.ctf, **changes))
+            if any(bits not in ("", "abcdefg") for bits in args.bits):
+                raise ConfigError("--config takes --bits abcdefg or '' (blind) only")
+            spec.opponent(args.opponent)  # a name the file knows
     except ConfigError as exc:
         p.error(str(exc))
     cfg = replace(base.stratagem, iterations=args.iterations, n_nodes=args.nodes)
-    print(f"{args.opponent}, {changes or 'default config'}, G-DICE {cfg.n_nodes} nodes, "
+    print(f"{args.opponent}, {args.config or ''} {changes or 'default config'}, G-DICE {cfg.n_nodes} nodes, "
           f"{cfg.iterations} iterations x "
           f"{cfg.n_samples} samples x {cfg.n_episodes} episodes, crn={cfg.crn}; "
           f"{args.episodes} evaluation episodes\n")
@@ -79,7 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     for seed in args.seeds:
         first = None
         for bits in args.bits:
-            d = make_domain(ctf, args.opponent, horizon=base.horizon, observed_bits=bits)
+            d = (spec.opponent(args.opponent, blind=not bits) if spec is not None else
+                 make_domain(ctf, args.opponent, horizon=base.horizon, observed_bits=bits))
             t = time.perf_counter()
             c = train(d, replace(cfg, seed=seed), polish=None).controller
             seconds = time.perf_counter() - t
