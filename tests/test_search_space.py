@@ -459,3 +459,95 @@ def test_node_insertions_when_each_agent_has_a_single_split():
         pytest.fail("no example with one split per agent")
     want = _insertions_brute(space, tables)
     assert want and multiset(space.insertions(tables, 10_000, rng)) == want
+
+
+# --- the space's own checks and edges -----------------------------------------------------
+
+
+def test_check_refuses_each_wrong_shape_and_each_entry_outside_its_mask():
+    from stratagem.errors import ConfigError
+
+    rng = np.random.default_rng(3)
+    space = random_space(rng, agents=2, nodes=3, actions=4, obs=5)
+    tables = random_tables(space, rng)
+    space.check(tables)  # a controller of the space passes
+    fits = r"do not fit the space \(2 agents, 3 nodes, 5 observations\)"
+    for t in range(3):  # each table with one agent too few
+        bad = list(tables)
+        bad[t] = bad[t][:1]
+        with pytest.raises(ConfigError, match=fits):
+            space.check(tuple(bad))
+    masks = (space.mask_action, space.mask_next, space.mask_start)
+    for t, mask in enumerate(masks):  # one entry set to a value its mask forbids
+        flat = mask.reshape(-1, mask.shape[-1])
+        row = next(i for i in range(len(flat)) if not flat[i].all())
+        bad = [np.array(x, copy=True) for x in tables]
+        bad[t].reshape(-1)[row] = int(np.flatnonzero(~flat[row])[0])
+        with pytest.raises(ConfigError, match="uses a table entry its space does not allow"):
+            space.check(tuple(bad))
+
+
+def test_a_uniform_space_starts_at_node_0_unless_it_learns_the_start():
+    assert Space.uniform(2, 3, 2, 2).mask_start.tolist() == [[True, False, False]] * 2
+    assert Space.uniform(2, 3, 2, 2, learn_start=True).mask_start.all()
+
+
+def test_embed_takes_a_one_node_controller():
+    from stratagem.search_space import embed
+
+    out = embed((np.array([[1], [0]]), np.zeros((2, 1, 2), np.int64), np.zeros(2, np.int64)), 3)
+    np.testing.assert_array_equal(out.action[0], [[1, 1, 1], [0, 0, 0]])
+
+
+def test_a_node_split_where_one_node_has_two_edges_to_the_target():
+    """Node 0 goes to node 1 after both observations: redirecting one of them to a clone of
+    1 keeps 1 reachable by the other, so both redirections are splits."""
+    space = Space.uniform(1, 4, 2, 2)
+    action = np.array([[0, 1, 0, 0]])
+    nxt = np.array([[[1, 1], [0, 0], [0, 0], [0, 0]]])
+    tables = (action, nxt, np.zeros(1, np.int64))
+    got = [(_key(t), new) for t, new in space.expansions(tables, 0, 1000)]
+    assert got == _splits_brute(space, tables, 0)
+    first = [t for t, new in space.expansions(tables, 0, 1000) if new == [2]]
+    rows = [t[1][0, 0].tolist() for t in first]
+    assert [1, 2] in rows and [2, 1] in rows  # node 0's either edge to node 1, redirected
+
+
+def test_node_insertions_at_four_times_the_limit_try_each_joint_choice_once():
+    rng = np.random.default_rng(11)
+    while True:
+        space, tables = _with_unreachable(rng)
+        space.mask_action[:, :, 2:] = False  # two macro-actions: few rows per joint choice
+        tables[0][:] = np.minimum(tables[0], 1)
+        picks = math.prod(1 + len(space.expansions(tables, a, 10_000)) for a in range(2))
+        if picks % 4 == 0 and picks >= 8:
+            break
+    want = _insertions_brute(space, tables)
+    for draw in range(60):  # the permutation, not draws with replacement, at the edge
+        few = space.insertions(tables, picks // 4, np.random.default_rng(draw))
+        assert not multiset(few) - want, draw
+
+
+def test_two_single_changes_make_one_pair():
+    space = Space(np.array([[[True, True]]]), np.ones((1, 1, 1, 1), bool),
+                  np.ones((1, 1), bool))  # one node: its macro-action is the only choice
+    space2 = Space(np.array([[[True, True], [True, False]]]), np.eye(2, dtype=bool)[None, :, None],
+                   np.array([[True, True]]))  # two changes: node 0's action, the start
+    one = (np.zeros((1, 1), np.int64), np.zeros((1, 1, 1), np.int64), np.zeros(1, np.int64))
+    assert space.pairs(one, 10) is None  # a single change makes no pair
+    two = (np.zeros((1, 2), np.int64), np.array([[[0], [1]]]), np.zeros(1, np.int64))
+    assert len(single_changes(space2, two)) == 2
+    pairs = space2.pairs(two, 10)
+    assert pairs is not None and len(pairs) == 1
+    assert pairs.action[0, 0, 0] == 1 and pairs.start[0, 0] == 1
+
+
+def test_bit_moves_count_a_feature_that_repeats_another_once():
+    rng = np.random.default_rng(8)
+    space = random_space(rng, agents=2, nodes=3, actions=3, obs=4)
+    space.mask_next[:] = True  # every row real
+    tables = random_tables(space, rng)
+    bits = ((np.arange(4)[:, None] >> np.arange(2)[None]) & 1).astype(bool)
+    features = np.stack([np.concatenate([bits, bits[:, :1], ~bits[:, 1:]], axis=1)] * 2)
+    got = space.bit_moves(tables, features)
+    assert multiset(got) == keys(brute_bit_moves(space, tables, features))
