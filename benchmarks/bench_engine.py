@@ -59,6 +59,15 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
+def ctf_changes(items: list[str]) -> dict:
+    """``--set FIELD=NUMBER ...`` of the capture-the-flag probes as ``CTFConfig`` changes,
+    each number cast to the field's type (``ValueError`` or ``AttributeError`` if bad)."""
+    from stratagem.domains.ctf import CTFConfig
+
+    base = CTFConfig()
+    return {k: type(getattr(base, k))(float(v)) for k, v in (i.split("=", 1) for i in items)}
+
+
 def machine() -> str:
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return (f"{platform.platform()} | CPU {cpu_model()} | {os.cpu_count()} CPUs ({usable} usable)"

@@ -33,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_engine import machine  # noqa: E402
+from bench_engine import ctf_changes, machine  # noqa: E402
 
 from stratagem.domains.ctf import CTFConfig, make_domain  # noqa: E402
 from stratagem.domains.ctf.configfile import load_domain_config  # noqa: E402
@@ -64,8 +64,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="CTFConfig fields to change, e.g. tag_range=1.0 noise=0.05 (numbers)")
     args = p.parse_args(argv)
     try:
-        changes = {k: type(getattr(CTFConfig(), k))(float(v))
-                   for k, v in (item.split("=", 1) for item in args.set)}
+        changes = ctf_changes(args.set)
     except (ValueError, AttributeError) as exc:
         p.error(f"--set takes FIELD=NUMBER pairs of CTFConfig fields: {exc}")
     print(f"machine: {machine()}")

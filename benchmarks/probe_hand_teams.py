@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_engine import machine  # noqa: E402
+from bench_engine import ctf_changes, machine  # noqa: E402
 
 from stratagem.controller import Controller  # noqa: E402
 from stratagem.domains import ctf  # noqa: E402
@@ -61,8 +61,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="CTFConfig fields to change, e.g. tag_cooldown=6 (numbers)")
     args = p.parse_args(argv)
     try:
-        changes = {k: type(getattr(ctf.CTFConfig(), k))(float(v))
-                   for k, v in (item.split("=", 1) for item in args.set)}
+        changes = ctf_changes(args.set)
         base = ctf.CTFConfig(**changes)
     except (ValueError, AttributeError, ConfigError) as exc:
         p.error(f"--set takes FIELD=NUMBER pairs of CTFConfig fields: {exc}")
