@@ -72,7 +72,9 @@ fuzz: install
 # mutates one module at a time and runs only the selected fast tests that reach each
 # mutated function. Not part of `make test`. MUTATE_JOBS caps the worker processes.
 # Runs with the sources mutmut copies into mutants/ (PYTHONPATH must not point elsewhere).
-MUTATE_MODULES ?= bounds adversary executor evaluation gdice controller domains.tabular engine.exact fusion training domains.dpomdp engine.simulate limits atomic runs.runlock search_space upper_bound domains.ctf.detection experiments.fitness polish
+MUTATE_MODULES ?= bounds adversary executor evaluation gdice controller domains.tabular engine.exact fusion training domains.dpomdp engine.simulate limits atomic runs.runlock search_space upper_bound domains.ctf.detection experiments.fitness polish \
+	domains.python domains.python_sim domains.python_episode domains.python_pool domains.pool_guard \
+	integrations.macro_pettingzoo domains.ctf.answers domains.ctf.measure
 MUTATE_JOBS ?= 2
 
 mutate: install

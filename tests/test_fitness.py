@@ -789,3 +789,30 @@ def test_fitness_against_opponents_that_never_switch(whole_run):
         mp.undo()
     assert out["own_tactic_switch_before_end_fraction"] == 0.0
     assert out["median_first_switch_step"] is None
+
+
+@pytest.mark.parametrize("curves, held", [
+    ([[0, 2, 3, 3]], False),                # four points: too short to tell, however it rises
+    ([[0, 1, 2, 3, 3]], True),              # five: k = 1, first 0, last 3, the last step 0
+    ([[0, 1, 2, 3, 4]], False),             # the last step 1 is exactly a quarter of the rise 4
+    ([[0, 1, 2, 3, 3.9]], True),            # 0.9 of a rise of 3.9: just under a quarter
+    ([[0, 4, 4, 4, 5]], True),              # 1 of a rise of 5 from the first point alone
+    ([[3, 3, 2, 1, 0]], False),             # falls
+    ([[1, 0, 0, 2, 1]], False),             # ends where it starts (its last step falls)
+    ([[1, 1, 1, 1, 1]], False),             # flat: no rise
+    # ten points, k = 2: first fifth 0.5, last 8.5, late 8.5 - 6.5 = 2.0, exactly a quarter
+    ([list(range(10))], False),
+    ([[0, 2, 4, 6, 8, 9, 9.5, 10, 10, 10]], True),   # late 10 - 9.75 = 0.25 of a rise of 9
+    # ten points, k = 2: late 8 - 4 = 4 of a rise of 8 (with k = 1 it would look level)
+    ([[0, 0, 0, 0, 0, 0, 2, 6, 8, 8]], False),
+    # twelve points, k = 2: late 10 - 10 = 0 (with k = 3: 10 - 5 = 5 of a rise of 10)
+    ([[0] * 7 + [5, 10, 10, 10, 10]], True),
+    # the mean over seeds, cut to the shortest: the second seed's extra point is ignored
+    ([[0, 1, 2, 3, 3], [0, 1, 2, 3, 3, -100]], True),
+    ([[0, 1, 2, 3, 4], [0, 1, 2, 3, 2]], True),       # mean 0, 1, 2, 3, 3 (the first alone: no)
+    ([[0, 1, 2, 3, 2], [0, 1, 2, 3, 6]], False),      # mean 0, 1, 2, 3, 4 (the first alone: yes)
+])
+def test_a_learning_curve_rises_and_levels_by_hand(curves, held):
+    """Figures 3 and 4's check: the mean curve over seeds ends above its first fifth, and its
+    last fifth gains less than a quarter of the whole rise over the fifth before it."""
+    assert fitness.rises_and_levels(curves) is held
