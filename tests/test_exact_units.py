@@ -82,3 +82,17 @@ def test_exact_value_takes_a_controller_or_its_tables_and_refuses_discount_one()
     with pytest.raises(ValidationError, match=r"^the infinite-horizon value needs a discount below 1; "
                                               r"give a horizon instead$"):
         exact_value(model, c, discount=1.0)
+
+
+def test_value_iteration_that_runs_out_of_sweeps_says_so(monkeypatch):
+    """The infinite-horizon sweep stops at a tolerance or at ``VI_MAX_SWEEPS``; falling short
+    is an error that names the sweeps, the discount and the way out, never a silent value."""
+    model = load_problem("dectiger", 0.95)
+    batch = tiger_batch()
+    monkeypatch.setattr(exact, "VI_MAX_SWEEPS", 3)
+    monkeypatch.setattr(exact, "DENSE_MAX", 0)  # small chains are solved by LU: no sweeps
+    with pytest.raises(ValidationError) as info:
+        exact_values(model, batch)
+    assert str(info.value) == ("the infinite-horizon value iteration did not converge in 3 "
+                               "sweeps (discount 0.95); give a horizon instead")
+    assert exact_values(model, batch, horizon=3).shape == (3,)  # a horizon runs its sweeps

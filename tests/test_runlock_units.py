@@ -146,3 +146,24 @@ def test_a_lock_that_cannot_be_written_names_the_file_and_the_reason(tmp_path, m
     assert str(info.value) == (f"cannot lock run directory {tmp_path}: cannot write "
                                f"{tmp_path / runlock.LOCK}: No space left on device")
     assert sorted(tmp_path.iterdir()) == []  # the private file removed
+
+
+def test_a_lock_that_keeps_changing_is_given_up_after_a_hundred_tries(tmp_path, monkeypatch):
+    """Each try links the private file as the lock; when a lock is there and is no stale one
+    to take over (it appeared, or changed, meanwhile), the next try begins: after 100 the
+    acquisition gives up with the directory named, the other lock untouched, no file left."""
+    path = tmp_path / runlock.LOCK
+    path.write_text('{"pid": 1, "host": "elsewhere"}\n')
+    tries = []
+
+    def changed(lock_path, tmp, directory):
+        tries.append(lock_path)
+        return False
+
+    monkeypatch.setattr(runlock._Lock, "_take_over_stale", staticmethod(changed))
+    with pytest.raises(StratagemError) as info:
+        runlock._Lock.acquire(tmp_path, "train")
+    assert str(info.value) == f"cannot lock run directory {tmp_path}: it keeps changing"
+    assert tries == [path] * 100
+    assert sorted(tmp_path.iterdir()) == [path]  # the private file removed
+    assert path.read_text() == '{"pid": 1, "host": "elsewhere"}\n'

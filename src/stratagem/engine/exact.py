@@ -235,7 +235,7 @@ def exact_values(model: TabularModel, batch: SampleBatch, discount: float | None
     else:
         values, converged = _batch_values(*args)
     # (a finite horizon runs its sweeps and is done: only value iteration can fall short)
-    if horizon is None and not converged.all():  # pragma: no cover - a discount within ~1e-6 of 1
+    if horizon is None and not converged.all():  # a discount within ~1e-6 of 1
         raise ValidationError(
             f"the infinite-horizon value iteration did not converge in {VI_MAX_SWEEPS} sweeps "
             f"(discount {gamma}); give a horizon instead")

@@ -123,7 +123,7 @@ class _Lock:
                 except FileExistsError:
                     if cls._take_over_stale(lock_path, tmp, directory):
                         break
-            else:  # pragma: no cover - a lock appearing and vanishing 100 times
+            else:  # a lock appearing and vanishing 100 times
                 raise StratagemError(f"cannot lock run directory {directory}: it keeps changing")
         except BaseException as exc:
             os.close(fd)
