@@ -108,17 +108,19 @@ def test_learned_answers_leave_the_idle_stratagem_and_pay_on_fresh_episodes(game
 # --- the search's paired test and its ties, on a scorer written out by hand ---------------
 
 
-def _one_robot_world(monkeypatch, worth):
-    """One robot, C1 of one node (0) and C2 of two (1, 2; its start node 1). An answer
-    table is scored by ``worth(table)`` plus episode noise common to every table (the
-    informed team's episodes are paired), recorded."""
+def _one_robot_world(monkeypatch, worth, sizes=(1, 2), common=None):
+    """One robot; stratagems of ``sizes`` nodes (default C1 of one node (0) and C2 of two
+    (1, 2; its start node 1)). An answer table is scored by ``worth(table)`` plus episode
+    noise common to every table (the informed team's episodes are paired; default 8
+    episodes of s.d. 50), recorded."""
     from types import SimpleNamespace
 
     from stratagem.controller import Controller
 
     strats = [Controller(action=np.zeros((1, q), np.int64), next=np.zeros((1, q, 2), np.int64),
-                         start=np.zeros(1, np.int64)) for q in (1, 2)]
-    common = np.random.default_rng(0).normal(0.0, 50.0, 8)
+                         start=np.zeros(1, np.int64)) for q in sizes]
+    if common is None:
+        common = np.random.default_rng(0).normal(0.0, 50.0, 8)
     scored = []
 
     def fake_measure(domain, action, nxt, start, owner, entry, table, *rest):
@@ -127,7 +129,7 @@ def _one_robot_world(monkeypatch, worth):
 
     monkeypatch.setattr(A, "_measure", fake_measure)
     monkeypatch.setattr(A, "_check", lambda domain: None)
-    domain = SimpleNamespace(info={"team_tactics": ("E1", "E2")})
+    domain = SimpleNamespace(info={"team_tactics": tuple(f"E{j + 1}" for j in range(len(sizes)))})
     return domain, strats, scored
 
 
@@ -181,3 +183,155 @@ def test_of_equal_gains_the_first_candidate_is_taken():
     finally:
         mp.undo()
     assert got.answers[0, 0, 1] == 1
+
+
+# --- the search's order, its budget of sweeps and its arguments ---------------------------
+
+S = -1  # a table entry that stays
+
+
+def _learn(worth, sizes=(1, 2), common=None, **kw):
+    mp = pytest.MonkeyPatch()
+    domain, strats, scored = _one_robot_world(mp, worth, sizes, common)
+    try:
+        got = A.learn_answers(domain, strats, len(common) if common is not None else 8,
+                              seed=0, iteration=0, **kw)
+    finally:
+        mp.undo()
+    return got, [t.tolist() for t in scored]
+
+
+def test_one_sweep_scores_these_tables_in_this_order_by_hand():
+    """Nothing gains: the two references (never answer, answer with the start nodes), then
+    the team moves (C1's node toward C2: its entry 1, node 1, node 2; C2's nodes toward C1:
+    its entry 0, node 0), then the single entries (C1's node toward C2 with node 1 or 2;
+    each of C2's nodes toward C1 with node 0). A table equal to the incumbent (every
+    "stay") is not scored again; nothing moves, so the search ends after one sweep."""
+    got, scored = _learn(lambda t: np.zeros(8), sweeps=3)
+    assert scored == [
+        [[[S, S], [S, S], [S, S]]],            # never answer
+        [[[S, 1], [0, S], [0, S]]],            # answer with the start nodes
+        [[[S, 1], [S, S], [S, S]]], [[[S, 1], [S, S], [S, S]]], [[[S, 2], [S, S], [S, S]]],
+        [[[S, S], [0, S], [0, S]]], [[[S, S], [0, S], [0, S]]],
+        [[[S, 1], [S, S], [S, S]]], [[[S, 2], [S, S], [S, S]]],
+        [[[S, S], [0, S], [S, S]]],
+        [[[S, S], [S, S], [0, S]]],
+    ]
+    assert got.answers.tolist() == scored[0]  # of equal references, never answering
+    assert got.evaluations == 11 and got.history == [got.stay_value] and got.n_answering == 0
+
+
+def test_three_stratagems_every_scored_table_is_a_valid_answer_table():
+    """Sizes 1, 2, 1: one sweep scores 2 references, 14 team moves (for each ordered pair
+    of stratagems, its entry and each node of the target) and 10 single entries (each node
+    toward each node of every other stratagem), all valid tables."""
+    from stratagem.controller import Controller
+
+    got, scored = _learn(lambda t: np.zeros(8), sizes=(1, 2, 1), sweeps=1)
+    assert len(scored) == got.evaluations == 26
+    strats = [Controller(action=np.zeros((1, q), np.int64), next=np.zeros((1, q, 2), np.int64),
+                         start=np.zeros(1, np.int64)) for q in (1, 2, 1)]
+    for t in scored:
+        A.check_answers(np.array(t), strats)
+    assert scored[1] == A.start_answers(strats).tolist()
+
+
+def test_the_sweeps_run_while_something_moves():
+    """Where every new table beats the incumbent on every episode (its worth grows with
+    each scoring), every sweep moves and the search runs all of them (three by default);
+    where only the first team move gains, a second sweep finds nothing and ends it."""
+    calls = [0]
+
+    def growing(table):
+        calls[0] += 1
+        return np.full(8, float(calls[0]))
+
+    counts = {}
+    for sweeps in (1, 2, 3, None):
+        calls[0] = 0
+        kw = {} if sweeps is None else {"sweeps": sweeps}
+        got, scored = _learn(growing, **kw)
+        counts[sweeps] = got.evaluations
+        assert len(got.history) - 1 == {1: 5, 2: 10, 3: 15, None: 15}[sweeps]  # 5 moves a sweep
+    assert counts[1] < counts[2] < counts[3] == counts[None]
+
+    def first_team_move(table):  # only C1's node answering C2 with node 2 gains
+        return np.full(8, 10.0 * (table[0, 0, 1] == 2))
+
+    one, _ = _learn(first_team_move, sweeps=1)
+    three, _ = _learn(first_team_move, sweeps=3)
+    assert one.answers.tolist() == three.answers.tolist() == [[[S, 2], [S, S], [S, S]]]
+    assert one.history == [0.0 + one.stay_value, one.stay_value + 10.0]
+    assert one.evaluations < three.evaluations < 3 * one.evaluations  # two sweeps, not three
+
+
+def test_a_better_start_table_is_where_the_search_begins():
+    """When answering with the start nodes beats never answering, the search starts from it."""
+    got, scored = _learn(lambda t: np.full(8, 5.0 * (t[0, 1, 0] == 0 and t[0, 0, 1] == 1)),
+                         sweeps=1)
+    assert got.answers.tolist() == [[[S, 1], [0, S], [0, S]]]
+    assert got.history == [got.start_value] and got.start_value == got.stay_value + 5.0
+
+
+@pytest.mark.parametrize("d, z, taken", [
+    ([3.0, 3.0, 3.0, -1.0], 2.0, False),   # mean 2, s.e. exactly 1: t = 2 is not above z = 2
+    ([3.0, 3.0, 3.0, -1.0], 1.99, True),
+    ([0.5, 0.5, 0.5, 0.5], 2.0, True),     # a sure gain of half a point (s.e. 0)
+    ([0.0, 0.0, 0.0, 0.0], 0.0, False),    # no gain at all, whatever z
+])
+def test_a_move_at_the_edge_of_its_paired_test(d, z, taken):
+    """Integer episode returns, so mean and s.e. are exact: the deviations (1, 1, 1, -3)
+    have s.d. 2 (ddof=1) and s.e. 1 over four episodes."""
+    d = np.array(d)
+    got, _ = _learn(lambda t: d if t[0, 0, 1] == 2 else np.zeros(4),
+                    common=np.array([7.0, -3.0, 12.0, 0.0]), sweeps=1, z=z)
+    assert bool(got.answers[0, 0, 1] == 2) is taken
+
+
+def test_a_t_statistic_just_above_z_is_taken_with_the_sample_s_d():
+    """t = 2.05 with ddof=1 passes the default z = 2; with ddof=2 it would be 1.90."""
+    a = _pattern(2.0, 2.05)
+    got, _ = _learn(lambda t: a if t[0, 0, 1] == 2 else np.zeros(8), sweeps=1)
+    assert got.answers[0, 0, 1] == 2
+
+
+def test_learn_answers_checks_its_arguments_at_their_edges():
+    for n, sweeps, msg in [(1, 1, "n_episodes must be at least 2, got 1"),
+                           (2, -1, "sweeps must be >= 0, got -1")]:
+        mp = pytest.MonkeyPatch()
+        domain, strats, _ = _one_robot_world(mp, lambda t: np.zeros(n))
+        try:
+            with pytest.raises(ValidationError) as info:
+                A.learn_answers(domain, strats, n, seed=0, iteration=0, sweeps=sweeps)
+        finally:
+            mp.undo()
+        assert str(info.value) == msg
+    got, scored = _learn(lambda t: np.zeros(2), common=np.zeros(2), sweeps=0)  # the edges
+    assert len(scored) == 2 and got.history == [got.stay_value]
+
+
+def test_learn_answers_refuses_a_game_that_is_not_capture_the_flag():
+    from stratagem.domains import make
+
+    d, _ = make("dectiger")
+    with pytest.raises(ValidationError, match="need a capture-the-flag domain, got 'dectiger'"):
+        A.learn_answers(d, [], 10, seed=0, iteration=0)
+
+
+def test_the_references_are_the_informed_teams_on_the_same_episodes(game):
+    """No sweep: the two reference tables, each the informed team measured on the episodes
+    given (n, seed, stream, the match of tactics to stratagems), and the better one kept."""
+    d, teams = game
+    match = (1, 0, 2, 3)
+    got = A.learn_answers(d, teams, 120, seed=4, iteration=6, match=match, sweeps=0)
+    stay = M.measure_informed(d, teams, 120, seed=4, iteration=6, match=match,
+                              answers=A.stay_answers(teams))
+    start = M.measure_informed(d, teams, 120, seed=4, iteration=6, match=match)
+    assert got.stay_value == pytest.approx(stay.returns.mean(), abs=0)
+    assert got.start_value == pytest.approx(start.returns.mean(), abs=0)
+    other = M.measure_informed(d, teams, 120, seed=4, iteration=6)  # the default match
+    assert other.returns.mean() != start.returns.mean()
+    better = max(got.stay_value, got.start_value)
+    assert got.value == better and got.history == [better] and got.evaluations == 2
+    want = A.start_answers(teams) if got.start_value > got.stay_value else A.stay_answers(teams)
+    np.testing.assert_array_equal(got.answers, want)

@@ -288,3 +288,74 @@ def test_detection_delays_are_those_of_the_traced_episodes(horizon, match):
                    else "later") for row in want for x in row}
     assert kinds == {"already", "never", "first", "later"}
     assert (m.lengths == horizon).any() == (horizon == 30)
+
+
+# --- the measure's arguments, checked at their edges ---------------------------------------
+
+def test_the_measures_name_what_is_wrong_with_their_arguments():
+    from stratagem.controller import Controller
+    from stratagem.domains import make
+    from stratagem.errors import ValidationError
+
+    d = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
+    teams = _teams(d)
+    tiger, _ = make("dectiger")
+    with pytest.raises(ValidationError) as info:
+        M.measure(tiger, teams[0], 5, seed=0, iteration=0)
+    assert str(info.value) == ("these measurements need a capture-the-flag domain, got "
+                               f"'dectiger' ({tiger.module})")
+    with pytest.raises(ValidationError) as info:
+        M.measure(d, teams[0], 0, seed=0, iteration=0)
+    assert str(info.value) == "n_episodes must be at least 1, got 0"
+    assert M.measure(d, teams[0], 1, seed=0, iteration=0).returns.shape == (1,)
+    with pytest.raises(ValidationError) as info:
+        M.informed_tables([])
+    assert str(info.value) == "the informed team needs at least one stratagem"
+    one = M.informed_tables(teams[:1])  # a single stratagem: its own tables
+    np.testing.assert_array_equal(one[0], teams[0].action)
+    two_agents = Controller(action=teams[1].action[:2], next=teams[1].next[:2],
+                            start=teams[1].start[:2])
+    fewer_obs = Controller(action=teams[1].action, next=teams[1].next[:, :, :3],
+                           start=teams[1].start)
+    for other in (two_agents, fewer_obs):  # each disagreement alone
+        with pytest.raises(ValidationError) as info:
+            M.informed_tables([teams[0], other])
+        assert str(info.value) == "stratagems disagree in agents or observations"
+    for match in ((0, 1, 2), (0, 1, 2, -1), (0, 1, 2, 4), (0, 1, 2, 3, 0)):
+        with pytest.raises(ValidationError) as info:
+            M.measure_informed(d, teams, 5, seed=0, iteration=0, match=match)
+        assert str(info.value) == ("match must give a stratagem index in [0, 4) for each of "
+                                   f"the 4 team tactics, got {list(match)}")
+    M.measure_informed(d, teams, 5, seed=0, iteration=0, match=(3, 3, 0, 3))  # the edges
+
+
+def test_an_answer_one_past_the_last_node_is_refused_by_name():
+    d = ctf.make_domain(None, "E1")
+    teams = _teams(d)
+    table = M.start_answers(teams)
+    n_nodes = table.shape[1]
+    table[0, 0, 3] = n_nodes
+    with pytest.raises(Exception) as info:
+        M.check_answers(table, teams)
+    assert str(info.value) == (f"answers[0, 0, 3] = {n_nodes}: an answer toward stratagem 3 "
+                               "must be -1 or one of its nodes")
+
+
+def test_traces_are_kept_only_when_asked_for():
+    """Without ``trace`` the stratagem of every robot at every step is not kept (one row);
+    with it, one row per episode."""
+    d = ctf.make_domain(None, "E1", switching=U, initial_tactic=-1)
+    teams = _teams(d)
+    assert M.measure_informed(d, teams, 6, seed=1, iteration=2).owners.shape[0] == 1
+    assert M.measure_informed(d, teams, 6, seed=1, iteration=2, trace=True).owners.shape[0] == 6
+    assert M.measure(d, teams[0], 6, seed=1, iteration=2).owners.shape[0] == 1
+
+
+def test_the_censored_share_of_no_pairs_is_nan_without_a_warning():
+    import warnings
+
+    d = ctf.make_domain(None, "E1")  # opponents that never switch: no delays at all
+    m = M.measure(d, _teams(d)[0], 4, seed=0, iteration=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert np.isnan(m.censored_fraction())
