@@ -299,7 +299,7 @@ def test_learn_answers_checks_its_arguments_at_their_edges():
     for n, sweeps, msg in [(1, 1, "n_episodes must be at least 2, got 1"),
                            (2, -1, "sweeps must be >= 0, got -1")]:
         mp = pytest.MonkeyPatch()
-        domain, strats, _ = _one_robot_world(mp, lambda t: np.zeros(n))
+        domain, strats, _ = _one_robot_world(mp, lambda t, n=n: np.zeros(n))
         try:
             with pytest.raises(ValidationError) as info:
                 A.learn_answers(domain, strats, n, seed=0, iteration=0, sweeps=sweeps)
