@@ -816,3 +816,30 @@ def test_a_learning_curve_rises_and_levels_by_hand(curves, held):
     """Figures 3 and 4's check: the mean curve over seeds ends above its first fifth, and its
     last fifth gains less than a quarter of the whole rise over the fifth before it."""
     assert fitness.rises_and_levels(curves) is held
+
+
+def test_a_zero_gap_to_recover_is_reported_as_none_not_divided_by(whole_run):
+    """When the informed team's returns equal the best stratagem's on every episode there is
+    no gap for fusion to recover: the share is None and its interval undefined (nan), not a
+    division by zero."""
+    s = whole_run
+    informed = M.measure_informed(s.known, s.strats, s.n, s.seed, s.it).returns
+    r = s.t2.returns.copy()
+    r[2, 4] = informed  # C3, the best stratagem against E(u), plays as the informed team
+    t2 = Matrix(NAMES, COLS, r.mean(2), r.std(2, ddof=1) / np.sqrt(s.n), s.n, r)
+    from types import SimpleNamespace
+
+    from stratagem.domains.ctf import answers
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(answers, "learn_answers", lambda *a, **k: s.learned)
+    try:
+        out, _ = fitness.fitness(SimpleNamespace(eval_episodes=s.n, seed=s.seed, answer_episodes=24),
+                                 {"E1": s.e1}, s.known,
+                                 {f"C{j + 1}": c for j, c in enumerate(s.strats)}, s.fused,
+                                 s.blind, t2)
+    finally:
+        mp.undo()
+    assert out["fusion_gap_recovered"] is None
+    assert all(np.isnan(x) for x in out["fusion_gap_recovered_interval"])
+    assert out["fusion_learned_gap_recovered"] is not None  # the learned answers differ
