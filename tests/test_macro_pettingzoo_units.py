@@ -107,6 +107,13 @@ def test_macro_domain_closes_its_check_environment_and_hands_every_setting_on():
     env = d.factory()
     assert env.discount == 0.5 and env.team_reward is None
 
+    def total(rewards):
+        return sum(rewards.values())
+
+    d = macro_domain("clock", Clock, {"r1": R1, "r2": R2}, {"e": A}, horizon=7,
+                     team_reward=total)
+    assert d.factory().team_reward is total
+
 
 # --- the opponents' clock and random stream -------------------------------------------------
 
@@ -140,6 +147,10 @@ def test_a_switching_opponent_decides_every_period_steps_after_the_first():
     env.step({"r1": 0})
     assert [a["e"] for a in env.env.log] == [1, 1, 1, 0, 0]
     assert env.tactic("e") == "A"
+    env = _env(SwitchingTactics((A, B), [[0, 1], [1, 0]], period=1, start=0))
+    env.reset(3)
+    env.step({"r1": 0, "r2": 0})
+    assert [a["e"] for a in env.env.log] == [0, 1, 0]  # a decision after every step
 
 
 def test_the_starting_tactic_is_drawn_from_the_seeds_second_stream():
@@ -222,3 +233,15 @@ def test_the_episode_ends_when_one_of_ours_ends_or_nobody_is_left(how, over):
     env.reset(0)
     out = env.step({"r1": 0, "r2": 0})  # 'short' would run 3 steps
     assert out.done is over and out.steps == (2 if over else 3)
+
+
+def test_an_environment_that_lists_no_agents_has_none_of_ours():
+    class Nameless:  # no possible_agents attribute
+        def reset(self, seed=None, options=None):
+            return {}, {}
+
+    with pytest.raises(ConfigError) as info:
+        macro_domain("bare", Nameless, {"r1": R1}, {}, horizon=5)
+    assert str(info.value) == ("bare: every agent of the environment [] must be ours or an "
+                               "opponent, once: both [], neither [], not in the environment "
+                               "['r1']")
