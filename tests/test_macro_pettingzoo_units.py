@@ -245,3 +245,18 @@ def test_an_environment_that_lists_no_agents_has_none_of_ours():
     assert str(info.value) == ("bare: every agent of the environment [] must be ours or an "
                                "opponent, once: both [], neither [], not in the environment "
                                "['r1']")
+
+
+def test_a_macro_action_needs_a_termination_rule_and_a_positive_length():
+    with pytest.raises(ConfigError) as info:
+        MacroAction("idle", lambda o: 0)
+    assert str(info.value) == ("macro-action 'idle' needs a termination rule: steps=N, "
+                               "until=fn(obs, steps_run) or both")
+    for steps in (0, -2, True, False):
+        with pytest.raises(ConfigError) as info:
+            MacroAction("go", lambda o: 0, steps=steps)
+        assert str(info.value) == f"macro-action 'go': steps must be >= 1, got {steps}"
+    assert MacroAction("go", lambda o: 0, steps=1).ended(None, 1)
+    assert not MacroAction("go", lambda o: 0, steps=2).ended(None, 1)
+    until = MacroAction("go", lambda o: 0, until=lambda o, run: o == 3)
+    assert until.steps is None and until.ended(3, 1) and not until.ended(2, 9)
