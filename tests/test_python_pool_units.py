@@ -1,0 +1,159 @@
+"""The in-process parts of ``stratagem.domains.python_pool``: which episode seeds each
+function hands to ``reset`` (checked against ``episode_seed`` of the sample and episode it
+names), the counts of reads, one episode's return and trace, the stochastic runner's
+defaults, and the worker count read from the environment."""
+
+from __future__ import annotations
+
+from functools import partial
+
+import numpy as np
+import pytest
+
+from stratagem.controller import Controller, ControllerDistribution, SampleBatch
+from stratagem.domains import python_pool as PP
+from stratagem.domains import python_sim
+from stratagem.domains.python import python_domain
+from stratagem.domains.python_episode import episode_seed
+from stratagem.errors import ConfigError
+
+SEEDS: list[int] = []  # the seeds reset() saw, in order (the functions here run in this process)
+
+
+class SeedSim:
+    """Agent a sees bit t of its episode's seed after step t; the reward is that bit plus a
+    tenth of a's action, so returns and reads depend on the seed handed to reset."""
+
+    def __init__(self, fail_at=None):
+        self.fail_at = fail_at
+
+    def reset(self, seed):
+        SEEDS.append(seed)
+        self.seed, self.t = seed, 0
+
+    def step(self, actions):
+        if self.fail_at is not None and len(SEEDS) == self.fail_at[0] and self.t == self.fail_at[1]:
+            raise RuntimeError("stop")
+        bit = (self.seed >> self.t) & 1
+        self.t += 1
+        done = self.t == 3 and self.seed % 3 == 0  # some episodes end a step early
+        return {"a": bit, "b": 0}, bit + 0.1 * actions.get("a", 0), done
+
+
+def _domain(horizon=4, fail_at=None):
+    return python_domain("seeds", partial(SeedSim, fail_at), ("a", "b"), (("x", "y"), ("z",)),
+                         (("o0", "o1"), ("p0",)), horizon)
+
+
+def _batch():
+    action = np.array([[[0, 1], [0, 0]], [[1, 0], [0, 0]]])
+    nxt = np.array([[[[0, 1], [1, 0]], [[0, 0], [0, 0]]], [[[1, 1], [0, 1]], [[0, 0], [1, 1]]]])
+    return SampleBatch(action, nxt, np.array([[0, 0], [1, 0]]))
+
+
+@pytest.mark.parametrize("crn", [False, True])
+def test_count_reads_runs_the_episodes_of_each_sample_it_names(crn, monkeypatch):
+    monkeypatch.setattr(python_sim, "_ENVS", {})
+    d, b = _domain(), _batch()
+    SEEDS.clear()
+    entries, reads = PP.count_reads(d, b, 3, seed=11, iteration=4, crn=crn, offset=5)
+    want = [episode_seed(11, 4, 0 if crn else 5 + i, e) for i in range(2) for e in range(3)]
+    assert SEEDS == want
+    assert entries.dtype == np.int64 and reads.dtype == np.int64
+    # an episode that ends at step 3 reads after steps 1 and 2 only; one that runs to the
+    # horizon reads after each of its 4 steps; the start is one entry more
+    n_reads = [2 if s % 3 == 0 else 4 for s in want]
+    for i in range(2):
+        r = sum(n_reads[3 * i: 3 * i + 3])
+        assert entries[i].sum(axis=1).tolist() == [r + 3] * 2
+        assert reads[i].sum(axis=(1, 2)).tolist() == [r] * 2
+    # agent a's reads at its nodes are the seed bits it saw, node by node
+    for i in range(2):
+        got = np.zeros((2, 2), np.int64)
+        for e in range(3):
+            s, q = want[i * 3 + e], int(b.start[i, 0])
+            for t in range(n_reads[i * 3 + e]):
+                o = (s >> t) & 1
+                got[q, o] += 1
+                q = int(b.next[i, 0, q, o])
+        np.testing.assert_array_equal(reads[i, 0], got)
+    assert f"local-{id(d.factory)}" in python_sim._ENVS
+
+
+def test_count_reads_names_the_episode_and_sample_that_failed(monkeypatch):
+    monkeypatch.setattr(python_sim, "_ENVS", {})
+    SEEDS.clear()
+    with pytest.raises(python_sim.PythonDomainError) as info:
+        PP.count_reads(_domain(fail_at=(2, 1)), _batch(), 3, seed=11, iteration=4, crn=False,
+                       offset=5)
+    assert str(info.value).startswith(
+        "python domain 'seeds', episode 1 of sample 5 (seed 11, iteration 4, counting reads), "
+        "step 1 (agents deciding: ['a', 'b']): step raised RuntimeError: stop")
+
+
+def _controller(i=0):
+    b = _batch()
+    return Controller(action=b.action[i], next=b.next[i], start=b.start[i])
+
+
+def test_one_episodes_return_and_trace_are_those_of_simulate(monkeypatch):
+    monkeypatch.setattr(python_sim, "_ENVS", {})
+    d, c = _domain(), _controller(1)
+    sim = PP.simulate(d, SampleBatch(c.action[None], c.next[None], c.start[None]), 8, seed=3,
+                      iteration=2, backend=PP.PythonPool(1))
+    lengths = set()
+    for e in range(8):
+        SEEDS.clear()
+        s = episode_seed(3, 2, 0, e)
+        n = 3 if s % 3 == 0 else 4
+        lengths.add(n)
+        assert PP.episode_return(d, c, seed=3, episode=e, iteration=2) == (
+            pytest.approx(sim.returns[0, e]), n)
+        assert SEEDS == [s]
+        tr = PP.trace(d, c, seed=3, episode=e, iteration=2)
+        assert tr.rewards.sum() == pytest.approx(sim.returns[0, e])
+        assert len(tr.snapshots) == n + 1 and tr.actions.shape == (n, 2)
+        assert tr.started.dtype == np.bool_ and tr.done.dtype == np.bool_
+        assert tr.obs[:, 0].tolist() == [(s >> t) & 1 for t in range(n)]
+    assert lengths == {3, 4}
+    assert PP.trace(d, c).rewards.tolist() == PP.trace(d, c, seed=0, iteration=0).rewards.tolist()
+    assert PP.episode_return(d, c) == PP.episode_return(d, c, seed=0, episode=0, iteration=0)
+
+
+class _Recording(PP.PythonPool):
+    def run(self, *args):
+        self.calls = [*getattr(self, "calls", []), args[1]]
+        return super().run(*args)
+
+
+def test_the_stochastic_runner_uses_its_backend_and_defaults_to_seed_0_stream_0(monkeypatch):
+    monkeypatch.setattr(python_sim, "_ENVS", {})
+    d = _domain()
+    dist = ControllerDistribution.uniform(2, 2, d.n_actions, d.n_obs)
+    pool = _Recording(1)
+    SEEDS.clear()
+    got = PP.simulate_stochastic(d, dist, 5, backend=pool)
+    assert pool.calls == ["stochastic"] and got.lengths.shape == (1, 5)
+    assert SEEDS == [episode_seed(0, 0, 0, e) for e in range(5)]
+    again = PP.simulate_stochastic(d, dist, 5, seed=0, iteration=0, backend=pool)
+    np.testing.assert_array_equal(got.returns, again.returns)
+
+
+def test_the_worker_count_comes_from_the_environment(monkeypatch):
+    monkeypatch.delenv(PP.WORKERS_ENV, raising=False)
+    assert PP.default_workers() == 1
+    monkeypatch.setenv(PP.WORKERS_ENV, "3")
+    assert PP.default_workers() == 3
+    for raw in ("0", "-2", "two", ""):
+        monkeypatch.setenv(PP.WORKERS_ENV, raw)
+        with pytest.raises(ConfigError) as info:
+            PP.default_workers()
+        assert str(info.value) == f"{PP.WORKERS_ENV}={raw!r}: expected a positive integer"
+    monkeypatch.setenv(PP.WORKERS_ENV, "100000")
+    with pytest.raises(ConfigError, match=PP.WORKERS_ENV):
+        PP.default_workers()
+    monkeypatch.setenv(PP.WORKERS_ENV, "2")
+    monkeypatch.setattr(PP, "_DEFAULT", {})
+    pool = PP.default_pool()
+    assert pool.workers == 2 and PP.default_pool() is pool and PP._DEFAULT == {2: pool}
+    pool.close()
