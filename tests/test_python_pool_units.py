@@ -84,10 +84,10 @@ def test_count_reads_names_the_episode_and_sample_that_failed(monkeypatch):
     monkeypatch.setattr(python_sim, "_ENVS", {})
     SEEDS.clear()
     with pytest.raises(python_sim.PythonDomainError) as info:
-        PP.count_reads(_domain(fail_at=(2, 1)), _batch(), 3, seed=11, iteration=4, crn=False,
+        PP.count_reads(_domain(fail_at=(4, 1)), _batch(), 3, seed=11, iteration=4, crn=False,
                        offset=5)
     assert str(info.value).startswith(
-        "python domain 'seeds', episode 1 of sample 5 (seed 11, iteration 4, counting reads), "
+        "python domain 'seeds', episode 0 of sample 6 (seed 11, iteration 4, counting reads), "
         "step 1 (agents deciding: ['a', 'b']): step raised RuntimeError: stop")
 
 
