@@ -157,3 +157,44 @@ def test_the_worker_count_comes_from_the_environment(monkeypatch):
     pool = PP.default_pool()
     assert pool.workers == 2 and PP.default_pool() is pool and PP._DEFAULT == {2: pool}
     pool.close()
+
+
+def test_the_pool_as_a_backend_runs_python_domains_itself_and_numba_domains_locally(monkeypatch):
+    from stratagem.domains import make
+    from stratagem.engine.simulate import simulate_local
+
+    monkeypatch.setattr(python_sim, "_ENVS", {})
+    d, b = _domain(), _batch()
+    pool = _Recording(1)
+    for crn in (False, True):
+        got = pool.simulate(d, b, 3, 7, 5, crn)
+        want = PP.simulate(d, b, 3, seed=7, iteration=5, crn=crn, backend=PP.PythonPool(1))
+        np.testing.assert_array_equal(got.returns, want.returns)
+        np.testing.assert_array_equal(got.lengths, want.lengths)
+    assert pool.calls == ["batch", "batch"]
+    assert (pool.simulate(d, b, 3, 7, 5, True).returns[1]  # crn: sample 1 meets sample 0's
+            != pool.simulate(d, b, 3, 7, 5, False).returns[1]).any()  # episodes, else its own
+    tiger, _ = make("dectiger")
+    rng = np.random.default_rng(0)
+    tb = SampleBatch(rng.integers(0, 3, (4, 2, 2)), rng.integers(0, 2, (4, 2, 2, 2)),
+                     rng.integers(0, 2, (4, 2)))
+    for crn in (False, True):
+        np.testing.assert_array_equal(pool.simulate(tiger, tb, 6, 7, 5, crn).returns,
+                                      simulate_local(tiger, tb, 6, 7, 5, crn).returns)
+    assert (simulate_local(tiger, tb, 6, 7, 5, True).returns
+            != simulate_local(tiger, tb, 6, 7, 5, False).returns).any()
+    assert pool.calls == ["batch"] * 4  # the numba domain never reached the pool's runner
+
+
+def test_closing_a_pool_waits_for_its_workers_and_cancels_what_is_queued():
+    calls = []
+
+    class Executor:
+        def shutdown(self, **kw):
+            calls.append(kw)
+
+    pool = PP.PythonPool(2)
+    pool.close()  # no executor started: nothing to do
+    pool._executor = Executor()
+    pool.close()
+    assert calls == [{"wait": True, "cancel_futures": True}] and pool._executor is None
