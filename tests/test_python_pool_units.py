@@ -198,3 +198,55 @@ def test_closing_a_pool_waits_for_its_workers_and_cancels_what_is_queued():
     pool._executor = Executor()
     pool.close()
     assert calls == [{"wait": True, "cancel_futures": True}] and pool._executor is None
+
+
+# --- what is sent to the workers --------------------------------------------------------
+
+def test_a_domain_is_sent_as_its_recipe_itself_or_refused_with_the_reason(monkeypatch):
+    import os
+    import pickle
+    import sys
+    import types
+    from types import SimpleNamespace
+
+    from stratagem.domains.pool_guard import PoolStartError
+
+    d = _domain()
+    assert PP._sendable(d) == (d, f"{os.getpid()}-{id(d)}-seeds")
+    recipe = SimpleNamespace(name="r", info={"recipe": ("m.py:make", {"horizon": 3})})
+    sent, _ = PP._sendable(recipe)
+    assert sent == PP._Recipe("m.py:make", {"horizon": 3})
+    plain = SimpleNamespace(name="plain", info=None)  # no info dict: sent as itself
+    assert PP._sendable(plain)[0] is plain
+
+    local = python_domain("local", lambda: SeedSim(), ("a", "b"), (("x", "y"), ("z",)),
+                          (("o0", "o1"), ("p0",)), 4)
+    with pytest.raises(ConfigError) as info:
+        PP._sendable(local)
+    msg = str(info.value)
+    assert msg.startswith("python domain 'local' cannot be sent to worker processes: ")
+    try:
+        pickle.dumps(local)
+    except Exception as err:
+        assert f"{type(err).__name__}: {err}" in msg
+    assert msg.endswith("; build it from module-level functions and classes, load it with "
+                        "load_domain_spec('module:factory'), or run with one worker")
+
+    session = types.ModuleType("__main__")  # an interactive session: no __file__
+
+    def factory():
+        return SeedSim()
+
+    factory.__module__, factory.__qualname__ = "__main__", "factory"
+    session.factory = factory
+    monkeypatch.setitem(sys.modules, "__main__", session)
+    typed = python_domain("typed", factory, ("a", "b"), (("x", "y"), ("z",)),
+                          (("o0", "o1"), ("p0",)), 4)
+    with pytest.raises(PoolStartError) as info:
+        PP._sendable(typed)
+    assert str(info.value).startswith(
+        "python domain 'typed' uses code defined in this interactive session (the __main__ "
+        "module: a notebook, the Python prompt or python -c), which worker processes cannot "
+        "import.")
+    session.__file__ = "script.py"  # a script's functions: workers re-run the script
+    assert PP._sendable(typed)[0] is typed
