@@ -250,3 +250,52 @@ def test_a_domain_is_sent_as_its_recipe_itself_or_refused_with_the_reason(monkey
         "import.")
     session.__file__ = "script.py"  # a script's functions: workers re-run the script
     assert PP._sendable(typed)[0] is typed
+
+
+def test_a_chunk_gets_only_its_samples_tables():
+    tables = tuple(np.arange(4)[:, None] * k for k in (1, 10, 100))  # 4 samples
+    for lo, hi, first, last in ((4, 8, 1, 3), (4, 9, 1, 3), (0, 3, 0, 1), (3, 12, 1, 4)):
+        got, lo2, hi2 = PP._piece("batch", tables, lo, hi, 3)
+        assert [t.ravel().tolist() for t in got] == [
+            [k * s for s in range(first, last)] for k in (1, 10, 100)]
+        assert (lo2, hi2) == (lo - 3 * first, hi - 3 * first)
+    assert PP._piece("stochastic", tables, 4, 8, 3) == (tables, 4, 8)
+
+
+def test_a_worker_builds_a_recipes_domain_once_and_again_for_another_recipe():
+    monkey = pytest.MonkeyPatch()
+    monkey.setattr(PP, "_BUILT", {})
+    try:
+        r1 = PP._Recipe("echo_sim:echo_domain", {"horizon": 3})
+        d1 = PP._domain_of(r1, "k")
+        assert d1.horizon == 3 and PP._domain_of(PP._Recipe("echo_sim:echo_domain",
+                                                            {"horizon": 3}), "k") is d1
+        d2 = PP._domain_of(PP._Recipe("echo_sim:echo_domain", {"horizon": 5}), "k")
+        assert d2.horizon == 5 and PP._BUILT["k"][1] is d2 and list(PP._BUILT) == ["k"]
+        plain = _domain()
+        assert PP._domain_of(plain, "k") is plain
+    finally:
+        monkey.undo()
+
+
+def test_pool_episodes_are_named_when_they_fail_and_lengths_are_integers(monkeypatch):
+    monkeypatch.setattr(python_sim, "_ENVS", {})
+    SEEDS.clear()
+    with pytest.raises(python_sim.PythonDomainError) as info:
+        PP.simulate(_domain(fail_at=(4, 1)), _batch(), 3, seed=11, iteration=4,
+                    backend=PP.PythonPool(1))
+    assert str(info.value).startswith("python domain 'seeds', episode 0 of sample 1 (seed 11, "
+                                      "iteration 4), step 1")
+    got = PP.simulate(_domain(), _batch(), 3, seed=11, iteration=4, backend=PP.PythonPool(1))
+    assert got.lengths.dtype == np.int64 and got.returns.dtype == np.float64
+
+
+def test_a_pools_worker_count_is_checked(monkeypatch):
+    monkeypatch.setenv(PP.WORKERS_ENV, "2")
+    assert PP.PythonPool().workers == 2 and PP.PythonPool(3).workers == 3
+    for bad in (0, -1, True, "2", 2.0):
+        with pytest.raises(ConfigError) as info:
+            PP.PythonPool(bad)
+        assert str(info.value) == f"workers must be a positive integer, got {bad!r}"
+    assert PP.PythonPool(1, progress=1).progress is True
+    assert PP.PythonPool(1).progress is False
