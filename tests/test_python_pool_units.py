@@ -286,8 +286,13 @@ def test_pool_episodes_are_named_when_they_fail_and_lengths_are_integers(monkeyp
                     backend=PP.PythonPool(1))
     assert str(info.value).startswith("python domain 'seeds', episode 0 of sample 1 (seed 11, "
                                       "iteration 4), step 1")
+    SEEDS.clear()
     got = PP.simulate(_domain(), _batch(), 3, seed=11, iteration=4, backend=PP.PythonPool(1))
     assert got.lengths.dtype == np.int64 and got.returns.dtype == np.float64
+    assert SEEDS == [episode_seed(11, 4, i, e) for i in range(2) for e in range(3)]
+    SEEDS.clear()
+    PP.simulate(_domain(), _batch(), 3, seed=11, iteration=4, crn=True, backend=PP.PythonPool(1))
+    assert SEEDS == [episode_seed(11, 4, 0, e) for i in range(2) for e in range(3)]
 
 
 def test_a_pools_worker_count_is_checked(monkeypatch):
