@@ -18,7 +18,7 @@ help:
 	@echo "make fuzz       the long hypothesis fuzz runs (~3 min)"
 	@echo "make test-slow  only the slow tests (the full reproduction included)"
 	@echo "make test-full  the full reproduction's fitness and shape checks (~1 h on 2 cores)"
-	@echo "make mutate     mutation testing of the core modules, one module at a time (~1 h 10 min on 2 cores)"
+	@echo "make mutate     mutation testing of the core modules, one module at a time (~2 h 30 min on 2 cores)"
 	@echo "                (MUTATE_MODULES=\"bounds executor\" for some of them; docs/testing.md)"
 	@echo "make bench      the benchmarks (benchmarks/run_all.py)"
 	@echo "make lint       ruff"
