@@ -304,3 +304,37 @@ def test_a_pools_worker_count_is_checked(monkeypatch):
         assert str(info.value) == f"workers must be a positive integer, got {bad!r}"
     assert PP.PythonPool(1, progress=1).progress is True
     assert PP.PythonPool(1).progress is False
+
+
+def test_waiting_for_workers_wakes_every_poll_and_gives_up_at_the_limit(monkeypatch):
+    """A fake clock that the fake wait advances by its timeout: with a limit of 0.6 s and
+    POLL_S 0.25 the waits are 0.25, 0.25, 0.1, then the deadline is met (>=) with the future
+    still pending; without a limit the waits stay at POLL_S until everything is done."""
+    from concurrent.futures import Future
+
+    now = [100.0]
+    waits = []
+    checks = []
+
+    def fake_wait(pending, timeout, return_when):
+        if len(waits) > 20:
+            raise AssertionError("the wait never gives up")
+        waits.append(None if timeout is None else round(timeout, 9))
+        now[0] += timeout or 0.0
+        done = {f for f in pending if f.done()}
+        return done, set(pending) - done
+
+    monkeypatch.setattr(PP, "POLL_S", 0.25)
+    monkeypatch.setattr(PP, "wait", fake_wait)
+    monkeypatch.setattr(PP.time, "monotonic", lambda: now[0])
+    monkeypatch.setattr(PP, "check_interrupts", lambda: checks.append(now[0]))
+    stuck = Future()
+    with pytest.raises(PP.FutureTimeout):
+        list(PP._completed([stuck], 0.6))
+    assert waits == [0.25, 0.25, 0.1] and len(checks) == 3
+    waits.clear()
+    ready = Future()
+    ready.set_result(1)
+    assert list(PP._completed([ready], None)) == [ready] and waits == [0.25]
+    waits.clear()
+    assert list(PP._completed([ready], 5.0)) == [ready] and waits == [0.25]
