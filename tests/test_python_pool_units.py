@@ -338,3 +338,20 @@ def test_waiting_for_workers_wakes_every_poll_and_gives_up_at_the_limit(monkeypa
     assert list(PP._completed([ready], None)) == [ready] and waits == [0.25]
     waits.clear()
     assert list(PP._completed([ready], 5.0)) == [ready] and waits == [0.25]
+
+
+def test_a_pool_starts_its_spawned_workers_once_and_checks_the_main_guard_first(monkeypatch):
+    made, guarded = [], []
+
+    class Executor:
+        def __init__(self, **kw):
+            made.append(kw)
+
+    monkeypatch.setattr(PP, "ProcessPoolExecutor", Executor)
+    monkeypatch.setattr(PP, "check_main_guard", lambda: guarded.append(1))
+    pool = PP.PythonPool(3)
+    first = pool._pool()
+    assert pool._pool() is first and guarded == [1]
+    (kw,) = made
+    assert kw["max_workers"] == 3 and kw["initializer"] is PP._worker_init
+    assert kw["mp_context"].get_start_method() == "spawn"
