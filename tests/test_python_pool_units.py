@@ -355,3 +355,10 @@ def test_a_pool_starts_its_spawned_workers_once_and_checks_the_main_guard_first(
     (kw,) = made
     assert kw["max_workers"] == 3 and kw["initializer"] is PP._worker_init
     assert kw["mp_context"].get_start_method() == "spawn"
+
+
+def test_simulate_defaults_to_seed_0_stream_0_without_common_random_numbers(monkeypatch):
+    monkeypatch.setattr(python_sim, "_ENVS", {})
+    SEEDS.clear()
+    PP.simulate(_domain(), _batch(), 2, backend=PP.PythonPool(1))
+    assert SEEDS == [episode_seed(0, 0, i, e) for i in range(2) for e in range(2)]
