@@ -108,6 +108,14 @@ def test_learned_answers_leave_the_idle_stratagem_and_pay_on_fresh_episodes(game
 # --- the search's paired test and its ties, on a scorer written out by hand ---------------
 
 
+def _strats(sizes):
+    """One robot's stratagems of ``sizes`` nodes, two observations each (start node 0)."""
+    from stratagem.controller import Controller
+
+    return [Controller(action=np.zeros((1, q), np.int64), next=np.zeros((1, q, 2), np.int64),
+                       start=np.zeros(1, np.int64)) for q in sizes]
+
+
 def _one_robot_world(monkeypatch, worth, sizes=(1, 2), common=None):
     """One robot; stratagems of ``sizes`` nodes (default C1 of one node (0) and C2 of two
     (1, 2; its start node 1)). An answer table is scored by ``worth(table)`` plus episode
@@ -115,10 +123,7 @@ def _one_robot_world(monkeypatch, worth, sizes=(1, 2), common=None):
     episodes of s.d. 50), recorded."""
     from types import SimpleNamespace
 
-    from stratagem.controller import Controller
-
-    strats = [Controller(action=np.zeros((1, q), np.int64), next=np.zeros((1, q, 2), np.int64),
-                         start=np.zeros(1, np.int64)) for q in sizes]
+    strats = _strats(sizes)
     if common is None:
         common = np.random.default_rng(0).normal(0.0, 50.0, 8)
     scored = []
@@ -225,12 +230,9 @@ def test_three_stratagems_every_scored_table_is_a_valid_answer_table():
     """Sizes 1, 2, 1: one sweep scores 2 references, 14 team moves (for each ordered pair
     of stratagems, its entry and each node of the target) and 10 single entries (each node
     toward each node of every other stratagem), all valid tables."""
-    from stratagem.controller import Controller
-
     got, scored = _learn(lambda t: np.zeros(8), sizes=(1, 2, 1), sweeps=1)
     assert len(scored) == got.evaluations == 26
-    strats = [Controller(action=np.zeros((1, q), np.int64), next=np.zeros((1, q, 2), np.int64),
-                         start=np.zeros(1, np.int64)) for q in (1, 2, 1)]
+    strats = _strats((1, 2, 1))
     for t in scored:
         A.check_answers(np.array(t), strats)
     assert scored[1] == A.start_answers(strats).tolist()
