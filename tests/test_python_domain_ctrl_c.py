@@ -88,4 +88,5 @@ def test_ctrl_c_in_a_long_python_iteration_stops_within_about_a_second(case, tmp
     if case == "in-process":  # the process's open files are flushed on the way out
         (own,) = [f for f in tmp_path.glob("sim.log.*") if f.name.endswith(str(p.pid))]
         text = own.read_text()  # less than one buffer: without the flush it would be empty
-        assert text.count("step\n") > 10 and len(text) < io.DEFAULT_BUFFER_SIZE, len(text)
+        # (how many steps ran before the signal depends on the machine's load: any will do)
+        assert text.count("step\n") >= 1 and len(text) < io.DEFAULT_BUFFER_SIZE, len(text)

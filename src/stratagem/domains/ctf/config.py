@@ -81,6 +81,11 @@ class CTFConfig:
     out_steps: int = 3  # primitive steps a tagged robot is out of action after respawning
     tag_cooldown: int = 0  # steps a robot that tags sits out where it made the catch (0:
     # none; with some, two intruders at once beat one defender: the paper's pincer)
+    opponent_fov: float = 360.0  # degrees: an opponent notices our robots only within this
+    # angle around its heading (the direction of its last move), the paper's robot that,
+    # "without noticing B1 from behind", continues its patrol; 360: all around. It limits the
+    # opponents' robot bits (near, close, intruder, carrier near) and their Tag's target;
+    # flags are seen all around, and our robots' sensing and Tag do not change
     retreat_depth: float = 2.5  # a retreat goes to an own vantage point at least this deep
     step_cost: float = 1.0  # cost per robot of ours per primitive step
     tag_reward: float = 10.0  # reward when one of ours tags an enemy
@@ -128,6 +133,9 @@ class CTFConfig:
             if not 0 <= getattr(self, name) <= MAX_REWARD:
                 raise ConfigError(f"CTFConfig.{name} must lie in [0, MAX_REWARD = "
                                   f"{MAX_REWARD:g}], got {getattr(self, name)}")
+        if not 0.0 < self.opponent_fov <= 360.0:
+            raise ConfigError(f"CTFConfig.opponent_fov must lie in (0, 360] degrees, got "
+                              f"{self.opponent_fov}")
         if not 0.0 <= self.noise <= 0.5:
             raise ConfigError(f"CTFConfig.noise must lie in [0, 0.5], got {self.noise}")
         if not 0.0 <= self.discount <= 1.0:

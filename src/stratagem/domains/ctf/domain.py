@@ -159,6 +159,9 @@ def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
     pf_head[sim.PF_CAPTURED_PENALTY] = cfg.captured_penalty
     pf_head[sim.PF_CHASE2] = cfg.chase_range**2
     pf_head[sim.PF_NEAR_DEPTH] = np.abs(own[:, 1]).min()
+    # a full circle takes no test at all (-2 is below every cosine), so today's game is exact
+    pf_head[sim.PF_FOV_COS] = (-2.0 if cfg.opponent_fov >= 360.0
+                               else np.cos(np.radians(cfg.opponent_fov / 2.0)))
     pi_head = np.zeros(sim.N_PI, dtype=np.int64)
     sizes = {
         sim.PI_N_BLUE: cfg.n_blue, sim.PI_N_RED: cfg.n_red, sim.PI_OUT_STEPS: cfg.out_steps,

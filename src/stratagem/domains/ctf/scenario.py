@@ -110,6 +110,22 @@ class Scenario:
         self.state[1][r, sim.F_Y] = y
         self._resense()
 
+    def face(self, who: int | str, dx: float, dy: float) -> None:
+        """Turn a robot to face the direction (dx, dy) (what an opponent with a field of view
+        notices; a robot faces the way it last moved)."""
+        norm = float(np.hypot(dx, dy))
+        if not norm > 0.0:
+            raise ValidationError(f"a heading needs a direction, got ({dx}, {dy})")
+        r = self.robot(who)
+        self.state[1][r, sim.F_HX] = dx / norm
+        self.state[1][r, sim.F_HY] = dy / norm
+        self._resense()
+
+    def heading(self, who: int | str) -> np.ndarray:
+        """The unit direction a robot faces."""
+        r = self.robot(who)
+        return self.state[1][r, sim.F_HX: sim.F_HY + 1].copy()
+
     def freeze(self, who: int | str, steps: int = 10**9) -> None:
         """Keep a robot out of action (it neither moves nor decides nor tags) for ``steps``."""
         self.state[0][self.robot(who), sim.I_OUT] = steps

@@ -84,6 +84,7 @@ from stratagem.domains.ctf.sim_tactics import (
     _draw_cdf,
     _next_state,
     _obs_bits,
+    _sees,
     _sense,
     _switch,
     _waypoint,
@@ -126,6 +127,7 @@ def reset(params, state, rng):
     for r in range(n_blue + n_red):
         fst[r, F_X] = pf[o_home + 2 * r]
         fst[r, F_Y] = pf[o_home + 2 * r + 1]
+        _face_enemy(fst, r, r < n_blue)
         ist[r, I_ACT] = -1
         ist[r, I_TGT] = -1
         ist[r, I_KNOWN] = -1
@@ -146,6 +148,20 @@ def reset(params, state, rng):
 
 
 @_inline
+def _head(fst, r, dx, dy, f):
+    """Robot r's heading after a move along (dx, dy); f is 1 / the length of (dx, dy)."""
+    fst[r, F_HX] = dx * f
+    fst[r, F_HY] = dy * f
+
+
+@_inline
+def _face_enemy(fst, r, blue):
+    """A robot at its start faces the enemy territory (ours lies at y < 0)."""
+    fst[r, F_HX] = 0.0
+    fst[r, F_HY] = 1.0 if blue else -1.0
+
+
+@_inline
 def _move(pf, pi, ist, fst, r, team, tag_act, speed):
     """Move robot r one step along its macro-action; mark it done when the action ends."""
     x, y = fst[r, F_X], fst[r, F_Y]
@@ -154,11 +170,14 @@ def _move(pf, pi, ist, fst, r, team, tag_act, speed):
         dx = fst[r, F_TX] - x
         dy = fst[r, F_TY] - y
         d2 = dx * dx + dy * dy
+        if d2 <= 0.0:
+            return
+        f = speed / np.sqrt(d2)
+        _head(fst, r, dx, dy, f / speed)
         if d2 <= speed * speed + _EPS:
             fst[r, F_X] = fst[r, F_TX]
             fst[r, F_Y] = fst[r, F_TY]
-        elif d2 > 0.0:
-            f = speed / np.sqrt(d2)
+        else:
             fst[r, F_X] = x + dx * f
             fst[r, F_Y] = y + dy * f
         return
@@ -174,6 +193,9 @@ def _move(pf, pi, ist, fst, r, team, tag_act, speed):
         dx = tx - x
         dy = ty - y
         d2 = dx * dx + dy * dy
+    f = speed / np.sqrt(d2) if d2 > 0.0 else 0.0
+    if d2 > 0.0:
+        _head(fst, r, dx, dy, f / speed)
     if d2 <= speed * speed * (1.0 + 1e-9) + _EPS:
         fst[r, F_X] = tx
         fst[r, F_Y] = ty
@@ -182,7 +204,6 @@ def _move(pf, pi, ist, fst, r, team, tag_act, speed):
         else:
             phase += 1
     else:
-        f = speed / np.sqrt(d2)
         fst[r, F_X] = x + dx * f
         fst[r, F_Y] = y + dy * f
     ist[r, I_PHASE] = phase
@@ -253,14 +274,15 @@ def step(params, state, actions, started, obs, done, rng):
         best = -1
         best_d2 = far2
         thief = g[G_HOLD_BLUE] if blue else g[G_HOLD_RED]  # carries the tagger's own flag
-        if thief >= 0 and fst[r, N_F + thief - o_lo] <= pf[PF_CHASE2] + _EPS:
+        if (thief >= 0 and fst[r, N_F + thief - o_lo] <= pf[PF_CHASE2] + _EPS
+                and (blue or _sees(pf, fst, r, thief, fst[r, N_F + thief - o_lo]))):
             best = thief  # a carrier in chase range is chased first, whatever the zone
         else:
             for o in range(o_lo, o_hi):
                 oy = fst[o, F_Y]
                 if ((oy < 0) if blue else (oy > 0)) and zlo <= fst[o, F_X] <= zhi:
                     d2 = fst[r, N_F + o - o_lo]
-                    if d2 <= best_d2:
+                    if d2 <= best_d2 and (blue or _sees(pf, fst, r, o, d2)):
                         best_d2 = d2
                         best = o
         ist[r, I_TGT] = best
@@ -300,6 +322,7 @@ def step(params, state, actions, started, obs, done, rng):
             g[G_HOLD_BLUE] = -1
         fst[v, F_X] = pf[o_home + 2 * v]
         fst[v, F_Y] = pf[o_home + 2 * v + 1]
+        _face_enemy(fst, v, v < n_blue)
         ist[r, I_DONE] = 1
         ist[r, I_OUT] = pi[PI_TAG_COOL]  # the tagger sits out where it is (0: not at all)
         if r < n_blue:

@@ -29,7 +29,8 @@ PF_CAPTURE_REWARD = 11
 PF_CAPTURED_PENALTY = 12
 PF_CHASE2 = 13  # squared range within which a Tag pursues the carrier of its own flag
 PF_NEAR_DEPTH = 14  # |y| of the vantage points nearest the boundary (a bound for sight)
-N_PF = 15
+PF_FOV_COS = 15  # cos of half the opponents' field of view; below -1: they see all around
+N_PF = 16
 # pi (int64) header: sizes, then the offsets of the blocks (shapes use the sizes).
 PI_N_BLUE = 0  # n: our robots (robots 0..n-1)
 PI_N_RED = 1  # m: opponents (robots n..n+m-1)
@@ -99,7 +100,9 @@ F_TX = 2  # Tag pursuit point of this step
 F_TY = 3
 F_TAGX = 4  # where the robot was tagged (valid where tagged)
 F_TAGY = 5
-N_F = 6  # then one column per opposing robot: squared distance to it after the last step
+F_HX = 6  # heading: the unit direction of the robot's last move (towards the enemy at a start)
+F_HY = 7
+N_F = 8  # then one column per opposing robot: squared distance to it after the last step
 # g (N_G,) int64 globals:
 G_T = 0  # primitive steps taken
 G_FLAG_BLUE = 1  # own point index (0..K-1) of blue's flag

@@ -56,6 +56,19 @@ def _draw_cdf(rng, pf, lo, n):
 
 
 @_inline
+def _sees(pf, fst, r, o, d2):
+    """Whether opponent robot r notices robot o (squared distance d2) in its field of view:
+    o lies within half the view's angle of r's heading (a full view: always)."""
+    c = pf[PF_FOV_COS]
+    if c < -1.0:
+        return True
+    along = (fst[o, F_X] - fst[r, F_X]) * fst[r, F_HX] + (fst[o, F_Y] - fst[r, F_Y]) * fst[r, F_HY]
+    if c >= 0.0:  # at most half a circle: o must be ahead, cos^2 compared without a root
+        return along >= 0.0 and along * along >= c * c * d2 - _EPS
+    return along >= 0.0 or along * along <= c * c * d2 + _EPS  # more than half: behind, narrowly
+
+
+@_inline
 def _waypoint(pf, pi, team, act, phase, role):
     """(x, y, last_phase) of leg ``phase`` of a Move / Sentry / Pincer macro-action."""
     k2 = 2 * pi[PI_K]
@@ -247,7 +260,7 @@ def _sense(pf, pi, ist, fst, g):
             o_lo, o_hi, a_lo, a_hi = 0, n_blue, n_blue, n_robots
         for o in range(o_lo, o_hi):
             d2 = fst[r, N_F + o - o_lo]
-            if d2 <= far2 + _EPS:
+            if d2 <= far2 + _EPS and (blue or _sees(pf, fst, r, o, d2)):
                 bits |= 1 << C_ENEMY_NEAR
                 if d2 <= close2 + _EPS:
                     bits |= 1 << C_ENEMY_CLOSE
@@ -282,7 +295,8 @@ def _sense(pf, pi, ist, fst, g):
         thief = g[G_HOLD_BLUE] if blue else g[G_HOLD_RED]  # carries the own flag, or -1
         if thief >= 0:
             bits |= 1 << C_FLAG_TAKEN
-            if fst[r, N_F + thief - o_lo] <= pf[PF_CHASE2] + _EPS:
+            d2 = fst[r, N_F + thief - o_lo]
+            if d2 <= pf[PF_CHASE2] + _EPS and (blue or _sees(pf, fst, r, thief, d2)):
                 bits |= 1 << C_CARRIER_NEAR
         if not blue and ist[r, I_KNOWN] < 0:  # the opponents remember what they have seen
             cand = ist[r, I_CAND]
