@@ -156,3 +156,30 @@ def test_a_full_view_is_the_game_without_one():
     assert ctf.CTFConfig().opponent_fov == 360.0
     assert domain(360.0).params[0][sim.PF_FOV_COS] < -1.0
     assert domain(180.0).params[0][sim.PF_FOV_COS] == pytest.approx(0.0, abs=1e-12)
+
+
+# --- games stored before the field existed -------------------------------------------------
+
+
+def test_a_stored_game_without_the_field_is_played_as_it_was(monkeypatch):
+    """A game stored whole (a run's config.toml, a controller's meta) that lacks a field
+    added since takes the value it was played with; a file a user writes takes today's
+    default; a stored value is kept."""
+    from stratagem.domains.ctf import config as ctf_config
+    from stratagem.domains.ctf.configfile import parse_domain_config
+
+    monkeypatch.setitem(ctf_config.STORED_BEFORE, "opponent_fov", 270.0)  # unlike the default
+    doc = {"ctf": {"speed": 1.0}}
+    assert parse_domain_config(doc, "stored", stored=True).ctf.opponent_fov == 270.0
+    assert parse_domain_config(doc, "a user's file").ctf.opponent_fov == (
+        ctf.CTFConfig().opponent_fov)
+    kept = {"ctf": {"opponent_fov": 90.0}}
+    assert parse_domain_config(kept, "stored", stored=True).ctf.opponent_fov == 90.0
+    assert ctf_config.stored_game({"x": 1}) == {"opponent_fov": 270.0, "x": 1}
+
+
+def test_the_version2_game_and_its_file_see_all_around():
+    from stratagem.runs.ctf import load_config
+
+    assert ctf.version2().opponent_fov == 360.0
+    assert load_config("ctf-v2.toml").ctf == ctf.version2()

@@ -261,7 +261,7 @@ def _ctf(opponent: str = "E1", game: Mapping[str, Any] | None = None, config: st
 
     if game is not None and config is not None:
         raise ConfigError("--domain ctf: give game or config, not both")
-    spec = (parse_domain_config(game, "--domain ctf: game") if game is not None
+    spec = (parse_domain_config(game, "--domain ctf: game", stored=True) if game is not None
             else load_domain_config(config) if config is not None else DomainSpec(CTFConfig()))
     return spec.resize(team_size, horizon).opponent(opponent, seed)
 

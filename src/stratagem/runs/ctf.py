@@ -34,7 +34,7 @@ def game(s: Mapping[str, Any], controllers: Sequence[tuple[str, Any]] = ()):
             if not isinstance(doc, dict):
                 continue
             if spec is None:
-                spec = parse_domain_config(doc, f"{path}: meta.domain_config")
+                spec = parse_domain_config(doc, f"{path}: meta.domain_config", stored=True)
                 first, first_path = doc, path
             elif doc.get("ctf") != first.get("ctf") or doc.get("tactics") != first.get("tactics"):
                 session.note(f"{path} was made for another game than {first_path}; every "

@@ -160,7 +160,7 @@ def _settings(given: Mapping[str, Any]):
             config=typed.get("config") or "", weights=typed.get("weights") or "",
             name=settings.get("name") or default_name)
     else:
-        spec = parse_domain_config(doc["domain"], f"{run.config_path} [domain]")
+        spec = parse_domain_config(doc["domain"], f"{run.config_path} [domain]", stored=True)
         ws = load_weights(run.file(ctf.WEIGHTS_FILE), spec.ctf.n_red, spec.team_tactic_names)
     return settings, run, spec, controllers, ws, config
 

@@ -47,11 +47,12 @@ def _stored_config(doc: Any, where: str, version: int):
 def _game(table: Mapping[str, Any]):
     """A ``CTFConfig`` from a stored table (TOML lists back as the fields' tuples)."""
     from stratagem.domains.ctf import CTFConfig
+    from stratagem.domains.ctf.config import stored_game
 
     def tup(v):
         return tuple(tup(x) for x in v) if isinstance(v, list | tuple) else v
 
-    return CTFConfig(**{k: tup(v) for k, v in dict(table).items()})
+    return CTFConfig(**{k: tup(v) for k, v in stored_game(table).items()})
 
 
 def _file_game(path: str):

@@ -46,7 +46,7 @@ def _settings(given: Mapping[str, Any]):
     if not isinstance(doc.get("domain"), dict):
         raise StratagemError(f"{run.config_path}: lacks the settings [domain]")
     session.gdice_config(settings)
-    spec = parse_domain_config(doc["domain"], f"{run.config_path} [domain]")
+    spec = parse_domain_config(doc["domain"], f"{run.config_path} [domain]", stored=True)
     return settings, run, spec, spec.opponent(settings["opponent"], settings["seed"],
                                               blind=bool(settings.get("blind")))
 

@@ -306,12 +306,29 @@ class CTFConfig:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
+# Fields added to CTFConfig after games were first stored whole (a run's config.toml, a
+# controller's meta.domain_config, reproduce's [experiment.game]): the value that a stored
+# game without the field was played with, where that is not today's default. A file a
+# user writes lists what it changes and takes today's defaults; a stored game is complete
+# as of its day, so what it lacks it did not have (``configfile.parse_domain_config``,
+# ``stored=True``).
+STORED_BEFORE: dict[str, object] = {
+    "opponent_fov": 360.0,  # the opponents saw all around them
+}
+
+
+def stored_game(table):
+    """A stored game table with the fields it predates filled in as it was played."""
+    return {**{k: v for k, v in STORED_BEFORE.items() if k not in table}, **dict(table)}
+
+
 # The fields by which version 2 of the game differs from today's (DESIGN.md §7): flags
 # captured by touching them, a shallow field, home bases right behind the front row.
 # ``stratagem/data/configs/ctf-v2.toml`` holds the same values.
 VERSION2 = {
     "half_depth": 5.0, "front_depth": 1.0, "middle_depth": 2.5, "back_depth": 4.0,
     "home_depth": 5.0, "home_x": (3.0, 5.0, 7.0), "carry_home": False,
+    "opponent_fov": 360.0,  # the opponents saw all around them
 }
 
 

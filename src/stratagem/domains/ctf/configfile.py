@@ -278,8 +278,13 @@ def load_domain_config(path: str | os.PathLike) -> DomainSpec:
     return parse_domain_config(parse_toml(text, where), where, text)
 
 
-def parse_domain_config(doc: Mapping[str, Any], where: str, text: str | None = None) -> DomainSpec:
-    """A ``DomainSpec`` from a parsed config document (``text``: the file, for line numbers)."""
+def parse_domain_config(doc: Mapping[str, Any], where: str, text: str | None = None, *,
+                        stored: bool = False) -> DomainSpec:
+    """A ``DomainSpec`` from a parsed config document (``text``: the file, for line numbers).
+
+    ``stored``: the document is a game a run or controller file stored whole; a field
+    added since it was written takes the value it was played with
+    (``ctf.config.STORED_BEFORE``), not today's default."""
     from stratagem.domains import ctf
 
     at = _Locator(where, text)
@@ -290,7 +295,12 @@ def parse_domain_config(doc: Mapping[str, Any], where: str, text: str | None = N
             line = at.line_of((), key)
             raise ConfigError(f"{where}{f':{line}' if line else ''}: unknown table [{key}]; "
                               f"expected [ctf], [tactics.NAME], [team_tactics] or [switching]")
-    ctf_cfg = _parse_ctf(_table(doc, "ctf", at, ()), at)
+    table = _table(doc, "ctf", at, ())
+    if stored:
+        from stratagem.domains.ctf.config import stored_game
+
+        table = stored_game(table)
+    ctf_cfg = _parse_ctf(table, at)
     tactics = {name: _parse_tactic(name, body, at)
                for name, body in _table(doc, "tactics", at, ()).items()}
     team_tactics = {}
