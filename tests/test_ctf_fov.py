@@ -152,8 +152,7 @@ def test_the_field_of_view_is_checked(bad):
 
 
 def test_a_full_view_is_the_game_without_one():
-    """Any view of 360 degrees skips the test (the default game's numbers, to the bit)."""
-    assert ctf.CTFConfig().opponent_fov == 360.0
+    """A view of 360 degrees skips the test (the old game's numbers, to the bit)."""
     assert domain(360.0).params[0][sim.PF_FOV_COS] < -1.0
     assert domain(180.0).params[0][sim.PF_FOV_COS] == pytest.approx(0.0, abs=1e-12)
 
@@ -183,3 +182,10 @@ def test_the_version2_game_and_its_file_see_all_around():
 
     assert ctf.version2().opponent_fov == 360.0
     assert load_config("ctf-v2.toml").ctf == ctf.version2()
+
+
+def test_the_all_around_file_is_todays_game_with_the_old_view():
+    from stratagem.runs.ctf import load_config
+
+    assert load_config("ctf-all-around").ctf == ctf.CTFConfig(opponent_fov=360.0)
+    assert ctf.CTFConfig().opponent_fov < 360.0  # today's opponents do not see behind them

@@ -55,18 +55,12 @@ def test_answering_a_switch_is_worth_points(full):
     assert _held(full, "answering is worth points")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured at master seed 0: blind_gap -7.5 ± 0.2 with the racing polish (-33.8 before "
-    "it; docs/experiments/2026-12-24-ctf-version-3.md)"))
 def test_looking_is_worth_points(full):
     fit = full[0].fitness
     assert fit["blind_gap"] > 5 * fit["blind_gap_se"], fit
     assert _held(full, "looking is worth points")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured at master seed 0: C1 -169.3 ± 2.0 against E1, C2 -64.3 ± 2.4 against E2 "
-    "(our team rarely carries the flag past defenders)"))
 def test_every_stratagem_wins_its_own_game_and_loses_somewhere(full):
     fit = full[0].fitness
     assert fit["diagonal_positive"] and fit["all_lose"], (fit["diagonal"], fit["diagonal_se"])
@@ -74,7 +68,9 @@ def test_every_stratagem_wins_its_own_game_and_loses_somewhere(full):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured at master seed 0: detection minus placebo +0.002 ± 0.001 for C(w)"))
+    "measured at master seed 0: detection minus placebo -0.001 ± 0.001 for C(w) (the "
+    "learned-answers team, which knows the tactic, +0.029 ± 0.001: entering the matching "
+    "stratagem is rarely the best answer; docs/ctf.md)"))
 def test_fusion_detects_switches_better_than_a_placebo(full):
     fit = full[0].fitness
     est, se = fit["detection_minus_placebo"], fit["detection_minus_placebo_se"]

@@ -268,7 +268,8 @@ _CHECKPOINT_SECONDS_DOC = ("checkpoint (and write the buffered metrics lines) wh
                            "passed since the last checkpoint; 0: every iteration")
 _CTF = "capture the flag"
 _CONFIG_DOC = ("domain config file ([ctf] fields, own tactics and team tactics, [switching]; see "
-               "docs/cli.md), or a shipped one by name: ctf-default, ctf-custom-tactic, ctf-v2 "
+               "docs/cli.md), or a shipped one by name: ctf-default, ctf-custom-tactic, ctf-v2, "
+               "ctf-all-around "
                "(default: the game stored in the (first) controller file, else the default game)")
 
 

@@ -81,7 +81,7 @@ class CTFConfig:
     out_steps: int = 3  # primitive steps a tagged robot is out of action after respawning
     tag_cooldown: int = 0  # steps a robot that tags sits out where it made the catch (0:
     # none; with some, two intruders at once beat one defender: the paper's pincer)
-    opponent_fov: float = 360.0  # degrees: an opponent notices our robots only within this
+    opponent_fov: float = 120.0  # degrees: an opponent notices our robots only within this
     # angle around its heading (the direction of its last move), the paper's robot that,
     # "without noticing B1 from behind", continues its patrol; 360: all around. It limits the
     # opponents' robot bits (near, close, intruder, carrier near) and their Tag's target;
