@@ -96,6 +96,9 @@ class CTFConfig:
     discount: float = 1.0  # discount per primitive step
     dirichlet_concentration: float = 1.0  # pi(u): each switching row ~ Dirichlet(concentration)
     reconsider_steps: int = 3  # an opponent reconsiders its team tactic at least this often
+    switch_together: bool = False  # E(u): the opposing team switches as one, at the draws of
+    # its first robot from u[0] (the others follow at once; their own rows are not used);
+    # False: each opponent switches on its own from u[k] (the paper's)
 
     def __post_init__(self) -> None:
         self.validate()

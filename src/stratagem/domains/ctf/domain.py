@@ -174,6 +174,7 @@ def build_params(config: CTFConfig, compiled: CompiledTactics, u: np.ndarray,
         sim.PI_CAND_MASK: int(sum(1 << i for i, w in enumerate(flags) if w > 0)),
         sim.PI_OBS_MASK: int(obs_mask),
         sim.PI_CARRY: int(bool(cfg.carry_home)), sim.PI_TAG_COOL: cfg.tag_cooldown,
+        sim.PI_TOGETHER: int(bool(cfg.switch_together)),
     }
     for key, value in sizes.items():
         pi_head[key] = value

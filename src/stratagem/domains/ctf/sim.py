@@ -84,9 +84,9 @@ from stratagem.domains.ctf.sim_tactics import (
     _draw_cdf,
     _next_state,
     _obs_bits,
+    _reconsider,
     _sees,
     _sense,
-    _switch,
     _waypoint,
 )
 from stratagem.engine.rng import uniform
@@ -241,7 +241,7 @@ def step(params, state, actions, started, obs, done, rng):
         if ist[r, I_NEEDDEC]:
             ist[r, I_NEEDDEC] = 0
             ist[r, I_SINCE] = 0
-            if not _switch(pf, pi, ist, r, r - n_blue, rng):
+            if not _reconsider(pf, pi, ist, fst, r, r - n_blue, rng):
                 q = _next_state(pi, PO_END, n_end, ist[r, I_TACTIC], ist[r, I_FSM],
                                 ist[r, I_SENSE])
                 if q >= 0:
@@ -249,7 +249,7 @@ def step(params, state, actions, started, obs, done, rng):
             _choose(pf, pi, ist, fst, r, rng)
         elif ist[r, I_SINCE] >= reconsider and not ist[r, I_FROZEN]:
             ist[r, I_SINCE] = 0  # a decision point inside a long macro-action
-            if _switch(pf, pi, ist, r, r - n_blue, rng):
+            if _reconsider(pf, pi, ist, fst, r, r - n_blue, rng):
                 _choose(pf, pi, ist, fst, r, rng)
         ist[r, I_SINCE] += 1
         if not ist[r, I_FROZEN]:

@@ -71,7 +71,8 @@ PI_CAND_MASK = 35  # bit mask of the own points that may hold a flag (positive w
 PI_OBS_MASK = 36  # bits of our macro-observations kept (63 or 127: all; 0: blind, the control)
 PI_CARRY = 37  # 1: a capture is the enemy flag carried home (version 3); 0: touching it (v2)
 PI_TAG_COOL = 38  # steps a robot that tags sits out where it made the catch
-N_PI = 39
+PI_TOGETHER = 39  # E(u): 1 when the opposing team switches as one, at its first robot's draws
+N_PI = 40
 
 # --- state = (ist, fst, g) -----------------------------------------------------------------
 # ist (R, N_I) int64 per robot:

@@ -218,6 +218,34 @@ def _switch(pf, pi, ist, r, j, rng):
     return True
 
 
+@_inline
+def _reconsider(pf, pi, ist, fst, r, j, rng):
+    """Opponent j (robot r) at a decision point: its own draw from ``u[j]``, or, when the team
+    switches together, the first opponent's draw from ``u[0]`` for the whole team (the
+    others follow at once, restarting their tables where their own tactic changed, and
+    never draw). Returns True when r's own tactic changed (its table then restarts)."""
+    if pi[PI_TOGETHER] == 0:
+        return _switch(pf, pi, ist, r, j, rng)
+    if j != 0:
+        return False
+    s = ist[r, I_TEAMTAC]
+    changed = _switch(pf, pi, ist, r, 0, rng)
+    s_next = ist[r, I_TEAMTAC]
+    if s_next != s:
+        n_blue = pi[PI_N_BLUE]
+        n_red = pi[PI_N_RED]
+        for k in range(1, n_red):
+            o = n_blue + k
+            ist[o, I_TEAMTAC] = s_next
+            tac = pi[pi[PO_TEAM] + s_next * n_red + k]
+            if tac != ist[o, I_TACTIC]:
+                ist[o, I_TACTIC] = tac
+                ist[o, I_FSM] = 0
+                ist[o, I_NEEDDEC] = 0
+                _choose(pf, pi, ist, fst, o, rng)
+    return changed
+
+
 # --- sensing -------------------------------------------------------------------------------
 
 
