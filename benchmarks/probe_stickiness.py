@@ -3,6 +3,7 @@ under stickier switching weights.
 
     .venv/bin/python benchmarks/probe_stickiness.py RUN_DIR                     # stay 14 50 200
     .venv/bin/python benchmarks/probe_stickiness.py RUN_DIR --stay 14 100 --episodes 5000
+    .venv/bin/python benchmarks/probe_stickiness.py RUN_DIR --together      # one draw a team
 
 Detection (``stratagem.domains.ctf.detection``) asks whether a team's robots enter the
 stratagem answering the opponents' new tactic after a switch. Even the informed team that
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import reproduction  # noqa: E402
 from bench_engine import machine  # noqa: E402
 
-from stratagem.domains.ctf import with_switching  # noqa: E402
+from stratagem.domains.ctf import make_domain, with_switching  # noqa: E402
 from stratagem.domains.ctf.answers import learn_answers  # noqa: E402
 from stratagem.domains.ctf.detection import DEFAULT_WINDOW, detection  # noqa: E402
 from stratagem.domains.ctf.measure import measure_informed, stay_answers  # noqa: E402
@@ -50,13 +52,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=5000, help="common episodes (5000)")
     parser.add_argument("--answer-episodes", type=int, default=None,
                         help="episodes the answers are learned on (default: the run's)")
+    parser.add_argument("--together", action="store_true",
+                        help="the opposing team switches as one (CTFConfig.switch_together: "
+                             "its first robot draws from u[0] for all)")
     args = parser.parse_args(argv)
     print(machine())
     run = reproduction.load(args.run_dir)
     config, stratagems = run.config, run.stratagems
     n_answer = args.answer_episodes or config.answer_episodes
     ep, seed = args.episodes, config.seed
-    print(f"{args.run_dir}, master seed {seed}: {ep} common episodes of E(u) (stream "
+    mode = "the team switches together" if args.together else "each opponent on its own"
+    print(f"{args.run_dir}, master seed {seed}, {mode}: {ep} common episodes of E(u) (stream "
           f"{CHECK_ITERATION}); answers learned on {n_answer}; detection window "
           f"{DEFAULT_WINDOW} steps\n")
     print("| stay | switches a game (mean) | first switch (median step) | game (median) "
@@ -67,7 +73,12 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         prior = SwitchingPrior(config.team_size, len(TACTIC_NAMES), config.concentration, stay)
         u = prior.draw(np.random.default_rng([config.seed, Draw.SWITCHING_WEIGHTS]))
-        known = with_switching(run.known, u)
+        if args.together:
+            game = replace(config.ctf(), switch_together=True)
+            known = make_domain(game, "E1", switching=u, initial_tactic=-1,
+                                horizon=config.horizon)
+        else:
+            known = with_switching(run.known, u)
         learned = learn_answers(known, stratagems, n_answer, seed, ANSWERS_ITERATION)
         answered = measure_informed(known, stratagems, ep, seed, CHECK_ITERATION,
                                     answers=learned.answers, trace=True)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from stratagem.domains import ctf
+from stratagem.domains.ctf import sim
 from stratagem.domains.ctf.scenario import Scenario
 from stratagem.engine import trace
 
@@ -103,6 +104,7 @@ def test_a_follower_whose_role_changes_restarts_its_table_and_one_whose_role_sta
     dc_first = info.tactic_states[info.tactics.index("DC")][0]
     assert before.tactic_state[1] != dc_first  # chasing: a later state of DC's table
     assert after.tactic_state[1] == before.tactic_state[1]  # red2 is still where DC was
+    assert sc.state[0][4, sim.I_ELAPSED] == 2  # and its Tag goes on (not begun again)
     assert info.red_action_names[after.action[5]].startswith("Move(b"), after.action
     as_first = info.tactic_states[info.tactics.index("AS")][0]
     assert after.tactic_state[2] == as_first
