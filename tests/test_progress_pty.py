@@ -96,3 +96,33 @@ def test_the_episode_bar_of_a_worker_pool_leaves_nothing_in_a_log_file(capfd):
         bar.advance(10)
     assert bar._progress is None
     assert capfd.readouterr().err == ""
+
+
+def test_the_episode_bar_of_a_worker_pool_counts_episodes_in_a_terminal(monkeypatch):
+    """In a terminal the bar shows its label and the episodes done of the total as they
+    advance, and erases itself at the end (transient); disabled, it shows nothing."""
+    import io
+
+    import rich.console
+
+    from stratagem.domains.python_pool import _Bar
+
+    screen = io.StringIO()
+
+    class Terminal(rich.console.Console):
+        def __init__(self, **kw):
+            kw.pop("stderr", None)
+            super().__init__(file=screen, force_terminal=True, width=100, **kw)
+
+    monkeypatch.setattr(rich.console, "Console", Terminal)
+    with _Bar(True, "episodes of a domain", 12) as bar:
+        assert bar._progress is not None
+        bar.advance(5)
+        bar.advance(2)
+        bar._progress.refresh()
+        shown = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", screen.getvalue())
+        assert "episodes of a domain" in shown and "7/12" in shown, shown
+        assert bar._progress.live.transient
+    with _Bar(False, "episodes of a domain", 12) as off:
+        off.advance(3)
+    assert off._progress is None
