@@ -362,3 +362,68 @@ def test_simulate_defaults_to_seed_0_stream_0_without_common_random_numbers(monk
     SEEDS.clear()
     PP.simulate(_domain(), _batch(), 2, backend=PP.PythonPool(1))
     assert SEEDS == [episode_seed(0, 0, i, e) for i in range(2) for e in range(2)]
+
+
+class _SyncExecutor:
+    """Runs each submitted chunk at once in this process, recording (lo, hi) per chunk."""
+
+    def __init__(self):
+        self.pieces = []
+
+    def submit(self, fn, *args):
+        from concurrent.futures import Future
+
+        sent, key, kind, tables, lo, hi, n_episodes, seed, iteration, crn, offset = args
+        self.pieces.append((offset * n_episodes + lo, offset * n_episodes + hi))
+        fut = Future()
+        fut.set_result(fn(*args))
+        return fut
+
+
+@pytest.mark.parametrize("workers, per_worker, total, expected", [
+    (2, 4, 6, [(i, i + 1) for i in range(6)]),  # more chunks than episodes: one each
+    (2, 4, 16, [(2 * i, 2 * i + 2) for i in range(8)]),  # workers x chunks, equal
+    (3, 1, 7, [(0, 2), (2, 4), (4, 7)]),  # as equal as integers allow, none empty
+])
+def test_a_pool_cuts_a_call_into_workers_times_chunks_per_worker_pieces(
+        workers, per_worker, total, expected, monkeypatch):
+    """Load balance: ``workers * chunks_per_worker`` consecutive pieces of near-equal size
+    (never more than the episodes, none empty), covering every episode once; the numbers
+    are those of one process."""
+    monkeypatch.setattr(python_sim, "_ENVS", {})
+    fake = _SyncExecutor()
+    pool = PP.PythonPool(workers, chunks_per_worker=per_worker)
+    monkeypatch.setattr(pool, "_pool", lambda: fake)
+    batch = _batch()
+    n_episodes = total // 2 if total % 2 == 0 else total
+    if total % 2:  # one sample of an odd number of episodes
+        batch = SampleBatch(batch.action[:1], batch.next[:1], batch.start[:1])
+    got = PP.simulate(_domain(), batch, n_episodes, seed=5, iteration=2, backend=pool)
+    assert sorted(fake.pieces) == expected
+    local = PP.simulate(_domain(), batch, n_episodes, seed=5, iteration=2,
+                        backend=PP.PythonPool(1))
+    np.testing.assert_array_equal(got.returns, local.returns)
+    np.testing.assert_array_equal(got.lengths, local.lengths)
+
+
+def test_one_worker_advances_its_bar_every_local_chunk_of_episodes(monkeypatch):
+    """In this process a call runs in chunks of LOCAL_CHUNK episodes (the bar moves after
+    each), the last one shorter."""
+    monkeypatch.setattr(python_sim, "_ENVS", {})
+    steps = []
+
+    class Bar(PP._Bar):
+        def advance(self, n):
+            steps.append(n)
+
+    monkeypatch.setattr(PP, "_Bar", Bar)
+    n = 2 * PP.LOCAL_CHUNK + 3  # episodes per sample; two samples
+    PP.simulate(_domain(), _batch(), n, seed=1, iteration=0, backend=PP.PythonPool(1))
+    total = 2 * n
+    chunks = -(-total // PP.LOCAL_CHUNK)
+    assert sum(steps) == total and len(steps) == chunks
+    assert max(steps) - min(steps) <= 1 and max(steps) <= PP.LOCAL_CHUNK
+    steps.clear()  # a call of at most LOCAL_CHUNK episodes is one chunk
+    PP.simulate(_domain(), _batch(), PP.LOCAL_CHUNK // 2, seed=1, iteration=0,
+                backend=PP.PythonPool(1))
+    assert steps == [2 * (PP.LOCAL_CHUNK // 2)]
