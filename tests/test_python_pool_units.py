@@ -427,3 +427,119 @@ def test_one_worker_advances_its_bar_every_local_chunk_of_episodes(monkeypatch):
     PP.simulate(_domain(), _batch(), PP.LOCAL_CHUNK // 2, seed=1, iteration=0,
                 backend=PP.PythonPool(1))
     assert steps == [2 * (PP.LOCAL_CHUNK // 2)]
+
+
+def test_workers_leave_ctrl_c_to_the_parent():
+    import signal
+
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        PP._worker_init()
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
+class _Proc:
+    def __init__(self):
+        self.terminated = False
+
+    def terminate(self):
+        self.terminated = True
+
+
+class _Killable:
+    """An executor with worker processes, recording how it was shut down."""
+
+    def __init__(self, fail=None):
+        self._processes = {1: _Proc(), 2: _Proc()}
+        self.shutdowns = []
+        self.fail = fail
+        self.futures = []
+
+    def submit(self, fn, *args):
+        from concurrent.futures import Future
+
+        fut = Future()
+        if self.fail is not None:
+            fut.set_exception(self.fail)
+        self.futures.append(fut)
+        return fut
+
+    def shutdown(self, wait=True, cancel_futures=False):
+        self.shutdowns.append((wait, cancel_futures))
+
+
+def test_killing_a_pool_ends_its_workers_without_waiting_and_a_later_call_starts_anew():
+    pool = PP.PythonPool(2)
+    pool._kill()  # nothing started: nothing to do
+    fake = _Killable()
+    pool._executor = fake
+    pool._kill()
+    assert all(p.terminated for p in fake._processes.values())
+    assert fake.shutdowns == [(False, True)] and pool._executor is None
+
+
+def _run_with(monkeypatch, executor, completed=None, time_limit=None, n_episodes=3):
+    monkeypatch.setattr(python_sim, "_ENVS", {})
+    pool = PP.PythonPool(2)
+    pool._executor = executor
+    monkeypatch.setattr(PP, "check_main_guard", lambda: None)
+    if completed is not None:
+        monkeypatch.setattr(PP, "_completed", completed)
+    domain = python_domain("seeds", partial(SeedSim, None), ("a", "b"), (("x", "y"), ("z",)),
+                           (("o0", "o1"), ("p0",)), 4, time_limit=time_limit)
+    return pool, lambda: PP.simulate(domain, _batch(), n_episodes, seed=0, iteration=0,
+                                     backend=pool)
+
+
+def test_a_worker_that_dies_ends_the_pool_with_a_clear_error(monkeypatch):
+    from concurrent.futures.process import BrokenProcessPool
+
+    fake = _Killable(fail=BrokenProcessPool("gone"))
+    pool, call = _run_with(monkeypatch, fake)
+    with pytest.raises(python_sim.PythonDomainError, match="a worker process died while running "
+                                                           "episodes .*: gone"):
+        call()
+    assert fake.shutdowns == [(False, True)] and pool._executor is None
+
+
+def test_workers_that_stop_answering_are_ended_past_the_time_limit(monkeypatch):
+    from concurrent.futures import TimeoutError as FutureTimeout
+
+    seen = []
+
+    def stuck(futures, limit):
+        seen.append(limit)
+        raise FutureTimeout
+
+    fake = _Killable()
+    pool, call = _run_with(monkeypatch, fake, stuck, time_limit=2.0, n_episodes=5)
+    with pytest.raises(python_sim.PythonDomainError, match=r"stopped answering for \d+ s"):
+        call()
+    assert fake.shutdowns == [(False, True)] and pool._executor is None
+    # the limit: the per-episode limit x the longest chunk x chunks per worker, plus slack
+    # (10 episodes in 8 chunks: the longest holds 2)
+    assert PP.CHUNKS_PER_WORKER == 4
+    assert seen == [pytest.approx(2.0 * 2 * 8 / 2 + PP.CHUNK_SLACK_S)]
+
+
+def test_ctrl_c_ends_the_workers_and_another_error_cancels_what_is_queued(monkeypatch):
+    def interrupted(futures, limit):
+        raise KeyboardInterrupt
+
+    fake = _Killable()
+    pool, call = _run_with(monkeypatch, fake, interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        call()
+    assert fake.shutdowns == [(False, True)] and pool._executor is None
+
+    def broken(futures, limit):
+        raise RuntimeError("elsewhere")
+
+    fake = _Killable()
+    pool, call = _run_with(monkeypatch, fake, broken)
+    with pytest.raises(RuntimeError, match="elsewhere"):
+        call()
+    assert fake.shutdowns == [] and pool._executor is fake  # the workers live on
+    assert fake.futures and all(f.cancelled() for f in fake.futures)
