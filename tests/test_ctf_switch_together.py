@@ -10,22 +10,13 @@ import pytest
 from stratagem.domains import ctf
 from stratagem.domains.ctf import sim
 from stratagem.domains.ctf.scenario import Scenario
-from stratagem.engine import trace
+from test_ctf_v2 import _tactics_over_time as _team_tactics  # each opponent's, per step
 
 E1, E2, E3, E4 = range(4)
 
 
 def _u(first: np.ndarray, others: np.ndarray) -> np.ndarray:
     return np.stack([first, others, others])
-
-
-def _team_tactics(d, episodes: int, seed: int = 0) -> list[np.ndarray]:
-    idle = ctf.scripted_controller(d, "idle")
-    out = []
-    for e in range(episodes):
-        tr = trace(d, idle, seed=seed, episode=e)
-        out.append(np.array([ctf.decode_snapshot(d, row).team_tactic for row in tr.snapshots]))
-    return out
 
 
 def _domain(together: bool, u: np.ndarray, **changes) -> ctf.Domain:
