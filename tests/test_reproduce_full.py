@@ -1,5 +1,5 @@
-"""The full reproduction: the game's fitness and the paper's shapes (about an hour on 2
-cores on the carry-home game).
+"""The full reproduction: the game's fitness and the paper's shapes (its reproduction took
+31 minutes on 2 cores at the default seed on today's game, 25 December 2026).
 
 Run with ``make test-full`` (or ``pytest -m full``); ``make test`` leaves it out. The quick pipeline is
 covered by the CLI tests; this one checks what the full run shows at the default
