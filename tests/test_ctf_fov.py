@@ -189,3 +189,22 @@ def test_the_all_around_file_is_todays_game_with_the_old_view():
 
     assert load_config("ctf-all-around").ctf == ctf.CTFConfig(opponent_fov=360.0)
     assert ctf.CTFConfig().opponent_fov < 360.0  # today's opponents do not see behind them
+
+
+def test_a_controller_made_before_the_view_replays_in_its_own_game():
+    """A controller file's meta.domain_config is a game stored whole: without the field it
+    was made for opponents that saw all around, and it is played so; a train run's stored
+    [domain] table too (the registry's recipe)."""
+    from types import SimpleNamespace
+
+    from stratagem.domains.ctf.configfile import DomainSpec
+    from stratagem.domains.registry import _ctf
+    from stratagem.runs.ctf import game
+
+    doc = DomainSpec(ctf.CTFConfig()).to_doc()
+    del doc["ctf"]["opponent_fov"]
+    old = SimpleNamespace(meta={"domain_config": doc}, n_agents=3)
+    assert game({}, [("old.json", old)]).ctf.opponent_fov == 360.0
+    assert _ctf("E1", game=doc).info["config"].opponent_fov == 360.0
+    doc["ctf"]["opponent_fov"] = 90.0
+    assert game({}, [("new.json", old)]).ctf.opponent_fov == 90.0
