@@ -32,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import reproduction  # noqa: E402
 from bench_engine import machine  # noqa: E402
+from probe_detection_targets import ANSWERS_ITERATION, CHECK_ITERATION  # noqa: E402 (its streams)
 
 from stratagem.adversary import SwitchingPrior  # noqa: E402
 from stratagem.domains.ctf import make_domain, with_switching  # noqa: E402
@@ -40,9 +41,6 @@ from stratagem.domains.ctf.detection import DEFAULT_WINDOW, detection  # noqa: E
 from stratagem.domains.ctf.measure import measure_informed, stay_answers  # noqa: E402
 from stratagem.engine.rng import Draw  # noqa: E402
 from stratagem.experiments.paper import TACTIC_NAMES  # noqa: E402
-
-CHECK_ITERATION = 14  # an evaluation stream no training, selection or reproduce stream uses
-ANSWERS_ITERATION = 15  # the learned answers' own episodes
 
 
 def main(argv: list[str] | None = None) -> int:
