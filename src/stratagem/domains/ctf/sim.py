@@ -193,8 +193,9 @@ def _move(pf, pi, ist, fst, r, team, tag_act, speed):
         dx = tx - x
         dy = ty - y
         d2 = dx * dx + dy * dy
-    f = speed / np.sqrt(d2) if d2 > 0.0 else 0.0
+    f = 0.0
     if d2 > 0.0:
+        f = speed / np.sqrt(d2)
         _head(fst, r, dx, dy, f / speed)
     if d2 <= speed * speed * (1.0 + 1e-9) + _EPS:
         fst[r, F_X] = tx
